@@ -1,0 +1,40 @@
+"""The one entry point: :func:`solve`."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from .problem import Problem
+from .result import Result
+
+METHODS = ("scp", "slsqp")
+
+
+def solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
+    """Solve ``problem`` with ``method`` (``'scp'`` or ``'slsqp'``).
+
+    Options are passed to the method (see :func:`scp_planner.scp.solve_scp` and
+    :func:`scp_planner.slsqp.solve_slsqp`); an unknown option raises ``ValueError``.
+
+    Returns
+    -------
+    Result
+        Always a result, never an exception for numerical trouble: its ``status``
+        says whether it converged (and to what tolerance), is infeasible, hit the
+        iteration limit, or failed.
+    """
+    if not isinstance(problem, Problem):
+        raise ValueError(f"problem: expected a Problem, got {type(problem).__name__}")
+    if method == "slsqp":
+        from .slsqp import solve_slsqp as fn
+    elif method == "scp":
+        from .scp import solve_scp as fn
+    else:
+        raise ValueError(f"method: unknown {method!r} (choose from {', '.join(METHODS)})")
+    import inspect
+
+    allowed = set(inspect.signature(fn).parameters) - {"problem"}
+    unknown = set(options) - allowed
+    if unknown:
+        raise ValueError(f"{sorted(unknown)[0]}: unknown option for method {method!r} (allowed: {', '.join(sorted(allowed))})")
+    return fn(problem, **options)

@@ -1,0 +1,225 @@
+"""Command line: ``scp-planner``.
+
+Exit codes: 0 converged, 1 a result that is not converged (infeasible,
+iteration limit, failure), 2 bad input (one line ``error: ...``).
+
+Further sub-commands live in :mod:`scp_planner.commands`: every module there
+with a ``register(subparsers)`` function is picked up automatically.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import pkgutil
+import sys
+from typing import Any, Sequence
+
+from .problem import Problem
+from .scenarios import DEFAULT_PRESET, PRESETS, SCENARIOS, scenario
+
+
+class CLIError(Exception):
+    """Bad input on the command line (exit 2)."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message: str) -> None:  # one line, exit 2, no usage dump
+        raise CLIError(message)
+
+
+def add_problem_arguments(p: argparse.ArgumentParser, *, positional: bool = True) -> None:
+    """The options that define a problem (shared by every sub-command)."""
+    if positional:
+        p.add_argument("problem", nargs="?", help="problem JSON file (otherwise --scenario)")
+    p.add_argument("--scenario", default=None, help=f"named scenario ({', '.join(SCENARIOS)})")
+    p.add_argument("--preset", default=None, help=f"formulation preset ({', '.join(PRESETS)}; default {DEFAULT_PRESET})")
+    p.add_argument("--beta", type=float, default=None, help="smoothness weight beta")
+    p.add_argument("--steps", type=_int_arg("--steps"), default=None, help="number of steps T")
+    p.add_argument("--v-max", dest="v_max", type=float, default=None, help="speed limit per step")
+
+
+def add_solver_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--solver", default=None, help="CVXPY solver for SCP subproblems (default CLARABEL; OSQP = QP form)")
+    p.add_argument("--max-iterations", dest="max_iterations", type=_int_arg("--max-iterations"), default=None)
+    p.add_argument("--guess", default=None, help="initial guess: sine (paper, default), straight, or a JSON file of [[x,y],...]")
+
+
+def _int_arg(name: str):
+    def parse(s: str) -> int:
+        try:
+            return int(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected an integer, got {s!r}") from None
+
+    return parse
+
+
+def problem_from_args(args: argparse.Namespace) -> Problem:
+    """Build the problem from a JSON file or a scenario, then apply overrides."""
+    path = getattr(args, "problem", None)
+    if path and args.scenario:
+        raise ValueError("problem: give either a problem file or --scenario, not both")
+    if path:
+        if args.preset:
+            raise ValueError("--preset: only applies to --scenario")
+        pb = Problem.load(path)
+    else:
+        pb = scenario(args.scenario or "baseline", args.preset or DEFAULT_PRESET)
+    changes: dict[str, Any] = {}
+    for key in ("beta", "steps", "v_max"):
+        v = getattr(args, key, None)
+        if v is not None:
+            changes[key] = v
+    return pb.with_(**changes) if changes else pb
+
+
+def solver_options_from_args(args: argparse.Namespace, method: str, problem: Problem) -> dict:
+    opts: dict[str, Any] = {}
+    if getattr(args, "max_iterations", None) is not None:
+        opts["max_iterations" if method == "scp" else "maxiter"] = args.max_iterations
+    if getattr(args, "solver", None):
+        if method != "scp":
+            raise ValueError("--solver: only applies to --method scp")
+        opts["solver"] = args.solver
+    g = getattr(args, "guess", None)
+    if g:
+        if g in ("sine", "straight"):
+            opts["guess"] = g
+        else:
+            try:
+                with open(g, encoding="utf-8") as fh:
+                    opts["guess"] = json.load(fh)
+            except (OSError, json.JSONDecodeError) as exc:
+                raise ValueError(f"--guess: cannot read a trajectory from {g!r} ({exc})") from None
+    return opts
+
+
+# ---------------------------------------------------------------- sub-commands
+def cmd_solve(args: argparse.Namespace) -> int:
+    from .api import solve
+    from .scp import format_history
+
+    pb = problem_from_args(args)
+    method = args.method
+    res = solve(pb, method=method, **solver_options_from_args(args, method, pb))
+    if args.verbose and res.history and method == "scp":
+        print(format_history(res.history))
+    print(res.summary())
+    if args.out:
+        _write_json(args.out, res.to_dict())
+    for hook in _SOLVE_HOOKS:
+        hook(args, res)
+    return res.exit_code
+
+
+def cmd_problem(args: argparse.Namespace) -> int:
+    print(problem_from_args(args).to_json(indent=2))
+    return 0
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    print("scenarios:")
+    for k, v in SCENARIOS.items():
+        print(f"  {k:<14} {v['description']}")
+    print("presets:")
+    for k, v in PRESETS.items():
+        print(f"  {k:<14} {v['description']}")
+    return 0
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from .api import solve
+
+    pb = problem_from_args(args)
+    opts = solver_options_from_args(args, "scp", pb)
+    r_scp = solve(pb, method="scp", **opts)
+    r_sl = solve(pb, method="slsqp", **({"guess": opts["guess"]} if "guess" in opts else {}))
+    rows = [
+        ("status", lambda r: r.status.value),
+        ("objective", lambda r: f"{r.objective:.10f}"),
+        ("path_length", lambda r: f"{r.metrics['path_length']:.6f}"),
+        ("peak_acceleration", lambda r: f"{r.metrics['peak_acceleration']:.6f}"),
+        ("max_speed", lambda r: f"{r.metrics['max_speed']:.6f}"),
+        ("min_clearance_checked", lambda r: _fmt(r.metrics["min_clearance_checked"], ".6f")),
+        ("min_clearance_continuous", lambda r: _fmt(r.metrics["min_clearance_continuous"], ".6f")),
+        ("kkt_stationarity", lambda r: f"{r.kkt.stationarity:.2e}"),
+        ("kkt_primal", lambda r: f"{r.kkt.primal_feasibility:.2e}"),
+        ("kkt_dual", lambda r: f"{r.kkt.dual_feasibility:.2e}"),
+        ("kkt_complementarity", lambda r: f"{r.kkt.complementarity:.2e}"),
+        ("kkt_stationarity_estimated", lambda r: f"{r.kkt_estimate.stationarity:.2e}"),
+        ("iterations", lambda r: str(r.iterations)),
+        ("solve_time_ms", lambda r: f"{r.solve_time * 1e3:.2f}"),
+    ]
+    print(f"{'':<28}{'scp':>22}{'slsqp':>22}")
+    for name, f in rows:
+        print(f"{name:<28}{f(r_scp):>22}{f(r_sl):>22}")
+    print(f"relative objective difference (scp - slsqp)/slsqp: {(r_scp.objective - r_sl.objective) / abs(r_sl.objective):.3e}")
+    if args.out:
+        _write_json(args.out, {"scp": r_scp.to_dict(), "slsqp": r_sl.to_dict()})
+    return max(r_scp.exit_code, r_sl.exit_code)
+
+
+def _fmt(v: Any, spec: str) -> str:
+    return "n/a" if v is None else format(v, spec)
+
+
+def _write_json(path: str, obj: Any) -> None:
+    try:
+        with open(path, "w", encoding="utf-8") as fh:
+            json.dump(obj, fh, indent=2)
+    except OSError as exc:
+        raise ValueError(f"--out: cannot write {path!r} ({exc.strerror})") from None
+
+
+#: functions ``hook(args, result)`` run after ``solve`` (plotting options register here)
+_SOLVE_HOOKS: list = []
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="scp-planner", description="Trajectory optimization by sequential convex programming.")
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser)
+    p = sub.add_parser("solve", help="solve one problem and write the result JSON")
+    add_problem_arguments(p)
+    p.add_argument("--method", choices=("scp", "slsqp"), default="scp")
+    add_solver_arguments(p)
+    p.add_argument("--out", default=None, help="write the result JSON here")
+    p.add_argument("--verbose", action="store_true", help="print the per-iteration table")
+    p.set_defaults(func=cmd_solve)
+    p = sub.add_parser("problem", help="print a problem JSON")
+    add_problem_arguments(p)
+    p.set_defaults(func=cmd_problem)
+    p = sub.add_parser("scenarios", help="list scenarios and presets")
+    p.set_defaults(func=cmd_scenarios)
+    p = sub.add_parser("compare", help="SCP and SLSQP side by side")
+    add_problem_arguments(p)
+    add_solver_arguments(p)
+    p.add_argument("--out", default=None)
+    p.set_defaults(func=cmd_compare)
+    from . import commands
+
+    for mod in sorted(pkgutil.iter_modules(commands.__path__), key=lambda m: m.name):
+        module = importlib.import_module(f"{commands.__name__}.{mod.name}")
+        if hasattr(module, "register"):
+            module.register(sub, sys.modules[__name__])
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if not getattr(args, "command", None):
+            raise CLIError("a sub-command is required (try scp-planner --help)")
+        return int(args.func(args))
+    except (CLIError, ValueError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("error: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,114 @@
+"""Solver-independent KKT certificate.
+
+For a candidate ``z`` and (optionally) multipliers ``(lam, mu)`` it reports the
+four KKT residuals of the NLP in :mod:`scp_planner.nlp`:
+
+* ``stationarity``     ``||grad f + A^T lam + G^T mu||_inf``
+* ``primal_feasibility`` ``max(|h|, max(g, 0))``  (metres / scaled m/s)
+* ``dual_feasibility`` ``max(0, -min mu)``
+* ``complementarity``  ``max |mu_i g_i|``
+
+When no multipliers are given they are *estimated*: bounded least squares
+(``lam`` free, ``mu >= 0``) on the near-active rows, ``mu = 0`` elsewhere.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+from scipy.optimize import lsq_linear
+
+from .nlp import NLP
+
+
+@dataclass
+class KKTReport:
+    """The four KKT residuals at a point, with the multipliers used."""
+
+    stationarity: float
+    primal_feasibility: float
+    dual_feasibility: float
+    complementarity: float
+    active_set: list[str]
+    multiplier_source: str
+    lam: np.ndarray = field(repr=False)
+    mu: np.ndarray = field(repr=False)
+    active_tol: float = 1e-6
+
+    @property
+    def max_residual(self) -> float:
+        return max(self.stationarity, self.primal_feasibility, self.dual_feasibility, self.complementarity)
+
+    def satisfied(self, tol: float, feas_tol: float | None = None) -> bool:
+        """True when stationarity, dual feasibility and complementarity are <= ``tol``
+        and primal feasibility is <= ``feas_tol`` (default ``tol``)."""
+        ft = tol if feas_tol is None else feas_tol
+        return (
+            self.stationarity <= tol
+            and self.dual_feasibility <= tol
+            and self.complementarity <= tol
+            and self.primal_feasibility <= ft
+        )
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["lam"] = self.lam.tolist()
+        d["mu"] = self.mu.tolist()
+        d["max_residual"] = self.max_residual
+        return d
+
+
+def estimate_multipliers(nlp: NLP, z: np.ndarray, active_tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares multipliers: ``lam`` free, ``mu >= 0`` on rows with ``g >= -active_tol``."""
+    g = nlp.ineq(z)
+    active = np.flatnonzero(g >= -active_tol)
+    A = nlp.eq_jac()
+    G = nlp.ineq_jac(z)[active]
+    M = np.hstack([A.T.toarray(), G.T.toarray()])
+    rhs = -nlp.gradient(z)
+    n_eq = A.shape[0]
+    lb = np.concatenate([np.full(n_eq, -np.inf), np.zeros(active.size)])
+    ub = np.full(n_eq + active.size, np.inf)
+    if M.shape[1] == 0:
+        return np.zeros(n_eq), np.zeros(nlp.m)
+    sol = lsq_linear(M, rhs, bounds=(lb, ub), method="bvls", tol=1e-14, lsmr_tol=None, max_iter=None)
+    lam = sol.x[:n_eq]
+    mu = np.zeros(nlp.m)
+    mu[active] = sol.x[n_eq:]
+    return lam, mu
+
+
+def certify(
+    nlp: NLP,
+    z: np.ndarray,
+    lam: np.ndarray | None = None,
+    mu: np.ndarray | None = None,
+    *,
+    active_tol: float = 1e-6,
+) -> KKTReport:
+    """KKT residuals of ``z``; multipliers are estimated when ``lam``/``mu`` are not given."""
+    z = np.asarray(z, dtype=float)
+    if lam is None or mu is None:
+        lam, mu = estimate_multipliers(nlp, z, active_tol)
+        source = "estimated (bounded least squares on near-active rows)"
+    else:
+        lam = np.asarray(lam, dtype=float)
+        mu = np.asarray(mu, dtype=float)
+        source = "given"
+    g = nlp.ineq(z)
+    h = nlp.eq(z)
+    r = nlp.lagrangian_gradient(z, lam, mu)
+    labels = nlp.constraint_labels()
+    primal = max(float(np.max(np.abs(h))) if h.size else 0.0, float(np.max(g, initial=0.0)))
+    return KKTReport(
+        stationarity=float(np.max(np.abs(r))),
+        primal_feasibility=primal,
+        dual_feasibility=float(max(0.0, -np.min(mu, initial=0.0))),
+        complementarity=float(np.max(np.abs(mu * g), initial=0.0)),
+        active_set=[labels[i] for i in np.flatnonzero(g >= -active_tol)],
+        multiplier_source=source,
+        lam=lam,
+        mu=mu,
+        active_tol=active_tol,
+    )

@@ -1,0 +1,302 @@
+"""The nonlinear program behind a :class:`~scp_planner.problem.Problem`.
+
+One sign convention everywhere::
+
+    minimise f(z)   subject to   h(z) = 0,   g(z) <= 0,
+    L(z, lam, mu) = f(z) + lam . h(z) + mu . g(z).
+
+Constraint rows of ``g``, in order:
+
+* ``T`` speed rows  ``g_t = (||d_t||^2 - v^2) / (2 v)`` with ``d_t = x_{t+1} - x_t``.
+  Smooth everywhere, zero exactly when ``||d_t|| = v``, and at an active row its
+  gradient equals that of ``||d_t|| - v`` -- so its multiplier is the multiplier
+  of the plain norm constraint.
+* keep-out rows ``g_k = R_k - ||p_k - c_k||`` (signed distance, metres) where
+  ``p_k = (1 - a_k) x_{i_k} + a_k x_{i_k + 1}`` is a checked point at time
+  ``i_k + a_k``, ``c_k`` the obstacle centre at that time and ``R_k`` radius +
+  margin.  In ``continuous`` mode there is one row per (segment, obstacle) and
+  ``a_k`` is the closest-approach fraction of the segment to the (moving) centre,
+  a function of ``z``; the distance is C^1 there and the gradient formula is the
+  same (envelope theorem).
+
+Endpoint waypoints are fixed by ``h`` and validated to lie outside every
+inflated obstacle, so they carry no keep-out rows.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+
+from .problem import Problem
+
+
+def difference_matrices(T: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
+    """First (T x T+1) and second ((T-1) x T+1) difference matrices."""
+    n = T + 1
+    D1 = sp.diags([-np.ones(T), np.ones(T)], [0, 1], shape=(T, n), format="csr")
+    if T >= 2:
+        D2 = sp.diags([np.ones(T - 1), -2 * np.ones(T - 1), np.ones(T - 1)], [0, 1, 2], shape=(T - 1, n), format="csr")
+    else:
+        D2 = sp.csr_matrix((0, n))
+    return D1, D2
+
+
+@dataclass(frozen=True)
+class CheckSet:
+    """Keep-out rows: checked point ``k`` sits on segment ``seg[k]`` at fraction ``alpha[k]``
+    (NaN in continuous mode: computed from z) and is tested against obstacle ``obs[k]``."""
+
+    seg: np.ndarray
+    alpha: np.ndarray
+    obs: np.ndarray
+    R: np.ndarray
+    continuous: bool
+
+    @property
+    def size(self) -> int:
+        return int(self.seg.size)
+
+
+def build_checks(problem: Problem) -> CheckSet:
+    """Enumerate the keep-out rows of ``problem``'s collision model."""
+    T = problem.steps
+    col = problem.collision
+    n_obs = len(problem.obstacles)
+    if n_obs == 0:
+        e = np.zeros(0)
+        return CheckSet(e.astype(int), e, e.astype(int), e, col.mode == "continuous")
+    if col.mode == "continuous":
+        seg = np.repeat(np.arange(T), n_obs)
+        obs = np.tile(np.arange(n_obs), T)
+        alpha = np.full(seg.size, np.nan)
+    else:
+        segs, alphas = [], []
+        # interior waypoints t = 1..T-1, as the start (a=0) of segment t
+        segs.append(np.arange(1, T))
+        alphas.append(np.zeros(T - 1))
+        if col.mode == "sampled":
+            k = col.points_per_segment
+            fr = np.arange(1, k + 1) / (k + 1)
+            segs.append(np.repeat(np.arange(T), k))
+            alphas.append(np.tile(fr, T))
+        seg1 = np.concatenate(segs)
+        alpha1 = np.concatenate(alphas)
+        order = np.lexsort((alpha1, seg1))
+        seg1, alpha1 = seg1[order], alpha1[order]
+        seg = np.repeat(seg1, n_obs)
+        alpha = np.repeat(alpha1, n_obs)
+        obs = np.tile(np.arange(n_obs), seg1.size)
+    radii = np.array([o.radius for o in problem.obstacles]) + col.margin
+    return CheckSet(seg.astype(int), alpha, obs.astype(int), radii[obs], col.mode == "continuous")
+
+
+class NLP:
+    """Cost, constraints and derivatives of a problem (analytic, sparse)."""
+
+    def __init__(self, problem: Problem):
+        self.problem = problem
+        T = problem.steps
+        self.T = T
+        self.N = T + 1
+        self.n = 2 * self.N
+        D1, D2 = difference_matrices(T)
+        Q = (D1.T @ D1 + problem.beta * (D2.T @ D2)).tocsr()
+        self.Q = Q
+        self.H_f = sp.block_diag([2 * Q, 2 * Q], format="csr")  # Hessian of f
+        self.D1 = D1
+        self.D2 = D2
+        self.checks = build_checks(problem)
+        obs = problem.obstacles
+        self._c0 = np.array([o.center for o in obs]).reshape(-1, 2)
+        self._vel = np.array([o.velocity for o in obs]).reshape(-1, 2)
+        # equality constraints: x_0, y_0, x_T, y_T
+        rows = [0, 1, 2, 3]
+        cols = [0, self.N, T, self.N + T]
+        self.A_eq = sp.csr_matrix((np.ones(4), (rows, cols)), shape=(4, self.n))
+        self.b_eq = np.array([problem.start[0], problem.start[1], problem.goal[0], problem.goal[1]])
+        self.n_speed = T
+        self.m = T + self.checks.size
+
+    # ----------------------------------------------------------- objective
+    def objective(self, z: np.ndarray) -> float:
+        x, y = z[: self.N], z[self.N :]
+        return float(x @ (self.Q @ x) + y @ (self.Q @ y))
+
+    def gradient(self, z: np.ndarray) -> np.ndarray:
+        x, y = z[: self.N], z[self.N :]
+        return np.concatenate([2 * (self.Q @ x), 2 * (self.Q @ y)])
+
+    def hessian(self) -> sp.csr_matrix:
+        return self.H_f
+
+    # ----------------------------------------------------------- equalities
+    def eq(self, z: np.ndarray) -> np.ndarray:
+        return self.A_eq @ z - self.b_eq
+
+    def eq_jac(self) -> sp.csr_matrix:
+        return self.A_eq
+
+    # ----------------------------------------------------------- keep-out geometry
+    def check_points(self, z: np.ndarray) -> dict[str, np.ndarray]:
+        """Geometry of every keep-out row at ``z``: fraction ``alpha``, point ``p``,
+        centre ``c``, distance ``dist``, unit normal ``n`` (from the centre to the point)."""
+        ch = self.checks
+        P = np.stack([z[: self.N], z[self.N :]], axis=1)
+        i0 = ch.seg
+        i1 = np.minimum(i0 + 1, self.T)
+        p0, p1 = P[i0], P[i1]
+        c0 = self._c0[ch.obs] + i0[:, None] * self._vel[ch.obs]
+        if ch.continuous:
+            w = p0 - c0
+            e = (p1 - p0) - self._vel[ch.obs]
+            ee = np.einsum("ij,ij->i", e, e)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = np.where(ee > 1e-300, -np.einsum("ij,ij->i", w, e) / ee, 0.0)
+            alpha = np.clip(s, 0.0, 1.0)
+        else:
+            alpha = ch.alpha
+        p = (1 - alpha)[:, None] * p0 + alpha[:, None] * p1
+        c = c0 + alpha[:, None] * self._vel[ch.obs]
+        diff = p - c
+        dist = np.hypot(diff[:, 0], diff[:, 1])
+        safe = np.where(dist > 1e-300, dist, 1.0)
+        nrm = diff / safe[:, None]
+        nrm[dist <= 1e-300] = (1.0, 0.0)  # any unit vector is a subgradient direction
+        return {"alpha": alpha, "i0": i0, "i1": i1, "p": p, "c": c, "dist": dist, "n": nrm}
+
+    # ----------------------------------------------------------- inequalities
+    def ineq(self, z: np.ndarray) -> np.ndarray:
+        """All inequality rows ``g(z)`` (speed first, then keep-out)."""
+        x, y = z[: self.N], z[self.N :]
+        dx, dy = np.diff(x), np.diff(y)
+        v = self.problem.v_max
+        g_speed = (dx * dx + dy * dy - v * v) / (2 * v)
+        if self.checks.size == 0:
+            return g_speed
+        geo = self.check_points(z)
+        return np.concatenate([g_speed, self.checks.R - geo["dist"]])
+
+    def ineq_jac(self, z: np.ndarray) -> sp.csr_matrix:
+        """Sparse Jacobian of ``g`` (m x n)."""
+        T, N = self.T, self.N
+        x, y = z[:N], z[N:]
+        v = self.problem.v_max
+        dx, dy = np.diff(x) / v, np.diff(y) / v
+        t = np.arange(T)
+        rows = [t, t, t, t]
+        cols = [t + 1, t, N + t + 1, N + t]
+        vals = [dx, -dx, dy, -dy]
+        if self.checks.size:
+            geo = self.check_points(z)
+            k = T + np.arange(self.checks.size)
+            a, n = geo["alpha"], geo["n"]
+            i0, i1 = geo["i0"], geo["i1"]
+            rows += [k, k, k, k]
+            cols += [i0, i1, N + i0, N + i1]
+            vals += [-(1 - a) * n[:, 0], -a * n[:, 0], -(1 - a) * n[:, 1], -a * n[:, 1]]
+        J = sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(self.m, self.n)
+        )
+        return J
+
+    def constraint_labels(self) -> list[str]:
+        """Human-readable name of every inequality row."""
+        labels = [f"speed[{t}]" for t in range(self.T)]
+        ch = self.checks
+        for s, a, o in zip(ch.seg, ch.alpha, ch.obs):
+            if ch.continuous:
+                labels.append(f"segment[{s}]~obstacle[{o}]")
+            else:
+                labels.append(f"point[t={s + a:.4g}]~obstacle[{o}]")
+        return labels
+
+    # ----------------------------------------------------------- Lagrangian
+    def lagrangian_gradient(self, z: np.ndarray, lam: np.ndarray, mu: np.ndarray) -> np.ndarray:
+        return self.gradient(z) + self.A_eq.T @ lam + self.ineq_jac(z).T @ mu
+
+    def lagrangian_hessian(self, z: np.ndarray, mu: np.ndarray) -> sp.csr_matrix:
+        """Hessian of L in z (equalities are linear).  Keep-out rows: analytic at
+        fixed fraction; in continuous mode by central differences of each row's
+        local gradient (each row touches four coordinates)."""
+        T, N = self.T, self.N
+        v = self.problem.v_max
+        mu = np.asarray(mu, dtype=float)
+        ms = mu[:T] / v
+        # speed: (1/v) * [I -I; -I I] on (x_t, x_{t+1}) for x and y separately
+        t = np.arange(T)
+        rows, cols, vals = [], [], []
+        for off in (0, N):
+            rows += [off + t, off + t + 1, off + t, off + t + 1]
+            cols += [off + t, off + t + 1, off + t + 1, off + t]
+            vals += [ms, ms, -ms, -ms]
+        mk = mu[T:]
+        if self.checks.size and np.any(mk != 0):
+            loc_idx, Hloc = self._keepout_local_hessians(z)
+            for a in range(4):
+                for b in range(4):
+                    rows.append(loc_idx[:, a])
+                    cols.append(loc_idx[:, b])
+                    vals.append(mk * Hloc[:, a, b])
+        Hc = sp.csr_matrix(
+            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(self.n, self.n)
+        )
+        return (self.H_f + Hc).tocsr()
+
+    def _keepout_local_hessians(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Per keep-out row: its 4 variable indices (x_i0, x_i1, y_i0, y_i1) and 4x4 Hessian."""
+        N = self.N
+        geo = self.check_points(z)
+        i0, i1 = geo["i0"], geo["i1"]
+        idx = np.stack([i0, i1, N + i0, N + i1], axis=1)
+        m = self.checks.size
+        if not self.checks.continuous:
+            a = geo["alpha"]
+            n = geo["n"]
+            d = np.maximum(geo["dist"], 1e-12)
+            # Hessian in p of R - ||p - c|| is -(I - n n^T)/d
+            Hp = -(np.eye(2)[None] - n[:, :, None] * n[:, None, :]) / d[:, None, None]
+            w = np.stack([1 - a, a], axis=1)  # weights on (i0, i1)
+            H = np.zeros((m, 4, 4))
+            for ci in range(2):
+                for cj in range(2):
+                    H[:, 2 * ci : 2 * ci + 2, 2 * cj : 2 * cj + 2] = (
+                        w[:, :, None] * w[:, None, :] * Hp[:, ci, cj][:, None, None]
+                    )
+            return idx, H
+        # continuous: differentiate the local gradient numerically
+        zz = np.asarray(z, dtype=float)
+        h = 1e-6 * max(1.0, float(np.max(np.abs(zz))))
+        H = np.zeros((m, 4, 4))
+        for b in range(4):
+            zp_loc = self._local_grad_perturbed(zz, idx, b, h)
+            zm_loc = self._local_grad_perturbed(zz, idx, b, -h)
+            H[:, :, b] = (zp_loc - zm_loc) / (2 * h)
+        H = 0.5 * (H + np.transpose(H, (0, 2, 1)))
+        return idx, H
+
+    def _local_grad_perturbed(self, z: np.ndarray, idx: np.ndarray, b: int, h: float) -> np.ndarray:
+        P = np.stack([z[: self.N], z[self.N :]], axis=1)
+        p0, p1 = P[idx[:, 0]].copy(), P[idx[:, 1]].copy()
+        # local coordinate order: x_i0, x_i1, y_i0, y_i1
+        target, coord = [(p0, 0), (p1, 0), (p0, 1), (p1, 1)][b]
+        target[:, coord] += h
+        return self._local_grad_from(p0, p1)
+
+    def _local_grad_from(self, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+        ch = self.checks
+        i0 = ch.seg
+        vel = self._vel[ch.obs]
+        c0 = self._c0[ch.obs] + i0[:, None] * vel
+        w = p0 - c0
+        e = (p1 - p0) - vel
+        ee = np.einsum("ij,ij->i", e, e)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(ee > 1e-300, -np.einsum("ij,ij->i", w, e) / ee, 0.0)
+        a = np.clip(s, 0.0, 1.0)
+        diff = w + a[:, None] * e
+        d = np.maximum(np.hypot(diff[:, 0], diff[:, 1]), 1e-300)
+        n = diff / d[:, None]
+        return np.stack([-(1 - a) * n[:, 0], -a * n[:, 0], -(1 - a) * n[:, 1], -a * n[:, 1]], axis=1)

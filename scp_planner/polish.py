@@ -1,0 +1,152 @@
+"""Active-set Newton polish: solve the KKT equations of the active set exactly.
+
+Once the SCP iterates have identified which constraints are active, the KKT
+point is the root of ::
+
+    grad f(z) + A^T lam + G_A(z)^T mu_A = 0,   h(z) = 0,   g_A(z) = 0,
+
+which Newton's method (with the exact Lagrangian Hessian) finds in a few
+steps with quadratic convergence -- this removes the linear tail of SCP and
+brings stationarity to ~1e-12.  The result is accepted only if every
+multiplier is >= 0 and every inactive row stays feasible; otherwise rows
+with negative multipliers are dropped / violated rows added and it retries.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+
+from .nlp import NLP
+
+
+@dataclass
+class PolishOutcome:
+    ok: bool
+    z: np.ndarray
+    lam: np.ndarray
+    mu: np.ndarray
+    newton_steps: int
+    reason: str
+    active: np.ndarray
+
+
+def _dedupe_active(nlp: NLP, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    """Drop rows whose gradient duplicates another's: in continuous mode the
+    closest point of segments t and t+1 can both be waypoint t+1."""
+    if not nlp.checks.continuous or rows.size == 0:
+        return rows
+    T = nlp.T
+    geo = nlp.check_points(z)
+    keep, seen = [], set()
+    for r in rows:
+        if r < T:
+            keep.append(r)
+            continue
+        k = r - T
+        a = geo["alpha"][k]
+        if a <= 0.0 or a >= 1.0:
+            wp = int(geo["i0"][k] + (1 if a >= 1.0 else 0))
+            key = (wp, int(nlp.checks.obs[k]))
+            if key in seen:
+                continue
+            seen.add(key)
+        keep.append(r)
+    return np.array(keep, dtype=int)
+
+
+def newton_kkt(
+    nlp: NLP,
+    z: np.ndarray,
+    active: np.ndarray,
+    lam: np.ndarray,
+    mu: np.ndarray,
+    *,
+    max_steps: int = 30,
+    tol: float = 1e-12,
+    max_move: float | None = None,
+) -> PolishOutcome:
+    """Newton's method on the KKT equations of ``active`` rows (equalities kept)."""
+    z = np.array(z, dtype=float)
+    lam = np.array(lam, dtype=float)
+    mu_full = np.zeros(nlp.m)
+    active = np.asarray(active, dtype=int)
+    mu_full[active] = np.maximum(mu[active], 0.0)
+    A = nlp.eq_jac()
+    n, ne, na = nlp.n, A.shape[0], active.size
+    z_start = z.copy()
+    steps = 0
+    for steps in range(1, max_steps + 1):
+        G = nlp.ineq_jac(z)[active] if na else sp.csr_matrix((0, n))
+        H = nlp.lagrangian_hessian(z, mu_full)
+        r1 = nlp.gradient(z) + A.T @ lam + (G.T @ mu_full[active] if na else 0.0)
+        r2 = nlp.eq(z)
+        r3 = nlp.ineq(z)[active] if na else np.zeros(0)
+        r = np.concatenate([r1, r2, r3])
+        if np.max(np.abs(r)) <= tol:
+            steps -= 1
+            break
+        K = sp.bmat([[H, A.T, G.T], [A, None, None], [G, None, None]], format="csc")
+        try:
+            with np.errstate(all="ignore"):
+                d = spla.spsolve(K, -r)
+            if not np.all(np.isfinite(d)) or np.max(np.abs(K @ d + r)) > 1e-6 * (1 + np.max(np.abs(r))):
+                raise np.linalg.LinAlgError("singular KKT matrix")
+        except (RuntimeError, np.linalg.LinAlgError):
+            if K.shape[0] > 4000:
+                return PolishOutcome(False, z_start, lam, mu_full, steps, "singular KKT matrix", active)
+            d = np.linalg.lstsq(K.toarray(), -r, rcond=None)[0]
+        z = z + d[:n]
+        lam = lam + d[n : n + ne]
+        mu_full[active] = mu_full[active] + d[n + ne :]
+        if max_move is not None and np.max(np.abs(z - z_start)) > max_move:
+            return PolishOutcome(False, z_start, lam, mu_full, steps, "Newton moved too far", active)
+        if not np.all(np.isfinite(z)):
+            return PolishOutcome(False, z_start, lam, mu_full, steps, "non-finite Newton step", active)
+    else:
+        return PolishOutcome(False, z, lam, mu_full, steps, "Newton did not converge", active)
+    return PolishOutcome(True, z, lam, mu_full, steps, "ok", active)
+
+
+def polish(
+    nlp: NLP,
+    z: np.ndarray,
+    lam: np.ndarray,
+    mu: np.ndarray,
+    *,
+    active: np.ndarray,
+    feas_tol: float = 1e-9,
+    max_move: float = 0.5,
+    rounds: int = 6,
+) -> PolishOutcome:
+    """Active-set Newton with simple active-set corrections.
+
+    Returns ``ok=True`` only for a point with all multipliers >= -1e-12 and all
+    rows ``g <= feas_tol``.
+    """
+    active = _dedupe_active(nlp, z, np.unique(np.asarray(active, dtype=int)))
+    out = PolishOutcome(False, z, lam, mu, 0, "not run", active)
+    total = 0
+    for _ in range(rounds):
+        out = newton_kkt(nlp, z, active, lam, mu, max_move=max_move)
+        total += out.newton_steps
+        out.newton_steps = total
+        if not out.ok:
+            return out
+        g = nlp.ineq(out.z)
+        neg = active[out.mu[active] < -1e-12]
+        viol = np.setdiff1d(np.flatnonzero(g > feas_tol), active)
+        if neg.size == 0 and viol.size == 0:
+            out.mu = np.where(out.mu < 0, 0.0, out.mu)
+            return out
+        # drop the most negative multiplier, add violated rows, restart from the input point
+        if neg.size:
+            worst = neg[np.argmin(out.mu[neg])]
+            active = active[active != worst]
+        active = _dedupe_active(nlp, z, np.union1d(active, viol))
+    out.ok = False
+    out.reason = "active set did not settle"
+    return out

@@ -1,0 +1,314 @@
+"""Problem definition: one exact statement of the planning problem.
+
+Every solver, the KKT certificate and every experiment read the same
+:class:`Problem`.  The decision vector is ``z = [x_0..x_T, y_0..y_T]``.
+
+JSON schema (unknown keys are an error)::
+
+    {"start": [x, y], "goal": [x, y], "steps": T, "beta": b, "v_max": v,
+     "obstacles": [{"center": [x, y], "radius": r, "velocity": [vx, vy]}],
+     "collision": {"mode": "waypoints"|"sampled"|"continuous",
+                   "points_per_segment": k, "margin": m}}
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+import numpy as np
+
+MAX_STEPS = 100_000
+COLLISION_MODES = ("waypoints", "sampled", "continuous")
+
+_PROBLEM_KEYS = {"start", "goal", "steps", "beta", "v_max", "obstacles", "collision"}
+_OBSTACLE_KEYS = {"center", "radius", "velocity"}
+_COLLISION_KEYS = {"mode", "points_per_segment", "margin"}
+
+
+def _number(value: Any, name: str, *, allow_inf: bool = False) -> float:
+    """Return ``value`` as a finite float or raise ``ValueError`` naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name}: expected a number, got {type(value).__name__} {value!r}")
+    v = float(value)
+    if math.isnan(v) or (math.isinf(v) and not allow_inf):
+        raise ValueError(f"{name}: must be finite, got {v}")
+    return v
+
+
+def _point(value: Any, name: str) -> tuple[float, float]:
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    if not isinstance(value, (list, tuple)) or len(value) != 2:
+        raise ValueError(f"{name}: expected a pair [x, y], got {value!r}")
+    return (_number(value[0], f"{name}[0]"), _number(value[1], f"{name}[1]"))
+
+
+def _integer(value: Any, name: str) -> int:
+    if isinstance(value, bool):
+        raise ValueError(f"{name}: expected an integer, got {value!r}")
+    if isinstance(value, (float, np.floating)) and math.isfinite(value) and float(value).is_integer():
+        value = int(value)
+    if not isinstance(value, (int, np.integer)):
+        raise ValueError(f"{name}: expected an integer, got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class Obstacle:
+    """A circular keep-out region.
+
+    Parameters
+    ----------
+    center : (x, y)
+        Centre at time 0.
+    radius : float
+        Nominal radius (> 0).  The collision margin is added on top of it.
+    velocity : (vx, vy)
+        Centre displacement per time step: ``c(t) = center + velocity * t``.
+    """
+
+    center: tuple[float, float]
+    radius: float
+    velocity: tuple[float, float] = (0.0, 0.0)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "center", _point(self.center, "center"))
+        object.__setattr__(self, "velocity", _point(self.velocity, "velocity"))
+        r = _number(self.radius, "radius")
+        if r <= 0:
+            raise ValueError(f"radius: must be > 0, got {r}")
+        object.__setattr__(self, "radius", r)
+
+    @property
+    def moving(self) -> bool:
+        return self.velocity != (0.0, 0.0)
+
+    def center_at(self, t: np.ndarray | float) -> np.ndarray:
+        """Centre at (possibly fractional) time ``t``; shape ``(*t.shape, 2)``."""
+        t = np.asarray(t, dtype=float)
+        return np.asarray(self.center) + t[..., None] * np.asarray(self.velocity)
+
+    def to_dict(self) -> dict:
+        d: dict[str, Any] = {"center": list(self.center), "radius": self.radius}
+        if self.moving:
+            d["velocity"] = list(self.velocity)
+        return d
+
+
+@dataclass(frozen=True)
+class Collision:
+    """How the keep-out constraints are checked.
+
+    ``mode='waypoints'`` checks waypoints only; ``'sampled'`` adds
+    ``points_per_segment`` evenly spaced interior points per segment;
+    ``'continuous'`` enforces the exact distance from every segment (with the
+    obstacle's relative motion over the segment) to every centre.
+    ``margin`` is added to every radius.
+    """
+
+    mode: str = "sampled"
+    points_per_segment: int = 4
+    margin: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.mode not in COLLISION_MODES:
+            raise ValueError(
+                f"collision.mode: must be one of {', '.join(COLLISION_MODES)}, got {self.mode!r}"
+            )
+        k = _integer(self.points_per_segment, "collision.points_per_segment")
+        if self.mode == "sampled" and k < 1:
+            raise ValueError(f"collision.points_per_segment: must be >= 1 in sampled mode, got {k}")
+        if k < 0 or k > 1000:
+            raise ValueError(f"collision.points_per_segment: must be in [0, 1000], got {k}")
+        object.__setattr__(self, "points_per_segment", k)
+        m = _number(self.margin, "collision.margin")
+        if m < 0:
+            raise ValueError(f"collision.margin: must be >= 0, got {m}")
+        object.__setattr__(self, "margin", m)
+
+    def to_dict(self) -> dict:
+        return {"mode": self.mode, "points_per_segment": self.points_per_segment, "margin": self.margin}
+
+
+@dataclass(frozen=True)
+class Problem:
+    """The trajectory optimization problem.
+
+    minimise ``sum_t ||x_{t+1}-x_t||^2 + beta * sum_t ||x_{t+1}-2x_t+x_{t-1}||^2``
+    subject to ``x_0 = start``, ``x_T = goal``, ``||x_{t+1}-x_t|| <= v_max`` and
+    ``||p - c(t)|| >= radius + margin`` at every checked point ``p``.
+
+    Raises
+    ------
+    ValueError
+        On any invalid field; the message starts with the field name.
+    """
+
+    start: tuple[float, float]
+    goal: tuple[float, float]
+    steps: int = 6
+    beta: float = 0.1
+    v_max: float = 3.0
+    obstacles: tuple[Obstacle, ...] = ()
+    collision: Collision = field(default_factory=Collision)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "start", _point(self.start, "start"))
+        object.__setattr__(self, "goal", _point(self.goal, "goal"))
+        T = _integer(self.steps, "steps")
+        if T < 1:
+            raise ValueError(f"steps: must be >= 1, got {T}")
+        if T > MAX_STEPS:
+            raise ValueError(f"steps: must be <= {MAX_STEPS}, got {T}")
+        object.__setattr__(self, "steps", T)
+        b = _number(self.beta, "beta")
+        if b < 0:
+            raise ValueError(f"beta: must be >= 0, got {b}")
+        object.__setattr__(self, "beta", b)
+        v = _number(self.v_max, "v_max")
+        if v <= 0:
+            raise ValueError(f"v_max: must be > 0, got {v}")
+        object.__setattr__(self, "v_max", v)
+        obs = []
+        for i, o in enumerate(self.obstacles):
+            if isinstance(o, dict):
+                o = _obstacle_from_dict(o, f"obstacles[{i}]")
+            if not isinstance(o, Obstacle):
+                raise ValueError(f"obstacles[{i}]: expected an obstacle, got {o!r}")
+            obs.append(o)
+        object.__setattr__(self, "obstacles", tuple(obs))
+        col = self.collision
+        if isinstance(col, dict):
+            col = _collision_from_dict(col)
+        if not isinstance(col, Collision):
+            raise ValueError(f"collision: expected a collision model, got {col!r}")
+        object.__setattr__(self, "collision", col)
+        for name, p, t in (("start", self.start, 0.0), ("goal", self.goal, float(T))):
+            for i, o in enumerate(self.obstacles):
+                c = o.center_at(t)
+                d = math.hypot(p[0] - c[0], p[1] - c[1])
+                R = o.radius + col.margin
+                if d < R:
+                    raise ValueError(
+                        f"{name}: {list(p)} lies inside obstacles[{i}] (distance {d:.6g} to the centre "
+                        f"at t={t:g} < radius + margin = {R:.6g})"
+                    )
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def n_waypoints(self) -> int:
+        return self.steps + 1
+
+    @property
+    def n_vars(self) -> int:
+        return 2 * (self.steps + 1)
+
+    def with_(self, **changes: Any) -> Problem:
+        """Copy with fields replaced (validated again)."""
+        return replace(self, **changes)
+
+    def pack(self, P: np.ndarray) -> np.ndarray:
+        """(T+1, 2) waypoints -> z = [x_0..x_T, y_0..y_T]."""
+        P = np.asarray(P, dtype=float)
+        if P.shape != (self.n_waypoints, 2):
+            raise ValueError(f"trajectory: expected shape ({self.n_waypoints}, 2), got {P.shape}")
+        return np.concatenate([P[:, 0], P[:, 1]])
+
+    def unpack(self, z: np.ndarray) -> np.ndarray:
+        """z -> (T+1, 2) waypoints."""
+        z = np.asarray(z, dtype=float)
+        n = self.n_waypoints
+        return np.stack([z[:n], z[n:]], axis=1)
+
+    # ------------------------------------------------------------------ JSON
+    def to_dict(self) -> dict:
+        return {
+            "start": list(self.start),
+            "goal": list(self.goal),
+            "steps": self.steps,
+            "beta": self.beta,
+            "v_max": self.v_max,
+            "obstacles": [o.to_dict() for o in self.obstacles],
+            "collision": self.collision.to_dict(),
+        }
+
+    def to_json(self, **kw: Any) -> str:
+        return json.dumps(self.to_dict(), **kw)
+
+    @classmethod
+    def from_dict(cls, d: Any) -> Problem:
+        """Build a problem from the JSON schema; unknown keys raise ``ValueError``."""
+        if not isinstance(d, dict):
+            raise ValueError(f"problem: expected a JSON object, got {type(d).__name__}")
+        unknown = set(d) - _PROBLEM_KEYS
+        if unknown:
+            raise ValueError(f"{sorted(unknown)[0]}: unknown key (allowed: {', '.join(sorted(_PROBLEM_KEYS))})")
+        for key in ("start", "goal", "steps"):
+            if key not in d:
+                raise ValueError(f"{key}: missing required key")
+        obstacles = d.get("obstacles", [])
+        if not isinstance(obstacles, list):
+            raise ValueError(f"obstacles: expected a list, got {type(obstacles).__name__}")
+        obs = tuple(_obstacle_from_dict(o, f"obstacles[{i}]") for i, o in enumerate(obstacles))
+        col = _collision_from_dict(d.get("collision", {}))
+        return cls(
+            start=d["start"],
+            goal=d["goal"],
+            steps=d["steps"],
+            beta=d.get("beta", 0.1),
+            v_max=d.get("v_max", 3.0),
+            obstacles=obs,
+            collision=col,
+        )
+
+    @classmethod
+    def from_json(cls, text: str) -> Problem:
+        """Parse JSON text; malformed JSON raises ``ValueError``."""
+        try:
+            d = json.loads(text)
+        except (json.JSONDecodeError, TypeError) as exc:
+            raise ValueError(f"problem: malformed JSON ({exc})") from None
+        return cls.from_dict(d)
+
+    @classmethod
+    def load(cls, path: str) -> Problem:
+        try:
+            with open(path, encoding="utf-8") as fh:
+                text = fh.read()
+        except OSError as exc:
+            raise ValueError(f"problem: cannot read {path!r} ({exc.strerror})") from None
+        except UnicodeDecodeError:
+            raise ValueError(f"problem: {path!r} is not UTF-8 text") from None
+        return cls.from_json(text)
+
+
+def _obstacle_from_dict(o: Any, name: str) -> Obstacle:
+    if not isinstance(o, dict):
+        raise ValueError(f"{name}: expected an object, got {type(o).__name__}")
+    unknown = set(o) - _OBSTACLE_KEYS
+    if unknown:
+        raise ValueError(f"{name}.{sorted(unknown)[0]}: unknown key")
+    for key in ("center", "radius"):
+        if key not in o:
+            raise ValueError(f"{name}.{key}: missing required key")
+    try:
+        return Obstacle(center=o["center"], radius=o["radius"], velocity=o.get("velocity", (0.0, 0.0)))
+    except ValueError as exc:
+        raise ValueError(f"{name}.{exc}") from None
+
+
+def _collision_from_dict(c: Any) -> Collision:
+    if isinstance(c, Collision):
+        return c
+    if not isinstance(c, dict):
+        raise ValueError(f"collision: expected an object, got {type(c).__name__}")
+    unknown = set(c) - _COLLISION_KEYS
+    if unknown:
+        raise ValueError(f"collision.{sorted(unknown)[0]}: unknown key")
+    mode = c.get("mode", "sampled")
+    if not isinstance(mode, str):
+        raise ValueError(f"collision.mode: expected a string, got {mode!r}")
+    return Collision(mode=mode, points_per_segment=c.get("points_per_segment", 4), margin=c.get("margin", 0.0))

@@ -1,0 +1,395 @@
+"""Sequential convex programming with trust regions and an exact l1 merit.
+
+Each round solves the convex subproblem of :mod:`scp_planner.convex` (exact
+cost, exact speed cones, keep-outs linearized at the iterate, l1-penalized
+slacks, box trust region) and applies the classic ratio test on the merit ::
+
+    phi(z) = J(z) + w * ( sum max(0, g_keepout(z)) + sum max(0, speed excess) )
+    rho    = (phi(z) - phi(z+)) / (phi(z) - model(z+))
+
+Accept if ``rho > eta0``; shrink the radius (x ``shrink``) if ``rho < eta1`` or
+rejected; grow it (x ``grow``) if ``rho > eta2`` and the step reached the box.
+The penalty ``w`` is raised x10 whenever the iterate stalls with positive
+slack; at ``penalty_max`` with positive slack the problem is declared locally
+infeasible.  When the active set repeats (or the iterate stalls) an
+active-set Newton polish on the exact KKT system is attempted; the result is
+``converged`` only if the independent check passes (max violation <=
+``feas_tol`` and KKT residuals <= ``kkt_tol``).
+
+History fields (one dict per round): ``iteration``, ``objective`` and
+``merit`` of the iterate after the round, ``merit_before``, ``max_violation``,
+``trust_radius`` (used in the round), ``ratio``, ``accepted``,
+``penalty_weight``, ``predicted`` and ``actual`` reduction, ``step_inf``,
+``subproblem_status``, ``solver``, ``subproblem_solve_time_s`` (solver's own),
+``subproblem_wall_time_s`` (including CVXPY), ``wall_time_s`` (since start),
+``event`` (polish / retry / fallback notes).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict, dataclass
+from typing import Any
+
+import numpy as np
+
+from .convex import QP_ONLY_SOLVERS, ConvexSubproblem, SubproblemSolution, installed_solvers
+from .finalize import finalize
+from .guesses import initial_guess
+from .nlp import NLP
+from .polish import polish
+from .problem import Problem
+from .result import Result, Status
+
+
+@dataclass
+class SCPSettings:
+    """Validated settings of :func:`solve_scp` (see there)."""
+
+    max_iterations: int = 100
+    trust_radius: float | None = None
+    trust_min: float = 1e-10
+    eta0: float = 1e-4
+    eta1: float = 0.1
+    eta2: float = 0.7
+    shrink: float = 0.5
+    grow: float = 2.0
+    penalty: float = 1e3
+    penalty_max: float = 1e9
+    feas_tol: float = 1e-9
+    kkt_tol: float = 1e-8
+    xtol: float = 1e-10
+    polish: bool = True
+    polygon_sides: int = 16
+
+    def __post_init__(self) -> None:
+        if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, (int, np.integer)) or self.max_iterations < 1:
+            raise ValueError(f"max_iterations: must be a positive integer, got {self.max_iterations!r}")
+        for name in ("trust_min", "eta1", "eta2", "shrink", "grow", "penalty", "penalty_max", "feas_tol", "kkt_tol", "xtol"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+                raise ValueError(f"{name}: must be a positive finite number, got {v!r}")
+        if self.trust_radius is not None and (not np.isfinite(self.trust_radius) or self.trust_radius <= 0):
+            raise ValueError(f"trust_radius: must be a positive finite number, got {self.trust_radius!r}")
+        if not (0 <= self.eta0 < self.eta1 < self.eta2 < 1):
+            raise ValueError("eta0, eta1, eta2: need 0 <= eta0 < eta1 < eta2 < 1")
+        if not (self.shrink < 1 < self.grow):
+            raise ValueError("shrink, grow: need shrink < 1 < grow")
+        if self.penalty_max < self.penalty:
+            raise ValueError("penalty_max: must be >= penalty")
+
+
+def straight_line_certificate(problem: Problem) -> dict | None:
+    """``T * v_max < |goal - start|`` proves infeasibility: returns the certificate or None."""
+    dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
+    reach = problem.steps * problem.v_max
+    if reach < dist * (1 - 1e-12):
+        return {
+            "kind": "straight-line reach",
+            "statement": "every path needs length >= |goal - start| but T steps of length <= v_max cover at most T*v_max",
+            "distance": dist,
+            "steps": problem.steps,
+            "v_max": problem.v_max,
+            "reach": reach,
+            "v_max_needed": dist / problem.steps,
+        }
+    return None
+
+
+class _Merit:
+    def __init__(self, nlp: NLP, qp_form: bool, sides: int):
+        self.nlp = nlp
+        self.qp_form = qp_form
+        if qp_form:
+            th = 2 * np.pi * np.arange(sides) / sides
+            self.faces = np.stack([np.cos(th), np.sin(th)], axis=1)
+            self.v_face = nlp.problem.v_max * np.cos(np.pi / sides)
+
+    def violation_terms(self, z: np.ndarray) -> tuple[float, float]:
+        nlp = self.nlp
+        N = nlp.N
+        d = np.stack([np.diff(z[:N]), np.diff(z[N:])], axis=1)
+        if self.qp_form:
+            spd = np.maximum(0.0, (d @ self.faces.T).max(axis=1) - self.v_face)
+        else:
+            spd = np.maximum(0.0, np.hypot(d[:, 0], d[:, 1]) - nlp.problem.v_max)
+        g = nlp.ineq(z)[nlp.T :]
+        return float(spd.sum()), float(np.maximum(g, 0.0).sum())
+
+    def __call__(self, z: np.ndarray, w: float) -> float:
+        a, b = self.violation_terms(z)
+        return self.nlp.objective(z) + w * (a + b)
+
+
+def _fallback_chain(primary: str) -> list[str]:
+    inst = set(installed_solvers())
+    soc_capable = [s for s in ("CLARABEL", "ECOS", "SCS") if s in inst]
+    chain = [s for s in soc_capable if s != primary]
+    return chain
+
+
+def solve_scp(
+    problem: Problem,
+    *,
+    solver: str = "CLARABEL",
+    guess: Any = "sine",
+    max_iterations: int = 100,
+    trust_radius: float | None = None,
+    penalty: float = 1e3,
+    penalty_max: float = 1e9,
+    feas_tol: float = 1e-9,
+    kkt_tol: float = 1e-8,
+    polish_kkt: bool = True,
+    polygon_sides: int = 16,
+    solver_options: dict | None = None,
+    verbose: bool = False,
+    settings: SCPSettings | None = None,
+) -> Result:
+    """Solve ``problem`` by sequential convex programming.
+
+    Parameters
+    ----------
+    problem : Problem
+    solver : str
+        CVXPY solver for the subproblems: ``'CLARABEL'`` (default, SOCP),
+        ``'OSQP'`` (QP form: speed cone -> inscribed ``polygon_sides``-gon, a
+        conservative approximation stated in ``result.info``), or any other
+        installed CVXPY solver.
+    guess : 'sine' | 'straight' | array (T+1, 2)
+        Initial guess (default: the paper's sine wave).
+    max_iterations : int
+        Cap on SCP rounds; reaching it gives ``iteration_limit`` (never ``converged``).
+    trust_radius : float, optional
+        Initial box half-width (default ``|goal - start| / T``).
+    penalty, penalty_max : float
+        Initial and largest l1 penalty weight.
+    feas_tol, kkt_tol : float
+        ``converged`` requires max violation <= ``feas_tol`` and KKT residuals <= ``kkt_tol``.
+    polish_kkt : bool
+        Try the active-set Newton polish (recommended: SCP alone converges linearly).
+    polygon_sides : int
+        Sides of the inscribed speed polygon for QP-only solvers.
+    solver_options : dict, optional
+        Extra options for the CVXPY solver.
+    verbose : bool
+        Print the per-iteration table.
+    settings : SCPSettings, optional
+        Full settings (the keyword arguments above override nothing when given).
+    """
+    if settings is None:
+        settings = SCPSettings(
+            max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty, penalty_max=penalty_max,
+            feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt, polygon_sides=polygon_sides,
+        )
+    S = settings
+    nlp = NLP(problem)
+    t0 = time.perf_counter()
+    base_info: dict[str, Any] = {"settings": asdict(S)}
+
+    cert = straight_line_certificate(problem)
+    if cert is not None:
+        z = problem.pack(initial_guess(problem, guess))
+        base_info["certificate"] = cert
+        return finalize(
+            problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE,
+            message=(f"infeasible (certified): T*v_max = {cert['reach']:.6g} < |goal - start| = "
+                     f"{cert['distance']:.6g}; needs v_max >= {cert['v_max_needed']:.6g}"),
+            iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol,
+            kkt_tol=S.kkt_tol, info=base_info,
+        )
+
+    sub = ConvexSubproblem(nlp, solver=solver, polygon_sides=S.polygon_sides, solver_options=solver_options)
+    base_info.update({
+        "solver": sub.solver,
+        "form": "QP (speed cone -> inscribed polygon)" if sub.qp_form else "SOCP (exact speed cones)",
+        "model_build_time_s": sub.build_time,
+    })
+    if sub.qp_form:
+        base_info["approximation"] = (
+            f"speed limit ||d|| <= v_max replaced by an inscribed regular {S.polygon_sides}-gon "
+            f"(conservative: steps are <= v_max; up to {1 - np.cos(np.pi / S.polygon_sides):.2%} of v_max lost)"
+        )
+    merit = _Merit(nlp, sub.qp_form, S.polygon_sides)
+    fallbacks = _fallback_chain(sub.solver) if not sub.qp_form else [s for s in ("CLARABEL",) if s in installed_solvers() and s != sub.solver]
+
+    z = problem.pack(initial_guess(problem, guess))
+    dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
+    scale = max(dist, 1.0)
+    delta = S.trust_radius if S.trust_radius is not None else max(dist / problem.steps, 1e-3)
+    delta_max = 2.0 * scale + 10.0
+    w = S.penalty
+    history: list[dict] = []
+    prev_active: tuple | None = None
+    polished_sets: set[tuple] = set()
+    last_duals: tuple[np.ndarray, np.ndarray] | None = None
+    status, message = Status.ITERATION_LIMIT, f"iteration limit ({S.max_iterations}) reached"
+    lam_out = mu_out = None
+    cvx_solve_time = cvx_wall_time = 0.0
+    it = 0
+
+    def subsolve() -> tuple[SubproblemSolution, list[str]]:
+        events: list[str] = []
+        sol = sub.solve()
+        if sol.ok:
+            return sol, events
+        events.append(f"{sol.solver} returned {sol.status}; retrying with relaxed settings")
+        relaxed = {"CLARABEL": {"max_iter": 1000, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8},
+                   "OSQP": {"max_iter": 200000, "eps_abs": 1e-6, "eps_rel": 1e-6}}.get(sub.solver, {})
+        sol = sub.solve(options=relaxed)
+        if sol.ok:
+            return sol, events
+        for fb in fallbacks:
+            events.append(f"{sol.solver} returned {sol.status}; falling back to {fb}")
+            sol = sub.solve(solver=fb)
+            if sol.ok:
+                return sol, events
+        events.append(f"all solvers failed (last: {sol.solver} {sol.status})")
+        return sol, events
+
+    phi = merit(z, w)
+    for it in range(1, S.max_iterations + 1):
+        sub.update(z, delta, w)
+        sol, events = subsolve()
+        cvx_solve_time += sol.solve_time
+        cvx_wall_time += sol.wall_time
+        rec: dict[str, Any] = {
+            "iteration": it, "merit_before": phi, "trust_radius": delta, "penalty_weight": w,
+            "subproblem_status": sol.status, "solver": sol.solver,
+            "subproblem_solve_time_s": sol.solve_time, "subproblem_wall_time_s": sol.wall_time,
+        }
+        if not sol.ok:
+            rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": float(max(np.max(nlp.ineq(z), initial=0.0), 0.0)),
+                        "ratio": None, "accepted": False, "predicted": None, "actual": None, "step_inf": 0.0,
+                        "wall_time_s": time.perf_counter() - t0, "event": "; ".join(events)})
+            history.append(rec)
+            status, message = Status.SOLVER_ERROR, f"subproblem failed in round {it}: {'; '.join(events)}"
+            break
+        zc = sol.z
+        phi_c = merit(zc, w)
+        pred = phi - sol.model_value
+        actual = phi - phi_c
+        step_inf = float(np.max(np.abs(zc - z)))
+        tiny = 1e-12 * (1.0 + abs(phi))
+        if pred <= tiny:
+            ratio = 1.0 if actual >= -tiny else -1.0
+        else:
+            ratio = actual / pred
+        accepted = ratio > S.eta0 or (pred <= tiny and actual >= -tiny)
+        slack = float(sol.s_obs.sum() + sol.s_spd.sum())
+        if accepted:
+            z, phi = zc, phi_c
+            last_duals = (sol.dual_obs, sol.dual_spd)
+        if ratio < S.eta1:
+            delta = max(delta * S.shrink, S.trust_min * 0.5)
+        elif ratio > S.eta2 and step_inf >= 0.99 * delta:
+            delta = min(delta * S.grow, delta_max)
+        stalled = step_inf <= S.xtol * scale or pred <= 1e-13 * (1.0 + abs(phi))
+        g = nlp.ineq(z)
+        viol = float(np.max(g, initial=0.0))
+        rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": viol, "ratio": ratio,
+                    "accepted": bool(accepted), "predicted": pred, "actual": actual, "step_inf": step_inf})
+        # ---- penalty update: stalled with slack -> raise w, or declare local infeasibility
+        if stalled and (slack > S.feas_tol or viol > S.feas_tol):
+            if w >= S.penalty_max:
+                rec["wall_time_s"] = time.perf_counter() - t0
+                rec["event"] = "; ".join(events + ["stalled with positive slack at the penalty cap"])
+                history.append(rec)
+                status = Status.INFEASIBLE
+                message = (f"locally infeasible: SCP stalled at the penalty cap {S.penalty_max:.1e} with constraint "
+                           f"violation {viol:.3e} (slack {slack:.3e}); this is a local certificate only")
+                break
+            w = min(w * 10.0, S.penalty_max)
+            phi = merit(z, w)
+            events.append(f"penalty raised to {w:.1e}")
+            delta = max(delta, 1e-3 * scale)
+        # ---- polish attempt: active set repeated, or stalled feasibly
+        if S.polish and accepted and last_duals is not None and viol <= S.feas_tol:
+            d_obs, d_spd = last_duals
+            mu_sub = np.concatenate([d_spd, d_obs])
+            thr = 1e-9 * max(1.0, float(np.max(mu_sub, initial=0.0)))
+            act = np.flatnonzero(mu_sub > thr)
+            key = tuple(act.tolist())
+            if (key == prev_active or stalled) and key not in polished_sets:
+                polished_sets.add(key)
+                from .kkt import estimate_multipliers
+
+                lam0, _ = estimate_multipliers(nlp, z)
+                out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=0.1 * scale)
+                if out.ok:
+                    from .kkt import certify
+
+                    rep = certify(nlp, out.z, out.lam, out.mu)
+                    phi_p = merit(out.z, w)
+                    if rep.satisfied(S.kkt_tol, S.feas_tol) and phi_p <= phi + 1e-9 * (1 + abs(phi)):
+                        z, phi = out.z, phi_p
+                        lam_out, mu_out = out.lam, out.mu
+                        events.append(f"active-set Newton polish: {out.newton_steps} steps, stationarity {rep.stationarity:.1e}")
+                        rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": rep.primal_feasibility})
+                        rec["wall_time_s"] = time.perf_counter() - t0
+                        rec["event"] = "; ".join(events)
+                        history.append(rec)
+                        status, message = Status.CONVERGED, (
+                            f"converged: KKT point certified (stationarity {rep.stationarity:.1e} <= {S.kkt_tol:.0e}, "
+                            f"max violation {rep.primal_feasibility:.1e} <= {S.feas_tol:.0e})")
+                        break
+                    events.append("polish rejected: certificate not met" if not rep.satisfied(S.kkt_tol, S.feas_tol)
+                                  else "polish rejected: merit increased")
+                else:
+                    events.append(f"polish failed: {out.reason}")
+            prev_active = key
+        rec["wall_time_s"] = time.perf_counter() - t0
+        rec["event"] = "; ".join(events)
+        history.append(rec)
+        if stalled and viol <= S.feas_tol and slack <= S.feas_tol:
+            # no further progress possible: judge the point as it is
+            from .kkt import certify
+
+            lam_e = None
+            if last_duals is not None:
+                d_obs, d_spd = last_duals
+                from .kkt import estimate_multipliers
+
+                lam_e, _ = estimate_multipliers(nlp, z)
+                mu_e = np.concatenate([d_spd, d_obs])
+                rep = certify(nlp, z, lam_e, mu_e)
+                if rep.satisfied(S.kkt_tol, S.feas_tol):
+                    lam_out, mu_out = lam_e, mu_e
+            status = Status.CONVERGED
+            message = "converged: SCP step vanished"
+            break
+        if delta < S.trust_min:
+            status, message = Status.NOT_CONVERGED, f"trust radius fell below {S.trust_min:.0e} without a certified KKT point"
+            break
+
+    elapsed = time.perf_counter() - t0
+    info = dict(base_info)
+    info.update({
+        "cvxpy_wall_time_s": cvx_wall_time,
+        "solver_time_s": cvx_solve_time,
+        "final_trust_radius": delta,
+        "final_penalty_weight": w,
+    })
+    if status == Status.ITERATION_LIMIT:
+        lam_out = mu_out = None
+    return finalize(
+        problem, nlp, z, method="scp", raw_status=status, message=message, iterations=it if history else 0,
+        elapsed=elapsed, history=history, feas_tol=S.feas_tol, kkt_tol=S.kkt_tol, info=info,
+        lam=lam_out, mu=mu_out,
+    )
+
+
+def format_history(history: list[dict]) -> str:
+    """The per-iteration table printed by ``--verbose``."""
+    head = f"{'it':>3} {'objective':>14} {'merit':>14} {'viol':>9} {'radius':>9} {'ratio':>8} {'acc':>3} {'weight':>8} {'sub':>8} {'t_sub ms':>8}  event"
+    lines = [head, "-" * len(head)]
+    for r in history:
+        ratio = "-" if r.get("ratio") is None else f"{r['ratio']:.3f}"
+        lines.append(
+            f"{r['iteration']:>3} {r['objective']:>14.10g} {r['merit']:>14.10g} {r['max_violation']:>9.2e} "
+            f"{r['trust_radius']:>9.2e} {ratio:>8} {'y' if r.get('accepted') else 'n':>3} {r['penalty_weight']:>8.1e} "
+            f"{str(r['subproblem_status'])[:8]:>8} {1e3 * r['subproblem_wall_time_s']:>8.2f}  {r.get('event', '')}"
+        )
+    return "\n".join(lines)
+
+
+__all__ = ["SCPSettings", "solve_scp", "format_history", "straight_line_certificate", "QP_ONLY_SOLVERS"]
