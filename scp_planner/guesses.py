@@ -43,7 +43,7 @@ def initial_guess(problem: Problem, guess: str | np.ndarray | list | None = "sin
         raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(GUESSES)} or pass an array)")
     try:
         P = np.array(guess, dtype=float)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):
         raise ValueError("guess: expected a (T+1, 2) array of numbers") from None
     if P.shape != (problem.steps + 1, 2):
         raise ValueError(f"guess: expected shape ({problem.steps + 1}, 2), got {P.shape}")

@@ -15,12 +15,15 @@ from __future__ import annotations
 
 import json
 import math
+import os
 from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 
 MAX_STEPS = 100_000
+#: largest number of keep-out constraint rows (steps x obstacles x checked points): a clear limit, not an OOM
+MAX_KEEPOUT_ROWS = 2_000_000
 COLLISION_MODES = ("waypoints", "sampled", "continuous")
 
 _PROBLEM_KEYS = {"start", "goal", "steps", "beta", "v_max", "obstacles", "collision"}
@@ -31,8 +34,11 @@ _COLLISION_KEYS = {"mode", "points_per_segment", "margin"}
 def _number(value: Any, name: str, *, allow_inf: bool = False) -> float:
     """Return ``value`` as a finite float or raise ``ValueError`` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name}: expected a number, got {type(value).__name__} {value!r}")
-    v = float(value)
+        raise ValueError(f"{name}: expected a number, got {type(value).__name__} {_short(value)}")
+    try:
+        v = float(value)
+    except OverflowError:
+        raise ValueError(f"{name}: must be finite, got an integer with {len(str(abs(int(value))))} digits") from None
     if math.isnan(v) or (math.isinf(v) and not allow_inf):
         raise ValueError(f"{name}: must be finite, got {v}")
     return v
@@ -42,18 +48,43 @@ def _point(value: Any, name: str) -> tuple[float, float]:
     if isinstance(value, np.ndarray):
         value = value.tolist()
     if not isinstance(value, (list, tuple)) or len(value) != 2:
-        raise ValueError(f"{name}: expected a pair [x, y], got {value!r}")
+        raise ValueError(f"{name}: expected a pair [x, y], got {_short(value)}")
     return (_number(value[0], f"{name}[0]"), _number(value[1], f"{name}[1]"))
 
 
 def _integer(value: Any, name: str) -> int:
     if isinstance(value, bool):
-        raise ValueError(f"{name}: expected an integer, got {value!r}")
+        raise ValueError(f"{name}: expected an integer, got {_short(value)}")
     if isinstance(value, (float, np.floating)) and math.isfinite(value) and float(value).is_integer():
         value = int(value)
     if not isinstance(value, (int, np.integer)):
-        raise ValueError(f"{name}: expected an integer, got {value!r}")
+        raise ValueError(f"{name}: expected an integer, got {_short(value)}")
     return int(value)
+
+
+def _short(value: Any, limit: int = 60) -> str:
+    """``repr`` of ``value`` cut to ``limit`` characters (error messages stay one short line)."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**limit:
+        return f"an integer with {len(str(abs(value)))} digits"
+    return _cut(repr(value), limit)
+
+
+def _cut(text: str, limit: int = 120) -> str:
+    """``text`` on one line, cut to ``limit`` characters."""
+    text = " ".join(str(text).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _key(k: Any) -> str:
+    """A key as it appears in an error message (plain when it is a simple name)."""
+    if isinstance(k, str) and k and len(k) <= 40 and all(ch.isalnum() or ch in "_-." for ch in k):
+        return k
+    return _short(k, 40)
+
+
+def _first_unknown(keys: Any, allowed: set[str]) -> str | None:
+    unknown = [k for k in keys if k not in allowed]
+    return _key(sorted(unknown, key=repr)[0]) if unknown else None
 
 
 @dataclass(frozen=True)
@@ -116,7 +147,7 @@ class Collision:
     def __post_init__(self) -> None:
         if self.mode not in COLLISION_MODES:
             raise ValueError(
-                f"collision.mode: must be one of {', '.join(COLLISION_MODES)}, got {self.mode!r}"
+                f"collision.mode: must be one of {', '.join(COLLISION_MODES)}, got {_short(self.mode)}"
             )
         k = _integer(self.points_per_segment, "collision.points_per_segment")
         if self.mode == "sampled" and k < 1:
@@ -162,7 +193,7 @@ class Problem:
         if T < 1:
             raise ValueError(f"steps: must be >= 1, got {T}")
         if T > MAX_STEPS:
-            raise ValueError(f"steps: must be <= {MAX_STEPS}, got {T}")
+            raise ValueError(f"steps: must be <= {MAX_STEPS}, got {_short(T)}")
         object.__setattr__(self, "steps", T)
         b = _number(self.beta, "beta")
         if b < 0:
@@ -172,20 +203,29 @@ class Problem:
         if v <= 0:
             raise ValueError(f"v_max: must be > 0, got {v}")
         object.__setattr__(self, "v_max", v)
+        if not isinstance(self.obstacles, (list, tuple)):
+            raise ValueError(f"obstacles: expected a list of obstacles, got {type(self.obstacles).__name__}")
         obs = []
         for i, o in enumerate(self.obstacles):
             if isinstance(o, dict):
                 o = _obstacle_from_dict(o, f"obstacles[{i}]")
             if not isinstance(o, Obstacle):
-                raise ValueError(f"obstacles[{i}]: expected an obstacle, got {o!r}")
+                raise ValueError(f"obstacles[{i}]: expected an obstacle, got {_short(o)}")
             obs.append(o)
         object.__setattr__(self, "obstacles", tuple(obs))
         col = self.collision
         if isinstance(col, dict):
             col = _collision_from_dict(col)
         if not isinstance(col, Collision):
-            raise ValueError(f"collision: expected a collision model, got {col!r}")
+            raise ValueError(f"collision: expected a collision model, got {_short(col)}")
         object.__setattr__(self, "collision", col)
+        per_segment = 1 if col.mode == "continuous" else col.points_per_segment + 1
+        rows = T * len(obs) * per_segment
+        if rows > MAX_KEEPOUT_ROWS:
+            raise ValueError(
+                f"steps: {T} steps x {len(obs)} obstacles x {per_segment} checked points per segment gives "
+                f"{rows} keep-out rows (limit {MAX_KEEPOUT_ROWS})"
+            )
         for name, p, t in (("start", self.start, 0.0), ("goal", self.goal, float(T))):
             for i, o in enumerate(self.obstacles):
                 c = o.center_at(t)
@@ -208,6 +248,9 @@ class Problem:
 
     def with_(self, **changes: Any) -> Problem:
         """Copy with fields replaced (validated again)."""
+        unknown = _first_unknown(changes, _PROBLEM_KEYS)
+        if unknown:
+            raise ValueError(f"{unknown}: unknown field (allowed: {', '.join(sorted(_PROBLEM_KEYS))})")
         return replace(self, **changes)
 
     def pack(self, P: np.ndarray) -> np.ndarray:
@@ -243,9 +286,9 @@ class Problem:
         """Build a problem from the JSON schema; unknown keys raise ``ValueError``."""
         if not isinstance(d, dict):
             raise ValueError(f"problem: expected a JSON object, got {type(d).__name__}")
-        unknown = set(d) - _PROBLEM_KEYS
+        unknown = _first_unknown(d, _PROBLEM_KEYS)
         if unknown:
-            raise ValueError(f"{sorted(unknown)[0]}: unknown key (allowed: {', '.join(sorted(_PROBLEM_KEYS))})")
+            raise ValueError(f"{unknown}: unknown key (allowed: {', '.join(sorted(_PROBLEM_KEYS))})")
         for key in ("start", "goal", "steps"):
             if key not in d:
                 raise ValueError(f"{key}: missing required key")
@@ -267,30 +310,44 @@ class Problem:
     @classmethod
     def from_json(cls, text: str) -> Problem:
         """Parse JSON text; malformed JSON raises ``ValueError``."""
+        if isinstance(text, (bytes, bytearray)):
+            try:
+                text = bytes(text).decode("utf-8")
+            except UnicodeDecodeError:
+                raise ValueError("problem: JSON text is not UTF-8") from None
+        if not isinstance(text, str):
+            raise ValueError(f"problem: expected JSON text, got {type(text).__name__}")
+        if not text.strip():
+            raise ValueError("problem: empty JSON text")
         try:
             d = json.loads(text)
-        except (json.JSONDecodeError, TypeError) as exc:
-            raise ValueError(f"problem: malformed JSON ({exc})") from None
+        except RecursionError:
+            raise ValueError("problem: malformed JSON (nested too deeply)") from None
+        except ValueError as exc:  # JSONDecodeError, and too many digits in an integer literal
+            raise ValueError(f"problem: malformed JSON ({_cut(str(exc), 120)})") from None
         return cls.from_dict(d)
 
     @classmethod
-    def load(cls, path: str) -> Problem:
+    def load(cls, path: str | os.PathLike) -> Problem:
+        """Read a problem JSON file; unreadable or invalid files raise ``ValueError``."""
+        if not isinstance(path, (str, os.PathLike)) or not str(path):
+            raise ValueError(f"problem: expected a file path, got {_short(path)}")
         try:
             with open(path, encoding="utf-8") as fh:
                 text = fh.read()
         except OSError as exc:
-            raise ValueError(f"problem: cannot read {path!r} ({exc.strerror})") from None
+            raise ValueError(f"problem: cannot read {_short(str(path))} ({exc.strerror or exc})") from None
         except UnicodeDecodeError:
-            raise ValueError(f"problem: {path!r} is not UTF-8 text") from None
+            raise ValueError(f"problem: {_short(str(path))} is not UTF-8 text") from None
         return cls.from_json(text)
 
 
 def _obstacle_from_dict(o: Any, name: str) -> Obstacle:
     if not isinstance(o, dict):
         raise ValueError(f"{name}: expected an object, got {type(o).__name__}")
-    unknown = set(o) - _OBSTACLE_KEYS
+    unknown = _first_unknown(o, _OBSTACLE_KEYS)
     if unknown:
-        raise ValueError(f"{name}.{sorted(unknown)[0]}: unknown key")
+        raise ValueError(f"{name}.{unknown}: unknown key (allowed: {', '.join(sorted(_OBSTACLE_KEYS))})")
     for key in ("center", "radius"):
         if key not in o:
             raise ValueError(f"{name}.{key}: missing required key")
@@ -305,10 +362,10 @@ def _collision_from_dict(c: Any) -> Collision:
         return c
     if not isinstance(c, dict):
         raise ValueError(f"collision: expected an object, got {type(c).__name__}")
-    unknown = set(c) - _COLLISION_KEYS
+    unknown = _first_unknown(c, _COLLISION_KEYS)
     if unknown:
-        raise ValueError(f"collision.{sorted(unknown)[0]}: unknown key")
+        raise ValueError(f"collision.{unknown}: unknown key (allowed: {', '.join(sorted(_COLLISION_KEYS))})")
     mode = c.get("mode", "sampled")
     if not isinstance(mode, str):
-        raise ValueError(f"collision.mode: expected a string, got {mode!r}")
+        raise ValueError(f"collision.mode: expected a string, got {_short(mode)}")
     return Collision(mode=mode, points_per_segment=c.get("points_per_segment", 4), margin=c.get("margin", 0.0))

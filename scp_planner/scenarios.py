@@ -82,9 +82,9 @@ def scenario(
     ValueError
         Unknown scenario or preset name, or invalid parameters.
     """
-    if name not in SCENARIOS:
+    if not isinstance(name, str) or name not in SCENARIOS:
         raise ValueError(f"scenario: unknown name {name!r} (choose from {', '.join(SCENARIOS)})")
-    if preset not in PRESETS:
+    if not isinstance(preset, str) or preset not in PRESETS:
         raise ValueError(f"preset: unknown name {preset!r} (choose from {', '.join(PRESETS)})")
     s = SCENARIOS[name]
     return Problem(
