@@ -48,11 +48,14 @@ def solve_slsqp(
         independent check finds max violation <= ``feas_tol`` and KKT residuals
         (estimated multipliers) <= ``kkt_tol``.
     """
-    if not (isinstance(maxiter, int) and maxiter >= 1):
-        raise ValueError(f"maxiter: must be a positive integer, got {maxiter!r}")
+    if isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or not 1 <= maxiter <= 10**7:
+        raise ValueError(f"maxiter: must be an integer in [1, 10000000], got {maxiter!r}")
+    maxiter = int(maxiter)
     for name, v in (("ftol", ftol), ("feas_tol", feas_tol), ("kkt_tol", kkt_tol)):
-        if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+        if isinstance(v, bool) or not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v) and v > 0):
             raise ValueError(f"{name}: must be a positive number, got {v!r}")
+    if not isinstance(verbose, (bool, np.bool_)):
+        raise ValueError(f"verbose: must be True or False, got {verbose!r}")
     nlp = NLP(problem)
     z0 = problem.pack(initial_guess(problem, guess))
     history: list[dict] = []
@@ -86,31 +89,49 @@ def solve_slsqp(
                 callback=record,
                 options={"ftol": ftol, "maxiter": maxiter, "disp": verbose},
             )
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:  # numerical failure
+        except Exception as exc:  # any failure inside scipy's routine is a solver fault, never a crash
             elapsed = time.perf_counter() - t0
+            history.append({"iteration": len(history) + 1,
+                            "event": f"SLSQP raised {type(exc).__name__}; reporting the initial guess as solver_error"})
             return finalize(
                 problem, nlp, z0, method="slsqp", raw_status=Status.SOLVER_ERROR,
                 message=f"SLSQP raised {type(exc).__name__}: {exc}", iterations=0, elapsed=elapsed,
                 history=history, feas_tol=feas_tol, kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP"},
             )
     elapsed = time.perf_counter() - t0
-    mode = int(res.status)
+    try:
+        mode = int(res.status)
+    except (TypeError, ValueError, AttributeError):
+        mode = -1
     raw = _MODE_STATUS.get(mode, Status.SOLVER_ERROR)
-    z = np.asarray(res.x, dtype=float)
+    try:
+        z = np.asarray(res.x, dtype=float).reshape(z0.shape)
+    except (TypeError, ValueError, AttributeError):
+        z = np.full_like(z0, np.nan)
     if not np.all(np.isfinite(z)):
+        history.append({"iteration": len(history) + 1, "event": "SLSQP returned a non-finite point; "
+                        "reporting the initial guess as solver_error"})
         raw, z = Status.SOLVER_ERROR, z0
     info = {
         "solver": "scipy-SLSQP",
         "scipy_status": mode,
-        "scipy_message": str(res.message),
-        "scipy_success": bool(res.success),
-        "nfev": int(getattr(res, "nfev", 0)),
-        "njev": int(getattr(res, "njev", 0)),
+        "scipy_message": str(getattr(res, "message", "")),
+        "scipy_success": bool(getattr(res, "success", False)),
+        "nfev": _int_or(getattr(res, "nfev", 0)),
+        "njev": _int_or(getattr(res, "njev", 0)),
         "ftol": ftol,
         "maxiter": maxiter,
     }
     return finalize(
-        problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {res.message}",
-        iterations=int(getattr(res, "nit", len(history))), elapsed=elapsed, history=history,
+        problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {info['scipy_message']}",
+        iterations=_int_or(getattr(res, "nit", len(history)), len(history)), elapsed=elapsed, history=history,
         feas_tol=feas_tol, kkt_tol=kkt_tol, info=info,
     )
+
+
+def _int_or(value: Any, default: int = 0) -> int:
+    """``int(value)``, or ``default`` when scipy returned something that is not a count."""
+    try:
+        return int(value)
+    except (TypeError, ValueError, OverflowError):
+        return default
