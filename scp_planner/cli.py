@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import json
+import math
 import pkgutil
 import sys
 from typing import Any, Sequence
@@ -26,7 +27,24 @@ class CLIError(Exception):
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> None:  # one line, exit 2, no usage dump
-        raise CLIError(message)
+        raise CLIError(_field_first(message))
+
+
+def _field_first(message: str) -> str:
+    """Rewrite argparse's wording into ``<field>: <what is wrong>``."""
+    message = " ".join(str(message).split())
+    if message.startswith("argument "):
+        field, _, rest = message[len("argument "):].partition(": ")
+        field = field.split("/")[-1]  # "-h/--help" -> "--help"
+        if rest.startswith(field + ": "):  # our own type functions already name the field
+            return rest
+        return f"{field}: {rest}"
+    if message.startswith("unrecognized arguments: "):
+        extra = message[len("unrecognized arguments: "):]
+        return f"{extra.split()[0]}: unrecognized argument (all: {extra})"
+    if message.startswith("the following arguments are required: "):
+        return f"{message.split(': ', 1)[1]}: required"
+    return message
 
 
 def add_problem_arguments(p: argparse.ArgumentParser, *, positional: bool = True) -> None:
@@ -35,9 +53,9 @@ def add_problem_arguments(p: argparse.ArgumentParser, *, positional: bool = True
         p.add_argument("problem", nargs="?", help="problem JSON file (otherwise --scenario)")
     p.add_argument("--scenario", default=None, help=f"named scenario ({', '.join(SCENARIOS)})")
     p.add_argument("--preset", default=None, help=f"formulation preset ({', '.join(PRESETS)}; default {DEFAULT_PRESET})")
-    p.add_argument("--beta", type=float, default=None, help="smoothness weight beta")
+    p.add_argument("--beta", type=_float_arg("--beta"), default=None, help="smoothness weight beta")
     p.add_argument("--steps", type=_int_arg("--steps"), default=None, help="number of steps T")
-    p.add_argument("--v-max", dest="v_max", type=float, default=None, help="speed limit per step")
+    p.add_argument("--v-max", dest="v_max", type=_float_arg("--v-max"), default=None, help="speed limit per step")
 
 
 def add_solver_arguments(p: argparse.ArgumentParser) -> None:
@@ -51,7 +69,20 @@ def _int_arg(name: str):
         try:
             return int(s)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name}: expected an integer, got {s!r}") from None
+            raise argparse.ArgumentTypeError(f"{name}: expected an integer, got {s[:40]!r}") from None
+
+    return parse
+
+
+def _float_arg(name: str):
+    def parse(s: str) -> float:
+        try:
+            v = float(s)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected a number, got {s[:40]!r}") from None
+        if not math.isfinite(v):
+            raise argparse.ArgumentTypeError(f"{name}: must be a finite number, got {s[:40]!r}")
+        return v
 
     return parse
 
@@ -91,8 +122,12 @@ def solver_options_from_args(args: argparse.Namespace, method: str, problem: Pro
             try:
                 with open(g, encoding="utf-8") as fh:
                     opts["guess"] = json.load(fh)
-            except (OSError, json.JSONDecodeError) as exc:
-                raise ValueError(f"--guess: cannot read a trajectory from {g!r} ({exc})") from None
+            except OSError as exc:
+                raise ValueError(f"--guess: cannot read {g!r} ({exc.strerror or exc})") from None
+            except RecursionError:
+                raise ValueError(f"--guess: {g!r} is not a trajectory (JSON nested too deeply)") from None
+            except ValueError as exc:  # malformed JSON, not UTF-8, too many digits
+                raise ValueError(f"--guess: {g!r} is not a JSON trajectory ({' '.join(str(exc).split())[:100]})") from None
     return opts
 
 
@@ -155,7 +190,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
     print(f"{'':<28}{'scp':>22}{'slsqp':>22}")
     for name, f in rows:
         print(f"{name:<28}{f(r_scp):>22}{f(r_sl):>22}")
-    print(f"relative objective difference (scp - slsqp)/slsqp: {(r_scp.objective - r_sl.objective) / abs(r_sl.objective):.3e}")
+    diff = r_scp.objective - r_sl.objective
+    denom = max(abs(r_sl.objective), 1e-300)
+    rel = diff / denom if math.isfinite(diff) else float("nan")
+    print(f"relative objective difference (scp - slsqp)/max(|slsqp|, 1e-300): {rel:.3e}")
     if args.out:
         _write_json(args.out, {"scp": r_scp.to_dict(), "slsqp": r_sl.to_dict()})
     return max(r_scp.exit_code, r_sl.exit_code)
@@ -214,7 +252,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise CLIError("a sub-command is required (try scp-planner --help)")
         return int(args.func(args))
     except (CLIError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)  # exactly one line
         return 2
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
