@@ -25,6 +25,8 @@ def solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
     """
     if not isinstance(problem, Problem):
         raise ValueError(f"problem: expected a Problem, got {type(problem).__name__}")
+    if not isinstance(method, str):
+        raise ValueError(f"method: expected a name ({', '.join(METHODS)}), got {type(method).__name__}")
     if method == "slsqp":
         from .slsqp import solve_slsqp as fn
     elif method == "scp":
@@ -37,4 +39,7 @@ def solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
     unknown = set(options) - allowed
     if unknown:
         raise ValueError(f"{sorted(unknown)[0]}: unknown option for method {method!r} (allowed: {', '.join(sorted(allowed))})")
+    from .validation import check_scp_options, check_slsqp_options
+
+    (check_scp_options if method == "scp" else check_slsqp_options)(problem, options)
     return fn(problem, **options)

@@ -1,0 +1,157 @@
+"""Validation of :func:`scp_planner.solve` options before any solving starts.
+
+Bad arguments fail here with a ``ValueError`` whose message starts with the
+option name; numerical trouble later becomes a result status, never an
+exception.  The problem itself is validated by :class:`~scp_planner.problem.Problem`.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+#: upper bound on iteration caps: a clear limit instead of a run that never ends
+MAX_ITERATIONS = 10_000_000
+
+_probe_cache: dict[tuple[str, str], str | None] = {}
+
+
+def _is_number(v: Any) -> bool:
+    return not isinstance(v, (bool, np.bool_)) and isinstance(v, (int, float, np.integer, np.floating))
+
+
+def positive_number(name: str, v: Any) -> None:
+    """Raise unless ``v`` is a finite number > 0 (bools are not numbers here)."""
+    if not _is_number(v) or not np.isfinite(float(v)) or v <= 0:
+        raise ValueError(f"{name}: must be a positive finite number, got {_short(v)}")
+
+
+def integer_in(name: str, v: Any, lo: int, hi: int) -> None:
+    """Raise unless ``v`` is an integer (not a bool) in ``[lo, hi]``."""
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
+        raise ValueError(f"{name}: must be an integer in [{lo}, {hi}], got {_short(v)}")
+
+
+def boolean(name: str, v: Any) -> None:
+    """Raise unless ``v`` is ``True`` or ``False``."""
+    if not isinstance(v, (bool, np.bool_)):
+        raise ValueError(f"{name}: must be True or False, got {_short(v)}")
+
+
+def _short(v: Any, limit: int = 60) -> str:
+    text = " ".join(repr(v).split())
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def check_solver(solver: Any) -> str:
+    """Canonical name of an installed CVXPY solver able to take the SCP subproblem.
+
+    Solvers in :data:`scp_planner.convex.QP_ONLY_SOLVERS` get the QP form; every
+    other solver must accept second-order cones.
+    """
+    from .convex import QP_ONLY_SOLVERS, resolve_solver
+
+    name = resolve_solver(solver)
+    if name in QP_ONLY_SOLVERS:
+        return name
+    try:
+        from cvxpy.reductions.solvers.defines import SOLVER_MAP_CONIC
+    except ImportError:  # pragma: no cover - cvxpy internals moved; let the solve decide
+        return name
+    cls = SOLVER_MAP_CONIC.get(name)
+    supported = {c.__name__ for c in getattr(cls, "SUPPORTED_CONSTRAINTS", [])} if cls is not None else set()
+    if "SOC" not in supported:
+        raise ValueError(
+            f"solver: {name} cannot solve the second-order-cone subproblem "
+            f"(use CLARABEL, SCS, or a QP solver such as OSQP)"
+        )
+    return name
+
+
+def _probe(solver: str, options: dict) -> str | None:
+    """Solve a two-variable problem of the subproblem's class with ``options``.
+
+    Returns the error text when the options (not the solver) are rejected, else ``None``.
+    """
+    import cvxpy as cp
+
+    from .convex import QP_ONLY_SOLVERS
+
+    def attempt(opts: dict) -> str | None:
+        x = cp.Variable(2)
+        t = cp.Variable()
+        cons = [x >= 1]
+        if solver not in QP_ONLY_SOLVERS:
+            cons.append(cp.SOC(t, x))
+        try:
+            cp.Problem(cp.Minimize(cp.sum_squares(x) + t), cons).solve(solver=solver, **opts)
+        except Exception as exc:  # the probe only classifies, every failure is an answer
+            return f"{type(exc).__name__}: {exc}"
+        return None
+
+    err = attempt(options)
+    if err is None or attempt({}) is not None:
+        return None  # the options are fine, or the solver itself fails (left to the SCP fallbacks)
+    return err
+
+
+def check_solver_options(solver: str, options: Any) -> None:
+    """Raise ``ValueError`` naming ``solver_options`` when ``solver`` rejects ``options``."""
+    if options is None:
+        return
+    if not isinstance(options, dict) or not all(isinstance(k, str) for k in options):
+        raise ValueError(f"solver_options: expected a dict of solver settings, got {_short(options)}")
+    if not options:
+        return
+    key = (solver, repr(sorted(options.items())))
+    if key not in _probe_cache:
+        _probe_cache[key] = _probe(solver, options)
+    err = _probe_cache[key]
+    if err is not None:
+        msg = " ".join(err.split())
+        raise ValueError(f"solver_options: rejected by {solver} ({msg[:160]})")
+
+
+def check_scp_options(problem: Any, options: dict) -> None:
+    """Validate the keyword options of :func:`scp_planner.scp.solve_scp`."""
+    from .guesses import initial_guess
+    from .scp import SCPSettings
+
+    solver = check_solver(options.get("solver", "CLARABEL"))
+    check_solver_options(solver, options.get("solver_options"))
+    if "max_iterations" in options:
+        integer_in("max_iterations", options["max_iterations"], 1, MAX_ITERATIONS)
+    if options.get("trust_radius") is not None:
+        positive_number("trust_radius", options["trust_radius"])
+    for name in ("penalty", "penalty_max", "feas_tol", "kkt_tol"):
+        if name in options:
+            positive_number(name, options[name])
+    for name in ("polish_kkt", "verbose"):
+        if name in options:
+            boolean(name, options[name])
+    if "polygon_sides" in options:
+        integer_in("polygon_sides", options["polygon_sides"], 3, 1000)
+    s = options.get("settings")
+    if s is not None:
+        if not isinstance(s, SCPSettings):
+            raise ValueError(f"settings: expected an SCPSettings, got {type(s).__name__}")
+        SCPSettings(**{f: getattr(s, f) for f in s.__dataclass_fields__})  # re-validate edited fields
+        integer_in("settings.max_iterations", s.max_iterations, 1, MAX_ITERATIONS)
+        integer_in("settings.polygon_sides", s.polygon_sides, 3, 1000)
+        boolean("settings.polish", s.polish)
+    initial_guess(problem, options.get("guess", "sine"))
+
+
+def check_slsqp_options(problem: Any, options: dict) -> None:
+    """Validate the keyword options of :func:`scp_planner.slsqp.solve_slsqp`."""
+    from .guesses import initial_guess
+
+    if "maxiter" in options:
+        integer_in("maxiter", options["maxiter"], 1, MAX_ITERATIONS)
+    for name in ("ftol", "feas_tol", "kkt_tol"):
+        if name in options:
+            positive_number(name, options[name])
+    if "verbose" in options:
+        boolean("verbose", options["verbose"])
+    initial_guess(problem, options.get("guess", "sine"))
