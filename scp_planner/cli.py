@@ -249,7 +249,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser = build_parser()
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
-            raise CLIError("a sub-command is required (try scp-planner --help)")
+            raise CLIError("command: a sub-command is required (try scp-planner --help)")
         return int(args.func(args))
     except (CLIError, ValueError) as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)  # exactly one line

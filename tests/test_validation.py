@@ -1,0 +1,419 @@
+"""Bad input at every entry point: a ValueError naming the field (API) or exit 2
+with exactly one line ``error: <field>: <what is wrong>`` (CLI), never a traceback."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from scp_planner import api, cli, scenarios
+from scp_planner.problem import Collision, Obstacle, Problem
+from scp_planner.scp import SCPSettings
+
+ROOT = Path(__file__).resolve().parents[1]
+OK = {"start": [0, 0], "goal": [10, 10], "steps": 6}
+
+
+def _d(**changes):
+    d = json.loads(json.dumps(OK))
+    d.update(changes)
+    return d
+
+
+# ----------------------------------------------------------------------------- Python API: Problem(...)
+PROBLEM_CASES = [
+    ("start", dict(start=(float("nan"), 0.0), goal=(1, 1))),
+    ("start", dict(start=(float("inf"), 0.0), goal=(1, 1))),
+    ("goal", dict(start=(0, 0), goal=(1, -float("inf")))),
+    ("start", dict(start=(0, 0, 0), goal=(1, 1))),
+    ("start", dict(start="ab", goal=(1, 1))),
+    ("start", dict(start=("1", 0), goal=(1, 1))),
+    ("start", dict(start=(True, 0), goal=(1, 1))),
+    ("start", dict(start=(10**400, 0), goal=(1, 1))),
+    ("goal", dict(start=(0, 0), goal=None)),
+    ("steps", dict(start=(0, 0), goal=(1, 1), steps=0)),
+    ("steps", dict(start=(0, 0), goal=(1, 1), steps=-3)),
+    ("steps", dict(start=(0, 0), goal=(1, 1), steps=2.5)),
+    ("steps", dict(start=(0, 0), goal=(1, 1), steps="6")),
+    ("steps", dict(start=(0, 0), goal=(1, 1), steps=True)),
+    ("steps", dict(start=(0, 0), goal=(1, 1), steps=100_001)),
+    ("steps", dict(start=(0, 0), goal=(1, 1), steps=10**400)),
+    ("steps", dict(start=(0, 0), goal=(1, 1), steps=float("nan"))),
+    ("beta", dict(start=(0, 0), goal=(1, 1), beta=-0.1)),
+    ("beta", dict(start=(0, 0), goal=(1, 1), beta=float("nan"))),
+    ("beta", dict(start=(0, 0), goal=(1, 1), beta="0.1")),
+    ("beta", dict(start=(0, 0), goal=(1, 1), beta=None)),
+    ("v_max", dict(start=(0, 0), goal=(1, 1), v_max=0.0)),
+    ("v_max", dict(start=(0, 0), goal=(1, 1), v_max=-1.0)),
+    ("v_max", dict(start=(0, 0), goal=(1, 1), v_max=float("inf"))),
+    ("v_max", dict(start=(0, 0), goal=(1, 1), v_max=False)),
+    ("obstacles", dict(start=(0, 0), goal=(1, 1), obstacles=5)),
+    ("obstacles", dict(start=(0, 0), goal=(1, 1), obstacles=None)),
+    ("obstacles[0]", dict(start=(0, 0), goal=(1, 1), obstacles=[3.0])),
+    ("obstacles[0].radius", dict(start=(0, 0), goal=(1, 1), obstacles=[{"center": [5, 5], "radius": 0}])),
+    ("obstacles[0].radius", dict(start=(0, 0), goal=(1, 1), obstacles=[{"center": [5, 5], "radius": -1}])),
+    ("obstacles[0].zzz", dict(start=(0, 0), goal=(1, 1), obstacles=[{"center": [5, 5], "radius": 1, "zzz": 1}])),
+    ("collision", dict(start=(0, 0), goal=(1, 1), collision=5)),
+    ("collision.mode", dict(start=(0, 0), goal=(1, 1), collision={"mode": "exact"})),
+    ("collision.points_per_segment", dict(start=(0, 0), goal=(1, 1), collision={"mode": "sampled", "points_per_segment": 0})),
+    ("collision.margin", dict(start=(0, 0), goal=(1, 1), collision={"margin": -0.1})),
+    # start / goal inside an inflated obstacle (margin counts), also moving obstacles at t=0 and t=T
+    ("start", dict(start=(0, 0), goal=(10, 10), obstacles=[Obstacle((0.5, 0), 1.0)])),
+    ("goal", dict(start=(0, 0), goal=(10, 10), obstacles=[Obstacle((10, 9), 1.5)])),
+    ("start", dict(start=(0, 0), goal=(10, 10), obstacles=[Obstacle((1.05, 0), 1.0)],
+                   collision=Collision(margin=0.1))),
+    ("start", dict(start=(0, 0), goal=(10, 10), steps=5, obstacles=[Obstacle((0.2, 0.2), 0.5, velocity=(1, 1))])),
+    ("goal", dict(start=(0, 0), goal=(10, 10), steps=5, obstacles=[Obstacle((-2.5, -2.5), 1.0, velocity=(2.5, 2.5))])),
+    # too many keep-out rows: a clear limit, not an out-of-memory crash
+    ("steps", dict(start=(0, 0), goal=(1e5, 0), steps=100_000, obstacles=[Obstacle((5e4, 50), 1.0)] * 30)),
+]
+
+
+@pytest.mark.parametrize("field,kwargs", PROBLEM_CASES, ids=[f"{f}-{i}" for i, (f, _) in enumerate(PROBLEM_CASES)])
+def test_problem_constructor_rejects(field, kwargs):
+    with pytest.raises(ValueError) as e:
+        Problem(**kwargs)
+    msg = str(e.value)
+    assert msg.startswith(field), msg
+    assert "\n" not in msg and len(msg) < 300
+
+
+def test_start_outside_moving_obstacle_at_t0_is_accepted():
+    # the obstacle passes over the start only later: the start is valid
+    pb = Problem(start=(0, 0), goal=(10, 10), steps=5, obstacles=[Obstacle((-3, 0), 1.0, velocity=(0, 5))])
+    assert pb.obstacles[0].moving
+
+
+@pytest.mark.parametrize(
+    "field,kwargs",
+    [
+        ("collision.mode", dict(mode="exact")),
+        ("collision.mode", dict(mode=["sampled"])),
+        ("collision.points_per_segment", dict(mode="sampled", points_per_segment=0)),
+        ("collision.points_per_segment", dict(mode="sampled", points_per_segment="4")),
+        ("collision.points_per_segment", dict(mode="sampled", points_per_segment=2.5)),
+        ("collision.points_per_segment", dict(mode="waypoints", points_per_segment=-1)),
+        ("collision.margin", dict(margin=float("nan"))),
+    ],
+)
+def test_collision_rejects(field, kwargs):
+    with pytest.raises(ValueError, match=f"^{field.replace('.', '[.]')}"):
+        Collision(**kwargs)
+
+
+def test_points_per_segment_zero_is_fine_outside_sampled_mode():
+    assert Collision(mode="waypoints", points_per_segment=0).points_per_segment == 0
+    assert Collision(mode="continuous", points_per_segment=0).mode == "continuous"
+
+
+@pytest.mark.parametrize(
+    "field,kwargs",
+    [("center", dict(center=(np.nan, 0), radius=1)), ("radius", dict(center=(0, 0), radius=0)),
+     ("radius", dict(center=(0, 0), radius=np.inf)), ("velocity", dict(center=(0, 0), radius=1, velocity=(1,)))],
+)
+def test_obstacle_rejects(field, kwargs):
+    with pytest.raises(ValueError, match=f"^{field}"):
+        Obstacle(**kwargs)
+
+
+def test_with_rejects_unknown_field_and_revalidates():
+    pb = scenarios.scenario()
+    with pytest.raises(ValueError, match="^foo: unknown field"):
+        pb.with_(foo=1)
+    with pytest.raises(ValueError, match="^steps"):
+        pb.with_(steps=0)
+
+
+# ----------------------------------------------------------------------------- JSON
+JSON_CASES = [
+    ("problem", ""),
+    ("problem", "   \n"),
+    ("problem", "{"),
+    ("problem", "not json"),
+    ("problem", "[1, 2]"),
+    ("problem", "null"),
+    ("problem", "42"),
+    ("problem", '"a string"'),
+    ("problem", "[" * 100_000 + "]" * 100_000),
+    ("problem", '{"start": [' + "1" * 5000 + ", 0], \"goal\": [1, 1], \"steps\": 3}"),
+    ("foo", json.dumps(_d(foo=1))),
+    ("start", json.dumps({"goal": [1, 1], "steps": 3})),
+    ("steps", json.dumps({"start": [0, 0], "goal": [1, 1]})),
+    ("start", '{"start": [NaN, 0], "goal": [1, 1], "steps": 3}'),
+    ("start", '{"start": [1e999, 0], "goal": [1, 1], "steps": 3}'),
+    ("goal", '{"start": [0, 0], "goal": [1, -Infinity], "steps": 3}'),
+    ("steps", json.dumps(_d(steps=6.5))),
+    ("steps", json.dumps(_d(steps="6"))),
+    ("steps", json.dumps(_d(steps=True))),
+    ("steps", json.dumps(_d(steps=0))),
+    ("steps", json.dumps(_d(steps=10**6))),
+    ("steps", '{"start": [0, 0], "goal": [1, 1], "steps": 1e300}'),
+    ("beta", json.dumps(_d(beta=-1))),
+    ("beta", json.dumps(_d(beta=[0.1]))),
+    ("v_max", json.dumps(_d(v_max=0))),
+    ("v_max", json.dumps(_d(v_max="fast"))),
+    ("obstacles", json.dumps(_d(obstacles={"center": [5, 5], "radius": 2}))),
+    ("obstacles[0]", json.dumps(_d(obstacles=[[5, 5, 2]]))),
+    ("obstacles[0].radius", json.dumps(_d(obstacles=[{"center": [5, 5]}]))),
+    ("obstacles[0].center", json.dumps(_d(obstacles=[{"radius": 1}]))),
+    ("obstacles[0].radius", json.dumps(_d(obstacles=[{"center": [5, 5], "radius": 0}]))),
+    ("obstacles[0].center", json.dumps(_d(obstacles=[{"center": [5], "radius": 1}]))),
+    ("obstacles[0].velocity", json.dumps(_d(obstacles=[{"center": [5, 5], "radius": 1, "velocity": [1, None]}]))),
+    ("obstacles[1].colour", json.dumps(_d(obstacles=[{"center": [5, 5], "radius": 1},
+                                                     {"center": [2, 7], "radius": 1, "colour": "red"}]))),
+    ("collision", json.dumps(_d(collision=[]))),
+    ("collision.speed", json.dumps(_d(collision={"speed": 1}))),
+    ("collision.mode", json.dumps(_d(collision={"mode": 3}))),
+    ("collision.mode", json.dumps(_d(collision={"mode": "nope"}))),
+    ("collision.points_per_segment", json.dumps(_d(collision={"mode": "sampled", "points_per_segment": 0}))),
+    ("collision.margin", json.dumps(_d(collision={"margin": "0.1"}))),
+    ("start", json.dumps(_d(obstacles=[{"center": [0, 0.5], "radius": 1}]))),
+    ("goal", json.dumps(_d(obstacles=[{"center": [10, 10], "radius": 0.1}]))),
+    ("goal", json.dumps(_d(steps=4, obstacles=[{"center": [6, 6], "radius": 0.5, "velocity": [1, 1]}]))),
+]
+
+
+@pytest.mark.parametrize("field,text", JSON_CASES, ids=[f"{f}-{i}" for i, (f, _) in enumerate(JSON_CASES)])
+def test_from_json_rejects(field, text):
+    with pytest.raises(ValueError) as e:
+        Problem.from_json(text)
+    msg = str(e.value)
+    assert msg.startswith(field + ":") or msg.startswith(field + "[") or msg.startswith(field + "."), msg
+    assert "\n" not in msg and len(msg) < 300
+
+
+@pytest.mark.parametrize("value", [b"\xff\xfe", 5, None, ["a"]])
+def test_from_json_rejects_non_text(value):
+    with pytest.raises(ValueError, match="^problem: "):
+        Problem.from_json(value)
+
+
+@pytest.mark.parametrize("value", [[], "x", 3, None, {1: 2}])
+def test_from_dict_rejects_non_objects_and_odd_keys(value):
+    with pytest.raises(ValueError):
+        Problem.from_dict(value)
+
+
+def test_load_rejects_unreadable(tmp_path):
+    (tmp_path / "bin.json").write_bytes(b"\xff\xfe\x00")
+    for path in (tmp_path / "missing.json", tmp_path, tmp_path / "bin.json"):
+        with pytest.raises(ValueError, match="^problem: "):
+            Problem.load(str(path))
+    with pytest.raises(ValueError, match="^problem: "):
+        Problem.load(3)  # an int would otherwise be opened as a file descriptor
+
+
+def test_json_round_trip_still_works():
+    pb = scenarios.scenario("two-obstacles", "tables2-5", steps=9, beta=0.3, v_max=2.7)
+    assert Problem.from_json(pb.to_json()) == pb
+
+
+# ----------------------------------------------------------------------------- scenarios
+@pytest.mark.parametrize(
+    "field,kwargs",
+    [("scenario", dict(name="nope")), ("scenario", dict(name=["baseline"])), ("preset", dict(preset="nope")),
+     ("preset", dict(preset=None)), ("steps", dict(steps=0)), ("beta", dict(beta=-1)), ("v_max", dict(v_max=0))],
+)
+def test_scenario_rejects(field, kwargs):
+    with pytest.raises(ValueError, match=f"^{field}: "):
+        scenarios.scenario(**kwargs)
+
+
+# ----------------------------------------------------------------------------- solve() options
+SOLVE_CASES = [
+    ("problem", {}, {"problem": {"start": [0, 0]}}),
+    ("method", {"method": "ipopt"}, {}),
+    ("method", {"method": None}, {}),
+    ("method", {"method": ["scp"]}, {}),
+    ("bogus", {}, {"bogus": 1}),
+    ("solver", {}, {"solver": "NOPE"}),
+    ("solver", {}, {"solver": 3}),
+    ("solver", {}, {"solver": "SCIPY"}),  # installed but cannot take second-order cones
+    ("max_iterations", {}, {"max_iterations": 0}),
+    ("max_iterations", {}, {"max_iterations": 2.5}),
+    ("max_iterations", {}, {"max_iterations": True}),
+    ("max_iterations", {}, {"max_iterations": 10**30}),
+    ("trust_radius", {}, {"trust_radius": "a"}),
+    ("trust_radius", {}, {"trust_radius": -1.0}),
+    ("trust_radius", {}, {"trust_radius": float("nan")}),
+    ("penalty", {}, {"penalty": float("inf")}),
+    ("penalty_max", {}, {"penalty_max": 0}),
+    ("feas_tol", {}, {"feas_tol": "x"}),
+    ("kkt_tol", {}, {"kkt_tol": -1e-8}),
+    ("polish_kkt", {}, {"polish_kkt": "no"}),
+    ("verbose", {}, {"verbose": 1}),
+    ("polygon_sides", {}, {"polygon_sides": 2}),
+    ("polygon_sides", {}, {"polygon_sides": 8.0}),
+    ("solver_options", {}, {"solver_options": 5}),
+    ("solver_options", {}, {"solver_options": {"not_a_setting": 1}}),
+    ("solver_options", {}, {"solver_options": {"max_iter": "many"}}),
+    ("solver_options", {}, {"solver": "OSQP", "solver_options": {"not_a_setting": 1}}),
+    ("settings", {}, {"settings": 5}),
+    ("guess", {}, {"guess": "zigzag"}),
+    ("guess", {}, {"guess": [[0, 0], [1, 1]]}),
+    ("guess", {}, {"guess": [[np.nan, 0]] * 7}),
+    ("guess", {}, {"guess": {"a": 1}}),
+    ("guess", {}, {"guess": [[10**400, 0]] * 7}),
+    ("maxiter", {"method": "slsqp"}, {"maxiter": 0}),
+    ("maxiter", {"method": "slsqp"}, {"maxiter": True}),
+    ("ftol", {"method": "slsqp"}, {"ftol": float("nan")}),
+    ("verbose", {"method": "slsqp"}, {"verbose": "yes"}),
+    ("guess", {"method": "slsqp"}, {"guess": 5}),
+    ("solver", {"method": "slsqp"}, {"solver": "CLARABEL"}),
+]
+
+
+@pytest.mark.parametrize("field,kw,options", SOLVE_CASES, ids=[f"{f}-{i}" for i, (f, _, _) in enumerate(SOLVE_CASES)])
+def test_solve_rejects(field, kw, options):
+    options = dict(options)
+    pb = options.pop("problem", scenarios.scenario())
+    with pytest.raises(ValueError) as e:
+        api.solve(pb, **kw, **options)
+    msg = str(e.value)
+    assert msg.startswith(field), msg
+    assert "\n" not in msg
+
+
+def test_bad_solver_name_rejected_even_when_infeasibility_is_certified():
+    # the straight-line certificate would return before building a subproblem: options are still checked first
+    with pytest.raises(ValueError, match="^solver: "):
+        api.solve(scenarios.scenario(steps=1), solver="NOPE")
+
+
+def test_valid_numpy_scalars_accepted():
+    r = api.solve(scenarios.scenario(), max_iterations=np.int64(50), penalty=np.float64(1e3))
+    assert r.status.value == "converged"
+
+
+# ----------------------------------------------------------------------------- CLI
+def _write(tmp_path: Path, name: str, content: str | bytes) -> str:
+    p = tmp_path / name
+    if isinstance(content, bytes):
+        p.write_bytes(content)
+    else:
+        p.write_text(content)
+    return str(p)
+
+
+CLI_CASES = [
+    ("--beta", ["solve", "--beta", "abc"]),
+    ("--beta", ["solve", "--beta", "nan"]),
+    ("--beta", ["solve", "--beta", "inf"]),
+    ("beta", ["solve", "--beta", "-1"]),
+    ("--v-max", ["solve", "--v-max", "-inf"]),
+    ("v_max", ["solve", "--v-max", "0"]),
+    ("v_max", ["solve", "--v-max", "-2"]),
+    ("--steps", ["solve", "--steps", "2.5"]),
+    ("--steps", ["solve", "--steps", "six"]),
+    ("--steps", ["solve", "--steps"]),
+    ("steps", ["solve", "--steps", "0"]),
+    ("steps", ["solve", "--steps", "100001"]),
+    ("scenario", ["solve", "--scenario", "nope"]),
+    ("preset", ["solve", "--preset", "nope"]),
+    ("solver", ["solve", "--solver", "nope"]),
+    ("solver", ["compare", "--solver", "SCIPY"]),
+    ("--method", ["solve", "--method", "nope"]),
+    ("--solver", ["solve", "--method", "slsqp", "--solver", "OSQP"]),
+    ("--guess", ["solve", "--guess", "no-such-file.json"]),
+    ("--guess", ["solve", "--guess", "@deep"]),
+    ("--guess", ["solve", "--guess", "@binary"]),
+    ("--guess", ["solve", "--guess", "@empty"]),
+    ("guess", ["solve", "--guess", "@short_guess"]),
+    ("guess", ["solve", "--method", "slsqp", "--guess", "@bad_guess"]),
+    ("max_iterations", ["solve", "--max-iterations", "0"]),
+    ("--max-iterations", ["solve", "--max-iterations", "x"]),
+    ("maxiter", ["solve", "--method", "slsqp", "--max-iterations", "-1"]),
+    ("problem", ["solve", "@empty"]),
+    ("problem", ["solve", "@deep"]),
+    ("problem", ["solve", "@binary"]),
+    ("problem", ["solve", "@array"]),
+    ("problem", ["solve", "@malformed"]),
+    ("problem", ["solve", "missing.json"]),
+    ("problem", ["solve", "@unknown_key", "--scenario", "baseline"]),
+    ("--preset", ["solve", "@valid", "--preset", "table1"]),
+    ("foo", ["solve", "@unknown_key"]),
+    ("obstacles[0].zzz", ["solve", "@unknown_nested"]),
+    ("collision.k", ["compare", "@unknown_collision"]),
+    ("start", ["solve", "@start_inside"]),
+    ("start", ["solve", "@nan_start"]),
+    ("collision.points_per_segment", ["problem", "@pps0"]),
+    ("--out", ["solve", "--out", "/nonexistent-dir/x.json"]),
+    ("--foo", ["solve", "--foo"]),
+    ("command", ["nope"]),
+    ("command", []),
+]
+
+FILES = {
+    "empty": "",
+    "deep": "[" * 100_000,
+    "binary": b"\xff\xfe\x00\x01",
+    "array": "[1, 2, 3]",
+    "malformed": '{"start": [0, 0], ',
+    "valid": json.dumps(OK),
+    "unknown_key": json.dumps(_d(foo=1)),
+    "unknown_nested": json.dumps(_d(obstacles=[{"center": [5, 5], "radius": 1, "zzz": 0}])),
+    "unknown_collision": json.dumps(_d(collision={"k": 4})),
+    "start_inside": json.dumps(_d(obstacles=[{"center": [0, 0], "radius": 1}])),
+    "nan_start": '{"start": [NaN, 0], "goal": [1, 1], "steps": 3}',
+    "pps0": json.dumps(_d(collision={"mode": "sampled", "points_per_segment": 0})),
+    "short_guess": "[[0, 0], [1, 1]]",
+    "bad_guess": '[["a", 0]]',
+}
+
+
+def _materialize(argv: list[str], tmp_path: Path) -> list[str]:
+    out = []
+    for a in argv:
+        if a.startswith("@"):
+            name = a[1:]
+            out.append(_write(tmp_path, name + ".json", FILES[name]))
+        elif a == "missing.json":
+            out.append(str(tmp_path / "missing.json"))
+        else:
+            out.append(a)
+    return out
+
+
+def _check_one_line(err: str, field: str) -> None:
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"error: {field}"), lines[0]
+    rest = lines[0][len("error: "):]
+    assert ": " in rest and "Traceback" not in err
+
+
+@pytest.mark.parametrize("field,argv", CLI_CASES, ids=[f"{f}-{i}" for i, (f, _) in enumerate(CLI_CASES)])
+def test_cli_bad_input_exit_2_one_line(field, argv, tmp_path, capsys):
+    code = cli.main(_materialize(argv, tmp_path))
+    cap = capsys.readouterr()
+    assert code == 2
+    _check_one_line(cap.err, field)
+
+
+def _run_module(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
+    return subprocess.run([sys.executable, "-m", "scp_planner", *args], capture_output=True, text=True,
+                          cwd=cwd, env=env, timeout=120)
+
+
+@pytest.mark.parametrize(
+    "field,argv",
+    [("--beta", ["solve", "--beta", "x"]), ("problem", ["solve", "@deep"]), ("command", []),
+     ("--guess", ["solve", "--guess", "@binary"]), ("scenario", ["compare", "--scenario", "nope"])],
+)
+def test_python_dash_m_bad_input(field, argv, tmp_path):
+    p = _run_module(_materialize(argv, tmp_path), tmp_path)
+    assert p.returncode == 2, p.stderr
+    _check_one_line(p.stderr, field)
+
+
+def test_python_dash_m_good_input_exit_0(tmp_path):
+    p = _run_module(["solve", "--scenario", "baseline"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert "converged" in p.stdout
