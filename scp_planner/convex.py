@@ -195,7 +195,7 @@ class ConvexSubproblem:
         try:
             self.prob.solve(solver=name, warm_start=True, **opts)
             status = self.prob.status
-        except (cp.error.SolverError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+        except Exception as exc:  # any solver fault (native crash, bad status, bad data) is a failed round, never a crash
             status = f"error: {type(exc).__name__}: {exc}"
         wall = time.perf_counter() - t0
         self.compiled = True
