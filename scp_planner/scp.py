@@ -306,7 +306,7 @@ def solve_scp(
         if S.polish and accepted and last_duals is not None and viol <= S.feas_tol:
             d_obs, d_spd = last_duals
             mu_sub = np.concatenate([d_spd, d_obs])
-            thr = 1e-9 * max(1.0, float(np.max(mu_sub, initial=0.0)))
+            thr = 1e-6 * max(1.0, float(np.max(mu_sub, initial=0.0)))
             act = np.flatnonzero(mu_sub > thr)
             key = tuple(act.tolist())
             if (key == prev_active or stalled) and key not in polished_sets:
