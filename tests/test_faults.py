@@ -1,0 +1,248 @@
+"""Solver faults by injection: failed, raising, inaccurate or lying subproblem solvers
+and a misbehaving scipy SLSQP.  The solve must never crash, must end in ``solver_error``
+(or a recovered ``converged`` that passes the independent check), and must record
+what happened in the history."""
+
+from __future__ import annotations
+
+import cvxpy as cp
+import numpy as np
+import pytest
+
+import scp_planner.convex as convex
+from scp_planner import api, scenarios
+from scp_planner.convex import ConvexSubproblem, SubproblemSolution
+from scp_planner.result import Status
+
+from independent import assert_feasible_independently
+
+BASE = scenarios.scenario("baseline", "tables2-5")
+
+
+def _failed(name: str = "CLARABEL", status: str = "solver_error") -> SubproblemSolution:
+    return SubproblemSolution(False, status, None, None, None, np.nan, None, None, 0.0, 0.0, name)
+
+
+def _events(res) -> str:
+    return " | ".join(str(h.get("event", "")) for h in res.history)
+
+
+# ----------------------------------------------------------------------------- SCP: subproblem level
+def test_every_subproblem_fails_gives_solver_error_with_events(monkeypatch):
+    calls = []
+
+    def always_fail(self, solver=None, options=None):
+        calls.append((solver or self.solver, options))
+        return _failed(solver or self.solver)
+
+    monkeypatch.setattr(ConvexSubproblem, "solve", always_fail)
+    res = api.solve(BASE)
+    assert res.status == Status.SOLVER_ERROR
+    ev = _events(res)
+    assert "retrying with relaxed settings" in ev
+    assert "falling back to SCS" in ev  # SCS is installed next to Clarabel
+    assert "all solvers failed" in ev
+    # the primary was tried twice (default, relaxed), then each fallback once
+    assert calls[0] == ("CLARABEL", None) and calls[1][0] == "CLARABEL" and calls[1][1]
+    assert [c[0] for c in calls[2:]] == ["SCS"]
+    assert res.exit_code == 1
+    assert np.all(np.isfinite(res.trajectory))
+
+
+def test_first_attempt_fails_then_relaxed_retry_recovers(monkeypatch):
+    original = ConvexSubproblem.solve
+    state = {"n": 0}
+
+    def flaky(self, solver=None, options=None):
+        state["n"] += 1
+        if options is None and solver is None:  # every first attempt of a round fails
+            return _failed(self.solver, "optimal_inaccurate_garbage")
+        return original(self, solver=solver, options=options)
+
+    monkeypatch.setattr(ConvexSubproblem, "solve", flaky)
+    res = api.solve(BASE)
+    assert res.status == Status.CONVERGED
+    assert_feasible_independently(res)
+    assert "retrying with relaxed settings" in _events(res)
+    ref = api.solve(BASE, method="slsqp")
+    assert abs(res.objective - ref.objective) <= 1e-6 * abs(ref.objective)
+
+
+def test_primary_solver_dead_fallback_recovers(monkeypatch):
+    original = ConvexSubproblem.solve
+
+    def clarabel_dead(self, solver=None, options=None):
+        if (solver or self.solver) == "CLARABEL":
+            return _failed("CLARABEL")
+        return original(self, solver=solver, options=options)
+
+    monkeypatch.setattr(ConvexSubproblem, "solve", clarabel_dead)
+    res = api.solve(BASE, max_iterations=60)
+    ev = _events(res)
+    assert "falling back to SCS" in ev
+    # SCS is a first-order solver: either it carries the solve to a certified point or the status says it did not
+    if res.status == Status.CONVERGED:
+        assert_feasible_independently(res)
+    else:
+        assert res.status in (Status.NOT_CONVERGED, Status.ITERATION_LIMIT, Status.SOLVER_ERROR)
+    assert all(h["solver"] in ("CLARABEL", "SCS") for h in res.history)
+
+
+@pytest.mark.parametrize("exc", [cp.error.SolverError("boom"), RuntimeError("segfault-ish"), TypeError("bad arg"),
+                                 ZeroDivisionError("div"), MemoryError("oom"), KeyError("k")])
+def test_cvxpy_solve_raising_never_crashes(monkeypatch, exc):
+    def raising(self, *a, **k):
+        raise exc
+
+    monkeypatch.setattr(cp.Problem, "solve", raising)
+    res = api.solve(BASE)
+    assert res.status == Status.SOLVER_ERROR
+    ev = _events(res)
+    assert "all solvers failed" in ev and type(exc).__name__ in ev
+
+
+def test_cvxpy_reports_infeasible_subproblem_status(monkeypatch):
+    # a solver that claims the (always feasible, slack-penalized) subproblem is infeasible is a fault
+    def lie(self, *a, **k):
+        self._status = cp.INFEASIBLE
+        return np.inf
+
+    monkeypatch.setattr(cp.Problem, "solve", lie)
+    res = api.solve(BASE)
+    assert res.status == Status.SOLVER_ERROR
+    assert "all solvers failed" in _events(res)
+
+
+@pytest.mark.parametrize("kind", ["nan_point", "inf_model", "nan_duals"])
+def test_garbage_subproblem_values_never_crash_or_converge_falsely(monkeypatch, kind):
+    original = ConvexSubproblem.solve
+
+    def garbage(self, solver=None, options=None):
+        sol = original(self, solver=solver, options=options)
+        if not sol.ok:
+            return sol
+        if kind == "nan_point":
+            sol.z = np.full_like(sol.z, np.nan)
+        elif kind == "inf_model":
+            sol.model_value = -np.inf
+        else:
+            sol.dual_obs = np.full_like(sol.dual_obs, np.nan)
+            sol.dual_spd = np.full_like(sol.dual_spd, np.nan)
+        return sol
+
+    monkeypatch.setattr(ConvexSubproblem, "solve", garbage)
+    res = api.solve(BASE, max_iterations=30)
+    assert np.all(np.isfinite(res.trajectory))
+    if res.status == Status.CONVERGED:
+        assert_feasible_independently(res)
+
+
+def test_lying_subproblem_finite_garbage_is_never_a_false_success(monkeypatch):
+    """The subproblem returns 'optimal' with a random point through the obstacle and a tiny model value."""
+    rng = np.random.default_rng(0)
+
+    def liar(self, solver=None, options=None):
+        n = self.nlp.N
+        z = np.concatenate([np.linspace(0, 10, n), np.linspace(0, 10, n)]) + rng.normal(0, 0.01, 2 * n)
+        z[0] = z[n] = 0.0
+        z[n - 1] = z[2 * n - 1] = 10.0
+        m = self.nlp.checks.size
+        return SubproblemSolution(True, "optimal", z, np.zeros(m), np.zeros(self.nlp.T), -1e9,
+                                  np.zeros(m), np.zeros(self.nlp.T), 0.0, 0.0, self.solver)
+
+    monkeypatch.setattr(ConvexSubproblem, "solve", liar)
+    res = api.solve(BASE, max_iterations=20)
+    assert res.status != Status.CONVERGED
+    assert np.all(np.isfinite(res.trajectory))
+
+
+def test_osqp_qp_form_faults_fall_back_to_clarabel(monkeypatch):
+    original = ConvexSubproblem.solve
+
+    def osqp_dead(self, solver=None, options=None):
+        if (solver or self.solver) == "OSQP":
+            return _failed("OSQP", "solver_error")
+        return original(self, solver=solver, options=options)
+
+    monkeypatch.setattr(ConvexSubproblem, "solve", osqp_dead)
+    res = api.solve(BASE, solver="OSQP")
+    assert "falling back to CLARABEL" in _events(res)
+    if res.status == Status.CONVERGED:
+        assert_feasible_independently(res)
+
+
+def test_convex_wrapper_maps_exceptions_to_a_failed_solution(monkeypatch):
+    from scp_planner.nlp import NLP
+
+    sub = ConvexSubproblem(NLP(BASE))
+    sub.update(BASE.pack(np.linspace(BASE.start, BASE.goal, BASE.steps + 1)), 1.0, 1e3)
+
+    def raising(self, *a, **k):
+        raise RuntimeError("native solver crashed")
+
+    monkeypatch.setattr(convex.cp.Problem, "solve", raising)
+    sol = sub.solve()
+    assert not sol.ok and "RuntimeError" in sol.status
+
+
+# ----------------------------------------------------------------------------- SLSQP
+@pytest.mark.parametrize("exc", [ValueError("x"), RuntimeError("y"), np.linalg.LinAlgError("z"), TypeError("t"),
+                                 OverflowError("o")])
+def test_slsqp_minimize_raising_gives_solver_error(monkeypatch, exc):
+    def raising(*a, **k):
+        raise exc
+
+    monkeypatch.setattr("scp_planner.slsqp.minimize", raising)
+    res = api.solve(BASE, method="slsqp")
+    assert res.status == Status.SOLVER_ERROR
+    assert type(exc).__name__ in res.message
+    assert any("SLSQP raised" in str(h.get("event", "")) for h in res.history)
+    assert np.all(np.isfinite(res.trajectory))
+
+
+class _FakeResult:
+    def __init__(self, x, status=0, success=True, message="Optimization terminated successfully", nit=3):
+        self.x, self.status, self.success, self.message, self.nit = x, status, success, message, nit
+
+
+@pytest.mark.parametrize("what", ["nan", "inf", "wrong_shape", "none"])
+def test_slsqp_returning_non_finite_or_broken_point(monkeypatch, what):
+    def fake(fun, z0, *a, **k):
+        x = {"nan": np.full_like(z0, np.nan), "inf": np.full_like(z0, np.inf),
+             "wrong_shape": np.zeros(3), "none": None}[what]
+        return _FakeResult(x)
+
+    monkeypatch.setattr("scp_planner.slsqp.minimize", fake)
+    res = api.solve(BASE, method="slsqp")
+    assert res.status == Status.SOLVER_ERROR
+    assert any("non-finite" in str(h.get("event", "")) for h in res.history)
+
+
+def test_slsqp_claiming_success_at_an_infeasible_point_is_demoted(monkeypatch):
+    def fake(fun, z0, *a, **k):
+        n = z0.size // 2
+        z = np.concatenate([np.linspace(0, 10, n), np.linspace(0, 10, n)])  # straight through the obstacle
+        return _FakeResult(z)
+
+    monkeypatch.setattr("scp_planner.slsqp.minimize", fake)
+    res = api.solve(BASE, method="slsqp")
+    assert res.status == Status.NOT_CONVERGED
+    assert "rejected" in res.message
+
+
+def test_slsqp_claiming_success_at_a_feasible_non_kkt_point_is_demoted(monkeypatch):
+    def fake(fun, z0, *a, **k):
+        return _FakeResult(z0.copy())  # the sine guess: feasible here, but not stationary
+
+    monkeypatch.setattr("scp_planner.slsqp.minimize", fake)
+    res = api.solve(BASE.with_(v_max=5.0), method="slsqp")  # v_max 5: the guess's steps (<= 3.3) are feasible
+    assert res.metrics["min_clearance_checked"] >= 0.1 and res.metrics["max_speed"] <= 5.0
+    assert res.status == Status.NOT_CONVERGED
+    assert "KKT" in res.message
+
+
+def test_slsqp_odd_status_codes(monkeypatch):
+    for code, expect in [(None, Status.SOLVER_ERROR), ("x", Status.SOLVER_ERROR), (7, Status.SOLVER_ERROR),
+                         (9, Status.ITERATION_LIMIT)]:
+        monkeypatch.setattr("scp_planner.slsqp.minimize", lambda fun, z0, *a, c=code, **k: _FakeResult(z0, status=c))
+        assert api.solve(BASE, method="slsqp").status == expect
