@@ -72,7 +72,7 @@ def violations(pd: dict, P: np.ndarray) -> dict[str, float]:
             d = np.sqrt(((pts - _centre(ob, tt)) ** 2).sum(axis=1))
             worst = max(worst, float(np.max(R - d)))
     out["keepout"] = worst
-    if mode == "continuous":
+    if mode == "continuous" and pd.get("obstacles"):
         out["keepout_dense_minus_exact"] = dense_worst - worst  # must be <= ~0
     return out
 
