@@ -1,0 +1,246 @@
+"""Soak run: many seeded random scenes, every result audited independently.
+
+Each case is a plain dict (``index``, ``seed``, ``methods``) handled by
+:func:`run_case`, a small picklable function -- so the same cases can go through a
+:class:`concurrent.futures.ProcessPoolExecutor` here or through any other sweep
+runner.  A case never raises: an exception inside a solve becomes a row with
+status ``exception`` (and is counted as a failure of the soak).
+
+The scene of case ``i`` depends only on ``(seed, i)``, so results do not depend on
+the number of workers or on the order in which cases finish.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+import traceback
+from collections import Counter
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Sequence
+
+import numpy as np
+
+from .problem import Obstacle, Problem
+
+METHODS = ("scp", "slsqp")
+_MODES = ("waypoints", "sampled", "continuous")
+_BETAS = (0.0, 1e-3, 0.01, 0.1, 1.0, 10.0, 1e3)
+#: v_max as a multiple of the straight-line speed |goal - start| / T (< 1 is infeasible)
+_SPEED_FACTORS = (0.5, 0.9, 0.999, 1.01, 1.1, 1.5, 2.0, 3.0, 10.0)
+
+CSV_FIELDS = (
+    "index", "seed", "method", "status", "iterations", "objective", "solve_time_s", "steps", "obstacles",
+    "moving", "mode", "points_per_segment", "margin", "beta", "v_max", "speed_factor", "viol_boundary",
+    "viol_speed", "viol_keepout", "feasible", "kkt_ok", "false_success", "false_certificate", "certified",
+    "message",
+)
+
+
+def random_problem(rng: np.random.Generator, *, max_obstacles: int = 8, max_steps: int = 40) -> tuple[Problem, float]:
+    """A random valid scene and its speed factor.
+
+    Start and goal uniform in [-10, 10]^2, T uniform in [2, ``max_steps``], 0..``max_obstacles``
+    circles (radius 0.1..3, a quarter of them moving at up to 0.5 per step), every
+    collision mode, beta and margin from fixed lists, ``v_max = factor * |goal - start| / T``
+    with factor from 0.5 (certainly infeasible) to 10 (loose).  Obstacles that would
+    contain the start (t=0) or the goal (t=T) are dropped.
+    """
+    start = rng.uniform(-10, 10, 2)
+    goal = rng.uniform(-10, 10, 2)
+    T = int(rng.integers(2, max_steps + 1))
+    beta = float(rng.choice(_BETAS))
+    mode = str(rng.choice(_MODES))
+    k = int(rng.integers(1, 7)) if mode == "sampled" else 0
+    margin = float(rng.choice((0.0, 0.05, 0.1, 0.3)))
+    factor = float(rng.choice(_SPEED_FACTORS))
+    dist = float(np.hypot(*(goal - start)))
+    v_max = max(factor * dist / T, 1e-3)
+    obstacles = []
+    for _ in range(int(rng.integers(0, max_obstacles + 1))):
+        c = rng.uniform(-10, 10, 2)
+        r = float(rng.uniform(0.1, 3.0))
+        vel = rng.uniform(-0.5, 0.5, 2) if rng.random() < 0.25 else np.zeros(2)
+        if all(np.hypot(*(p - (c + vel * t))) >= r + margin + 1e-6 for p, t in ((start, 0.0), (goal, float(T)))):
+            obstacles.append(Obstacle(center=tuple(c), radius=r, velocity=tuple(vel)))
+    pb = Problem(start=tuple(start), goal=tuple(goal), steps=T, beta=beta, v_max=v_max, obstacles=tuple(obstacles),
+                 collision={"mode": mode, "points_per_segment": k, "margin": margin})
+    return pb, factor
+
+
+def case_seed(seed: int, index: int) -> int:
+    """The seed of case ``index`` of a soak seeded with ``seed`` (independent of worker count)."""
+    return int(np.random.SeedSequence([int(seed), int(index)]).generate_state(1)[0])
+
+
+def run_case(case: dict) -> list[dict]:
+    """Solve one seeded scene with each method and audit every result; never raises.
+
+    Parameters
+    ----------
+    case : dict
+        ``{"index": i, "seed": s, "methods": ["scp", "slsqp"]}`` (``seed`` is the case's own seed).
+
+    Returns
+    -------
+    list of dict
+        One row per method with the :data:`CSV_FIELDS`.
+    """
+    from .api import solve
+    from .audit import audit
+
+    rows = []
+    try:
+        pb, factor = random_problem(np.random.default_rng(case["seed"]))
+    except Exception as exc:  # a generator bug must show up as a row, not kill the soak
+        return [{"index": case["index"], "seed": case["seed"], "method": m, "status": "exception",
+                 "message": f"scene generation: {type(exc).__name__}: {exc}"} for m in case.get("methods", METHODS)]
+    base = {
+        "index": case["index"], "seed": case["seed"], "steps": pb.steps, "obstacles": len(pb.obstacles),
+        "moving": sum(o.moving for o in pb.obstacles), "mode": pb.collision.mode,
+        "points_per_segment": pb.collision.points_per_segment, "margin": pb.collision.margin, "beta": pb.beta,
+        "v_max": pb.v_max, "speed_factor": factor,
+    }
+    for method in case.get("methods", METHODS):
+        row = dict(base, method=method)
+        t0 = time.perf_counter()
+        try:
+            res = solve(pb, method=method)
+            row.update(audit(res))
+            row.update({
+                "status": res.status.value, "iterations": res.iterations, "objective": res.objective,
+                "certified": "certificate" in res.info, "message": res.message[:200],
+            })
+        except Exception as exc:
+            row.update({"status": "exception", "message": f"{type(exc).__name__}: {exc} | "
+                        + traceback.format_exc(limit=3).replace("\n", " ")[-300:]})
+        row["solve_time_s"] = time.perf_counter() - t0
+        rows.append(row)
+    return rows
+
+
+@dataclass
+class SoakSummary:
+    """Counts of a soak run (see :func:`soak`)."""
+
+    n: int
+    seed: int
+    rows: list[dict] = field(repr=False)
+    wall_time_s: float = 0.0
+
+    def counts(self, method: str) -> Counter:
+        return Counter(r["status"] for r in self.rows if r["method"] == method)
+
+    def failures(self) -> list[dict]:
+        """Rows that fail the soak: exceptions, false successes, false certificates."""
+        return [r for r in self.rows if r["status"] == "exception" or r.get("false_success") or r.get("false_certificate")]
+
+    @property
+    def ok(self) -> bool:
+        return not self.failures()
+
+    def table(self) -> str:
+        """Status table per method, the failure counts and the SCP-vs-SLSQP comparison."""
+        methods = sorted({r["method"] for r in self.rows}, key=lambda m: METHODS.index(m) if m in METHODS else 99)
+        statuses = ["converged", "infeasible", "iteration_limit", "not_converged", "solver_error", "exception"]
+        lines = [f"soak: {self.n} scenes, seed {self.seed}, {self.wall_time_s:.1f} s",
+                 f"{'status':<18}" + "".join(f"{m:>10}" for m in methods)]
+        for s in statuses:
+            lines.append(f"{s:<18}" + "".join(f"{self.counts(m).get(s, 0):>10}" for m in methods))
+        for label, key in (("false_success", "false_success"), ("false_certificate", "false_certificate")):
+            lines.append(f"{label:<18}" + "".join(
+                f"{sum(1 for r in self.rows if r['method'] == m and r.get(key)):>10}" for m in methods))
+        lines.append(f"{'certified infeas.':<18}" + "".join(
+            f"{sum(1 for r in self.rows if r['method'] == m and r.get('certified')):>10}" for m in methods))
+        if {"scp", "slsqp"} <= set(methods):
+            by = {}
+            for r in self.rows:
+                by.setdefault(r["index"], {})[r["method"]] = r
+            both = [(d["scp"], d["slsqp"]) for d in by.values() if "scp" in d and "slsqp" in d
+                    and d["scp"]["status"] == d["slsqp"]["status"] == "converged"]
+            same = sum(1 for a, b in both if abs(a["objective"] - b["objective"]) <= 1e-6 * (1 + abs(b["objective"])))
+            scp_better = sum(1 for a, b in both if a["objective"] < b["objective"] - 1e-6 * (1 + abs(b["objective"])))
+            only_scp = sum(1 for d in by.values() if d.get("scp", {}).get("status") == "converged"
+                           and d.get("slsqp", {}).get("status") != "converged")
+            only_sl = sum(1 for d in by.values() if d.get("slsqp", {}).get("status") == "converged"
+                          and d.get("scp", {}).get("status") != "converged")
+            lines.append(f"both converged: {len(both)} (same objective to 1e-6: {same}, SCP lower: {scp_better}, "
+                         f"SLSQP lower: {len(both) - same - scp_better}); only SCP converged: {only_scp}; "
+                         f"only SLSQP converged: {only_sl}")
+        t = {m: [r["solve_time_s"] for r in self.rows if r["method"] == m] for m in methods}
+        lines.append("median solve time: " + ", ".join(f"{m} {1e3 * float(np.median(v)):.1f} ms" for m, v in t.items() if v))
+        lines.append(f"failures (exceptions + false successes + false certificates): {len(self.failures())}")
+        return "\n".join(lines)
+
+
+def soak(n: int = 1000, seed: int = 0, *, workers: int = 1, methods: Sequence[str] = METHODS,
+         out: str | None = None, progress: bool = False) -> SoakSummary:
+    """Solve ``n`` seeded random scenes with each method and audit every result.
+
+    Parameters
+    ----------
+    n : int
+        Number of scenes (1..1000000).
+    seed : int
+        Base seed; scene ``i`` uses :func:`case_seed` ``(seed, i)``.
+    workers : int
+        Processes (1 runs in this process).
+    methods : sequence of str
+        Any of ``'scp'``, ``'slsqp'``.
+    out : str, optional
+        Write one CSV row per (scene, method) here.
+    progress : bool
+        Print a dot every 50 scenes.
+
+    Returns
+    -------
+    SoakSummary
+    """
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 1_000_000:
+        raise ValueError(f"n: must be an integer in [1, 1000000], got {n!r}")
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ValueError(f"seed: must be a non-negative integer, got {seed!r}")
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or not 1 <= workers <= 256:
+        raise ValueError(f"workers: must be an integer in [1, 256], got {workers!r}")
+    methods = list(methods)
+    bad = [m for m in methods if m not in METHODS]
+    if not methods or bad:
+        raise ValueError(f"methods: choose from {', '.join(METHODS)}, got {methods!r}")
+    cases = [{"index": i, "seed": case_seed(seed, i), "methods": methods} for i in range(int(n))]
+    t0 = time.perf_counter()
+    rows: list[dict] = []
+    for j, case_rows in enumerate(_map(cases, int(workers))):
+        rows.extend(case_rows)
+        if progress and (j + 1) % 50 == 0:
+            print(f"  {j + 1}/{n} scenes", flush=True)
+    rows.sort(key=lambda r: (r["index"], methods.index(r["method"])))
+    summary = SoakSummary(n=int(n), seed=int(seed), rows=rows, wall_time_s=time.perf_counter() - t0)
+    if out:
+        write_csv(out, rows)
+    return summary
+
+
+def _map(cases: list[dict], workers: int) -> Iterable[list[dict]]:
+    if workers == 1:
+        return map(run_case, cases)
+    pool = ProcessPoolExecutor(max_workers=workers)
+
+    def gen():
+        with pool:
+            yield from pool.map(run_case, cases, chunksize=max(1, min(20, len(cases) // (4 * workers) or 1)))
+
+    return gen()
+
+
+def write_csv(path: str, rows: list[dict]) -> None:
+    """One row per (scene, method); floats as repr so the file round-trips exactly."""
+    try:
+        with open(path, "w", newline="", encoding="utf-8") as fh:
+            w = csv.DictWriter(fh, fieldnames=CSV_FIELDS, extrasaction="ignore")
+            w.writeheader()
+            for r in rows:
+                w.writerow({k: (repr(v) if isinstance(v, float) and math.isfinite(v) else v) for k, v in r.items()})
+    except OSError as exc:
+        raise ValueError(f"--out: cannot write {path!r} ({exc.strerror or exc})") from None
