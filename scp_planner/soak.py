@@ -162,10 +162,10 @@ class SoakSummary:
                     and d["scp"]["status"] == d["slsqp"]["status"] == "converged"]
             same = sum(1 for a, b in both if abs(a["objective"] - b["objective"]) <= 1e-6 * (1 + abs(b["objective"])))
             scp_better = sum(1 for a, b in both if a["objective"] < b["objective"] - 1e-6 * (1 + abs(b["objective"])))
-            only_scp = sum(1 for d in by.values() if d.get("scp", {}).get("status") == "converged"
-                           and d.get("slsqp", {}).get("status") != "converged")
-            only_sl = sum(1 for d in by.values() if d.get("slsqp", {}).get("status") == "converged"
-                          and d.get("scp", {}).get("status") != "converged")
+            paired = [d for d in by.values() if "scp" in d and "slsqp" in d]
+            only_scp = sum(1 for d in paired if d["scp"]["status"] == "converged" != d["slsqp"]["status"])
+            only_sl = sum(1 for d in paired if d["slsqp"]["status"] == "converged" != d["scp"]["status"])
+            lines.append(f"scenes solved by both methods: {len(paired)}")
             lines.append(f"both converged: {len(both)} (same objective to 1e-6: {same}, SCP lower: {scp_better}, "
                          f"SLSQP lower: {len(both) - same - scp_better}); only SCP converged: {only_scp}; "
                          f"only SLSQP converged: {only_sl}")
@@ -176,7 +176,7 @@ class SoakSummary:
 
 
 def soak(n: int = 1000, seed: int = 0, *, workers: int = 1, methods: Sequence[str] = METHODS,
-         out: str | None = None, progress: bool = False) -> SoakSummary:
+         out: str | None = None, progress: bool = False, slsqp_every: int = 1) -> SoakSummary:
     """Solve ``n`` seeded random scenes with each method and audit every result.
 
     Parameters
@@ -192,7 +192,9 @@ def soak(n: int = 1000, seed: int = 0, *, workers: int = 1, methods: Sequence[st
     out : str, optional
         Write one CSV row per (scene, method) here.
     progress : bool
-        Print a dot every 50 scenes.
+        Print a progress line every 50 scenes.
+    slsqp_every : int
+        Run SLSQP (the slow dense reference) only on scenes whose index is a multiple of this.
 
     Returns
     -------
@@ -208,14 +210,18 @@ def soak(n: int = 1000, seed: int = 0, *, workers: int = 1, methods: Sequence[st
     bad = [m for m in methods if m not in METHODS]
     if not methods or bad:
         raise ValueError(f"methods: choose from {', '.join(METHODS)}, got {methods!r}")
-    cases = [{"index": i, "seed": case_seed(seed, i), "methods": methods} for i in range(int(n))]
+    if isinstance(slsqp_every, bool) or not isinstance(slsqp_every, (int, np.integer)) or slsqp_every < 1:
+        raise ValueError(f"slsqp_every: must be a positive integer, got {slsqp_every!r}")
+    cases = [{"index": i, "seed": case_seed(seed, i),
+              "methods": [m for m in methods if m != "slsqp" or i % slsqp_every == 0]} for i in range(int(n))]
+    cases = [c for c in cases if c["methods"]]
     t0 = time.perf_counter()
     rows: list[dict] = []
     for j, case_rows in enumerate(_map(cases, int(workers))):
         rows.extend(case_rows)
         if progress and (j + 1) % 50 == 0:
             print(f"  {j + 1}/{n} scenes", flush=True)
-    rows.sort(key=lambda r: (r["index"], methods.index(r["method"])))
+    rows.sort(key=lambda r: (r["index"], methods.index(r["method"]) if r["method"] in methods else 99))
     summary = SoakSummary(n=int(n), seed=int(seed), rows=rows, wall_time_s=time.perf_counter() - t0)
     if out:
         write_csv(out, rows)

@@ -16,6 +16,8 @@ def register(subparsers: Any, cli: Any) -> None:
     p.add_argument("--seed", type=cli._int_arg("--seed"), default=0, help="base seed (default 0)")
     p.add_argument("--workers", type=cli._int_arg("--workers"), default=1, help="processes (default 1)")
     p.add_argument("--methods", default="scp,slsqp", help="comma-separated methods (default scp,slsqp)")
+    p.add_argument("--slsqp-every", dest="slsqp_every", type=cli._int_arg("--slsqp-every"), default=1,
+                   help="run SLSQP only on every K-th scene (it is the slow dense reference; default 1)")
     p.add_argument("--out", default=None, help="write one CSV row per (scene, method) here")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     p.set_defaults(func=run)
@@ -27,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
     methods = [m.strip() for m in str(args.methods).split(",") if m.strip()]
     try:
         summary = soak(args.n, args.seed, workers=args.workers, methods=methods, out=args.out,
-                       progress=not args.quiet)
+                       progress=not args.quiet, slsqp_every=args.slsqp_every)
     except ValueError as exc:
         msg = str(exc)
         field = msg.split(":", 1)[0]
