@@ -17,9 +17,9 @@ import math
 import time
 import traceback
 from collections import Counter
+from collections.abc import Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
-from typing import Any, Iterable, Sequence
 
 import numpy as np
 

@@ -8,13 +8,12 @@ from __future__ import annotations
 import cvxpy as cp
 import numpy as np
 import pytest
+from independent import assert_feasible_independently
 
 import scp_planner.convex as convex
 from scp_planner import api, scenarios
 from scp_planner.convex import ConvexSubproblem, SubproblemSolution
 from scp_planner.result import Status
-
-from independent import assert_feasible_independently
 
 BASE = scenarios.scenario("baseline", "tables2-5")
 

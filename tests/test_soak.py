@@ -3,11 +3,10 @@
 from __future__ import annotations
 
 import csv
+import re
 
 import numpy as np
 import pytest
-import re
-
 from independent import violations as own_violations
 
 from scp_planner import api, cli, scenarios

@@ -14,7 +14,6 @@ import pytest
 
 from scp_planner import api, cli, scenarios
 from scp_planner.problem import Collision, Obstacle, Problem
-from scp_planner.scp import SCPSettings
 
 ROOT = Path(__file__).resolve().parents[1]
 OK = {"start": [0, 0], "goal": [10, 10], "steps": 6}
