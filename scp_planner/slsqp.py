@@ -18,7 +18,7 @@ from .result import Result, Status
 # scipy SLSQP exit modes -> our statuses (anything else is a solver error)
 _MODE_STATUS = {
     0: Status.CONVERGED,  # provisional: still checked independently
-    4: Status.INFEASIBLE,  # inequality constraints incompatible (locally)
+    4: Status.NOT_CONVERGED,  # linearized constraints incompatible at an iterate: a local failure, not a proof
     8: Status.NOT_CONVERGED,  # positive directional derivative in line search
     9: Status.ITERATION_LIMIT,
 }
@@ -60,6 +60,17 @@ def solve_slsqp(
     z0 = problem.pack(initial_guess(problem, guess))
     history: list[dict] = []
     t0 = time.perf_counter()
+    from .scp import straight_line_certificate
+
+    cert = straight_line_certificate(problem)
+    if cert is not None:  # proven infeasible before any iteration (the same certificate SCP uses)
+        return finalize(
+            problem, nlp, z0, method="slsqp", raw_status=Status.INFEASIBLE,
+            message=(f"infeasible (certified): T*v_max = {cert['reach']:.6g} < |goal - start| = "
+                     f"{cert['distance']:.6g}; needs v_max >= {cert['v_max_needed']:.6g}"),
+            iterations=0, elapsed=time.perf_counter() - t0, history=history, feas_tol=feas_tol, kkt_tol=kkt_tol,
+            info={"solver": "scipy-SLSQP", "certificate": cert},
+        )
 
     def record(zk: np.ndarray) -> None:
         g = nlp.ineq(zk)
@@ -104,6 +115,7 @@ def solve_slsqp(
     except (TypeError, ValueError, AttributeError):
         mode = -1
     raw = _MODE_STATUS.get(mode, Status.SOLVER_ERROR)
+    note = " (a local failure of the linearized subproblem, not a proof of infeasibility)" if mode == 4 else ""
     try:
         z = np.asarray(res.x, dtype=float).reshape(z0.shape)
     except (TypeError, ValueError, AttributeError):
@@ -123,7 +135,7 @@ def solve_slsqp(
         "maxiter": maxiter,
     }
     return finalize(
-        problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {info['scipy_message']}",
+        problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {info['scipy_message']}{note}",
         iterations=_int_or(getattr(res, "nit", len(history)), len(history)), elapsed=elapsed, history=history,
         feas_tol=feas_tol, kkt_tol=kkt_tol, info=info,
     )

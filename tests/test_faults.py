@@ -245,3 +245,16 @@ def test_slsqp_odd_status_codes(monkeypatch):
                          (9, Status.ITERATION_LIMIT)]:
         monkeypatch.setattr("scp_planner.slsqp.minimize", lambda fun, z0, *a, c=code, **k: _FakeResult(z0, status=c))
         assert api.solve(BASE, method="slsqp").status == expect
+
+
+def test_slsqp_mode_4_is_not_called_infeasible(monkeypatch):
+    """'Inequality constraints incompatible' is a local failure: v_max = 1e300 is trivially feasible."""
+    monkeypatch.setattr("scp_planner.slsqp.minimize", lambda fun, z0, *a, **k: _FakeResult(
+        z0, status=4, success=False, message="Inequality constraints incompatible"))
+    res = api.solve(BASE, method="slsqp")
+    assert res.status == Status.NOT_CONVERGED and "not a proof" in res.message
+
+
+def test_slsqp_uses_the_straight_line_certificate():
+    res = api.solve(scenarios.scenario(steps=4, v_max=3.0), method="slsqp")
+    assert res.status == Status.INFEASIBLE and res.info["certificate"]["reach"] == 12.0 and res.iterations == 0
