@@ -24,6 +24,7 @@ by ``sqrt(2) * Delta``, which the screening and the ratio test rely on.
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass
 
 import cvxpy as cp
@@ -193,7 +194,9 @@ class ConvexSubproblem:
             opts.update(options)
         t0 = time.perf_counter()
         try:
-            self.prob.solve(solver=name, warm_start=True, **opts)
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")  # inaccuracy is reported through the status
+                self.prob.solve(solver=name, warm_start=True, **opts)
             status = self.prob.status
         except (cp.error.SolverError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             status = f"error: {type(exc).__name__}: {exc}"

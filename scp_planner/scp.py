@@ -9,8 +9,10 @@ slacks, box trust region) and applies the classic ratio test on the merit ::
 
 Accept if ``rho > eta0``; shrink the radius (x ``shrink``) if ``rho < eta1`` or
 rejected; grow it (x ``grow``) if ``rho > eta2`` and the step reached the box.
-The penalty ``w`` is raised x10 whenever the iterate stalls with positive
-slack; at ``penalty_max`` with positive slack the problem is declared locally
+The penalty ``w`` (relative to the cost-gradient scale ``max(1, ||grad J(z0)||_inf)``)
+is raised x10 whenever a round ends with positive slack although the trust
+region did not limit the step (or the iterate stalled); stalled at
+``penalty_max`` with positive slack, the problem is declared locally
 infeasible.  When the active set repeats (or the iterate stalls) an
 active-set Newton polish on the exact KKT system is attempted; the result is
 ``converged`` only if the independent check passes (max violation <=
@@ -36,6 +38,7 @@ import numpy as np
 from .convex import QP_ONLY_SOLVERS, ConvexSubproblem, SubproblemSolution, installed_solvers
 from .finalize import finalize
 from .guesses import initial_guess
+from .kkt import certify, estimate_multipliers
 from .nlp import NLP
 from .polish import polish
 from .problem import Problem
@@ -54,8 +57,8 @@ class SCPSettings:
     eta2: float = 0.7
     shrink: float = 0.5
     grow: float = 2.0
-    penalty: float = 1e3
-    penalty_max: float = 1e9
+    penalty: float = 1e2
+    penalty_max: float = 1e6
     feas_tol: float = 1e-9
     kkt_tol: float = 1e-8
     xtol: float = 1e-10
@@ -135,8 +138,8 @@ def solve_scp(
     guess: Any = "sine",
     max_iterations: int = 100,
     trust_radius: float | None = None,
-    penalty: float = 1e3,
-    penalty_max: float = 1e9,
+    penalty: float = 1e2,
+    penalty_max: float = 1e6,
     feas_tol: float = 1e-9,
     kkt_tol: float = 1e-8,
     polish_kkt: bool = True,
@@ -162,7 +165,8 @@ def solve_scp(
     trust_radius : float, optional
         Initial box half-width (default ``|goal - start| / T``).
     penalty, penalty_max : float
-        Initial and largest l1 penalty weight.
+        Initial and largest l1 penalty weight, in units of the cost-gradient scale
+        ``max(1, ||grad J(z0)||_inf)`` (an exact penalty needs ``w`` above the largest multiplier).
     feas_tol, kkt_tol : float
         ``converged`` requires max violation <= ``feas_tol`` and KKT residuals <= ``kkt_tol``.
     polish_kkt : bool
@@ -217,7 +221,9 @@ def solve_scp(
     scale = max(dist, 1.0)
     delta = S.trust_radius if S.trust_radius is not None else max(dist / problem.steps, 1e-3)
     delta_max = 2.0 * scale + 10.0
-    w = S.penalty
+    gscale = max(1.0, float(np.max(np.abs(nlp.gradient(z)))))
+    w = S.penalty * gscale
+    w_max = S.penalty_max * gscale
     history: list[dict] = []
     prev_active: tuple | None = None
     polished_sets: set[tuple] = set()
@@ -283,76 +289,64 @@ def solve_scp(
             delta = max(delta * S.shrink, S.trust_min * 0.5)
         elif ratio > S.eta2 and step_inf >= 0.99 * delta:
             delta = min(delta * S.grow, delta_max)
-        stalled = step_inf <= S.xtol * scale or pred <= 1e-13 * (1.0 + abs(phi))
+        stalled = step_inf <= S.xtol * scale or pred <= 1e-12 * (1.0 + abs(phi))
         g = nlp.ineq(z)
         viol = float(np.max(g, initial=0.0))
         rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": viol, "ratio": ratio,
                     "accepted": bool(accepted), "predicted": pred, "actual": actual, "step_inf": step_inf})
         # ---- penalty update: stalled with slack -> raise w, or declare local infeasibility
-        if stalled and (slack > S.feas_tol or viol > S.feas_tol):
-            if w >= S.penalty_max:
+        limited = step_inf >= 0.99 * delta
+        if (slack > S.feas_tol and (stalled or not limited)) or (stalled and viol > S.feas_tol):
+            if w < w_max:
+                w = min(w * 10.0, w_max)
+                phi = merit(z, w)
+                events.append(f"penalty raised to {w:.1e}")
+                delta = max(delta, 1e-3 * scale)
+            elif stalled:
                 rec["wall_time_s"] = time.perf_counter() - t0
                 rec["event"] = "; ".join(events + ["stalled with positive slack at the penalty cap"])
                 history.append(rec)
                 status = Status.INFEASIBLE
-                message = (f"locally infeasible: SCP stalled at the penalty cap {S.penalty_max:.1e} with constraint "
+                message = (f"locally infeasible: SCP stalled at the penalty cap {w_max:.1e} with constraint "
                            f"violation {viol:.3e} (slack {slack:.3e}); this is a local certificate only")
                 break
-            w = min(w * 10.0, S.penalty_max)
-            phi = merit(z, w)
-            events.append(f"penalty raised to {w:.1e}")
-            delta = max(delta, 1e-3 * scale)
         # ---- polish attempt: active set repeated, or stalled feasibly
+        done = None
         if S.polish and accepted and last_duals is not None and viol <= S.feas_tol:
             d_obs, d_spd = last_duals
             mu_sub = np.concatenate([d_spd, d_obs])
             thr = 1e-9 * max(1.0, float(np.max(mu_sub, initial=0.0)))
-            act = np.flatnonzero(mu_sub > thr)
+            near = g >= -1e-6 * scale
+            act = np.flatnonzero((mu_sub > thr) & near)
             key = tuple(act.tolist())
             if (key == prev_active or stalled) and key not in polished_sets:
                 polished_sets.add(key)
-                from .kkt import estimate_multipliers
-
-                lam0, _ = estimate_multipliers(nlp, z)
-                out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=0.1 * scale)
-                if out.ok:
-                    from .kkt import certify
-
-                    rep = certify(nlp, out.z, out.lam, out.mu)
-                    phi_p = merit(out.z, w)
-                    if rep.satisfied(S.kkt_tol, S.feas_tol) and phi_p <= phi + 1e-9 * (1 + abs(phi)):
-                        z, phi = out.z, phi_p
-                        lam_out, mu_out = out.lam, out.mu
-                        events.append(f"active-set Newton polish: {out.newton_steps} steps, stationarity {rep.stationarity:.1e}")
-                        rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": rep.primal_feasibility})
-                        rec["wall_time_s"] = time.perf_counter() - t0
-                        rec["event"] = "; ".join(events)
-                        history.append(rec)
-                        status, message = Status.CONVERGED, (
-                            f"converged: KKT point certified (stationarity {rep.stationarity:.1e} <= {S.kkt_tol:.0e}, "
-                            f"max violation {rep.primal_feasibility:.1e} <= {S.feas_tol:.0e})")
-                        break
-                    events.append("polish rejected: certificate not met" if not rep.satisfied(S.kkt_tol, S.feas_tol)
-                                  else "polish rejected: merit increased")
-                else:
-                    events.append(f"polish failed: {out.reason}")
+                done = _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events)
+                if done is None and stalled:
+                    # second chance: the geometric active set (rows at the boundary)
+                    act2 = np.flatnonzero(g >= -1e-9 * scale)
+                    if tuple(act2.tolist()) not in polished_sets:
+                        polished_sets.add(tuple(act2.tolist()))
+                        done = _try_polish(nlp, z, mu_sub, act2, S, merit, w, phi, scale, events)
             prev_active = key
+        if done is not None:
+            z, phi, lam_out, mu_out, rep = done
+            rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": rep.primal_feasibility})
+            status, message = Status.CONVERGED, (
+                f"converged: KKT point certified (stationarity {rep.stationarity:.1e} <= {S.kkt_tol:.0e}, "
+                f"max violation {rep.primal_feasibility:.1e} <= {S.feas_tol:.0e})")
         rec["wall_time_s"] = time.perf_counter() - t0
         rec["event"] = "; ".join(events)
         history.append(rec)
+        if done is not None:
+            break
         if stalled and viol <= S.feas_tol and slack <= S.feas_tol:
-            # no further progress possible: judge the point as it is
-            from .kkt import certify
-
-            lam_e = None
+            # no further progress possible: judge the point as it is (finalize checks it)
             if last_duals is not None:
                 d_obs, d_spd = last_duals
-                from .kkt import estimate_multipliers
-
                 lam_e, _ = estimate_multipliers(nlp, z)
                 mu_e = np.concatenate([d_spd, d_obs])
-                rep = certify(nlp, z, lam_e, mu_e)
-                if rep.satisfied(S.kkt_tol, S.feas_tol):
+                if certify(nlp, z, lam_e, mu_e).satisfied(S.kkt_tol, S.feas_tol):
                     lam_out, mu_out = lam_e, mu_e
             status = Status.CONVERGED
             message = "converged: SCP step vanished"
@@ -376,6 +370,26 @@ def solve_scp(
         elapsed=elapsed, history=history, feas_tol=S.feas_tol, kkt_tol=S.kkt_tol, info=info,
         lam=lam_out, mu=mu_out,
     )
+
+
+def _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events):
+    """Active-set Newton from ``z``; returns (z, phi, lam, mu, report) when it yields a
+    certified KKT point that does not raise the merit, else None (reason in ``events``)."""
+    lam0, _ = estimate_multipliers(nlp, z)
+    out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=0.1 * scale)
+    if not out.ok:
+        events.append(f"polish failed: {out.reason}")
+        return None
+    rep = certify(nlp, out.z, out.lam, out.mu)
+    phi_p = merit(out.z, w)
+    if not rep.satisfied(S.kkt_tol, S.feas_tol):
+        events.append(f"polish rejected: certificate not met (stationarity {rep.stationarity:.1e})")
+        return None
+    if phi_p > phi + 1e-9 * (1 + abs(phi)):
+        events.append("polish rejected: merit increased")
+        return None
+    events.append(f"active-set Newton polish: {out.newton_steps} steps, stationarity {rep.stationarity:.1e}")
+    return out.z, phi_p, out.lam, out.mu, rep
 
 
 def format_history(history: list[dict]) -> str:
