@@ -1,0 +1,19 @@
+"""Reproduction of the paper: tables, figures, REPORT.md and a JSON run record.
+
+``scp-planner reproduce --out DIR`` runs the thin scripts of ``experiments/``
+(each also runnable alone: ``python experiments/table1_beta.py --out DIR``);
+they call the stages of :mod:`scp_planner.reproduce.stages`, which share one
+:class:`~scp_planner.reproduce.context.Context` (solve cache + progress bar).
+"""
+
+from __future__ import annotations
+
+from .analysis import equal_cost_family, min_feasible_v_max, speed_lower_bound, tangent_arc_length
+from .context import Context
+from .runner import reproduce, script_main
+from .stages import ORDER, STAGES
+
+__all__ = [
+    "Context", "ORDER", "STAGES", "equal_cost_family", "min_feasible_v_max", "reproduce", "script_main",
+    "speed_lower_bound", "tangent_arc_length",
+]
