@@ -51,8 +51,8 @@ def tangent_arc_length(start: Any, goal: Any, center: Any, radius: float) -> flo
     s = float(np.clip(np.dot(c - a, e) / (L * L), 0.0, 1.0))
     if np.linalg.norm(a + s * e - c) >= r:
         return L
-    cosang = float(np.dot(a - c, b - c) / (da * db))
-    ang = math.acos(max(-1.0, min(1.0, cosang)))
+    u, v = a - c, b - c
+    ang = math.atan2(abs(float(u[0] * v[1] - u[1] * v[0])), float(np.dot(u, v)))  # well conditioned near pi
     arc = ang - math.acos(r / da) - math.acos(r / db)
     return math.sqrt(da * da - r * r) + math.sqrt(db * db - r * r) + r * max(arc, 0.0)
 
@@ -84,7 +84,7 @@ def speed_lower_bound(problem: Problem, samples: int = 7200) -> dict:
         if all(np.linalg.norm(m - c) >= R for c, R in zip(centers, radii)):
             continue
 
-        def f(x: np.ndarray) -> np.ndarray:
+        def f(x: np.ndarray, t: int = t) -> np.ndarray:
             return np.maximum(np.linalg.norm(x - a, axis=-1) / t, np.linalg.norm(x - b, axis=-1) / (T - t))
 
         lb_t = np.inf
@@ -101,7 +101,7 @@ def speed_lower_bound(problem: Problem, samples: int = 7200) -> dict:
             i = int(np.argmin(vals))
             h = 2 * np.pi / samples
 
-            def g(theta: float) -> float:
+            def g(theta: float, c: np.ndarray = c, R: float = R) -> float:
                 return float(f(c + R * np.array([math.cos(theta), math.sin(theta)])))
 
             ref = minimize_scalar(g, bounds=(th[i] - h, th[i] + h), method="bounded", options={"xatol": 1e-12})

@@ -6,8 +6,9 @@ import argparse
 import importlib.util
 import os
 import time
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, Callable, Sequence
+from typing import Any
 
 from .context import Context
 from .stages import ORDER, STAGES, write_record

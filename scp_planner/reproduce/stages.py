@@ -9,7 +9,8 @@ from __future__ import annotations
 import json
 import math
 import os
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 from ..result import Status
 from ..scenarios import PRESETS, SCENARIOS, scenario
