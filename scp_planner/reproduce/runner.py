@@ -56,6 +56,7 @@ def reproduce(out: str, *, stages: Sequence[str] = ORDER, progress: bool = True,
     try:
         for name in stages:
             t0 = time.perf_counter()
+            ctx.expect(0, name)
             script = exp / f"{name}.py" if exp is not None else None
             if script is not None and script.is_file():
                 fn: Callable = _load_script(script).run
