@@ -14,7 +14,8 @@ import importlib
 import json
 import pkgutil
 import sys
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from .problem import Problem
 from .scenarios import DEFAULT_PRESET, PRESETS, SCENARIOS, scenario

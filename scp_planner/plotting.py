@@ -7,7 +7,8 @@ writes PNG and SVG side by side.
 from __future__ import annotations
 
 import os
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -103,9 +104,9 @@ def plot_history(history: Sequence[dict], ax: Any = None, *, keys: Sequence[str]
 def _dedupe_legend(ax: Any) -> None:
     handles, labels = ax.get_legend_handles_labels()
     seen: dict[str, Any] = {}
-    for h, l in zip(handles, labels):
-        if l and not l.startswith("_") and l not in seen:
-            seen[l] = h
+    for handle, text in zip(handles, labels):
+        if text and not text.startswith("_") and text not in seen:
+            seen[text] = handle
     if seen:
         ax.legend(seen.values(), seen.keys(), fontsize=8, loc="best")
 

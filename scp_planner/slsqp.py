@@ -9,11 +9,11 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
+from .finalize import finalize
 from .guesses import initial_guess
 from .nlp import NLP
 from .problem import Problem
 from .result import Result, Status
-from .finalize import finalize
 
 # scipy SLSQP exit modes -> our statuses (anything else is a solver error)
 _MODE_STATUS = {

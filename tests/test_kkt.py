@@ -1,0 +1,75 @@
+"""KKT certificate on points where the answer is known analytically.
+
+Problem: T = 2, start (0,0), goal (2,0), one obstacle centred at (1,-0.5) with
+radius 1, waypoint checks only.  The cost is (2 + 4 beta) |p1 - (1,0)|^2 + const,
+so the unconstrained optimum (1,0) is inside the circle and the constrained optimum
+is its projection (1, 0.5) onto the circle, with keep-out multiplier mu = 2 + 4 beta.
+"""
+
+import numpy as np
+import pytest
+
+from scp_planner import Collision, Obstacle, Problem, certify, solve
+from scp_planner.nlp import NLP
+
+BETA = 0.3
+
+
+def known():
+    return Problem((0, 0), (2, 0), steps=2, beta=BETA, v_max=5.0, obstacles=(Obstacle((1, -0.5), 1.0),),
+                   collision=Collision("waypoints", 0, 0.0))
+
+
+def test_active_obstacle_optimum_and_multiplier():
+    p = known()
+    nlp = NLP(p)
+    z = p.pack([[0, 0], [1, 0.5], [2, 0]])
+    rep = certify(nlp, z)
+    assert rep.stationarity < 1e-12
+    assert rep.primal_feasibility < 1e-15
+    assert rep.complementarity < 1e-12
+    assert rep.active_set == ["point[t=1]~obstacle[0]"]
+    assert rep.mu[-1] == pytest.approx(2 + 4 * BETA, rel=1e-10)
+    assert np.all(rep.mu[:2] == 0)  # speed rows inactive
+
+
+def test_non_optimal_feasible_point_has_stationarity_residual():
+    p = known()
+    # on the circle but rotated by 0.2 rad: feasible, active, not stationary
+    a = np.pi / 2 - 0.2
+    z = p.pack([[0, 0], [1 + np.cos(a), -0.5 + np.sin(a)], [2, 0]])
+    rep = certify(NLP(p), z)
+    assert rep.primal_feasibility < 1e-12
+    assert rep.stationarity > 0.1
+
+
+def test_infeasible_point_reports_violation():
+    p = known()
+    rep = certify(NLP(p), p.pack([[0, 0], [1, 0], [2, 0]]))
+    assert rep.primal_feasibility == pytest.approx(0.5, abs=1e-12)
+
+
+def test_interior_optimum_has_no_active_rows():
+    p = Problem((0, 0), (4, 0), steps=4, beta=1.0, v_max=5.0)
+    z = p.pack(np.linspace([0, 0], [4, 0], 5))
+    rep = certify(NLP(p), z)
+    assert rep.stationarity < 1e-13 and rep.active_set == []
+
+
+def test_given_negative_multiplier_is_dual_infeasible():
+    p = known()
+    nlp = NLP(p)
+    z = p.pack([[0, 0], [1, 0.5], [2, 0]])
+    mu = np.zeros(nlp.m)
+    mu[-1] = -1.0
+    rep = certify(nlp, z, np.zeros(4), mu)
+    assert rep.dual_feasibility == pytest.approx(1.0)
+    assert rep.multiplier_source == "given"
+
+
+@pytest.mark.parametrize("method", ["scp", "slsqp"])
+def test_solvers_find_the_known_optimum(method):
+    res = solve(known(), method=method)
+    assert res.status.value == "converged"
+    assert np.allclose(res.trajectory[1], [1, 0.5], atol=1e-6)
+    assert res.kkt_estimate.mu[-1] == pytest.approx(2 + 4 * BETA, rel=1e-5)

@@ -1,0 +1,125 @@
+"""SCP: matches the SLSQP reference, certified KKT points, honest statuses, convergence behaviour."""
+
+import numpy as np
+import pytest
+
+from scp_planner import Collision, Obstacle, Problem, certify, scenario, solve
+from scp_planner.nlp import NLP
+
+CASES = [(p, b) for p in ("table1", "paper-text", "tables2-5") for b in (0.01, 0.1, 1.0)]
+
+
+@pytest.mark.parametrize("preset, beta", CASES)
+def test_scp_matches_or_beats_slsqp_with_certificate(preset, beta):
+    p = scenario("baseline", preset, beta=beta)
+    ref = solve(p, method="slsqp")
+    res = solve(p, method="scp")
+    assert res.status.value == "converged", res.message
+    assert res.objective <= ref.objective * (1 + 1e-7)
+    assert res.kkt.primal_feasibility <= 1e-9
+    # independent check: multipliers estimated by bounded least squares, not the solver's
+    indep = certify(NLP(p), p.pack(res.trajectory))
+    assert indep.stationarity <= 1e-8
+    assert indep.complementarity <= 1e-8
+    assert res.kkt.stationarity <= 1e-8  # with the solver's own (mapped / polished) multipliers
+
+
+@pytest.mark.parametrize("beta", [0.01, 0.1, 1.0])
+def test_osqp_qp_form_is_feasible_and_close(beta):
+    p = scenario("baseline", "tables2-5", beta=beta)
+    soc = solve(p, method="scp")
+    qp = solve(p, method="scp", solver="OSQP")
+    assert qp.kkt_estimate.primal_feasibility <= 1e-9
+    assert qp.metrics["max_speed"] <= p.v_max + 1e-9
+    assert abs(qp.objective - soc.objective) <= 1e-3 * abs(soc.objective)
+    assert "16-gon" in qp.info["approximation"] and "QP" in qp.info["form"]
+
+
+def test_accepted_steps_never_raise_the_merit():
+    for name in ("baseline", "two-obstacles", "offset"):
+        res = solve(scenario(name, "tables2-5", steps=12), method="scp")
+        for h in res.history:
+            if h["accepted"]:
+                assert h["merit"] <= h["merit_before"] + 1e-9 * (1 + abs(h["merit_before"]))
+
+
+def test_rejection_shrinks_the_trust_radius():
+    # continuous mode linearizes at the closest point, which is not conservative: with a huge
+    # initial box some full steps over-shoot and must be rejected.
+    obs = (Obstacle((8.1159, 8.4723), 0.8578), Obstacle((5.5722, 3.5750), 1.0943), Obstacle((3.7033, 4.1330), 1.3903))
+    p = Problem((0, 0), (10, 10), steps=10, beta=0.1, v_max=4.0, obstacles=obs, collision=Collision("continuous", 0, 0.0))
+    res = solve(p, method="scp", trust_radius=50.0)
+    rejected = [h for h in res.history if not h["accepted"]]
+    assert rejected, "expected at least one rejected step"
+    for h in rejected:
+        nxt = [g for g in res.history if g["iteration"] == h["iteration"] + 1]
+        if nxt:
+            assert nxt[0]["trust_radius"] < h["trust_radius"]
+    assert res.status.value == "converged"
+    assert res.metrics["min_clearance_continuous"] >= -1e-9
+
+
+def test_iteration_limit_is_never_converged():
+    res = solve(scenario("baseline", "tables2-5"), method="scp", max_iterations=1)
+    assert res.status.value == "iteration_limit"
+    assert res.iterations == 1 and not res.success
+
+
+def test_locally_infeasible_case():
+    # T * v_max = 14.4 > |goal - start| = 14.14, so no cheap certificate applies,
+    # but the preset needs v_max >= ~2.467
+    res = solve(scenario("baseline", "tables2-5", v_max=2.4), method="scp")
+    assert res.status.value == "infeasible"
+    assert "locally infeasible" in res.message
+    assert res.kkt.primal_feasibility > 1e-3
+
+
+def test_straight_line_certificate():
+    res = solve(scenario("baseline", "tables2-5", steps=4, v_max=3.0), method="scp")
+    assert res.status.value == "infeasible"
+    cert = res.info["certificate"]
+    assert cert["reach"] == pytest.approx(12.0) and cert["distance"] == pytest.approx(np.hypot(10, 10))
+    assert cert["reach"] < cert["distance"]
+
+
+def test_history_fields_and_time_split():
+    res = solve(scenario("baseline", "tables2-5"), method="scp")
+    keys = {"iteration", "objective", "merit", "max_violation", "trust_radius", "ratio", "accepted",
+            "penalty_weight", "subproblem_status", "subproblem_solve_time_s", "subproblem_wall_time_s", "wall_time_s"}
+    for h in res.history:
+        assert keys <= set(h)
+    assert res.info["solver_time_s"] <= res.info["cvxpy_wall_time_s"] <= res.solve_time
+
+
+def test_no_obstacles_is_one_convex_solve_exact():
+    p = Problem((0, 0), (6, 3), steps=5, beta=0.5, v_max=3.0)
+    res = solve(p, method="scp")
+    assert res.status.value == "converged"
+    assert np.allclose(res.trajectory, np.linspace((0, 0), (6, 3), 6), atol=1e-7)
+
+
+def test_user_trajectory_warm_start():
+    p = scenario("baseline", "tables2-5")
+    first = solve(p, method="scp")
+    again = solve(p, method="scp", guess=first.trajectory)
+    assert again.status.value == "converged"
+    assert again.iterations <= 2
+    assert again.objective == pytest.approx(first.objective, rel=1e-10)
+
+
+def test_other_installed_conic_solver_by_name():
+    p = scenario("baseline", "tables2-5")
+    res = solve(p, method="scp", solver="SCS")
+    ref = solve(p, method="scp")
+    assert res.status.value == "converged"  # the polish makes the low-accuracy solver exact
+    assert res.objective == pytest.approx(ref.objective, rel=1e-7)
+
+
+def test_unknown_solver_and_option_are_value_errors():
+    p = scenario("baseline")
+    with pytest.raises(ValueError, match="solver"):
+        solve(p, method="scp", solver="NOPE")
+    with pytest.raises(ValueError, match="tolerance"):
+        solve(p, method="scp", tolerance=1e-3)
+    with pytest.raises(ValueError, match="method"):
+        solve(p, method="ipopt")
