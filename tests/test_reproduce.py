@@ -228,7 +228,7 @@ def test_report_answers_the_questions(run):
     # Table 1 vs Table 2 formulations
     assert "(to the printed digits) by: `table1` " in text and "is reproduced by: `tables2-5`" in text
     # tangent-arc bound and the exact cut
-    assert "14.7117" in text
+    assert "14.7117" in text and "## Answers in brief" in text
     t1 = _rows(out, "table1_beta")
     cut = -float(_row(t1, "beta", "0.01", "scp")["min_clearance_continuous"])
     assert f"{cut * 100:.1f} cm" in text

@@ -46,7 +46,7 @@ def draw_result(res: Result, ax: Any, method: str, *, show_obstacles: bool, labe
                 transform=ax.transAxes, fontsize=7, color="tab:red")
     else:
         plotting.plot_trajectory(res.problem, res.trajectory, ax, label=f"{method.upper()} last iterate ({res.status.value})",
-                                 show_obstacles=show_obstacles, show_checked=False, color="0.5", linestyle=":",
+                                 show_obstacles=show_obstacles, show_checked=False, color="0.15", linestyle=":",
                                  marker=".")
 
 

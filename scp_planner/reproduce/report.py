@@ -358,7 +358,60 @@ def render(ctx: Context) -> str:
                       ("fig4_scenarios", "Figure 4 -- the four scenarios"),
                       ("fig5_speed", "Figure 5 -- speed limit")):
         w(f"![{cap}]({name}.png)\n")
+    L.insert(2, _summary(A, found, t1, t2, t3, t4))
     return "\n".join(L)
+
+
+def _summary(A: dict, found: dict, t1: Table, t2: Table, t3: Table, t4: Table) -> str:
+    """One line per question of the issue, from the same numbers as the sections."""
+    arc, mv, fam = A["tangent_arc"], A["min_v_max"], A["equal_cost_family"]
+    cuts = [-r.metrics["min_clearance_continuous"] for c, mm, r in t1.results if mm == "scp" and ok(r)]
+    lens = [r.metrics["path_length"] for c, mm, r in t1.results if mm == "scp" and ok(r)]
+    s4 = t2.result(4, "scp")
+    cert = s4.info.get("certificate", {})
+    sine, straight = t3.result("two-obstacles", "scp", "sine"), t3.result("two-obstacles", "scp", "straight")
+    r24s, r24l = t4.result(2.4, "scp"), t4.result(2.4, "slsqp")
+    stat = {k: [] for k in ("scp", "slsqp")}
+    for T in (t1, t2, t3, t4):
+        for _, mm, r in T.results:
+            if ok(r):
+                stat[mm].append(r.kkt_estimate.stationarity if mm == "slsqp" else r.kkt.stationarity)
+    tol = paper.CLAIMS["kkt_tolerance"]
+    d1 = A["accel_drop"].get("table1/scp", {})
+    lines = ["## Answers in brief\n"]
+    lines.append(f"- **Formulations**: Table 1 is reproduced by preset {', '.join(sorted({f'`{p}`' for p, _ in found['table1']})) or 'none'}, "
+                 f"Table 2 by {', '.join(sorted({f'`{p}`' for p, _ in found['table2']})) or 'none'} (section 1).")
+    if lens:
+        lines.append(f"- **Table 1 cuts the obstacle**: its paths ({min(lens):.4f} .. {max(lens):.4f} m, "
+                     f"{sum(v < arc['length'] for v in lens)} of {len(lens)} shorter than the collision-free bound "
+                     f"{arc['length']:.4f} m); in every row the straight segments enter the r = {arc['radius']:g} circle by "
+                     f"{100 * min(cuts):.1f} .. {100 * max(cuts):.1f} cm"
+                     + (f", and the optimum is a continuum of equal-cost points (path length "
+                        f"{fam['0.01']['path_length'][0]:.3f} .. {fam['0.01']['path_length'][1]:.3f} m at beta 0.01)"
+                        if "0.01" in fam else "") + " (section 2).")
+    tb = mv.get("tables2-5", {})
+    lines.append(f"- **v_max = 2.4**: SCP `{r24s.status.value}`, SLSQP `{r24l.status.value}`; the paper's point uses "
+                 f"max speed {paper.TABLE4[2.4]['max_speed']} > 2.4. Certified lower bounds: "
+                 + ", ".join(f"`{p}` {B['lower']:.4f}" for p, B in mv.items())
+                 + "; smallest v_max SCP solved (bisection to "
+                 f"{tb.get('tol', 1e-3):.0e}, an upper bound from a local method): "
+                 + ", ".join(f"`{p}` {B['upper']:.4f}" for p, B in mv.items())
+                 + f". The paper's \"2.5 is the minimum\" is {'wrong' if tb and tb['upper'] < 2.5 else 'not refuted'} (section 7).")
+    if cert:
+        lines.append(f"- **T = 4 at v_max = {cert['v_max']:g}**: `{s4.status.value}` -- needs "
+                     f"{cert['distance']:.4f}/4 = {cert['v_max_needed']:.4f} > {cert['v_max']:g} (section 5).")
+    lines.append(f"- **Scenario 3**: sine guess {m(sine, 'path_length')} m (the paper's 16.16, a local minimum); "
+                 f"straight guess {m(straight, 'path_length')} m, `{straight.status.value}` with exact clearance "
+                 f"{m(straight, 'min_clearance_continuous')} m (section 6).")
+    if stat["slsqp"] and stat["scp"]:
+        lines.append(f"- **KKT 1e-9**: SLSQP meets {tol:.0e} on {sum(v <= tol for v in stat['slsqp'])} of "
+                     f"{len(stat['slsqp'])} converged rows (worst {max(stat['slsqp']):.1e}); SCP on "
+                     f"{sum(v <= tol for v in stat['scp'])} of {len(stat['scp'])} (worst {max(stat['scp']):.1e}) "
+                     "(section 4).")
+    if d1:
+        lines.append(f"- **36% acceleration drop**: max-norm {d1['peak_drop_percent']:.1f}%; sum of norms "
+                     f"{-d1['sum_drop_percent']:+.1f}% change (section 8).")
+    return "\n".join(lines) + "\n"
 
 
 def _form_value(A: dict, preset: str, beta: float, key: str) -> float:
