@@ -127,8 +127,8 @@ def fig2_metrics_beta(ctx: Context, t1: Table, out: str) -> list[str]:
     plt = _plt()
     xs = [c.value for c, m, _ in t1.results if m == "scp"]
     fam = ctx.analysis.get("equal_cost_family", {})
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.2))
-    for ax, (key, pk, lab) in zip(axes, (("path_length", "path_length", "path length [m]"),
+    fig, axes = plt.subplots(1, 4, figsize=(20, 4.4))
+    for ax, (key, pk, lab) in zip(axes[:3], (("path_length", "path_length", "path length [m]"),
                                          ("peak_acceleration", "peak_acceleration", "peak acceleration [m/step^2]"),
                                          ("max_speed", "max_speed", "max speed [m/step]"))):
         _metric_panel(ax, t1, xs, key, pk, lab, logx=True)
@@ -138,6 +138,22 @@ def fig2_metrics_beta(ctx: Context, t1: Table, out: str) -> list[str]:
             ax.fill_between(xs, lo, hi, color="tab:purple", alpha=0.15, label="equal-cost range")
             ax.legend(fontsize=7)
         ax.set_xlabel("beta")
+    ax = axes[3]
+    for method, st in STYLE.items():
+        ys = []
+        for x in xs:
+            r = t1.result(x, method)
+            rep = r.kkt_estimate if method == "slsqp" else r.kkt
+            ys.append(rep.stationarity if r.status == Status.CONVERGED and rep is not None else np.nan)
+        ax.plot(xs, ys, marker=st["marker"], ls=st["linestyle"], color=st["color"], label=method.upper())
+    rows = {c.value: c.paper for c, m, _ in t1.results if m == "scp"}
+    ax.plot(xs, [float(rows[x]["kkt_residual"]) for x in xs], **PAPER_STYLE)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("beta")
+    ax.set_ylabel("KKT stationarity  max |grad L|")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
     fig.suptitle("Figure 2 -- metrics across beta (preset table1); shaded: values taken by equally optimal rotations")
     fig.tight_layout()
     return _save(fig, out, "fig2_metrics_beta")
