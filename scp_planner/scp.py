@@ -144,6 +144,7 @@ def solve_scp(
     solver_options: dict | None = None,
     verbose: bool = False,
     settings: SCPSettings | None = None,
+    store_iterates: bool = False,
 ) -> Result:
     """Solve ``problem`` by sequential convex programming.
 
@@ -175,6 +176,9 @@ def solve_scp(
         Print the per-iteration table.
     settings : SCPSettings, optional
         Full settings (the keyword arguments above override nothing when given).
+    store_iterates : bool
+        Put the iterate after each round, ``iterate`` (list of ``[x, y]``), into
+        its history record (for plots and animations).
     """
     if settings is None:
         settings = SCPSettings(
@@ -261,6 +265,8 @@ def solve_scp(
             rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": float(max(np.max(nlp.ineq(z), initial=0.0), 0.0)),
                         "ratio": None, "accepted": False, "predicted": None, "actual": None, "step_inf": 0.0,
                         "wall_time_s": time.perf_counter() - t0, "event": "; ".join(events)})
+            if store_iterates:
+                rec["iterate"] = problem.unpack(z).tolist()
             history.append(rec)
             status, message = Status.SOLVER_ERROR, f"subproblem failed in round {it}: {'; '.join(events)}"
             break
@@ -293,6 +299,8 @@ def solve_scp(
             if w >= S.penalty_max:
                 rec["wall_time_s"] = time.perf_counter() - t0
                 rec["event"] = "; ".join(events + ["stalled with positive slack at the penalty cap"])
+                if store_iterates:
+                    rec["iterate"] = problem.unpack(z).tolist()
                 history.append(rec)
                 status = Status.INFEASIBLE
                 message = (f"locally infeasible: SCP stalled at the penalty cap {S.penalty_max:.1e} with constraint "
@@ -327,6 +335,8 @@ def solve_scp(
                         rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": rep.primal_feasibility})
                         rec["wall_time_s"] = time.perf_counter() - t0
                         rec["event"] = "; ".join(events)
+                        if store_iterates:
+                            rec["iterate"] = problem.unpack(z).tolist()
                         history.append(rec)
                         status, message = Status.CONVERGED, (
                             f"converged: KKT point certified (stationarity {rep.stationarity:.1e} <= {S.kkt_tol:.0e}, "
@@ -339,6 +349,8 @@ def solve_scp(
             prev_active = key
         rec["wall_time_s"] = time.perf_counter() - t0
         rec["event"] = "; ".join(events)
+        if store_iterates:
+            rec["iterate"] = problem.unpack(z).tolist()
         history.append(rec)
         if stalled and viol <= S.feas_tol and slack <= S.feas_tol:
             # no further progress possible: judge the point as it is
