@@ -64,7 +64,7 @@ def plot_trajectory(
         if show_checked and problem.collision.mode == "sampled" and problem.obstacles:
             pts, _ = checked_points(problem, P)
             ax.plot(pts[:, 0], pts[:, 1], ".", ms=2.5, color=line.get_color(), alpha=0.7,
-                    label=f"checked points ({label})" if label else "checked points")
+                    label="checked points")
     ax.plot(*problem.start, marker="s", color="tab:green", ms=8, ls="none", label="start")
     ax.plot(*problem.goal, marker="*", color="tab:red", ms=12, ls="none", label="goal")
     ax.set_aspect("equal", adjustable="datalim")
@@ -97,6 +97,123 @@ def plot_history(history: Sequence[dict], ax: Any = None, *, keys: Sequence[str]
     ax.set_xlabel("iteration")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
+    return ax
+
+
+def plot_convergence(result: Any, ax: Any = None, *, kkt: bool = True,
+                     keys: Sequence[str] = ("merit", "max_violation", "trust_radius")) -> Any:
+    """Convergence history of a result on log axes.
+
+    Plots ``keys`` of ``result.history`` per iteration (``merit`` as merit minus
+    its final value) and, with ``kkt`` and stored iterates (SCP with
+    ``store_iterates=True``), the KKT stationarity of each iterate with estimated
+    multipliers.  Zero or missing values are left out (log axes).
+    """
+    ax = _axes(ax, (7, 4))
+    hist = result.history or []
+    present = [k for k in keys if any(h.get(k) is not None for h in hist)]
+    if hist and present:
+        plot_history(hist, ax, keys=present)
+    if kkt and hist and all("iterate" in h for h in hist):
+        from .history import kkt_per_iterate
+
+        st = np.array([r.stationarity for r in kkt_per_iterate(result)])
+        it = np.array([h["iteration"] for h in hist])
+        ax.semilogy(it, np.where(st > 0, st, np.nan), marker="s", ms=3, label="KKT stationarity (est.)")
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))
+    ax.set_xlabel("iteration")
+    ax.set_ylabel("value (log scale; zeros not drawn)")
+    ax.set_title(f"{result.method}: {result.status.value} after {result.iterations} iterations")
+    ax.grid(True, which="both", alpha=0.3)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
+    return ax
+
+
+def plot_tradeoff(
+    df: Any,
+    x: str,
+    y: str,
+    ax: Any = None,
+    *,
+    hue: str | None = None,
+    label: str | None = None,
+    marker: str = "o",
+    logx: bool = False,
+    logy: bool = False,
+) -> Any:
+    """Trade-off curve ``y`` against ``x`` from a sweep table (one line per ``hue`` value).
+
+    Rows that did not converge (``success`` False) are drawn as red crosses and
+    are not joined to the curve, so a failed case is never read as a result.
+    """
+    ax = _axes(ax, (6, 4))
+    for col in (x, y) + ((hue,) if hue else ()):
+        if col not in df.columns:
+            raise ValueError(f"{col}: not a column of the table (columns: {', '.join(map(str, df.columns))})")
+    groups = [(None, df)] if hue is None else list(df.groupby(hue, sort=True))
+    ok_col = df["success"] if "success" in df.columns else None
+    for key, g in groups:
+        g = g.sort_values(x)
+        good = g[g["success"].astype(bool)] if ok_col is not None else g
+        lab = label if hue is None else f"{hue}={key}"
+        ax.plot(good[x], good[y], marker=marker, ms=4, lw=1.4, label=lab)
+        if ok_col is not None:
+            bad = g[~g["success"].astype(bool)]
+            if len(bad):
+                ax.plot(bad[x], bad[y], "x", color="tab:red", ms=8, mew=2, label="not converged")
+    if logx:
+        ax.set_xscale("log")
+    if logy:
+        ax.set_yscale("log")
+    ax.set_xlabel(x)
+    ax.set_ylabel(y)
+    ax.grid(True, which="both", alpha=0.3)
+    _dedupe_legend(ax)
+    return ax
+
+
+def plot_halfplanes(problem: Problem, trajectory: np.ndarray, ax: Any = None, *, color: str = "tab:orange",
+                    active_color: str = "tab:red", near: float | None = None, length: float | None = None,
+                    active_tol: float = 1e-6) -> Any:
+    """The keep-out constraints linearized at ``trajectory``, as the SCP subproblem sees them.
+
+    Each keep-out row ``R - ||p - c|| <= 0`` becomes the half-plane
+    ``n . (p - c) >= R`` with ``n`` the unit vector from the centre to the checked
+    point: its boundary is the tangent to the inflated circle at ``c + R n``
+    (drawn as a short line, joined by a dotted line to its checked point; the
+    forbidden side holds the centre).  Rows whose
+    checked point is on its boundary (gap <= ``active_tol``) are drawn in
+    ``active_color``; rows within ``near`` (default ``0.3 R``) in ``color``; the
+    remaining rows are left out to keep the picture readable.
+    """
+    from .nlp import NLP
+
+    ax = _axes(ax)
+    nlp = NLP(problem)
+    if nlp.checks.size == 0:
+        return ax
+    z = problem.pack(trajectory)
+    geo = nlp.check_points(z)
+    R = nlp.checks.R
+    n, c = geo["n"], geo["c"]
+    gap = geo["dist"] - R
+    for k in range(nlp.checks.size):
+        lim = 0.3 * R[k] if near is None else near
+        if gap[k] > lim:
+            continue
+        L = length if length is not None else 0.6 * R[k]
+        q = c[k] + R[k] * n[k]
+        u = np.array([-n[k, 1], n[k, 0]])
+        seg = np.stack([q - L * u, q + L * u])
+        active = abs(gap[k]) <= active_tol
+        col = active_color if active else color
+        ax.plot([geo["p"][k, 0], q[0]], [geo["p"][k, 1], q[1]], ":", color=col, lw=0.8, alpha=0.8)
+        ax.plot(seg[:, 0], seg[:, 1], color=col, lw=1.8 if active else 1.3, alpha=0.95 if active else 0.8,
+                label="linearized keep-out, active" if active else "linearized keep-out, near")
+    ax.set_aspect("equal", adjustable="datalim")
     return ax
 
 

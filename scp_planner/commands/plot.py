@@ -1,0 +1,116 @@
+"""``scp-planner solve ... --plot out.png --animate out.gif``.
+
+Adds the two options to the existing ``solve`` sub-command and a hook in
+``cli._SOLVE_HOOKS`` that writes the files after the solve:
+
+* ``--plot``: the trajectory to scale (obstacles, margin ring, checked points,
+  start/goal) next to the convergence history; any format matplotlib writes
+  (``.png``, ``.svg``, ``.pdf``).
+* ``--animate``: a GIF of the SCP iterates, one frame per SCP round, with the
+  keep-out constraints linearized at each iterate (``--method scp`` only).
+  The solve then runs with ``store_iterates=True``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import os
+from typing import Any, Iterator
+
+_PLOT_FORMATS = (".png", ".svg", ".pdf")
+
+
+def _check_path(flag: str, path: str, exts: tuple[str, ...]) -> None:
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in exts:
+        raise ValueError(f"{flag}: file name must end in {' or '.join(exts)}, got {path!r}")
+    d = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(d):
+        raise ValueError(f"{flag}: directory {d!r} does not exist")
+
+
+def write_plot(result: Any, path: str) -> str:
+    """Trajectory (left) and convergence history (right) of ``result`` into ``path``."""
+    import matplotlib.pyplot as plt
+
+    from ..plotting import plot_convergence, plot_result
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 5.4), gridspec_kw={"width_ratios": [1.05, 1]})
+    try:
+        plot_result(result, a1, title=f"{result.method}: {result.status.value}   "
+                                      f"path {result.metrics['path_length']:.4f} m")
+        if result.history:
+            plot_convergence(result, a2)
+        else:
+            a2.set_axis_off()
+            a2.text(0.5, 0.5, "no iteration history", ha="center", va="center", transform=a2.transAxes)
+        fig.tight_layout()
+        fig.savefig(path, dpi=130, bbox_inches="tight")
+    finally:
+        plt.close(fig)
+    return path
+
+
+def solve_hook(args: argparse.Namespace, result: Any) -> None:
+    """``cli._SOLVE_HOOKS`` entry: write ``--plot`` and ``--animate`` files."""
+    import sys
+
+    if getattr(args, "plot", None):
+        write_plot(result, args.plot)
+        print(f"wrote {args.plot}", file=sys.stderr)
+    if getattr(args, "animate", None):
+        from ..animation import animate_scp
+        from ..guesses import initial_guess
+
+        opts = _CLI.solver_options_from_args(args, "scp", result.problem) if _CLI else {}
+        n = animate_scp(result, args.animate, initial=initial_guess(result.problem, opts.get("guess", "sine")))
+        print(f"wrote {args.animate} ({n} frames, one per SCP iteration)", file=sys.stderr)
+
+
+_CLI: Any = None
+
+
+@contextlib.contextmanager
+def _with_iterates(cli: Any) -> Iterator[None]:
+    """Make ``cli.cmd_solve`` pass ``store_iterates=True`` (cli.py has no option hook)."""
+    orig = cli.solver_options_from_args
+
+    def patched(args: argparse.Namespace, method: str, problem: Any) -> dict:
+        opts = orig(args, method, problem)
+        if method == "scp":
+            opts["store_iterates"] = True
+        return opts
+
+    cli.solver_options_from_args = patched
+    try:
+        yield
+    finally:
+        cli.solver_options_from_args = orig
+
+
+def register(subparsers: Any, cli: Any) -> None:
+    """Add ``--plot`` and ``--animate`` to ``solve`` and register the hook."""
+    global _CLI
+    _CLI = cli
+    p = subparsers.choices["solve"]
+    p.add_argument("--plot", default=None, metavar="OUT.png",
+                   help="write the trajectory and convergence plot (png/svg/pdf)")
+    p.add_argument("--animate", default=None, metavar="OUT.gif",
+                   help="write a GIF of the SCP iterates, one frame per iteration (--method scp)")
+    solve_func = p.get_default("func")
+
+    def solve_with_plots(args: argparse.Namespace) -> int:
+        if args.plot:
+            _check_path("--plot", args.plot, _PLOT_FORMATS)
+        if args.animate:
+            _check_path("--animate", args.animate, (".gif",))
+            if args.method != "scp":
+                raise ValueError("--animate: needs --method scp (SLSQP does not expose its iterates)")
+            with _with_iterates(cli):
+                return solve_func(args)
+        return solve_func(args)
+
+    p.set_defaults(func=solve_with_plots)
+    if solve_hook not in cli._SOLVE_HOOKS:
+        cli._SOLVE_HOOKS.append(solve_hook)
