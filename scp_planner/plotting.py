@@ -53,8 +53,13 @@ def plot_trajectory(
     marker: str = "o",
     linestyle: str = "-",
     title: str | None = None,
+    show_endpoints: bool = True,
 ) -> Any:
-    """Trajectory with obstacles to scale, equal axes, start/goal and the checked points."""
+    """Trajectory with obstacles to scale, equal axes, start/goal and the checked points.
+
+    ``trajectory=None`` draws only the scene.  When overlaying several
+    trajectories pass ``show_obstacles=False, show_endpoints=False`` after the first.
+    """
     ax = _axes(ax)
     if show_obstacles:
         plot_obstacles(problem, ax)
@@ -65,8 +70,9 @@ def plot_trajectory(
             pts, _ = checked_points(problem, P)
             ax.plot(pts[:, 0], pts[:, 1], ".", ms=2.5, color=line.get_color(), alpha=0.7,
                     label="checked points")
-    ax.plot(*problem.start, marker="s", color="tab:green", ms=8, ls="none", label="start")
-    ax.plot(*problem.goal, marker="*", color="tab:red", ms=12, ls="none", label="goal")
+    if show_endpoints:
+        ax.plot(*problem.start, marker="s", color="tab:green", ms=8, ls="none", label="start")
+        ax.plot(*problem.goal, marker="*", color="tab:red", ms=12, ls="none", label="goal")
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
@@ -146,8 +152,8 @@ def plot_tradeoff(
 ) -> Any:
     """Trade-off curve ``y`` against ``x`` from a sweep table (one line per ``hue`` value).
 
-    Rows that did not converge (``success`` False) are drawn as red crosses and
-    are not joined to the curve, so a failed case is never read as a result.
+    Rows that did not converge (``success`` False) are marked by a dotted red
+    vertical line at their ``x`` (their ``y`` is not a result and is not drawn).
     """
     ax = _axes(ax, (6, 4))
     for col in (x, y) + ((hue,) if hue else ()):
@@ -162,8 +168,8 @@ def plot_tradeoff(
         ax.plot(good[x], good[y], marker=marker, ms=4, lw=1.4, label=lab)
         if ok_col is not None:
             bad = g[~g["success"].astype(bool)]
-            if len(bad):
-                ax.plot(bad[x], bad[y], "x", color="tab:red", ms=8, mew=2, label="not converged")
+            for xv in bad[x]:
+                ax.axvline(xv, color="tab:red", ls=":", lw=1.2, alpha=0.8, label="not converged (no result)")
     if logx:
         ax.set_xscale("log")
     if logy:
@@ -217,14 +223,22 @@ def plot_halfplanes(problem: Problem, trajectory: np.ndarray, ax: Any = None, *,
     return ax
 
 
-def _dedupe_legend(ax: Any) -> None:
+def legend(ax: Any, *, outside: bool = False, fontsize: float = 8) -> Any:
+    """One legend entry per label (overlaid plots repeat 'start', 'obstacle', ...);
+    ``outside`` puts it right of the axes.  Returns ``ax``."""
     handles, labels = ax.get_legend_handles_labels()
     seen: dict[str, Any] = {}
     for h, l in zip(handles, labels):
         if l and not l.startswith("_") and l not in seen:
             seen[l] = h
     if seen:
-        ax.legend(seen.values(), seen.keys(), fontsize=8, loc="best")
+        kw = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0)} if outside else {"loc": "best"}
+        ax.legend(seen.values(), seen.keys(), fontsize=fontsize, **kw)
+    return ax
+
+
+def _dedupe_legend(ax: Any) -> None:
+    legend(ax)
 
 
 def save(fig: Any, path_stem: str, formats: Sequence[str] = ("png", "svg"), dpi: int = 150) -> list[str]:
