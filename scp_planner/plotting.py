@@ -7,7 +7,8 @@ writes PNG and SVG side by side.
 from __future__ import annotations
 
 import os
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
@@ -228,9 +229,9 @@ def legend(ax: Any, *, outside: bool = False, fontsize: float = 8) -> Any:
     ``outside`` puts it right of the axes.  Returns ``ax``."""
     handles, labels = ax.get_legend_handles_labels()
     seen: dict[str, Any] = {}
-    for h, l in zip(handles, labels):
-        if l and not l.startswith("_") and l not in seen:
-            seen[l] = h
+    for handle, lab in zip(handles, labels):
+        if lab and not lab.startswith("_") and lab not in seen:
+            seen[lab] = handle
     if seen:
         kw = {"loc": "upper left", "bbox_to_anchor": (1.02, 1.0)} if outside else {"loc": "best"}
         ax.legend(seen.values(), seen.keys(), fontsize=fontsize, **kw)

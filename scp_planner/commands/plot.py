@@ -16,7 +16,8 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
-from typing import Any, Iterator
+from collections.abc import Iterator
+from typing import Any
 
 _PLOT_FORMATS = (".png", ".svg", ".pdf")
 

@@ -1,0 +1,124 @@
+"""Plots, per-iterate history, the GIF of SCP iterates and the solve --plot/--animate options."""
+
+from __future__ import annotations
+
+import json
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from PIL import Image  # noqa: E402
+
+from scp_planner import NLP, scenario, solve  # noqa: E402
+from scp_planner.animation import animate_scp  # noqa: E402
+from scp_planner.cli import main  # noqa: E402
+from scp_planner.history import history_frame, iterates, kkt_per_iterate  # noqa: E402
+from scp_planner.plotting import plot_convergence, plot_halfplanes, plot_tradeoff, plot_trajectory  # noqa: E402
+from scp_planner.sweep import sweep  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def scp_iterates():
+    # beta = 1 under the table1 preset takes several rounds before the polish
+    return solve(scenario("two-obstacles", "table1", beta=1.0), method="scp", store_iterates=True)
+
+
+def test_store_iterates_records_every_round(scp_iterates):
+    res = scp_iterates
+    assert res.success and len(res.history) == res.iterations >= 3
+    Ps = iterates(res)
+    assert len(Ps) == len(res.history)
+    assert all(P.shape == (res.problem.steps + 1, 2) for P in Ps)
+    np.testing.assert_array_equal(Ps[-1], res.trajectory)  # the last record is the returned point
+    nlp = NLP(res.problem)
+    for h, P in zip(res.history, Ps):  # each record's objective is the objective of its iterate
+        assert abs(nlp.objective(res.problem.pack(P)) - h["objective"]) <= 1e-9 * abs(h["objective"])
+    json.dumps(res.to_dict())  # iterates stay JSON-ready
+
+
+def test_iterates_are_off_by_default():
+    res = solve(scenario("baseline"), method="scp")
+    assert res.history and all("iterate" not in h for h in res.history)
+    with pytest.raises(ValueError, match="store_iterates"):
+        iterates(res)
+
+
+def test_kkt_per_iterate_ends_at_the_certificate(scp_iterates):
+    reps = kkt_per_iterate(scp_iterates)
+    assert reps[-1].stationarity <= 1e-8
+    assert reps[0].stationarity > 1e-3  # the first iterate is not a KKT point
+    df = history_frame(scp_iterates)
+    assert "iterate" not in df.columns and np.allclose(df["kkt_stationarity"], [r.stationarity for r in reps])
+
+
+def test_halfplanes_are_tangent_to_the_inflated_circle():
+    pb = scenario("baseline", "tables2-5")
+    res = solve(pb)
+    fig, ax = plt.subplots()
+    plot_halfplanes(pb, res.trajectory, ax)
+    c, R = np.array(pb.obstacles[0].center), pb.obstacles[0].radius + pb.collision.margin
+    tangents = [ln for ln in ax.get_lines() if ln.get_linestyle() == "-"]
+    assert tangents
+    labels = {ln.get_label() for ln in tangents}
+    assert "linearized keep-out, active" in labels  # the optimum touches the margin ring
+    for ln in tangents:
+        (x0, x1), (y0, y1) = ln.get_xdata(), ln.get_ydata()
+        p, q = np.array([x0, y0]), np.array([x1, y1])
+        mid, d = (p + q) / 2, q - p
+        assert abs(np.linalg.norm(mid - c) - R) < 1e-9  # touches the circle ...
+        assert abs(np.dot(mid - c, d)) < 1e-9  # ... at a right angle to the radius
+    plt.close(fig)
+
+
+def test_plot_functions_take_and_return_ax(scp_iterates):
+    fig, axes = plt.subplots(1, 3)
+    assert plot_trajectory(scp_iterates.problem, scp_iterates.trajectory, axes[0]) is axes[0]
+    assert plot_convergence(scp_iterates, axes[1]) is axes[1]
+    labels = axes[1].get_legend_handles_labels()[1]
+    assert "KKT stationarity (est.)" in labels and axes[1].get_yscale() == "log"
+    df = sweep({"v_max": [1.0, 2.5, 3.0]}, workers=1, progress=False)
+    assert plot_tradeoff(df, "v_max", "path_length", axes[2]) is axes[2]
+    curve = axes[2].get_lines()[0]
+    assert list(curve.get_xdata()) == [2.5, 3.0]  # the infeasible case is not drawn as a result
+    assert any(ln.get_label() == "not converged (no result)" for ln in axes[2].get_lines())
+    with pytest.raises(ValueError, match="nope"):
+        plot_tradeoff(df, "v_max", "nope")
+    plt.close(fig)
+
+
+def test_animate_writes_one_frame_per_iteration(scp_iterates, tmp_path):
+    out = tmp_path / "a.gif"
+    n = animate_scp(scp_iterates, str(out), fps=4, dpi=50)
+    assert n == len(scp_iterates.history)
+    with Image.open(out) as im:
+        assert im.n_frames == n
+
+
+def test_cli_plot_and_animate(tmp_path, capsys):
+    png, gif, js = tmp_path / "o.png", tmp_path / "o.gif", tmp_path / "o.json"
+    rc = main(["solve", "--scenario", "baseline", "--preset", "tables2-5",
+               "--plot", str(png), "--animate", str(gif), "--out", str(js)])
+    assert rc == 0
+    hist = json.loads(js.read_text())["history"]
+    with Image.open(gif) as im:
+        assert im.n_frames == len(hist) >= 3
+    with Image.open(png) as im:
+        assert im.format == "PNG" and im.size[0] > 800 and im.size[1] > 400
+    # main() rebuilds the parser each call: the hook must not be registered twice
+    from scp_planner import cli
+
+    assert sum(h.__name__ == "solve_hook" for h in cli._SOLVE_HOOKS) == 1
+
+
+def test_cli_plot_with_slsqp_and_bad_paths(tmp_path, capsys):
+    png = tmp_path / "s.png"
+    assert main(["solve", "--scenario", "baseline", "--method", "slsqp", "--plot", str(png)]) == 0
+    assert png.stat().st_size > 0
+    assert main(["solve", "--method", "slsqp", "--animate", str(tmp_path / "x.gif")]) == 2
+    assert "--animate: needs --method scp" in capsys.readouterr().err
+    assert main(["solve", "--animate", str(tmp_path / "x.png")]) == 2
+    assert main(["solve", "--plot", str(tmp_path / "missing" / "x.png")]) == 2
+    assert "does not exist" in capsys.readouterr().err
