@@ -26,7 +26,8 @@ def _axes(ax: Any = None, figsize: tuple[float, float] = (6, 6)) -> Any:
 
 
 def plot_obstacles(problem: Problem, ax: Any = None, *, t: float = 0.0, color: str = "0.35") -> Any:
-    """Obstacles to scale at time ``t`` (filled nominal circle, dashed margin ring)."""
+    """Obstacles to scale at time ``t`` (filled nominal circle, dashed margin ring;
+    moving obstacles: see :func:`plot_moving_obstacles`)."""
     from matplotlib.patches import Circle
 
     ax = _axes(ax)
@@ -38,6 +39,31 @@ def plot_obstacles(problem: Problem, ax: Any = None, *, t: float = 0.0, color: s
         if m > 0:
             ax.add_patch(Circle(c, o.radius + m, fill=False, ls="--", edgecolor=color, lw=0.8,
                                 label=f"margin {m:g} m" if i == 0 else None))
+    ax.set_aspect("equal", adjustable="datalim")
+    return ax
+
+
+def plot_moving_obstacles(problem: Problem, ax: Any = None, *, color: str = "0.35") -> Any:
+    """Moving obstacles: faint outlines of the inflated circle at every waypoint time
+    ``t = 0..T`` and the track of the centre (the robot's waypoint ``t`` must clear
+    the outline ``t``)."""
+    from matplotlib.patches import Circle
+
+    ax = _axes(ax)
+    ts = np.arange(problem.steps + 1, dtype=float)
+    m = problem.collision.margin
+    first = True
+    for o in problem.obstacles:
+        if not o.moving:
+            continue
+        cs = o.center_at(ts)
+        ax.plot(cs[:, 0], cs[:, 1], ":", color=color, lw=1.0, marker=".", ms=3,
+                label="obstacle centre track (t = 0..T)" if first else None)
+        for t, c in zip(ts[1:], cs[1:]):
+            ax.add_patch(Circle(c, o.radius + m, fill=False, edgecolor=color, lw=0.6, alpha=0.35,
+                                label="obstacle at waypoint time t" if first else None))
+            ax.annotate(f"{t:g}", c, fontsize=6, color=color, ha="center", va="center")
+            first = False
     ax.set_aspect("equal", adjustable="datalim")
     return ax
 
@@ -64,9 +90,14 @@ def plot_trajectory(
     ax = _axes(ax)
     if show_obstacles:
         plot_obstacles(problem, ax)
+        if any(o.moving for o in problem.obstacles):
+            plot_moving_obstacles(problem, ax)
     if trajectory is not None:
         P = np.asarray(trajectory, dtype=float)
         (line,) = ax.plot(P[:, 0], P[:, 1], linestyle=linestyle, marker=marker, ms=4, lw=1.6, color=color, label=label)
+        if show_obstacles and any(o.moving for o in problem.obstacles):  # match waypoint t to obstacle t
+            for t, p in enumerate(P[1:-1], start=1):
+                ax.annotate(str(t), p, xytext=(4, -8), textcoords="offset points", fontsize=7, color=line.get_color())
         if show_checked and problem.collision.mode == "sampled" and problem.obstacles:
             pts, _ = checked_points(problem, P)
             ax.plot(pts[:, 0], pts[:, 1], ".", ms=2.5, color=line.get_color(), alpha=0.7,

@@ -122,3 +122,18 @@ def test_cli_plot_with_slsqp_and_bad_paths(tmp_path, capsys):
     assert main(["solve", "--animate", str(tmp_path / "x.png")]) == 2
     assert main(["solve", "--plot", str(tmp_path / "missing" / "x.png")]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_moving_obstacle_drawn_at_every_waypoint_time():
+    from matplotlib.patches import Circle
+
+    from scp_planner import Collision, Obstacle, Problem
+
+    pb = Problem(start=(0, 0), goal=(10, 10), steps=10, obstacles=[Obstacle((8, 2), 1.5, velocity=(-0.6, 0.6))],
+                 collision=Collision("continuous", 0, 0.1))
+    fig, ax = plt.subplots()
+    plot_trajectory(pb, None, ax)
+    centres = sorted(tuple(np.round(p.center, 9)) for p in ax.patches if isinstance(p, Circle) and not p.get_fill())
+    expected = sorted(tuple(np.round(pb.obstacles[0].center_at(t), 9)) for t in range(pb.steps + 1))
+    assert centres == expected  # margin ring at t=0 plus one outline per later waypoint time
+    plt.close(fig)
