@@ -137,3 +137,10 @@ def test_moving_obstacle_drawn_at_every_waypoint_time():
     expected = sorted(tuple(np.round(pb.obstacles[0].center_at(t), 9)) for t in range(pb.steps + 1))
     assert centres == expected  # margin ring at t=0 plus one outline per later waypoint time
     plt.close(fig)
+
+
+def test_cli_animate_without_iterations_warns_and_keeps_the_status(tmp_path, capsys):
+    gif = tmp_path / "none.gif"
+    rc = main(["solve", "--scenario", "baseline", "--steps", "4", "--animate", str(gif)])
+    assert rc == 1  # certified infeasible before any iteration: a result, not bad input
+    assert not gif.exists() and "no SCP iterations" in capsys.readouterr().err

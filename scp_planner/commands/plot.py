@@ -60,7 +60,10 @@ def solve_hook(args: argparse.Namespace, result: Any) -> None:
     if getattr(args, "plot", None):
         write_plot(result, args.plot)
         print(f"wrote {args.plot}", file=sys.stderr)
-    if getattr(args, "animate", None):
+    if getattr(args, "animate", None) and not result.history:
+        print(f"warning: --animate: no SCP iterations to show ({result.status.value}: {result.message}); "
+              f"{args.animate} not written", file=sys.stderr)
+    elif getattr(args, "animate", None):
         from ..animation import animate_scp
         from ..guesses import initial_guess
 
