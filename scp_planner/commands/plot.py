@@ -8,7 +8,9 @@ Adds the two options to the existing ``solve`` sub-command and a hook in
   (``.png``, ``.svg``, ``.pdf``).
 * ``--animate``: a GIF of the SCP iterates, one frame per SCP round, with the
   keep-out constraints linearized at each iterate (``--method scp`` only).
-  The solve then runs with ``store_iterates=True``.
+
+With either option an SCP solve runs with ``store_iterates=True`` (the plot then
+shows the KKT stationarity of every iterate).
 """
 
 from __future__ import annotations
@@ -111,7 +113,8 @@ def register(subparsers: Any, cli: Any) -> None:
             _check_path("--animate", args.animate, (".gif",))
             if args.method != "scp":
                 raise ValueError("--animate: needs --method scp (SLSQP does not expose its iterates)")
-            with _with_iterates(cli):
+        if (args.plot or args.animate) and args.method == "scp":
+            with _with_iterates(cli):  # iterates give the KKT residual per iteration in the plot
                 return solve_func(args)
         return solve_func(args)
 
