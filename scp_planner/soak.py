@@ -250,3 +250,40 @@ def write_csv(path: str, rows: list[dict]) -> None:
                 w.writerow({k: (repr(v) if isinstance(v, float) and math.isfinite(v) else v) for k, v in r.items()})
     except OSError as exc:
         raise ValueError(f"--out: cannot write {path!r} ({exc.strerror or exc})") from None
+
+
+_INT_FIELDS = {"index", "seed", "iterations", "steps", "obstacles", "moving", "points_per_segment"}
+_FLOAT_FIELDS = {"objective", "solve_time_s", "margin", "beta", "v_max", "speed_factor", "viol_boundary", "viol_speed",
+                 "viol_keepout"}
+_BOOL_FIELDS = {"feasible", "kkt_ok", "false_success", "false_certificate", "certified"}
+
+
+def read_csv(path: str) -> list[dict]:
+    """Rows written by :func:`write_csv`, with their types restored."""
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            raw = list(csv.DictReader(fh))
+    except OSError as exc:
+        raise ValueError(f"csv: cannot read {path!r} ({exc.strerror or exc})") from None
+    rows = []
+    for r in raw:
+        row: dict[str, Any] = {}
+        for k, v in r.items():
+            if v == "" or v is None:
+                row[k] = None
+            elif k in _INT_FIELDS:
+                row[k] = int(v)
+            elif k in _FLOAT_FIELDS:
+                row[k] = float(v)
+            elif k in _BOOL_FIELDS:
+                row[k] = v == "True"
+            else:
+                row[k] = v
+        rows.append(row)
+    return rows
+
+
+def summary_from_csv(paths: Sequence[str], seed: int = 0) -> SoakSummary:
+    """One :class:`SoakSummary` over the rows of several soak CSVs (e.g. an SCP run and an SLSQP run)."""
+    rows = [r for p in paths for r in read_csv(p)]
+    return SoakSummary(n=len({r["index"] for r in rows}), seed=seed, rows=rows)

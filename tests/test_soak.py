@@ -124,3 +124,16 @@ def test_soak_ci_subset(tmp_path, capsys):
     assert "converged" in statuses and "infeasible" in statuses  # the subset exercises both outcomes
     for label in ("false_success", "false_certificate", "exception"):
         assert re.search(rf"^{label}\s+0$", text, re.M), text
+
+
+def test_csv_round_trip_and_combined_table(tmp_path):
+    from scp_planner.soak import read_csv, summary_from_csv, write_csv
+
+    a = soak(3, 2, methods=["scp"])
+    b = soak(3, 2, methods=["slsqp"])
+    write_csv(str(tmp_path / "a.csv"), a.rows)
+    write_csv(str(tmp_path / "b.csv"), b.rows)
+    back = read_csv(str(tmp_path / "a.csv"))
+    assert [r["objective"] for r in back] == [r["objective"] for r in a.rows]  # floats round-trip exactly
+    both = summary_from_csv([str(tmp_path / "a.csv"), str(tmp_path / "b.csv")], seed=2)
+    assert both.n == 3 and "scenes solved by both methods: 3" in both.table()
