@@ -18,7 +18,7 @@ import time
 import traceback
 from collections import Counter
 from collections.abc import Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -176,7 +176,8 @@ class SoakSummary:
 
 
 def soak(n: int = 1000, seed: int = 0, *, workers: int = 1, methods: Sequence[str] = METHODS,
-         out: str | None = None, progress: bool = False, slsqp_every: int = 1) -> SoakSummary:
+         out: str | None = None, progress: bool = False, slsqp_every: int = 1,
+         executor: Executor | None = None) -> SoakSummary:
     """Solve ``n`` seeded random scenes with each method and audit every result.
 
     Parameters
@@ -195,6 +196,9 @@ def soak(n: int = 1000, seed: int = 0, *, workers: int = 1, methods: Sequence[st
         Print a progress line every 50 scenes.
     slsqp_every : int
         Run SLSQP (the slow dense reference) only on scenes whose index is a multiple of this.
+    executor : concurrent.futures.Executor, optional
+        Run the cases here instead (e.g. a Dask ``Client(...).get_executor()``, as for
+        :func:`scp_planner.sweep.sweep`); it is used, not shut down.
 
     Returns
     -------
@@ -217,10 +221,12 @@ def soak(n: int = 1000, seed: int = 0, *, workers: int = 1, methods: Sequence[st
     cases = [c for c in cases if c["methods"]]
     t0 = time.perf_counter()
     rows: list[dict] = []
-    for j, case_rows in enumerate(_map(cases, int(workers))):
+    if executor is not None and not isinstance(executor, Executor):
+        raise ValueError(f"executor: expected a concurrent.futures.Executor, got {type(executor).__name__}")
+    for j, case_rows in enumerate(_map(cases, int(workers), executor)):
         rows.extend(case_rows)
         if progress and (j + 1) % 50 == 0:
-            print(f"  {j + 1}/{n} scenes", flush=True)
+            print(f"  {j + 1}/{len(cases)} scenes", flush=True)
     rows.sort(key=lambda r: (r["index"], methods.index(r["method"]) if r["method"] in methods else 99))
     summary = SoakSummary(n=int(n), seed=int(seed), rows=rows, wall_time_s=time.perf_counter() - t0)
     if out:
@@ -228,16 +234,27 @@ def soak(n: int = 1000, seed: int = 0, *, workers: int = 1, methods: Sequence[st
     return summary
 
 
-def _map(cases: list[dict], workers: int) -> Iterable[list[dict]]:
-    if workers == 1:
-        return map(run_case, cases)
-    pool = ProcessPoolExecutor(max_workers=workers)
-
-    def gen():
-        with pool:
-            yield from pool.map(run_case, cases, chunksize=max(1, min(20, len(cases) // (4 * workers) or 1)))
-
-    return gen()
+def _map(cases: list[dict], workers: int, executor: Executor | None = None) -> Iterable[list[dict]]:
+    """Rows of every case, in completion order.  A worker that dies (native crash, killed)
+    gives ``exception`` rows for its case instead of ending the soak."""
+    if executor is None and workers == 1:
+        yield from map(run_case, cases)
+        return
+    own = executor is None
+    ex = ProcessPoolExecutor(max_workers=workers) if own else executor
+    try:
+        futures = {ex.submit(run_case, c): c for c in cases}
+        for fut in as_completed(futures):
+            c = futures[fut]
+            try:
+                yield fut.result()
+            except Exception as exc:  # the worker itself failed
+                yield [{"index": c["index"], "seed": c["seed"], "method": m, "status": "exception",
+                        "solve_time_s": float("nan"), "message": f"worker failed: {type(exc).__name__}: {exc}"}
+                       for m in c["methods"]]
+    finally:
+        if own:
+            ex.shutdown(wait=True, cancel_futures=True)
 
 
 def write_csv(path: str, rows: list[dict]) -> None:

@@ -137,3 +137,21 @@ def test_csv_round_trip_and_combined_table(tmp_path):
     assert [r["objective"] for r in back] == [r["objective"] for r in a.rows]  # floats round-trip exactly
     both = summary_from_csv([str(tmp_path / "a.csv"), str(tmp_path / "b.csv")], seed=2)
     assert both.n == 3 and "scenes solved by both methods: 3" in both.table()
+
+
+def test_soak_runs_on_any_executor_and_survives_a_dead_worker():
+    from concurrent.futures import Future, ThreadPoolExecutor
+
+    with ThreadPoolExecutor(2) as ex:
+        s = soak(3, 5, methods=["scp"], executor=ex)
+    assert [r["index"] for r in s.rows] == [0, 1, 2] and s.ok
+
+    class DeadWorkers(ThreadPoolExecutor):
+        def submit(self, fn, *a, **k):
+            f = Future()
+            f.set_exception(RuntimeError("worker killed"))
+            return f
+
+    with DeadWorkers(1) as ex:
+        s = soak(2, 5, methods=["scp"], executor=ex)
+    assert not s.ok and all(r["status"] == "exception" and "worker killed" in r["message"] for r in s.rows)
