@@ -145,7 +145,7 @@ class Collision:
     margin: float = 0.0
 
     def __post_init__(self) -> None:
-        if self.mode not in COLLISION_MODES:
+        if not isinstance(self.mode, str) or self.mode not in COLLISION_MODES:
             raise ValueError(
                 f"collision.mode: must be one of {', '.join(COLLISION_MODES)}, got {_short(self.mode)}"
             )

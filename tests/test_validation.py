@@ -94,6 +94,7 @@ def test_start_outside_moving_obstacle_at_t0_is_accepted():
     [
         ("collision.mode", dict(mode="exact")),
         ("collision.mode", dict(mode=["sampled"])),
+        ("collision.mode", dict(mode=np.array([1, 2]))),
         ("collision.points_per_segment", dict(mode="sampled", points_per_segment=0)),
         ("collision.points_per_segment", dict(mode="sampled", points_per_segment="4")),
         ("collision.points_per_segment", dict(mode="sampled", points_per_segment=2.5)),
