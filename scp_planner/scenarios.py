@@ -38,6 +38,13 @@ SCENARIOS: dict[str, dict[str, Any]] = {
         "goal": (10.0, 0.0),
         "obstacles": [((3.0, 3.0), 1.5)],
     },
+    "crossing": {
+        "description": "circle r=1.5 moving from (8.5,1) by (-1.2,1.2) per step across the straight path (future work, Section 7.2)",
+        "start": (0.0, 0.0),
+        "goal": (10.0, 10.0),
+        # (centre at t=0, radius, velocity per time step): c(t) = centre + velocity * t
+        "obstacles": [((8.5, 1.0), 1.5, (-1.2, 1.2))],
+    },
 }
 
 PRESETS: dict[str, dict[str, Any]] = {
@@ -93,6 +100,8 @@ def scenario(
         steps=steps,
         beta=beta,
         v_max=v_max,
-        obstacles=tuple(Obstacle(center=c, radius=r) for c, r in s["obstacles"]),
+        obstacles=tuple(
+            Obstacle(center=o[0], radius=o[1], velocity=o[2] if len(o) > 2 else (0.0, 0.0)) for o in s["obstacles"]
+        ),
         collision=PRESETS[preset]["collision"],
     )
