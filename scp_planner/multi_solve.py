@@ -1,0 +1,374 @@
+"""Solving several robots together: SCP (one convex program per round), SLSQP, and the
+one-robot-at-a-time baseline.
+
+The SCP loop follows :mod:`scp_planner.scp` (ratio test on the exact l1 merit,
+box trust region, penalty raised x10 while slack persists on an unlimited step,
+active-set Newton polish, status judged by an independent certificate); the only
+difference is the stacked model of :mod:`scp_planner.multi_nlp` /
+:mod:`scp_planner.multi_convex`.  History records have the fields documented in
+:mod:`scp_planner.scp` so :func:`scp_planner.scp.format_history` prints them.
+"""
+
+from __future__ import annotations
+
+import inspect
+import time
+import warnings
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize
+
+from .convex import installed_solvers
+from .guesses import sine_guess, straight_guess
+from .kkt import certify, estimate_multipliers
+from .multi import MultiProblem
+from .multi_convex import MultiSubproblem
+from .multi_nlp import MultiNLP
+from .multi_result import MultiResult, finalize_multi
+from .polish import polish
+from .result import Status
+from .scp import SCPSettings, straight_line_certificate
+
+MULTI_METHODS = ("scp", "slsqp", "independent")
+MULTI_GUESSES = ("sine", "straight", "independent")
+
+
+def multi_guess(problem: MultiProblem, guess: Any = "sine") -> np.ndarray:
+    """Initial trajectories ``(R, T+1, 2)``.
+
+    ``'sine'``: the paper's sine guess for every robot with the sign of the
+    amplitude alternating (robot 0: +3 m, robot 1: -3 m, ...), so robots that swap
+    ends do not start on the same curve; ``'straight'``: straight lines;
+    ``'independent'``: each robot solved alone (SCP, obstacles only, separation
+    ignored); or an array of shape ``(R, T+1, 2)`` (endpoints are reset).
+    """
+    probs = problem.robot_problems()
+    if isinstance(guess, str):
+        if guess == "sine":
+            return np.array([sine_guess(p, 3.0 * (-1) ** r) for r, p in enumerate(probs)])
+        if guess == "straight":
+            return np.array([straight_guess(p) for p in probs])
+        if guess == "independent":
+            return solve_independent(problem).trajectories
+        raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(MULTI_GUESSES)} or pass an array)")
+    try:
+        P = np.array(guess, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError("guess: expected an (R, T+1, 2) array of numbers") from None
+    shape = (problem.n_robots, problem.n_waypoints, 2)
+    if P.shape != shape:
+        raise ValueError(f"guess: expected shape {shape}, got {P.shape}")
+    if not np.all(np.isfinite(P)):
+        raise ValueError("guess: contains NaN or inf")
+    for r, p in enumerate(probs):
+        P[r, 0], P[r, -1] = p.start, p.goal
+    return P
+
+
+class _Merit:
+    """``J(z) + w * (sum max(0, ||d|| - v) + sum max(0, g_geo))``."""
+
+    def __init__(self, nlp: MultiNLP):
+        self.nlp = nlp
+
+    def violation(self, z: np.ndarray) -> float:
+        nlp = self.nlp
+        Z = z.reshape(nlp.R, 2, nlp.N)
+        d = np.diff(Z, axis=2)
+        spd = np.maximum(0.0, np.hypot(d[:, 0], d[:, 1]).ravel() - nlp.v_rows)
+        _, _, g = nlp.geometric_rows(z)
+        return float(spd.sum() + np.maximum(g, 0.0).sum())
+
+    def __call__(self, z: np.ndarray, w: float) -> float:
+        return self.nlp.objective(z) + w * self.violation(z)
+
+
+def solve_multi_scp(
+    problem: MultiProblem,
+    *,
+    solver: str = "CLARABEL",
+    guess: Any = "sine",
+    max_iterations: int = 100,
+    trust_radius: float | None = None,
+    penalty: float = 1e2,
+    penalty_max: float = 1e6,
+    feas_tol: float = 1e-9,
+    kkt_tol: float = 1e-8,
+    polish_kkt: bool = True,
+    solver_options: dict | None = None,
+    verbose: bool = False,
+) -> MultiResult:
+    """Plan all robots together by sequential convex programming.
+
+    Parameters are those of :func:`scp_planner.scp.solve_scp` (a conic ``solver`` is
+    required); ``guess`` is resolved by :func:`multi_guess`.  ``converged`` means
+    the independent check passed: max violation <= ``feas_tol`` over speed, keep-out
+    and separation rows, and KKT residuals <= ``kkt_tol``.
+    """
+    S = SCPSettings(max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty,
+                    penalty_max=penalty_max, feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt)
+    nlp = MultiNLP(problem)
+    t0 = time.perf_counter()
+    info: dict[str, Any] = {"settings": asdict(S), "n_robots": problem.n_robots, "n_vars": nlp.n,
+                            "rows": {"speed": nlp.n_speed, "keepout": nlp.n_keepout, "separation": nlp.n_sep}}
+    P0 = multi_guess(problem, guess)
+    z = problem.pack(P0)
+    for r, p in enumerate(problem.robot_problems()):
+        cert = straight_line_certificate(p)
+        if cert is not None:
+            info["certificate"] = dict(cert, robot=r)
+            return finalize_multi(
+                problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE,
+                message=(f"infeasible (certified): robot {r} needs v_max >= {cert['v_max_needed']:.6g} to reach its "
+                         f"goal in {p.steps} steps"),
+                iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol,
+                kkt_tol=S.kkt_tol, info=info)
+    sub = MultiSubproblem(nlp, solver=solver, solver_options=solver_options)
+    info.update({"solver": sub.solver, "form": "SOCP (exact speed cones), one program for all robots",
+                 "model_build_time_s": sub.build_time})
+    fallbacks = [s for s in ("CLARABEL", "ECOS", "SCS") if s in installed_solvers() and s != sub.solver]
+    merit = _Merit(nlp)
+    dists = [float(np.hypot(*np.subtract(p.goal, p.start))) for p in problem.robot_problems()]
+    scale = max(max(dists), 1.0)
+    delta = S.trust_radius if S.trust_radius is not None else max(max(dists) / problem.steps, 1e-3)
+    delta_max = 2.0 * scale + 10.0
+    gscale = max(1.0, float(np.max(np.abs(nlp.gradient(z)))))
+    w, w_max = S.penalty * gscale, S.penalty_max * gscale
+    history: list[dict] = []
+    prev_active: tuple | None = None
+    tried: set[tuple] = set()
+    last_duals: np.ndarray | None = None
+    status, message = Status.ITERATION_LIMIT, f"iteration limit ({S.max_iterations}) reached"
+    lam_out = mu_out = None
+    it = 0
+    phi = merit(z, w)
+
+    def subsolve() -> tuple[Any, list[str]]:
+        events: list[str] = []
+        sol = sub.solve()
+        if sol.ok:
+            return sol, events
+        events.append(f"{sol.solver} returned {sol.status}; retrying relaxed")
+        sol = sub.solve(options={"max_iter": 1000, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8}
+                        if sub.solver == "CLARABEL" else None)
+        for fb in fallbacks:
+            if sol.ok:
+                break
+            events.append(f"{sol.solver} returned {sol.status}; falling back to {fb}")
+            sol = sub.solve(solver=fb)
+        return sol, events
+
+    def try_polish(act: np.ndarray, mu_sub: np.ndarray, events: list[str]):
+        act = nlp.dedupe_active(z, act)
+        lam0, _ = estimate_multipliers(nlp, z)
+        out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=0.1 * scale)
+        if not out.ok:
+            events.append(f"polish failed: {out.reason}")
+            return None
+        rep = certify(nlp, out.z, out.lam, out.mu)
+        phi_p = merit(out.z, w)
+        if not rep.satisfied(S.kkt_tol, S.feas_tol):
+            events.append(f"polish rejected: certificate not met (stationarity {rep.stationarity:.1e})")
+            return None
+        if phi_p > phi + 1e-9 * (1 + abs(phi)):
+            events.append("polish rejected: merit increased")
+            return None
+        events.append(f"active-set Newton polish: {out.newton_steps} steps, stationarity {rep.stationarity:.1e}")
+        return out.z, phi_p, out.lam, out.mu, rep
+
+    for it in range(1, S.max_iterations + 1):
+        sub.update(z, delta, w)
+        sol, events = subsolve()
+        rec: dict[str, Any] = {"iteration": it, "merit_before": phi, "trust_radius": delta, "penalty_weight": w,
+                               "subproblem_status": sol.status, "solver": sol.solver,
+                               "subproblem_solve_time_s": sol.solve_time, "subproblem_wall_time_s": sol.wall_time}
+        if not sol.ok:
+            rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": float(max(nlp.ineq(z).max(initial=0), 0)),
+                        "ratio": None, "accepted": False, "predicted": None, "actual": None, "step_inf": 0.0,
+                        "wall_time_s": time.perf_counter() - t0, "event": "; ".join(events)})
+            history.append(rec)
+            status, message = Status.SOLVER_ERROR, f"subproblem failed in round {it}: {'; '.join(events)}"
+            break
+        zc = sol.z
+        phi_c = merit(zc, w)
+        pred, actual = phi - sol.model_value, phi - phi_c
+        step_inf = float(np.max(np.abs(zc - z)))
+        tiny = 1e-12 * (1.0 + abs(phi))
+        ratio = (1.0 if actual >= -tiny else -1.0) if pred <= tiny else actual / pred
+        accepted = ratio > S.eta0 or (pred <= tiny and actual >= -tiny)
+        slack = float(sol.s_obs.sum() + sol.s_spd.sum())
+        if accepted:
+            z, phi = zc, phi_c
+            last_duals = np.concatenate([sol.dual_spd, sol.dual_obs])
+        limited = step_inf >= 0.99 * delta
+        if ratio < S.eta1:
+            delta = max(delta * S.shrink, S.trust_min * 0.5)
+        elif ratio > S.eta2 and limited:
+            delta = min(delta * S.grow, delta_max)
+        stalled = step_inf <= S.xtol * scale or pred <= 1e-12 * (1.0 + abs(phi))
+        g = nlp.ineq(z)
+        viol = float(np.max(g, initial=0.0))
+        rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": viol, "ratio": ratio,
+                    "accepted": bool(accepted), "predicted": pred, "actual": actual, "step_inf": step_inf})
+        if (slack > S.feas_tol and (stalled or not limited)) or (stalled and viol > S.feas_tol):
+            if w < w_max:
+                w = min(w * 10.0, w_max)
+                phi = merit(z, w)
+                events.append(f"penalty raised to {w:.1e}")
+                delta = max(delta, 1e-3 * scale)
+            elif stalled:
+                rec.update({"wall_time_s": time.perf_counter() - t0,
+                            "event": "; ".join(events + ["stalled with positive slack at the penalty cap"])})
+                history.append(rec)
+                status = Status.INFEASIBLE
+                message = (f"locally infeasible: SCP stalled at the penalty cap {w_max:.1e} with violation {viol:.3e} "
+                           f"(slack {slack:.3e}); a local certificate only")
+                break
+        done = None
+        # polish may also start from a slightly infeasible iterate (continuous-mode linearizations
+        # are not conservative); it returns only points with every row <= feas_tol
+        if S.polish and last_duals is not None and viol <= max(S.feas_tol, 1e-6 * scale) and (accepted or stalled):
+            thr = 1e-9 * max(1.0, float(np.max(last_duals, initial=0.0)))
+            act = np.flatnonzero((last_duals > thr) & (g >= -1e-6 * scale))
+            key = tuple(act.tolist())
+            if key == prev_active or stalled:
+                # candidate active sets: binding rows at the boundary; binding rows near it (robots
+                # converge at different rates, a row can still be approaching); the geometric set
+                wide = np.flatnonzero((last_duals > thr) & (g >= -1e-2 * scale))
+                for cand in (act, wide, np.flatnonzero(g >= -1e-9 * scale)):
+                    ck = tuple(cand.tolist())
+                    if done is None and ck not in tried:
+                        tried.add(ck)
+                        done = try_polish(cand, last_duals, events)
+            prev_active = key
+        if done is not None:
+            z, phi, lam_out, mu_out, rep = done
+            rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": rep.primal_feasibility})
+            status, message = Status.CONVERGED, (
+                f"converged: KKT point certified (stationarity {rep.stationarity:.1e} <= {S.kkt_tol:.0e}, "
+                f"max violation {rep.primal_feasibility:.1e} <= {S.feas_tol:.0e})")
+        rec["wall_time_s"] = time.perf_counter() - t0
+        rec["event"] = "; ".join(events)
+        history.append(rec)
+        if verbose:
+            print(f"{it:>3} J={rec['objective']:.10g} viol={viol:.2e} radius={rec['trust_radius']:.2e} "
+                  f"ratio={ratio:.3f} {'acc' if accepted else 'rej'} w={w:.1e} {rec['event']}")
+        if done is not None:
+            break
+        if stalled and viol <= S.feas_tol and slack <= S.feas_tol:
+            if last_duals is not None:
+                lam_e, _ = estimate_multipliers(nlp, z)
+                if certify(nlp, z, lam_e, last_duals).satisfied(S.kkt_tol, S.feas_tol):
+                    lam_out, mu_out = lam_e, last_duals
+            status, message = Status.CONVERGED, "converged: SCP step vanished"
+            break
+        if delta < S.trust_min:
+            status, message = Status.NOT_CONVERGED, f"trust radius fell below {S.trust_min:.0e} without a certified KKT point"
+            break
+    info.update({"final_trust_radius": delta, "final_penalty_weight": w})
+    if status == Status.ITERATION_LIMIT:
+        lam_out = mu_out = None
+    return finalize_multi(problem, nlp, z, method="scp", raw_status=status, message=message,
+                          iterations=it if history else 0, elapsed=time.perf_counter() - t0, history=history,
+                          feas_tol=S.feas_tol, kkt_tol=S.kkt_tol, info=info, lam=lam_out, mu=mu_out)
+
+
+def solve_multi_slsqp(
+    problem: MultiProblem,
+    *,
+    guess: Any = "sine",
+    ftol: float = 1e-10,
+    maxiter: int = 500,
+    feas_tol: float = 1e-8,
+    kkt_tol: float = 1e-5,
+) -> MultiResult:
+    """Reference: scipy SLSQP on the stacked NLP with analytic Jacobians (tolerances as in
+    :func:`scp_planner.slsqp.solve_slsqp`)."""
+    if not (isinstance(maxiter, int) and maxiter >= 1):
+        raise ValueError(f"maxiter: must be a positive integer, got {maxiter!r}")
+    for name, v in (("ftol", ftol), ("feas_tol", feas_tol), ("kkt_tol", kkt_tol)):
+        if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
+            raise ValueError(f"{name}: must be a positive number, got {v!r}")
+    nlp = MultiNLP(problem)
+    z0 = problem.pack(multi_guess(problem, guess))
+    t0 = time.perf_counter()
+    A = nlp.eq_jac().toarray()
+    cons = [{"type": "eq", "fun": nlp.eq, "jac": lambda z: A},
+            {"type": "ineq", "fun": lambda z: -nlp.ineq(z), "jac": lambda z: -nlp.ineq_jac(z).toarray()}]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            res = minimize(nlp.objective, z0, jac=nlp.gradient, method="SLSQP", constraints=cons,
+                           options={"ftol": ftol, "maxiter": maxiter})
+        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
+            return finalize_multi(problem, nlp, z0, method="slsqp", raw_status=Status.SOLVER_ERROR,
+                                  message=f"SLSQP raised {type(exc).__name__}: {exc}", iterations=0,
+                                  elapsed=time.perf_counter() - t0, history=[], feas_tol=feas_tol,
+                                  kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP"})
+    mode = int(res.status)
+    raw = {0: Status.CONVERGED, 4: Status.INFEASIBLE, 8: Status.NOT_CONVERGED, 9: Status.ITERATION_LIMIT}.get(
+        mode, Status.SOLVER_ERROR)
+    z = np.asarray(res.x, dtype=float)
+    if not np.all(np.isfinite(z)):
+        raw, z = Status.SOLVER_ERROR, z0
+    return finalize_multi(problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {res.message}",
+                          iterations=int(getattr(res, "nit", 0)), elapsed=time.perf_counter() - t0, history=[],
+                          feas_tol=feas_tol, kkt_tol=kkt_tol,
+                          info={"solver": "scipy-SLSQP", "scipy_status": mode, "nfev": int(getattr(res, "nfev", 0))})
+
+
+def solve_independent(problem: MultiProblem, *, method: str = "scp", guess: Any = "sine", **options: Any) -> MultiResult:
+    """Baseline: plan each robot alone (obstacles only), then judge the stacked plan.
+
+    Every robot's own result is in ``info['robots']``.  The status is ``converged``
+    only if the combined plan passes the full check -- separation included -- so a
+    plan whose robots collide comes back ``not_converged`` with the violated row named.
+    """
+    from .api import solve
+
+    t0 = time.perf_counter()
+    nlp = MultiNLP(problem)
+    probs = problem.robot_problems()
+    trajs, per = [], []
+    for r, p in enumerate(probs):
+        g = guess
+        if isinstance(guess, str) and guess == "sine":
+            g = sine_guess(p, 3.0)  # each robot alone gets the paper's guess
+        elif not isinstance(guess, str):
+            g = np.asarray(guess, dtype=float)[r]
+        res = solve(p, method=method, guess=g, **options)
+        trajs.append(res.trajectory)
+        per.append({"status": res.status.value, "objective": res.objective, "message": res.message})
+    z = problem.pack(np.array(trajs))
+    all_ok = all(x["status"] == "converged" for x in per)
+    feas_tol = options.get("feas_tol", 1e-9 if method == "scp" else 1e-8)
+    kkt_tol = options.get("kkt_tol", 1e-8 if method == "scp" else 1e-5)
+    return finalize_multi(
+        problem, nlp, z, method=f"independent-{method}",
+        raw_status=Status.CONVERGED if all_ok else Status.NOT_CONVERGED,
+        message="each robot planned alone" + ("" if all_ok else " (some robot did not converge)"),
+        iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=feas_tol, kkt_tol=kkt_tol,
+        info={"robots": per})
+
+
+def solve_multi(problem: MultiProblem, method: str = "scp", **options: Any) -> MultiResult:
+    """Solve a multi-robot problem with ``method`` (``'scp'``, ``'slsqp'`` or ``'independent'``).
+
+    Options go to :func:`solve_multi_scp`, :func:`solve_multi_slsqp` or
+    :func:`solve_independent`; an unknown option raises ``ValueError``.
+    """
+    if not isinstance(problem, MultiProblem):
+        raise ValueError(f"problem: expected a MultiProblem, got {type(problem).__name__}")
+    fns = {"scp": solve_multi_scp, "slsqp": solve_multi_slsqp, "independent": solve_independent}
+    if method not in fns:
+        raise ValueError(f"method: unknown {method!r} (choose from {', '.join(MULTI_METHODS)})")
+    fn = fns[method]
+    if method != "independent":
+        allowed = set(inspect.signature(fn).parameters) - {"problem"}
+        unknown = set(options) - allowed
+        if unknown:
+            raise ValueError(f"{sorted(unknown)[0]}: unknown option for method {method!r} "
+                             f"(allowed: {', '.join(sorted(allowed))})")
+    return fn(problem, **options)
