@@ -1,0 +1,140 @@
+"""``scp-planner solve-multi``: several robots; and ``scp-planner solve`` on a multi-robot file.
+
+``solve`` keeps its own behaviour for single-robot files; a problem file with a
+``"robots"`` key is dispatched here (same options: ``--method``, ``--solver``,
+``--max-iterations``, ``--guess``, ``--out``, ``--verbose``, ``--beta``/``--steps``/``--v-max``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+from ..multi import MULTI_SCENARIOS, MultiProblem, is_multi_dict, multi_scenario
+
+
+def _load_multi_if_any(path: str | None) -> MultiProblem | None:
+    if not path:
+        return None
+    try:
+        with open(path, encoding="utf-8") as fh:
+            d = json.load(fh)
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        return None  # the ordinary loader reports the problem with the file
+    return MultiProblem.from_dict(d) if is_multi_dict(d) else None
+
+
+def _problem(args: argparse.Namespace) -> MultiProblem:
+    path = getattr(args, "problem", None)
+    scen = getattr(args, "scenario", None)
+    if path and scen:
+        raise ValueError("problem: give either a problem file or --scenario, not both")
+    if path:
+        mp = _load_multi_if_any(path)
+        if mp is None:
+            from ..problem import Problem
+
+            Problem.load(path)  # raises the precise error for unreadable / malformed files
+            raise ValueError(f"problem: {path!r} has no \"robots\" key (use scp-planner solve for one robot)")
+    else:
+        name = scen or "swap3"
+        if name not in MULTI_SCENARIOS:
+            raise ValueError(f"--scenario: unknown multi-robot scenario {name!r} (choose from {', '.join(MULTI_SCENARIOS)})")
+        mp = multi_scenario(name)
+    changes: dict[str, Any] = {}
+    for key in ("beta", "steps", "v_max", "separation"):
+        v = getattr(args, key, None)
+        if v is not None:
+            changes[key] = v
+    return mp.with_(**changes) if changes else mp
+
+
+def _options(args: argparse.Namespace) -> dict:
+    method = args.method
+    opts: dict[str, Any] = {}
+    if getattr(args, "max_iterations", None) is not None:
+        if method == "independent":
+            raise ValueError("--max-iterations: not used by --method independent")
+        opts["max_iterations" if method == "scp" else "maxiter"] = args.max_iterations
+    if getattr(args, "solver", None):
+        if method != "scp":
+            raise ValueError("--solver: only applies to --method scp")
+        opts["solver"] = args.solver
+    g = getattr(args, "guess", None)
+    if g:
+        if g in ("sine", "straight", "independent"):
+            opts["guess"] = g
+        else:
+            try:
+                with open(g, encoding="utf-8") as fh:
+                    opts["guess"] = json.load(fh)
+            except (OSError, json.JSONDecodeError) as exc:
+                raise ValueError(f"--guess: cannot read trajectories from {g!r} ({exc})") from None
+    return opts
+
+
+def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
+    """Solve the multi-robot problem of ``args``; print the summary; write JSON / plots."""
+    from ..multi_solve import solve_multi
+    from ..scp import format_history
+
+    mp = mp if mp is not None else _problem(args)
+    res = solve_multi(mp, method=args.method, **_options(args))
+    if getattr(args, "verbose", False) and res.history:
+        print(format_history(res.history))
+    print(res.summary())
+    if getattr(args, "out", None):
+        _CLI._write_json(args.out, res.to_dict())
+    if getattr(args, "plot", None) or getattr(args, "gif", None):
+        from .. import plot_multi
+
+        if args.plot:
+            plot_multi.save_plot(res, args.plot)
+        if args.gif:
+            plot_multi.animate(mp, res.trajectories, args.gif)
+    return res.exit_code
+
+
+_CLI: Any = None
+
+
+def register(subparsers: Any, cli: Any) -> None:
+    """Add ``solve-multi`` and let ``solve`` accept multi-robot files."""
+    global _CLI
+    _CLI = cli
+    p = subparsers.add_parser("solve-multi", help="plan several robots together (problem JSON with \"robots\")")
+    p.add_argument("problem", nargs="?", help="multi-robot problem JSON (otherwise --scenario)")
+    p.add_argument("--scenario", default=None, help=f"multi-robot scenario ({', '.join(MULTI_SCENARIOS)}; default swap3)")
+    p.add_argument("--beta", type=float, default=None)
+    p.add_argument("--steps", type=int, default=None)
+    p.add_argument("--v-max", dest="v_max", type=float, default=None)
+    p.add_argument("--separation", type=float, default=None, help="minimum pairwise distance (m)")
+    p.add_argument("--method", choices=("scp", "slsqp", "independent"), default="scp",
+                   help="scp / slsqp (joint), or independent (each robot alone, then checked together)")
+    p.add_argument("--solver", default=None, help="conic CVXPY solver for the SCP subproblem (default CLARABEL)")
+    p.add_argument("--max-iterations", dest="max_iterations", type=int, default=None)
+    p.add_argument("--guess", default=None, help="sine (alternating sign), straight, independent, or a JSON file (R, T+1, 2)")
+    p.add_argument("--out", default=None, help="write the result JSON here")
+    p.add_argument("--plot", default=None, help="write a figure (PNG/SVG by extension)")
+    p.add_argument("--gif", default=None, help="write an animation (GIF)")
+    p.add_argument("--verbose", action="store_true")
+    p.set_defaults(func=lambda a: run(a))
+
+    solve = subparsers.choices.get("solve")
+    if solve is None:
+        return
+    original = solve.get_default("func")
+
+    def solve_dispatch(args: argparse.Namespace) -> int:
+        mp = _load_multi_if_any(getattr(args, "problem", None))
+        if mp is None:
+            return original(args)
+        if getattr(args, "scenario", None):
+            raise ValueError("problem: give either a problem file or --scenario, not both")
+        if getattr(args, "preset", None):
+            raise ValueError("--preset: only applies to --scenario")
+        changes = {k: getattr(args, k) for k in ("beta", "steps", "v_max") if getattr(args, k, None) is not None}
+        return run(args, mp.with_(**changes) if changes else mp)
+
+    solve.set_defaults(func=solve_dispatch)

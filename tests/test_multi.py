@@ -1,0 +1,272 @@
+"""Several robots planned together: separation, limits, KKT, and the one-at-a-time baseline.
+
+Feasibility is re-checked here from the returned trajectories alone (no library code).
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from scp_planner import Collision
+from scp_planner.kkt import certify
+from scp_planner.multi import MultiProblem, multi_scenario
+from scp_planner.multi_nlp import MultiNLP
+from scp_planner.multi_solve import solve_multi
+
+FEAS = 1e-7
+KKT = 1e-8
+
+
+def _check_times(T: int, col: Collision) -> np.ndarray:
+    t = list(range(T + 1))
+    if col.mode == "sampled":
+        k = col.points_per_segment
+        t += [i + j / (k + 1) for i in range(T) for j in range(1, k + 1)]
+    return np.array(sorted(t), dtype=float)
+
+
+def _at(P: np.ndarray, t: np.ndarray) -> np.ndarray:
+    s = np.arange(len(P))
+    return np.stack([np.interp(t, s, P[:, 0]), np.interp(t, s, P[:, 1])], axis=1)
+
+
+def _segment_pair_min(Pa: np.ndarray, Pb: np.ndarray) -> float:
+    best = np.inf
+    for i in range(len(Pa) - 1):
+        w = Pa[i] - Pb[i]
+        e = (Pa[i + 1] - Pa[i]) - (Pb[i + 1] - Pb[i])
+        ss = [0.0, 1.0] + ([min(1.0, max(0.0, -(w @ e) / (e @ e)))] if e @ e > 0 else [])
+        best = min(best, min(np.linalg.norm(w + s * e) for s in ss))
+    return best
+
+
+def assert_multi_feasible(mp: MultiProblem, trajs: np.ndarray, tol: float = FEAS) -> float:
+    """Endpoints, each robot's speed limit, keep-out and pairwise separation at every checked
+    time (plus the exact segment-pair closest approach in continuous mode).  Returns the
+    smallest pair distance at the checked times."""
+    trajs = np.asarray(trajs, dtype=float)
+    t = _check_times(mp.steps, mp.collision)
+    for r, rob in enumerate(mp.robots):
+        P = trajs[r]
+        assert np.abs(P[0] - rob.start).max() <= tol and np.abs(P[-1] - rob.goal).max() <= tol
+        v = mp.v_max if rob.v_max is None else rob.v_max
+        assert np.linalg.norm(np.diff(P, axis=0), axis=1).max() <= v + tol, f"robot {r} speed"
+        for o in mp.obstacles:
+            c = np.array(o.center) + t[:, None] * np.array(o.velocity)
+            assert np.linalg.norm(_at(P, t) - c, axis=1).min() >= o.radius + mp.collision.margin - tol
+    best = np.inf
+    for a in range(len(mp.robots)):
+        for b in range(a + 1, len(mp.robots)):
+            d = np.linalg.norm(_at(trajs[a], t) - _at(trajs[b], t), axis=1).min()
+            if mp.collision.mode == "continuous":
+                d = min(d, _segment_pair_min(trajs[a], trajs[b]))
+            best = min(best, d)
+            assert d >= mp.separation - tol, f"robots {a},{b} {d:.6g} m apart < {mp.separation}"
+    return best
+
+
+# ---------------------------------------------------------------- the 3-robot scene
+@pytest.mark.parametrize("mode", ["sampled", "continuous"])
+def test_three_robots_converge_separated_and_one_at_a_time_collides(mode):
+    mp = multi_scenario("swap3", collision=Collision(mode=mode, points_per_segment=4, margin=0.1))
+    assert mp.n_robots == 3
+    res = solve_multi(mp, method="scp")
+    assert res.success, res.message
+    assert res.kkt.stationarity <= KKT and res.kkt.complementarity <= KKT and res.kkt.dual_feasibility <= KKT
+    assert res.kkt.primal_feasibility <= 1e-9
+    d_joint = assert_multi_feasible(mp, res.trajectories)
+    # separation is what shapes the joint plan: at least one pair sits on the limit
+    assert d_joint == pytest.approx(mp.separation, abs=1e-7)
+    assert any(lbl.startswith("separation") for lbl in res.kkt.active_set)
+    # the certificate is reproducible from the trajectories alone
+    nlp = MultiNLP(mp)
+    assert certify(nlp, mp.pack(res.trajectories)).stationarity <= 1e-6
+    # one robot at a time: every robot is optimal alone, but together they collide
+    ind = solve_multi(mp, method="independent")
+    assert all(r["status"] == "converged" for r in ind.info["robots"])
+    assert ind.status.value == "not_converged" and "separation" in ind.message
+    t = _check_times(mp.steps, mp.collision)
+    P = ind.trajectories
+    d_ind = min(np.linalg.norm(_at(P[a], t) - _at(P[b], t), axis=1).min() for a in range(3) for b in range(a + 1, 3))
+    assert d_ind < mp.separation
+    assert ind.metrics["min_pair_distance_checked"] == pytest.approx(d_ind, abs=1e-9)
+    # each robot alone is a relaxation of the joint problem: cooperation can only cost more
+    assert res.objective >= ind.objective - 1e-9
+    # SLSQP on the same stacked problem from the same guess agrees
+    ref = solve_multi(mp, method="slsqp")
+    assert ref.success, ref.message
+    assert res.objective == pytest.approx(ref.objective, rel=1e-6)
+    # per-robot metrics are the single-robot metrics of each trajectory
+    assert len(res.metrics["robots"]) == 3
+    for r in range(3):
+        assert res.metrics["robots"][r]["max_speed"] <= mp.v_max + 1e-9
+
+
+def test_swap_sine_guess_goes_around_and_one_at_a_time_meets_head_on():
+    mp = multi_scenario("swap")
+    res = solve_multi(mp, method="scp")
+    assert res.success, res.message
+    assert_multi_feasible(mp, res.trajectories)
+    ind = solve_multi(mp, method="independent")
+    # alone, both robots take the paper's path (one reversed) and meet at the midpoint
+    assert ind.metrics["min_pair_distance_waypoints"] < 1e-6
+    assert not ind.success
+
+
+def test_separation_binding_from_the_straight_guess_matches_slsqp():
+    """Head-on start (both robots on the diagonal): separation and obstacle rows both bind."""
+    mp = multi_scenario("swap", collision=Collision(mode="continuous", margin=0.1))
+    a = solve_multi(mp, method="scp", guess="straight")
+    b = solve_multi(mp, method="slsqp", guess="straight")
+    assert a.success and b.success
+    assert_multi_feasible(mp, a.trajectories)
+    assert a.objective == pytest.approx(b.objective, rel=1e-6)
+    assert a.metrics["min_pair_distance_continuous"] == pytest.approx(1.0, abs=1e-7)
+
+
+def test_moving_obstacle_and_per_robot_speed_limit():
+    mp = MultiProblem.from_dict({
+        "robots": [{"start": [0, 0], "goal": [10, 10]}, {"start": [0, 10], "goal": [10, 0], "v_max": 2.2}],
+        "separation": 1.2, "steps": 8, "beta": 0.1, "v_max": 3.0,
+        "obstacles": [{"center": [9, 1], "radius": 1.2, "velocity": [-1.0, 1.0]}],
+        "collision": {"mode": "sampled", "points_per_segment": 3, "margin": 0.1},
+    })
+    res = solve_multi(mp, method="scp")
+    assert res.success, res.message
+    assert res.kkt.stationarity <= KKT
+    assert_multi_feasible(mp, res.trajectories)
+    assert res.metrics["robots"][1]["max_speed"] <= 2.2 + 1e-9
+
+
+# ---------------------------------------------------------------- model and interface
+def test_nlp_derivatives_match_finite_differences():
+    rng = np.random.default_rng(3)
+    for mode in ("sampled", "continuous"):
+        mp = multi_scenario("swap3", steps=5, collision=Collision(mode=mode, points_per_segment=2, margin=0.1))
+        nlp = MultiNLP(mp)
+        P = np.array([np.linspace(r.start, r.goal, 6) for r in mp.robots]) + rng.normal(0, 1.0, (3, 6, 2))
+        z = mp.pack(P)
+        h = 1e-6
+        E = np.eye(nlp.n)
+        Jfd = np.array([(nlp.ineq(z + h * e) - nlp.ineq(z - h * e)) / (2 * h) for e in E]).T
+        assert np.abs(nlp.ineq_jac(z).toarray() - Jfd).max() < 1e-6
+        mu = rng.uniform(0, 1, nlp.m)
+        lam = np.zeros(nlp.A_eq.shape[0])
+        Hfd = np.array([(nlp.lagrangian_gradient(z + h * e, lam, mu) - nlp.lagrangian_gradient(z - h * e, lam, mu)) / (2 * h)
+                        for e in E]).T
+        assert np.abs(nlp.lagrangian_hessian(z, mu).toarray() - Hfd).max() < 1e-5
+        assert len(nlp.constraint_labels()) == nlp.m == nlp.n_speed + nlp.n_keepout + nlp.n_sep
+
+
+def test_json_round_trip_and_result_schema(tmp_path):
+    mp = multi_scenario("swap3")
+    assert MultiProblem.from_json(mp.to_json()) == mp
+    res = solve_multi(mp, method="scp", max_iterations=3)
+    d = json.loads(res.to_json())
+    assert len(d["trajectories"]) == 3 and len(d["trajectories"][0]) == mp.steps + 1
+    assert len(d["metrics"]["robots"]) == 3
+    assert d["status"] in ("converged", "iteration_limit", "not_converged")
+    if d["status"] != "converged":
+        assert not d["success"]
+
+
+@pytest.mark.parametrize(
+    "doc, field",
+    [
+        ({"robots": [{"start": [0, 0], "goal": [1, 1]}], "steps": 4}, "separation"),
+        ({"robots": [], "steps": 4, "separation": 1}, "robots"),
+        ({"robots": [{"start": [0, 0]}], "steps": 4, "separation": 1}, "robots[0].goal"),
+        ({"robots": [{"start": [0, 0], "goal": [1, 1], "speed": 2}], "steps": 4, "separation": 1}, "robots[0].speed"),
+        ({"robots": [{"start": [0, 0], "goal": [1, 1]}], "steps": 4, "separation": -1}, "separation"),
+        ({"robots": [{"start": [0, 0], "goal": [9, 9]}, {"start": [0.5, 0], "goal": [1, 9]}], "steps": 4,
+          "separation": 1}, "robots[1].start"),
+        ({"robots": [{"start": [5, 5], "goal": [9, 9]}], "steps": 4, "separation": 1,
+          "obstacles": [{"center": [5, 5], "radius": 1}]}, "robots[0].start"),
+        ({"robots": [{"start": [0, 0], "goal": [1, 1]}], "steps": 4, "separation": 1, "start": [0, 0]}, "start"),
+        ({"robots": [{"start": [0, 0], "goal": [1, "x"]}], "steps": 4, "separation": 1}, "robots[0].goal[1]"),
+    ],
+)
+def test_bad_input_names_the_field(doc, field):
+    with pytest.raises(ValueError) as exc:
+        MultiProblem.from_dict(doc)
+    assert str(exc.value).startswith(f"{field}:"), str(exc.value)
+
+
+def test_solve_multi_rejects_unknown_options_and_qp_solver():
+    mp = multi_scenario("swap")
+    with pytest.raises(ValueError, match="^tolerance: unknown option"):
+        solve_multi(mp, method="scp", tolerance=1)
+    with pytest.raises(ValueError, match="^method:"):
+        solve_multi(mp, method="ipopt")
+    with pytest.raises(ValueError, match="^solver:"):
+        solve_multi(mp, method="scp", solver="OSQP")
+
+
+def test_unreachable_goal_is_certified_infeasible():
+    mp = multi_scenario("swap", v_max=1.0)  # 8 steps of 1 m cannot cover 14.1 m
+    res = solve_multi(mp, method="scp")
+    assert res.status.value == "infeasible" and "certified" in res.message
+
+
+def test_cli_solve_accepts_a_multi_robot_file(tmp_path, capsys):
+    from scp_planner.cli import main
+
+    path = tmp_path / "p.json"
+    path.write_text(multi_scenario("swap").to_json())
+    out = tmp_path / "r.json"
+    assert main(["solve", str(path), "--out", str(out)]) == 0
+    d = json.loads(out.read_text())
+    assert d["status"] == "converged" and len(d["trajectories"]) == 2
+    assert main(["solve-multi", "--scenario", "swap3", "--method", "independent"]) == 1
+    bad = tmp_path / "bad.json"
+    bad.write_text(json.dumps({"robots": [{"start": [0, 0]}], "steps": 4, "separation": 1}))
+    assert main(["solve", str(bad)]) == 2
+    assert "error: robots[0].goal: missing required key" in capsys.readouterr().err
+    # single-robot files still take the ordinary path
+    single = tmp_path / "s.json"
+    single.write_text(json.dumps({"start": [0, 0], "goal": [10, 10], "steps": 6,
+                                  "obstacles": [{"center": [5, 5], "radius": 2}]}))
+    assert main(["solve", str(single)]) == 0
+
+
+# ---------------------------------------------------------------- plots
+def test_plot_functions_take_ax_and_animation_writes_a_gif(tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from PIL import Image
+
+    from scp_planner import plot_multi, scenario
+
+    mp = multi_scenario("swap", steps=6)
+    P = np.array([np.linspace(r.start, r.goal, 7) for r in mp.robots])
+    fig, (a1, a2) = plt.subplots(1, 2)
+    assert plot_multi.plot_plan(mp, P, a1) is a1
+    assert plot_multi.plot_distances(mp, P, a2) is a2
+    # the moving obstacle is drawn once per waypoint time: T+1 outlines (+ T+1 fills)
+    fig2, ax = plt.subplots()
+    pb = scenario("crossing")
+    plot_multi.plot_obstacles_over_time(pb, ax)
+    assert len(ax.patches) == 2 * (pb.steps + 1)
+    plt.close("all")
+    gif = plot_multi.animate(mp, P, str(tmp_path / "a.gif"), frames_per_step=1, dpi=40)
+    with Image.open(gif) as im:
+        assert im.n_frames == mp.steps + 1
+
+
+@pytest.mark.slow
+def test_future_work_figures(tmp_path):
+    from scp_planner.plot_multi import future_work_figures
+
+    out = future_work_figures(str(tmp_path), animations=False)
+    for stem in ("fig6_moving_obstacle", "fig7_multi_robot"):
+        for ext in ("png", "svg"):
+            assert (tmp_path / f"{stem}.{ext}").stat().st_size > 10_000
+    assert all(v["status"] == "converged" for v in out["fig6"].values())
+    assert out["fig7"]["joint"]["status"] == "converged"
+    assert out["fig7"]["joint"]["min_pair_distance_checked"] >= 1.0 - 1e-7
+    assert out["fig7"]["alone"]["min_pair_distance_checked"] < 1.0
