@@ -163,7 +163,9 @@ def solve_multi_scp(
     def try_polish(act: np.ndarray, mu_sub: np.ndarray, events: list[str]):
         act = nlp.dedupe_active(z, act)
         lam0, _ = estimate_multipliers(nlp, z)
-        out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=0.1 * scale)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # a singular KKT matrix is handled (and reported) by polish
+            out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=0.1 * scale)
         if not out.ok:
             events.append(f"polish failed: {out.reason}")
             return None

@@ -99,12 +99,15 @@ def plot_plan(
     show_separation: bool = True,
     time_colored_waypoints: bool = True,
     linestyle: str = "-",
+    legend: str = "below",
 ) -> Any:
     """Robots' paths (one colour each) over the obstacles drawn at every waypoint time.
 
     Waypoint markers are filled with the time colour, so a robot's position at time
     ``t`` can be matched with the obstacle outline of the same colour.  With several
     robots, discs of diameter ``separation`` mark the closest approach of the closest pair.
+    ``legend``: ``'below'`` (outside the axes, never hiding a start or goal), ``'inside'``
+    or ``'none'`` (e.g. for one figure-level legend, see :func:`future_work_figures`).
     """
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle
@@ -138,10 +141,9 @@ def plot_plan(
             ax.add_patch(Circle(q, d / 2, fill=False, ls=":", lw=1.4, edgecolor=ROBOT_COLORS[k % len(ROBOT_COLORS)], zorder=6))
         qa, qb = _position(P[a], t), _position(P[b], t)
         ax.plot([qa[0], qb[0]], [qa[1], qb[1]], "k-", lw=0.8, zorder=6)
-        ax.text(0.02, 0.02, f"dotted discs (diameter d = {d:g} m): closest approach of any pair,\n"
-                f"exact on the segments: robots {a}-{b}, {pdist['min_pair_distance_continuous']:.2f} m at t = {t:.2f}",
-                transform=ax.transAxes, fontsize=8, va="bottom",
-                bbox={"boxstyle": "round", "fc": "white", "ec": "0.7", "alpha": 0.9})
+        ax.plot([], [], "o", mfc="none", mec="0.3", ms=9, ls="none",
+                label=f"closest approach (exact): robots {a}-{b}, {pdist['min_pair_distance_continuous']:.2f} m "
+                      f"at t = {t:.2f}; discs of diameter d = {d:g} m")
     ax.plot([], [], "s", color="0.4", mec="k", label="start")
     ax.plot([], [], "*", color="0.4", mec="k", ms=11, label="goal")
     ax.set_aspect("equal", adjustable="datalim")
@@ -150,8 +152,19 @@ def plot_plan(
     ax.grid(True, alpha=0.3)
     if title:
         ax.set_title(title, fontsize=10)
-    ax.legend(fontsize=8, loc="upper left", framealpha=0.9)
+    if legend == "below":
+        ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=3, framealpha=0.9)
+    elif legend == "inside":
+        ax.legend(fontsize=8, loc="best", framealpha=0.9)
     return ax
+
+
+def _figure_legend(fig: Any, ax: Any, ncol: int = 6) -> None:
+    """One legend for the whole figure from ``ax``'s artists, without the per-panel closest-approach entry."""
+    handles, labels = ax.get_legend_handles_labels()
+    keep = [(h, lab) for h, lab in zip(handles, labels) if not lab.startswith("closest approach")]
+    fig.legend([h for h, _ in keep], [lab for _, lab in keep], loc="lower center", ncol=ncol, fontsize=9,
+               framealpha=0.9)
 
 
 def add_time_colorbar(ax: Any, T: int) -> Any:
@@ -304,7 +317,7 @@ def future_work_figures(out_dir: str, *, animations: bool = True) -> dict[str, A
     for ax, key in zip(axs[:2], ("ahead", "behind")):
         r = runs[key]
         tag = "best" if key == best else "other local optimum"
-        plot_plan(pb, r.trajectory, ax, labels=[f"SCP from '{key}' guess"],
+        plot_plan(pb, r.trajectory, ax, labels=["robot (SCP; waypoint fill = time)"], legend="none",
                   title=f"{how[key]}: J = {r.objective:.4f} ({tag})\n{r.status.value}, min clearance "
                         f"{r.metrics['min_clearance_checked']:.3f} m at checked points, KKT {r.kkt.stationarity:.0e}")
     add_time_colorbar(axs[1], pb.steps)
@@ -329,7 +342,8 @@ def future_work_figures(out_dir: str, *, animations: bool = True) -> dict[str, A
     axs[2].grid(True, axis="y", alpha=0.3)
     axs[2].legend(fontsize=8)
     fig.suptitle("Moving obstacle c(t) = c0 + v t: pass behind it or in front of it (two KKT points)", fontsize=12)
-    fig.tight_layout()
+    _figure_legend(fig, axs[0], ncol=4)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     out["files"] += save(fig, os.path.join(out_dir, "fig6_moving_obstacle"))
     plt.close(fig)
     out["fig6"] = {k: {"objective": r.objective, "status": r.status.value,
@@ -340,13 +354,20 @@ def future_work_figures(out_dir: str, *, animations: bool = True) -> dict[str, A
     joint = solve_multi(mp, method="scp")
     alone = solve_multi(mp, method="independent")
     fig, axs = plt.subplots(1, 3, figsize=(18, 5.8), gridspec_kw={"width_ratios": [1, 1, 1.05]})
-    plot_plan(mp, alone.trajectories, axs[0],
+    def closest(res: Any) -> str:
+        a, b, t = res.metrics["closest_pair"]
+        return (f"dotted discs (diameter d): closest approach, robots {a}-{b} "
+                f"{res.metrics['min_pair_distance_continuous']:.2f} m at t = {t:.2f}")
+
+    plot_plan(mp, alone.trajectories, axs[0], legend="none",
               title=f"each robot planned alone: J = {alone.objective:.3f}\n"
-                    f"min pair distance {alone.metrics['min_pair_distance_checked']:.3f} m < d = {mp.separation:g} m (collision)")
-    plot_plan(mp, joint.trajectories, axs[1],
-              title=f"planned together (SCP): {joint.status.value}, J = {joint.objective:.3f}\n"
-                    f"min pair distance {joint.metrics['min_pair_distance_checked']:.3f} m (checked), "
-                    f"KKT {joint.kkt.stationarity:.0e}")
+                    f"min pair distance {alone.metrics['min_pair_distance_checked']:.3f} m < d = {mp.separation:g} m "
+                    f"(collision)\n{closest(alone)}")
+    plot_plan(mp, joint.trajectories, axs[1], legend="none",
+              title=f"planned together (SCP): {joint.status.value}, J = {joint.objective:.3f}, "
+                    f"KKT {joint.kkt.stationarity:.0e}\nmin pair distance {joint.metrics['min_pair_distance_checked']:.3f} m "
+                    f"at the checked points (sampled model)\n{closest(joint)}")
+    _figure_legend(fig, axs[1])
     add_time_colorbar(axs[1], mp.steps)
     tt = np.linspace(0, mp.steps, 40 * mp.steps + 1)
     for res, ls, name in ((alone, "--", "alone"), (joint, "-", "together")):
@@ -364,7 +385,7 @@ def future_work_figures(out_dir: str, *, animations: bool = True) -> dict[str, A
     axs[2].grid(True, alpha=0.3)
     axs[2].legend(fontsize=7, ncol=2)
     fig.suptitle("Three robots (swap + crossing) around the baseline obstacle", fontsize=12)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
     out["files"] += save(fig, os.path.join(out_dir, "fig7_multi_robot"))
     plt.close(fig)
     out["fig7"] = {"joint": {"objective": joint.objective, "status": joint.status.value,
