@@ -270,3 +270,41 @@ def test_future_work_figures(tmp_path):
     assert out["fig7"]["joint"]["status"] == "converged"
     assert out["fig7"]["joint"]["min_pair_distance_checked"] >= 1.0 - 1e-7
     assert out["fig7"]["alone"]["min_pair_distance_checked"] < 1.0
+
+
+def _random_scene(rng: np.random.Generator) -> MultiProblem:
+    """Random robots / obstacles (static and moving) in the 10 m square; resampled until valid."""
+    from scp_planner import Obstacle
+    from scp_planner.multi import Robot
+
+    while True:
+        R = int(rng.integers(2, 5))
+        robots = tuple(Robot(tuple(rng.uniform(0, 10, 2)), tuple(rng.uniform(0, 10, 2))) for _ in range(R))
+        obs = tuple(
+            Obstacle(tuple(rng.uniform(2, 8, 2)), float(rng.uniform(0.5, 1.5)),
+                     tuple(rng.normal(0, 0.5, 2)) if rng.random() < 0.5 else (0.0, 0.0))
+            for _ in range(int(rng.integers(0, 3)))
+        )
+        try:
+            return MultiProblem(robots=robots, separation=float(rng.uniform(0.5, 1.5)), steps=int(rng.integers(6, 12)),
+                                obstacles=obs, collision=Collision(mode="sampled", points_per_segment=3, margin=0.1))
+        except ValueError:
+            continue
+
+
+def test_random_scenes_converge_feasible_and_locally_optimal():
+    """Scenes nobody tuned for: SCP converges, the independent check passes, and SLSQP
+    restarted from SCP's answer finds nothing lower nearby (a local minimum, not just a KKT
+    point).  From the same guess the two methods may reach different local minima, so their
+    objectives are not compared."""
+    rng = np.random.default_rng(2024)
+    for _ in range(4):
+        mp = _random_scene(rng)
+        res = solve_multi(mp, method="scp")
+        assert res.success, (mp.to_json(), res.message)
+        assert res.kkt.stationarity <= KKT
+        assert_multi_feasible(mp, res.trajectories)
+        ref = solve_multi(mp, method="slsqp", guess=res.trajectories)
+        assert ref.kkt_estimate.primal_feasibility <= 1e-8
+        assert ref.objective >= res.objective * (1 - 1e-7), mp.to_json()
+        assert np.abs(ref.trajectories - res.trajectories).max() < 1e-3
