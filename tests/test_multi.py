@@ -69,7 +69,7 @@ def assert_multi_feasible(mp: MultiProblem, trajs: np.ndarray, tol: float = FEAS
 
 
 # ---------------------------------------------------------------- the 3-robot scene
-@pytest.mark.parametrize("mode", ["sampled", "continuous"])
+@pytest.mark.parametrize("mode", [pytest.param("sampled", marks=pytest.mark.slow), "continuous"])
 def test_three_robots_converge_separated_and_one_at_a_time_collides(mode):
     mp = multi_scenario("swap3", collision=Collision(mode=mode, points_per_segment=4, margin=0.1))
     assert mp.n_robots == 3
