@@ -147,6 +147,7 @@ def solve_scp(
     solver_options: dict | None = None,
     verbose: bool = False,
     settings: SCPSettings | None = None,
+    store_iterates: bool = False,
 ) -> Result:
     """Solve ``problem`` by sequential convex programming.
 
@@ -179,6 +180,9 @@ def solve_scp(
         Print the per-iteration table.
     settings : SCPSettings, optional
         Full settings (the keyword arguments above override nothing when given).
+    store_iterates : bool
+        Put the iterate after each round, ``iterate`` (list of ``[x, y]``), into
+        its history record (for plots and animations).
     """
     if settings is None:
         settings = SCPSettings(
@@ -267,6 +271,8 @@ def solve_scp(
             rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": float(max(np.max(nlp.ineq(z), initial=0.0), 0.0)),
                         "ratio": None, "accepted": False, "predicted": None, "actual": None, "step_inf": 0.0,
                         "wall_time_s": time.perf_counter() - t0, "event": "; ".join(events)})
+            if store_iterates:
+                rec["iterate"] = problem.unpack(z).tolist()
             history.append(rec)
             status, message = Status.SOLVER_ERROR, f"subproblem failed in round {it}: {'; '.join(events)}"
             break
@@ -305,6 +311,8 @@ def solve_scp(
             elif stalled:
                 rec["wall_time_s"] = time.perf_counter() - t0
                 rec["event"] = "; ".join(events + ["stalled with positive slack at the penalty cap"])
+                if store_iterates:
+                    rec["iterate"] = problem.unpack(z).tolist()
                 history.append(rec)
                 status = Status.INFEASIBLE
                 message = (f"locally infeasible: SCP stalled at the penalty cap {w_max:.1e} with constraint "
@@ -337,6 +345,8 @@ def solve_scp(
                 f"max violation {rep.primal_feasibility:.1e} <= {S.feas_tol:.0e})")
         rec["wall_time_s"] = time.perf_counter() - t0
         rec["event"] = "; ".join(events)
+        if store_iterates:
+            rec["iterate"] = problem.unpack(z).tolist()
         history.append(rec)
         if done is not None:
             break
