@@ -294,7 +294,7 @@ def future_work_figures(out_dir: str, *, animations: bool = True) -> dict[str, A
     import matplotlib.pyplot as plt
 
     from .api import solve
-    from .guesses import straight_guess
+    from .moving import timing_guesses
     from .multi import multi_scenario
     from .multi_solve import solve_multi
     from .plotting import save
@@ -305,12 +305,8 @@ def future_work_figures(out_dir: str, *, animations: bool = True) -> dict[str, A
 
     # ---- fig6: moving obstacle
     pb = scenario("crossing")
-    s = np.linspace(0, 1, pb.steps + 1)
-    u = np.subtract(pb.goal, pb.start) / np.linalg.norm(np.subtract(pb.goal, pb.start))
-    bump = (2.5 * np.sin(np.pi * s))[:, None] * u
-    runs = {}
-    for key, g in (("ahead", straight_guess(pb) + bump), ("behind", straight_guess(pb) - bump)):
-        runs[key] = solve(pb, method="scp", guess=g)
+    guesses = timing_guesses(pb)
+    runs = {key: solve(pb, method="scp", guess=guesses[key]) for key in ("ahead", "behind")}
     best = min(runs, key=lambda k: runs[k].objective)
     fig, axs = plt.subplots(1, 3, figsize=(17, 5.6), gridspec_kw={"width_ratios": [1, 1, 1.05]})
     how = {"ahead": "crosses the mover's track before it arrives", "behind": "crosses the track after it passed"}

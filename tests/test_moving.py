@@ -14,6 +14,7 @@ import pytest
 
 from scp_planner import Collision, Obstacle, Problem, scenario, solve
 from scp_planner.guesses import sine_guess, straight_guess
+from scp_planner.moving import timing_guesses
 
 FEAS = 1e-7  # independent feasibility tolerance (m)
 KKT = 1e-8
@@ -66,22 +67,29 @@ def assert_independently_feasible(pb: Problem, P: np.ndarray, tol: float = FEAS)
 
 
 def _guesses(pb: Problem) -> dict[str, object]:
-    """Multistart set: the paper's sine, straight, mirrored sine, and pass-ahead / pass-behind
-    guesses (displaced along the path direction: time-dependent homotopy classes)."""
-    T = pb.steps
-    s = np.linspace(0.0, 1.0, T + 1)
-    base = straight_guess(pb)
-    u = np.subtract(pb.goal, pb.start)
-    u = u / np.linalg.norm(u)
-    bump = (2.5 * np.sin(np.pi * s))[:, None] * u
+    """Multistart set: the paper's sine, straight, mirrored sine, a wide sine, and the
+    pass-ahead / pass-behind guesses (time-dependent homotopy classes)."""
+    t = timing_guesses(pb)
     return {
         "sine": "sine",
         "straight": "straight",
         "mirrored-sine": sine_guess(pb, -3.0),
         "wide-sine": sine_guess(pb, 5.0),
-        "ahead": base + bump,
-        "behind": base - bump,
+        "ahead": t["ahead"],
+        "behind": t["behind"],
     }
+
+
+def test_timing_guesses_shift_the_schedule_not_the_path():
+    pb = scenario("crossing")
+    t = timing_guesses(pb)
+    base = straight_guess(pb)
+    u = np.subtract(pb.goal, pb.start) / np.linalg.norm(np.subtract(pb.goal, pb.start))
+    for key, sign in (("ahead", 1), ("behind", -1)):
+        d = t[key] - base
+        assert np.allclose(d[:, 0] * u[1] - d[:, 1] * u[0], 0, atol=1e-12)  # along the path only
+        assert sign * (d @ u)[pb.steps // 2] == pytest.approx(2.5)
+        assert np.allclose(t[key][[0, -1]], [pb.start, pb.goal])
 
 
 SCENES = {

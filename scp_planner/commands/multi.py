@@ -86,13 +86,21 @@ def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
     print(res.summary())
     if getattr(args, "out", None):
         _CLI._write_json(args.out, res.to_dict())
-    if getattr(args, "plot", None) or getattr(args, "gif", None):
+    # solve-multi has --plot/--gif; on ``solve`` the plot command's --plot/--animate mean the same here
+    # (for several robots the GIF shows the plan in time, not the SCP iterates)
+    plot_path = getattr(args, "plot", None)
+    gif_path = getattr(args, "gif", None) or getattr(args, "animate", None)
+    if plot_path or gif_path:
+        import sys
+
         from .. import plot_multi
 
-        if args.plot:
-            plot_multi.save_plot(res, args.plot)
-        if args.gif:
-            plot_multi.animate(mp, res.trajectories, args.gif)
+        if plot_path:
+            plot_multi.save_plot(res, plot_path)
+            print(f"wrote {plot_path}", file=sys.stderr)
+        if gif_path:
+            plot_multi.animate(mp, res.trajectories, gif_path)
+            print(f"wrote {gif_path}", file=sys.stderr)
     return res.exit_code
 
 
