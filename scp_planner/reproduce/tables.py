@@ -17,7 +17,7 @@ from typing import Any
 
 from ..problem import Problem
 from ..result import Result, Status
-from ..scenarios import SCENARIOS, scenario
+from ..scenarios import scenario
 from . import paper
 from .context import Context
 
@@ -148,7 +148,7 @@ def _t2_cases() -> list[Case]:
 
 def _t3_cases() -> list[Case]:
     return [Case(name, scenario(name, "tables2-5"), guess=g, paper=paper.TABLE3[name])
-            for name in SCENARIOS for g in ("sine", "straight")]
+            for name in paper.TABLE3 for g in ("sine", "straight")]  # the paper's four, not every named scenario
 
 
 def _t4_cases() -> list[Case]:
