@@ -149,7 +149,15 @@ class MultiNLP:
         dist = np.hypot(D[:, 0], D[:, 1])
         safe = np.where(dist > 1e-300, dist, 1.0)
         n = D / safe[:, None]
-        n[dist <= 1e-300] = (1.0, 0.0)
+        zero = dist <= 1e-300
+        if np.any(zero):
+            # coincident robots: every unit vector is a subgradient; take the one perpendicular to
+            # the relative motion, so the linearization asks the robots to step aside, not to stop
+            ez = e[zero]
+            en = np.hypot(ez[:, 0], ez[:, 1])
+            perp = np.where(en[:, None] > 1e-300, np.stack([-ez[:, 1], ez[:, 0]], axis=1) / np.where(en > 1e-300, en, 1.0)[:, None],
+                            np.array([1.0, 0.0]))
+            n[zero] = perp
         return {"alpha": alpha, "D": D, "dist": dist, "n": n}
 
     def geometric_rows(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -308,3 +308,16 @@ def test_random_scenes_converge_feasible_and_locally_optimal():
         assert ref.kkt_estimate.primal_feasibility <= 1e-8
         assert ref.objective >= res.objective * (1 - 1e-7), mp.to_json()
         assert np.abs(ref.trajectories - res.trajectories).max() < 1e-3
+
+
+def test_head_on_on_one_line_from_the_straight_guess_steps_aside():
+    """Regression: the straight guess puts both robots on the same point at t=2; the
+    separation normal there used to be an arbitrary (1, 0) along the line (robots told to
+    stop; SCP's trust region collapsed).  Perpendicular to the relative motion they step aside."""
+    mp = MultiProblem.from_dict({"robots": [{"start": [0, 0], "goal": [4, 0]}, {"start": [4, 0], "goal": [0, 0]}],
+                                 "separation": 1, "steps": 4, "collision": {"mode": "continuous"}})
+    for method in ("scp", "slsqp"):
+        res = solve_multi(mp, method=method, guess="straight")
+        assert res.success, (method, res.message)
+        assert_multi_feasible(mp, res.trajectories)
+        assert res.metrics["min_pair_distance_continuous"] == pytest.approx(1.0, abs=1e-7)
