@@ -210,6 +210,10 @@ def solve_multi_scp(
         elif ratio > S.eta2 and limited:
             delta = min(delta * S.grow, delta_max)
         stalled = step_inf <= S.xtol * scale or pred <= 1e-12 * (1.0 + abs(phi))
+        if stalled and last_duals is None:
+            # started at (or next to) a KKT point: the rejected step is ~0, so its duals are
+            # multipliers of the current point -- let the polish use them
+            last_duals = np.concatenate([sol.dual_spd, sol.dual_obs])
         g = nlp.ineq(z)
         viol = float(np.max(g, initial=0.0))
         rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": viol, "ratio": ratio,

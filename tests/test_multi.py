@@ -95,10 +95,17 @@ def test_three_robots_converge_separated_and_one_at_a_time_collides(mode):
     assert ind.metrics["min_pair_distance_checked"] == pytest.approx(d_ind, abs=1e-9)
     # each robot alone is a relaxation of the joint problem: cooperation can only cost more
     assert res.objective >= ind.objective - 1e-9
-    # SLSQP on the same stacked problem from the same guess agrees
+    # SLSQP on the same stacked problem: from the same guess it may reach another local
+    # minimum (both are checked); restarted from SCP's answer it finds nothing lower, and
+    # SCP restarted from SLSQP's answer certifies that point (a KKT point to 1e-8)
     ref = solve_multi(mp, method="slsqp")
     assert ref.success, ref.message
-    assert res.objective == pytest.approx(ref.objective, rel=1e-6)
+    assert_multi_feasible(mp, ref.trajectories, tol=1e-6)
+    again = solve_multi(mp, method="slsqp", guess=res.trajectories)
+    assert again.objective >= res.objective * (1 - 1e-7)
+    back = solve_multi(mp, method="scp", guess=ref.trajectories)
+    assert back.success, back.message
+    assert back.objective == pytest.approx(ref.objective, rel=1e-6)
     # per-robot metrics are the single-robot metrics of each trajectory
     assert len(res.metrics["robots"]) == 3
     for r in range(3):
