@@ -350,6 +350,23 @@ def render(ctx: Context) -> str:
              "peak but not the total bending." if sd < 0 else f"the drop is {sd:.1f}%.")
           + f" The path-length cost is {d1['path_increase_percent']:.2f}% (paper {paper.CLAIMS['path_increase_percent']}%).\n")
 
+    # ---------------------------------------------------------------- future work
+    fw = A.get("future_work")
+    if fw:
+        w("## 9. The paper's future work (Section 7.2), done\n")
+        f6, f7 = fw["fig6"], fw["fig7"]
+        rows = [[k, v["status"], f"{v['objective']:.6f}", f"{v['stationarity']:.1e}"] for k, v in f6.items()]
+        w("**Moving obstacle** (scenario `crossing`, c(t) = c0 + v t): two time-dependent homotopy classes, "
+          "both certified KKT points:\n")
+        w(_md(rows, ["timing class", "SCP status", "objective", "KKT stationarity"]))
+        jt, al = f7["joint"], f7["alone"]
+        w(f"\n**Three robots** (scenario `swap3`): planned one at a time the robots collide (min pair distance "
+          f"{al['min_pair_distance_checked']:.3f} m, status `{al['status']}`); planned together in one convex program per "
+          f"round, SCP returns `{jt['status']}` with J = {jt['objective']:.6f} and min pair distance "
+          f"{jt['min_pair_distance_checked']:.3f} m at the checked points.\n")
+        w("![Figure 6 -- moving obstacle](fig6_moving_obstacle.png)\n")
+        w("![Figure 7 -- three robots](fig7_multi_robot.png)\n")
+
     # ---------------------------------------------------------------- figures
     w("## Figures\n")
     for name, cap in (("fig1_trajectories_beta", "Figure 1 -- trajectories across beta, with the equal-cost rotations"),

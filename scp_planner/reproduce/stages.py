@@ -18,7 +18,7 @@ from . import analysis, figures, paper
 from .context import Context
 from .tables import table
 
-ORDER = ("table1_beta", "table2_steps", "table3_scenarios", "table4_speed", "figures", "report")
+ORDER = ("table1_beta", "table2_steps", "table3_scenarios", "table4_speed", "figures", "future_work", "report")
 
 
 def _table_stage(name: str) -> Callable[[Context, str], list[str]]:
@@ -95,6 +95,15 @@ def run_figures(ctx: Context, out: str) -> list[str]:
     return paths
 
 
+def run_future_work(ctx: Context, out: str) -> list[str]:
+    """The paper's Section 7.2: a moving obstacle (fig6) and three robots planned together (fig7)."""
+    from ..plot_multi import future_work_figures
+
+    done = future_work_figures(out, animations=True)
+    ctx.analysis["future_work"] = {k: v for k, v in done.items() if k != "files"}
+    return list(done["files"])
+
+
 def run_report(ctx: Context, out: str) -> list[str]:
     """Write ``REPORT.md`` from the numbers computed in this run."""
     from .report import render
@@ -113,6 +122,7 @@ STAGES: dict[str, Callable[[Context, str], list[str]]] = {
     "table3_scenarios": run_table3_scenarios,
     "table4_speed": run_table4_speed,
     "figures": run_figures,
+    "future_work": run_future_work,
     "report": run_report,
 }
 
