@@ -250,7 +250,10 @@ def test_record_json(run):
     assert rec["versions"]["cvxpy"] and rec["versions"]["numpy"]
     assert len(rec["results"]) == len(ctx.results) > 50
     assert {s["name"] for s in rec["stages"]} == {"table1_beta", "table2_steps", "table3_scenarios",
-                                                  "table4_speed", "figures", "report"}
+                                                  "table4_speed", "figures", "future_work", "report"}
+    fw = rec["analysis"]["future_work"]
+    assert fw["fig7"]["alone"]["min_pair_distance_checked"] < 1.0 <= fw["fig7"]["joint"]["min_pair_distance_checked"] + 1e-9
+    assert all(v["status"] == "converged" and v["stationarity"] <= 1e-8 for v in fw["fig6"].values())
     for item in rec["results"]:
         assert item["result"]["status"] in ("converged", "infeasible", "iteration_limit", "not_converged",
                                             "solver_error")
