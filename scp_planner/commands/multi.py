@@ -20,7 +20,7 @@ def _load_multi_if_any(path: str | None) -> MultiProblem | None:
     try:
         with open(path, encoding="utf-8") as fh:
             d = json.load(fh)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+    except (OSError, ValueError, RecursionError):  # ValueError: bad JSON, not UTF-8, too many digits
         return None  # the ordinary loader reports the problem with the file
     return MultiProblem.from_dict(d) if is_multi_dict(d) else None
 
