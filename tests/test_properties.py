@@ -145,3 +145,20 @@ def test_json_loader_arbitrary_text(text):
 @given(data=st.binary(max_size=100))
 def test_json_loader_arbitrary_bytes(data):
     _load_clean(data)
+
+
+@FUZZ
+@given(value=st.one_of(json_values, st.fixed_dictionaries(
+    {"robots": st.one_of(st.lists(st.fixed_dictionaries({"start": st.one_of(st.just([0, 0]), json_values),
+                                                         "goal": st.one_of(st.just([5, 5]), json_values)}),
+                                  max_size=3), json_values),
+     "steps": st.one_of(st.integers(-2, 20), json_values)},
+    optional={"beta": json_values, "v_max": json_values, "obstacles": json_values, "collision": json_values,
+              "unknown": json_values})))
+def test_multi_robot_loader_arbitrary_values(value):
+    from scp_planner.multi import MultiProblem
+
+    try:
+        MultiProblem.from_dict(json.loads(json.dumps(value)))
+    except ValueError as exc:
+        assert str(exc) and "\n" not in str(exc)
