@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from .problem import Collision, Obstacle, Problem, _collision_from_dict, _number, _obstacle_from_dict, _point
+from .problem import Collision, Obstacle, Problem, _collision_from_dict, _key, _number, _obstacle_from_dict, _point
 
 MAX_ROBOTS = 64
 _MULTI_KEYS = {"robots", "separation", "steps", "beta", "v_max", "obstacles", "collision"}
@@ -195,7 +195,7 @@ class MultiProblem:
             raise ValueError(f"problem: expected a JSON object, got {type(d).__name__}")
         unknown = set(d) - _MULTI_KEYS
         if unknown:
-            key = sorted(unknown)[0]
+            key = _key(sorted(unknown, key=repr)[0])  # one printable line, whatever the key holds
             hint = " (a multi-robot problem gives robots[i].start instead)" if key in ("start", "goal") else ""
             raise ValueError(f"{key}: unknown key{hint} (allowed: {', '.join(sorted(_MULTI_KEYS))})")
         for key in ("robots", "steps", "separation"):
@@ -242,7 +242,7 @@ def _robot_from_dict(r: Any, name: str) -> Robot:
         raise ValueError(f"{name}: expected an object with start and goal, got {type(r).__name__}")
     unknown = set(r) - _ROBOT_KEYS
     if unknown:
-        raise ValueError(f"{name}.{sorted(unknown)[0]}: unknown key (allowed: {', '.join(sorted(_ROBOT_KEYS))})")
+        raise ValueError(f"{name}.{_key(sorted(unknown, key=repr)[0])}: unknown key (allowed: {', '.join(sorted(_ROBOT_KEYS))})")
     for key in ("start", "goal"):
         if key not in r:
             raise ValueError(f"{name}.{key}: missing required key")

@@ -417,3 +417,22 @@ def test_python_dash_m_good_input_exit_0(tmp_path):
     p = _run_module(["solve", "--scenario", "baseline"], tmp_path)
     assert p.returncode == 0, p.stderr
     assert "converged" in p.stdout
+
+
+@pytest.mark.parametrize("d", [{"\n": None}, {"robots": [{"start": [0, 0], "goal": [1, 1], "a\nb": 1}], "steps": 3,
+                                              "separation": 1.0}])
+def test_multi_robot_unknown_key_with_a_newline_gives_one_line(d):
+    # regression: found by the multi-robot JSON fuzz test; the raw key used to go into the message
+    from scp_planner.multi import MultiProblem
+
+    with pytest.raises(ValueError) as e:
+        MultiProblem.from_dict(d)
+    assert "\n" not in str(e.value) and "unknown key" in str(e.value)
+
+
+def test_cli_multi_dispatch_deep_json_is_clean(tmp_path, capsys):
+    # regression: 'solve' first tries the multi-robot loader, which raised RecursionError on deep JSON
+    p = tmp_path / "deep.json"
+    p.write_text("[" * 100_000)
+    assert cli.main(["solve", str(p)]) == 2
+    _check_one_line(capsys.readouterr().err, "problem")
