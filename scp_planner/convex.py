@@ -1,10 +1,4 @@
-"""The convex subproblem of one SCP round, posed in CVXPY and built once.
-
-Per problem we build a DPP-compliant ``cp.Problem`` whose *parameters* carry
-everything that changes between rounds (the linearization, the trust region
-centre and radius, the penalty weight); each round only assigns parameter
-values and re-solves.  Parameters enter as vectors multiplied elementwise with
-affine expressions, so the DPP compile stays linear in problem size.
+"""The convex subproblem of one SCP round, posed in CVXPY and compiled once.
 
 Subproblem (all exact except the linearized keep-outs)::
 
@@ -12,27 +6,62 @@ Subproblem (all exact except the linearized keep-outs)::
     s.t. x_0 = start, x_T = goal
          ||x_{t+1} - x_t||_2 <= v_max + s_spd_t                (SOC form)
          a_j . (x_{t+1} - x_t) <= v_max cos(pi/N) + s_spd_t    (QP form: inscribed N-gon)
-         n_k . ((1-a_k) x_i + a_k x_{i+1} - c_k) >= R_k - s_obs_k  (linearized keep-out)
-         |z - z_ref| <= Delta                                 (trust region, inf-norm box)
+         n_k . ((1-a_k) x_i + a_k x_{i+1}) + s_obs_k >= R_k + n_k . c_k   (linearized keep-out)
+         z_ref - Delta <= z <= z_ref + Delta                   (trust region, inf-norm box)
          s >= 0
 
 The trust region is an infinity-norm box: it is linear (so the QP form stays a
-QP), separable per coordinate, and it bounds the Euclidean motion of every point
-by ``sqrt(2) * Delta``, which the screening and the ratio test rely on.
+QP), separable per coordinate, and it bounds the Euclidean motion of every
+checked point by ``sqrt(2) * Delta``, which the screening and the ratio test
+rely on.
+
+How the round data reach the solver (measured, see ``benchmarks/scaling.py``)
+-----------------------------------------------------------------------------
+The model is written once in CVXPY (:func:`pose`).  A DPP formulation with
+``cp.Parameter`` vectors multiplying the variables compiles in time and memory
+*quadratic* in the number of keep-out rows (CVXPY 1.9 expands each vector
+parameter into one slice per entry: 2.3 GB and 3 s at T=100 with 10
+obstacles, killed at T=400), and ``problem.solve()`` then costs milliseconds
+of Python per round.  So instead:
+
+1. the model is posed with *placeholder constants* -- distinct random values
+   where the round-dependent numbers go (keep-out coefficients and right-hand
+   sides, trust-box bounds, slack bounds and penalty weights);
+2. ``problem.get_problem_data(CLARABEL)`` canonicalizes it once (linear time,
+   no parameters) into ``(P, c, A, b, cones)``;
+3. :class:`_Layout` finds every placeholder in that data (each must occur
+   exactly once, up to sign, or we fall back -- see below) and thereby learns
+   where CVXPY put every round-dependent number, every variable column and
+   every constraint row;
+4. each round writes the new numbers into those positions and calls Clarabel
+   (``clarabel.DefaultSolver``) or OSQP directly on the compiled arrays.
+
+*Exact screening*: a keep-out row whose checked point is farther than
+``R + sqrt(2) * Delta`` from its centre at ``z_ref`` is satisfied (with zero
+slack) by every point of the trust box, so it is redundant in this round's
+subproblem; the row, its slack column and the slack's bound row are dropped
+from the data handed to the solver (multiplier 0).  The subproblem's solution
+set is unchanged.
+
+For any other solver (SCS, ECOS, ...) or if the layout check ever fails, the
+model is posed with the real numbers and solved with ``problem.solve()``.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cvxpy as cp
 import numpy as np
+import scipy.sparse as sp
 
 from .nlp import NLP
 
 #: solvers that take only QPs: the speed cone is replaced by an inscribed polygon
 QP_ONLY_SOLVERS = {"OSQP", "PIQP", "PROXQP", "DAQP", "QPALM", "HIGHS", "CVXOPT_QP"}
+#: solvers called directly on the compiled data
+DIRECT_SOLVERS = {"CLARABEL", "OSQP"}
 
 DEFAULT_SOLVER_OPTIONS: dict[str, dict] = {
     "CLARABEL": {"tol_gap_abs": 1e-10, "tol_gap_rel": 1e-10, "tol_feas": 1e-10, "max_iter": 200},
@@ -70,25 +99,213 @@ class SubproblemSolution:
     dual_obs: np.ndarray | None
     dual_spd: np.ndarray | None
     solve_time: float  # the solver's own time
-    wall_time: float  # wall time of problem.solve (CVXPY overhead included)
+    wall_time: float  # wall time of the whole solve call (data assembly + solver + unpacking)
     solver: str
+    rows_kept: int = -1  # keep-out rows handed to the solver (-1: all, no screening)
+    path: str = "direct"  # "direct" (compiled data) or "cvxpy" (problem.solve)
+
+
+@dataclass
+class RoundData:
+    """The numbers that change between rounds (what ``update`` computes)."""
+
+    coef: np.ndarray  # (m, 4): coefficients on x_i0, x_i1, y_i0, y_i1
+    rhs: np.ndarray  # (m,)
+    lb: np.ndarray  # (2N,) trust-box lower bounds on z
+    ub: np.ndarray  # (2N,)
+    weight: float
+    keep: np.ndarray  # (m,) bool: keep-out rows not screened out
+    extra: dict = field(default_factory=dict)
+
+
+# ---------------------------------------------------------------------- the model
+@dataclass
+class PosedModel:
+    prob: cp.Problem
+    x: cp.Variable
+    y: cp.Variable
+    s_spd: cp.Variable
+    s_obs: cp.Variable | None
+    obs_con: cp.Constraint | None
+    speed_con: cp.Constraint
+
+
+def pose(nlp: NLP, qp_form: bool, sides: int, coef: np.ndarray, rhs: np.ndarray, lb: np.ndarray, ub: np.ndarray,
+         w_spd: np.ndarray, w_obs: np.ndarray, l_spd: np.ndarray, l_obs: np.ndarray) -> PosedModel:
+    """The subproblem in CVXPY with the given numbers (see the module docstring)."""
+    pb = nlp.problem
+    N, T = nlp.N, nlp.T
+    m = nlp.checks.size
+    x = cp.Variable(N, name="x")
+    y = cp.Variable(N, name="y")
+    s_spd = cp.Variable(T, name="s_speed")
+    D1, D2 = nlp.D1, nlp.D2
+    dx, dy = D1 @ x, D1 @ y
+    cost = cp.sum_squares(dx) + cp.sum_squares(dy)
+    if pb.beta > 0 and T >= 2:
+        cost = cost + pb.beta * (cp.sum_squares(D2 @ x) + cp.sum_squares(D2 @ y))
+    cons = [
+        x[0] == pb.start[0], y[0] == pb.start[1], x[T] == pb.goal[0], y[T] == pb.goal[1],
+        x <= ub[:N], x >= lb[:N], y <= ub[N:], y >= lb[N:],
+        s_spd >= l_spd,
+    ]
+    v = pb.v_max
+    if qp_form:
+        th = 2 * np.pi * np.arange(sides) / sides
+        C, S = np.cos(th), np.sin(th)
+        speed_con = (cp.multiply(np.outer(C, np.ones(T)), cp.vstack([dx] * sides))
+                     + cp.multiply(np.outer(S, np.ones(T)), cp.vstack([dy] * sides))
+                     <= v * np.cos(np.pi / sides) + cp.vstack([s_spd] * sides))
+    else:
+        speed_con = cp.SOC(v + s_spd, cp.vstack([dx, dy]), axis=0)
+    cons.append(speed_con)
+    objective = cost + w_spd @ s_spd
+    obs_con = s_obs = None
+    if m:
+        s_obs = cp.Variable(m, name="s_obs")
+        i0 = nlp.checks.seg
+        i1 = np.minimum(i0 + 1, T)
+        k = np.arange(m)
+        Cm = sp.csr_matrix(
+            (coef.T.ravel(), (np.tile(k, 4), np.concatenate([i0, i1, N + i0, N + i1]))), shape=(m, 2 * N)
+        )
+        obs_con = Cm @ cp.hstack([x, y]) + s_obs >= rhs
+        cons += [obs_con, s_obs >= l_obs]
+        objective = objective + w_obs @ s_obs
+    prob = cp.Problem(cp.Minimize(objective), cons)
+    return PosedModel(prob, x, y, s_spd, s_obs, obs_con, speed_con)
+
+
+class _LayoutError(RuntimeError):
+    pass
+
+
+def _locate(values: np.ndarray, magic: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """Index in ``values`` and sign of every ``magic`` entry (each must occur exactly once)."""
+    order = np.argsort(magic)
+    ms = magic[order]
+    av = np.abs(values)
+    j = np.clip(np.searchsorted(ms, av), 0, ms.size - 1)
+    hit = ms[j] == av
+    idx = np.flatnonzero(hit)
+    which = order[j[idx]]
+    if idx.size != magic.size or np.unique(which).size != magic.size:
+        raise _LayoutError(f"{what}: found {idx.size} placeholders for {magic.size}")
+    pos = np.empty(magic.size, dtype=np.int64)
+    sign = np.empty(magic.size)
+    pos[which] = idx
+    sign[which] = np.sign(values[idx])
+    return pos, sign
+
+
+class _Layout:
+    """Where CVXPY's canonicalization put every round-dependent number."""
+
+    def __init__(self, nlp: NLP, qp_form: bool, sides: int):
+        N, T, m = nlp.N, nlp.T, nlp.checks.size
+        rng = np.random.default_rng(20261213)
+        # distinct placeholders, one block per role, from a continuous range
+        total = 4 * m + m + 4 * N + T + m + T + m
+        mag = rng.uniform(1000.0, 2000.0, size=total)
+        if np.unique(mag).size != total:  # pragma: no cover - probability ~0
+            raise _LayoutError("placeholders collide")
+        cut = np.cumsum([4 * m, m, 2 * N, 2 * N, T, m, T, m])
+        coef, rhs, ub, lb, w_spd, w_obs, l_spd, l_obs = np.split(mag, cut[:-1])
+        # lb must stay below ub only for the model's meaning, not for compiling
+        model = pose(nlp, qp_form, sides, coef.reshape(4, m).T, rhs, lb, ub, w_spd, w_obs, l_spd, l_obs)
+        t0 = time.perf_counter()
+        data, _chain, _inv = model.prob.get_problem_data(cp.CLARABEL)
+        self.compile_time = time.perf_counter() - t0
+        pp = data["param_prob"]
+        cols = pp.var_id_to_col
+        for v in (model.x, model.y, model.s_spd) + ((model.s_obs,) if model.s_obs is not None else ()):
+            if v.id not in cols:
+                raise _LayoutError(f"variable {v.name()} not found in the compiled problem")
+        A = sp.csr_matrix(data["A"])
+        A.sort_indices()
+        b = np.asarray(data["b"], dtype=float).copy()
+        c = np.asarray(data["c"], dtype=float).copy()
+        P = data["P"]
+        P = sp.csc_matrix((A.shape[1], A.shape[1])) if P is None else sp.triu(sp.csc_matrix(P)).tocsc()
+        dims = data["dims"]
+        self.n_zero, self.n_nonneg = int(dims.zero), int(dims.nonneg)
+        self.soc = [int(q) for q in dims.soc]
+        if dims.exp or dims.psd or dims.p3d:
+            raise _LayoutError("unexpected cone types")
+        nrow, ncol = A.shape
+        self.xcol = cols[model.x.id] + np.arange(N)
+        self.ycol = cols[model.y.id] + np.arange(N)
+        self.spd_col = cols[model.s_spd.id] + np.arange(T)
+        # locate placeholders
+        self.c_spd_pos, _ = _locate(c, w_spd, "objective weights (speed slack)")
+        self.b_ub_pos, self.b_ub_sign = _locate(b, ub, "trust box upper bounds")
+        self.b_lb_pos, self.b_lb_sign = _locate(b, lb, "trust box lower bounds")
+        self.b_lspd_pos, self.b_lspd_sign = _locate(b, l_spd, "speed slack bounds")
+        self.m = m
+        if m:
+            self.obs_col = cols[model.s_obs.id] + np.arange(m)
+            self.c_obs_pos, _ = _locate(c, w_obs, "objective weights (keep-out slack)")
+            self.a_pos, self.a_sign = _locate(A.data, coef, "keep-out coefficients")
+            self.b_rhs_pos, self.b_rhs_sign = _locate(b, rhs, "keep-out right-hand sides")
+            self.b_lobs_pos, self.b_lobs_sign = _locate(b, l_obs, "keep-out slack bounds")
+            row_of_entry = np.repeat(np.arange(nrow), np.diff(A.indptr))
+            rows = row_of_entry[self.a_pos].reshape(4, m)
+            if not np.all(rows == rows[0]) or not np.array_equal(rows[0], self.b_rhs_pos):
+                raise _LayoutError("keep-out rows are not where expected")
+            self.obs_row = self.b_rhs_pos
+            self.lobs_row = self.b_lobs_pos
+            nonneg = slice(self.n_zero, self.n_zero + self.n_nonneg)
+            rr = np.concatenate([self.obs_row, self.lobs_row])
+            if rr.min() < nonneg.start or rr.max() >= nonneg.stop:
+                raise _LayoutError("keep-out rows outside the nonnegative cone block")
+            # the keep-out slack columns must appear only in their two rows
+            Acsc = A.tocsc()
+            cnt = np.diff(Acsc.indptr)[self.obs_col]
+            if not np.all(cnt == 2):
+                raise _LayoutError("keep-out slack columns touch other rows")
+        else:
+            self.obs_col = np.zeros(0, dtype=int)
+        # speed multiplier rows: rows (other than its bound) touching each speed slack column
+        Acsc = A.tocsc()
+        spd_rows, spd_which = [], []
+        for t in range(T):
+            rws = Acsc.indices[Acsc.indptr[self.spd_col[t]] : Acsc.indptr[self.spd_col[t] + 1]]
+            rws = rws[rws != self.b_lspd_pos[t]]
+            spd_rows.append(rws)
+            spd_which.append(np.full(rws.size, t))
+        self.spd_rows = np.concatenate(spd_rows)
+        self.spd_which = np.concatenate(spd_which)
+        self.A, self.b, self.c, self.P = A, b, c, P
+        self.nrow, self.ncol = nrow, ncol
+        self.obs_row_mask = np.zeros(nrow, dtype=bool)
+        self.obs_col_mask = np.zeros(ncol, dtype=bool)
+        if m:
+            self.obs_row_mask[self.obs_row] = True
+            self.obs_row_mask[self.lobs_row] = True
+            self.obs_col_mask[self.obs_col] = True
+        self.n_nonneg_fixed = self.n_nonneg - 2 * m
 
 
 class ConvexSubproblem:
-    """The parametrized CVXPY subproblem for one :class:`~scp_planner.nlp.NLP`.
+    """The SCP subproblem for one :class:`~scp_planner.nlp.NLP`.
 
     Parameters
     ----------
     nlp : NLP
     solver : str
-        CVXPY solver name (default Clarabel).
+        CVXPY solver name (default Clarabel).  ``CLARABEL`` and ``OSQP`` are
+        called directly on the data CVXPY compiled once; any other installed
+        CVXPY solver goes through ``problem.solve()``.
     polygon_sides : int
         Sides of the inscribed polygon replacing the speed cone for QP-only solvers.
     solver_options : dict, optional
         Overrides of :data:`DEFAULT_SOLVER_OPTIONS` for this solver.
+    screening : bool
+        Drop keep-out rows that provably cannot become active in this round (exact).
     """
 
-    def __init__(self, nlp: NLP, solver: str = "CLARABEL", polygon_sides: int = 16, solver_options: dict | None = None):
+    def __init__(self, nlp: NLP, solver: str = "CLARABEL", polygon_sides: int = 16, solver_options: dict | None = None,
+                 screening: bool = True):
         self.nlp = nlp
         self.solver = resolve_solver(solver)
         self.qp_form = self.solver in QP_ONLY_SOLVERS
@@ -98,130 +315,193 @@ class ConvexSubproblem:
         self.options = dict(DEFAULT_SOLVER_OPTIONS.get(self.solver, {}))
         if solver_options:
             self.options.update(solver_options)
+        self.screening = bool(screening)
+        self.layout: _Layout | None = None
+        self.layout_error: str | None = None
         t0 = time.perf_counter()
-        self._build()
+        try:
+            self.layout = _Layout(nlp, self.qp_form, polygon_sides)
+        except _LayoutError as exc:  # pragma: no cover - exercised only if CVXPY changes its canonical form
+            self.layout_error = str(exc)
         self.build_time = time.perf_counter() - t0
-        self.compiled = False
+        self.compiled = self.layout is not None
+        self.data: RoundData | None = None
+        self.last_overhead = 0.0
 
-    # ------------------------------------------------------------------ model
-    def _build(self) -> None:
-        nlp = self.nlp
-        pb = nlp.problem
-        N, T = nlp.N, nlp.T
-        m = nlp.checks.size
-        x = cp.Variable(N, name="x")
-        y = cp.Variable(N, name="y")
-        s_spd = cp.Variable(T, nonneg=True, name="s_speed")
-        self.x, self.y, self.s_spd = x, y, s_spd
-        self.x_ref = cp.Parameter(N, name="x_ref")
-        self.y_ref = cp.Parameter(N, name="y_ref")
-        self.delta = cp.Parameter(nonneg=True, name="trust_radius")
-        self.weight = cp.Parameter(nonneg=True, name="penalty_weight")
-        D1, D2 = nlp.D1, nlp.D2
-        dx, dy = D1 @ x, D1 @ y
-        cost = cp.sum_squares(dx) + cp.sum_squares(dy)
-        if pb.beta > 0 and T >= 2:
-            cost = cost + pb.beta * (cp.sum_squares(D2 @ x) + cp.sum_squares(D2 @ y))
-        self.cost_expr = cost
-        slack_sum = cp.sum(s_spd)
-        cons = [
-            x[0] == pb.start[0], y[0] == pb.start[1], x[T] == pb.goal[0], y[T] == pb.goal[1],
-            x - self.x_ref <= self.delta, self.x_ref - x <= self.delta,
-            y - self.y_ref <= self.delta, self.y_ref - y <= self.delta,
-        ]
-        v = pb.v_max
-        if self.qp_form:
-            K = self.polygon_sides
-            th = 2 * np.pi * np.arange(K) / K
-            C, S = np.cos(th), np.sin(th)
-            # every face: cos(th) dx + sin(th) dy <= v cos(pi/K) + s
-            face = np.outer(C, np.ones(T))
-            self.speed_con = cp.multiply(face, cp.vstack([dx] * K)) + cp.multiply(
-                np.outer(S, np.ones(T)), cp.vstack([dy] * K)
-            ) <= v * np.cos(np.pi / K) + cp.vstack([s_spd] * K)
-        else:
-            self.speed_con = cp.SOC(v + s_spd, cp.vstack([dx, dy]), axis=0)
-        cons.append(self.speed_con)
-        self.obs_con = None
-        if m:
-            s_obs = cp.Variable(m, nonneg=True, name="s_obs")
-            self.s_obs = s_obs
-            i0 = nlp.checks.seg
-            i1 = np.minimum(i0 + 1, T)
-            self.u0x = cp.Parameter(m, name="u0x")
-            self.u1x = cp.Parameter(m, name="u1x")
-            self.u0y = cp.Parameter(m, name="u0y")
-            self.u1y = cp.Parameter(m, name="u1y")
-            self.rhs = cp.Parameter(m, name="rhs")
-            lin = (
-                cp.multiply(self.u0x, x[i0]) + cp.multiply(self.u1x, x[i1])
-                + cp.multiply(self.u0y, y[i0]) + cp.multiply(self.u1y, y[i1])
-            )
-            self.obs_con = lin + s_obs >= self.rhs
-            cons.append(self.obs_con)
-            slack_sum = slack_sum + cp.sum(s_obs)
-        else:
-            self.s_obs = None
-        self.prob = cp.Problem(cp.Minimize(cost + self.weight * slack_sum), cons)
-        if not self.prob.is_dpp():  # pragma: no cover - a modelling bug
-            raise RuntimeError("internal error: SCP subproblem is not DPP")
-
-    # ------------------------------------------------------------------ update / solve
+    # ------------------------------------------------------------------ update
     def update(self, z_ref: np.ndarray, delta: float, weight: float) -> None:
         """Linearize the keep-out rows at ``z_ref`` and set the trust region and penalty."""
         nlp = self.nlp
-        N = nlp.N
-        self.x_ref.value = z_ref[:N]
-        self.y_ref.value = z_ref[N:]
-        self.delta.value = float(delta)
-        self.weight.value = float(weight)
-        if self.obs_con is not None:
+        m = nlp.checks.size
+        delta = float(delta)
+        z_ref = np.asarray(z_ref, dtype=float)
+        if m:
             geo = nlp.check_points(z_ref)
             a, n, c = geo["alpha"], geo["n"], geo["c"]
-            self.u0x.value = (1 - a) * n[:, 0]
-            self.u1x.value = a * n[:, 0]
-            self.u0y.value = (1 - a) * n[:, 1]
-            self.u1y.value = a * n[:, 1]
+            coef = np.stack([(1 - a) * n[:, 0], a * n[:, 0], (1 - a) * n[:, 1], a * n[:, 1]], axis=1)
             # n.(p - c) >= R  <=>  n.p >= R + n.c
-            self.rhs.value = nlp.checks.R + np.einsum("ij,ij->i", n, c)
+            rhs = nlp.checks.R + np.einsum("ij,ij->i", n, c)
+            if self.screening:
+                # every point of the box moves <= sqrt(2) delta, so n.(p - c) >= dist - sqrt(2) delta
+                keep = geo["dist"] - np.sqrt(2.0) * delta * (1 + 1e-9) - 1e-12 < nlp.checks.R
+            else:
+                keep = np.ones(m, dtype=bool)
+        else:
+            coef, rhs, keep = np.zeros((0, 4)), np.zeros(0), np.zeros(0, dtype=bool)
+        self.data = RoundData(coef, rhs, z_ref - delta, z_ref + delta, float(weight), keep)
 
+    # ------------------------------------------------------------------ solve
     def solve(self, solver: str | None = None, options: dict | None = None) -> SubproblemSolution:
-        """Solve with the current parameter values (warm structures kept by CVXPY)."""
+        """Solve with the current round data."""
+        if self.data is None:
+            raise RuntimeError("update() must be called before solve()")
         name = solver or self.solver
         opts = dict(self.options if name == self.solver else DEFAULT_SOLVER_OPTIONS.get(name, {}))
         if options:
             opts.update(options)
+        # the data are compiled for this instance's form (SOC, or polygon for QP-only solvers);
+        # Clarabel solves either form, OSQP only the polygon form
+        if self.layout is not None and name in DIRECT_SOLVERS and (name not in QP_ONLY_SOLVERS or self.qp_form):
+            return self._solve_direct(name, opts)
+        return self._solve_cvxpy(name, opts)
+
+    def _assemble(self) -> tuple:
+        L, d = self.layout, self.data
+        A = L.A
+        b = L.b.copy()
+        c = L.c.copy()
+        b[L.b_ub_pos] = L.b_ub_sign * d.ub
+        b[L.b_lb_pos] = L.b_lb_sign * d.lb
+        b[L.b_lspd_pos] = 0.0
+        c[L.c_spd_pos] = d.weight
+        if L.m:
+            A.data[L.a_pos] = L.a_sign * d.coef.T.ravel()
+            b[L.b_rhs_pos] = L.b_rhs_sign * d.rhs
+            b[L.b_lobs_pos] = 0.0
+            c[L.c_obs_pos] = d.weight
+        if L.m and not np.all(d.keep):
+            drop = ~d.keep
+            row_keep = np.ones(L.nrow, dtype=bool)
+            row_keep[L.obs_row[drop]] = False
+            row_keep[L.lobs_row[drop]] = False
+            col_keep = np.ones(L.ncol, dtype=bool)
+            col_keep[L.obs_col[drop]] = False
+            rows = np.flatnonzero(row_keep)
+            cols = np.flatnonzero(col_keep)
+            As = A[rows]
+            colmap = np.full(L.ncol, -1, dtype=np.int64)
+            colmap[cols] = np.arange(cols.size)
+            As = sp.csr_matrix((As.data, colmap[As.indices], As.indptr), shape=(rows.size, cols.size))
+            Ps = L.P[cols][:, cols] if L.P.nnz else sp.csc_matrix((cols.size, cols.size))
+            n_nonneg = L.n_nonneg - 2 * int(drop.sum())
+            return Ps.tocsc(), c[cols], As.tocsc(), b[rows], n_nonneg, rows, cols
+        return L.P, c, A.tocsc(), b, L.n_nonneg, None, None
+
+    def _solve_direct(self, name: str, opts: dict) -> SubproblemSolution:
+        L, d = self.layout, self.data
         t0 = time.perf_counter()
+        P, q, A, b, n_nonneg, rows, cols = self._assemble()
+        solve_time = 0.0
         try:
-            self.prob.solve(solver=name, warm_start=True, **opts)
-            status = self.prob.status
+            if name == "CLARABEL":
+                import clarabel
+
+                cones = []
+                if L.n_zero:
+                    cones.append(clarabel.ZeroConeT(L.n_zero))
+                if n_nonneg:
+                    cones.append(clarabel.NonnegativeConeT(n_nonneg))
+                cones += [clarabel.SecondOrderConeT(k) for k in L.soc]
+                st = clarabel.DefaultSettings()
+                st.verbose = False
+                for k, v in opts.items():
+                    if k != "verbose":
+                        setattr(st, k, v)
+                ts = time.perf_counter()
+                res = clarabel.DefaultSolver(P, q, A, b, cones, st).solve()
+                solve_time = float(res.solve_time) if res.solve_time else time.perf_counter() - ts
+                raw = str(res.status)
+                status = {"Solved": cp.OPTIMAL, "AlmostSolved": cp.OPTIMAL_INACCURATE}.get(raw, raw)
+                xs, zs = np.asarray(res.x), np.asarray(res.z)
+            else:  # OSQP on the same (zero + nonneg cone) data: A x <= b, equalities on the zero rows
+                import osqp
+
+                lo = np.full(b.size, -np.inf)
+                lo[: L.n_zero] = b[: L.n_zero]
+                solver = osqp.OSQP()
+                o = {k: v for k, v in opts.items()}
+                o.setdefault("verbose", False)
+                solver.setup(P, q, A, lo, b, **o)
+                res = solver.solve()
+                solve_time = float(res.info.solve_time + res.info.setup_time)
+                raw = str(res.info.status)
+                status = {"solved": cp.OPTIMAL, "solved inaccurate": cp.OPTIMAL_INACCURATE}.get(raw, raw)
+                xs, zs = np.asarray(res.x), np.asarray(res.y)
+        except (ValueError, ArithmeticError, RuntimeError, np.linalg.LinAlgError) as exc:
+            wall = time.perf_counter() - t0
+            return SubproblemSolution(False, f"error: {type(exc).__name__}: {exc}", None, None, None, np.nan, None,
+                                      None, solve_time, wall, name, path="direct")
+        kept = int(d.keep.sum()) if L.m else 0
+        ok = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and xs.size and np.all(np.isfinite(xs))
+        if not ok:
+            wall = time.perf_counter() - t0
+            return SubproblemSolution(False, str(status), None, None, None, np.nan, None, None, solve_time, wall, name,
+                                      rows_kept=kept, path="direct")
+        if cols is not None:
+            xf = np.zeros(L.ncol)
+            xf[cols] = xs
+            zf = np.zeros(L.nrow)
+            zf[rows] = zs
+        else:
+            xf, zf = xs, zs
+        z = np.concatenate([xf[L.xcol], xf[L.ycol]])
+        s_spd = np.maximum(xf[L.spd_col], 0.0)
+        s_obs = np.maximum(xf[L.obs_col], 0.0) if L.m else np.zeros(0)
+        d_obs = np.maximum(zf[L.obs_row], 0.0) if L.m else np.zeros(0)
+        d_spd = np.zeros(self.nlp.T)
+        np.add.at(d_spd, L.spd_which, np.maximum(zf[L.spd_rows], 0.0) if self.qp_form else zf[L.spd_rows])
+        d_spd = np.maximum(d_spd, 0.0)
+        model = self.nlp.objective(z) + d.weight * (float(s_spd.sum()) + float(s_obs.sum()))
+        wall = time.perf_counter() - t0
+        if not np.isfinite(model):
+            return SubproblemSolution(False, "nonfinite", None, None, None, np.nan, None, None, solve_time, wall, name)
+        return SubproblemSolution(True, str(status), z, s_obs, s_spd, model, d_obs, d_spd, solve_time, wall, name,
+                                  rows_kept=kept if L.m else 0, path="direct")
+
+    def _solve_cvxpy(self, name: str, opts: dict) -> SubproblemSolution:
+        """Pose the model with the round's numbers and call ``problem.solve`` (any CVXPY solver)."""
+        d = self.data
+        nlp = self.nlp
+        T, m = nlp.T, nlp.checks.size
+        qp = self.qp_form
+        t0 = time.perf_counter()
+        model = pose(nlp, qp, self.polygon_sides, d.coef, d.rhs, d.lb, d.ub, np.full(T, d.weight),
+                     np.full(m, d.weight), np.zeros(T), np.zeros(m))
+        try:
+            model.prob.solve(solver=name, **opts)
+            status = model.prob.status
         except (cp.error.SolverError, ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             status = f"error: {type(exc).__name__}: {exc}"
         wall = time.perf_counter() - t0
-        self.compiled = True
-        stats = getattr(self.prob, "solver_stats", None)
+        stats = getattr(model.prob, "solver_stats", None)
         st = float(getattr(stats, "solve_time", None) or 0.0) if stats is not None else 0.0
-        ok = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self.x.value is not None
+        ok = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and model.x.value is not None
         if not ok:
-            return SubproblemSolution(False, str(status), None, None, None, np.nan, None, None, st, wall, name)
-        z = np.concatenate([self.x.value, self.y.value])
-        s_spd = np.maximum(self.s_spd.value, 0.0)
-        s_obs = np.maximum(self.s_obs.value, 0.0) if self.s_obs is not None else np.zeros(0)
-        cost = self.nlp.objective(z)
-        model = cost + self.weight.value * (float(s_spd.sum()) + float(s_obs.sum()))
-        d_obs = np.maximum(np.asarray(self.obs_con.dual_value, dtype=float), 0.0) if self.obs_con is not None else np.zeros(0)
-        d_spd = self._speed_duals()
-        if not (np.all(np.isfinite(z)) and np.isfinite(model)):
-            return SubproblemSolution(False, "nonfinite", None, None, None, np.nan, None, None, st, wall, name)
-        return SubproblemSolution(True, str(status), z, s_obs, s_spd, model, d_obs, d_spd, st, wall, name)
-
-    def _speed_duals(self) -> np.ndarray:
-        T = self.nlp.T
-        dv = self.speed_con.dual_value
+            return SubproblemSolution(False, str(status), None, None, None, np.nan, None, None, st, wall, name, path="cvxpy")
+        z = np.concatenate([model.x.value, model.y.value])
+        s_spd = np.maximum(model.s_spd.value, 0.0)
+        s_obs = np.maximum(model.s_obs.value, 0.0) if model.s_obs is not None else np.zeros(0)
+        mv = nlp.objective(z) + d.weight * (float(s_spd.sum()) + float(s_obs.sum()))
+        d_obs = (np.maximum(np.asarray(model.obs_con.dual_value, dtype=float), 0.0)
+                 if model.obs_con is not None else np.zeros(0))
+        dv = model.speed_con.dual_value
         if dv is None:
-            return np.zeros(T)
-        if self.qp_form:
-            # sum of the face multipliers of each step, as a multiplier of ||d|| <= v
-            return np.maximum(np.asarray(dv, dtype=float), 0.0).sum(axis=0)
-        t_dual = np.asarray(dv[0] if isinstance(dv, (list, tuple)) else dv, dtype=float).ravel()
-        return np.maximum(t_dual[:T], 0.0)
+            d_spd = np.zeros(T)
+        elif qp:
+            d_spd = np.maximum(np.asarray(dv, dtype=float), 0.0).sum(axis=0)
+        else:
+            t_dual = np.asarray(dv[0] if isinstance(dv, (list, tuple)) else dv, dtype=float).ravel()
+            d_spd = np.maximum(t_dual[:T], 0.0)
+        if not (np.all(np.isfinite(z)) and np.isfinite(mv)):
+            return SubproblemSolution(False, "nonfinite", None, None, None, np.nan, None, None, st, wall, name, path="cvxpy")
+        return SubproblemSolution(True, str(status), z, s_obs, s_spd, mv, d_obs, d_spd, st, wall, name, path="cvxpy")

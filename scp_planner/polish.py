@@ -58,6 +58,14 @@ def _dedupe_active(nlp: NLP, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
     return np.array(keep, dtype=int)
 
 
+def equality_multipliers(nlp: NLP, z: np.ndarray, mu: np.ndarray) -> np.ndarray:
+    """Least-squares ``lam`` for given ``mu``: ``min ||grad f + A^T lam + G^T mu||`` (A has 4 rows)."""
+    A = nlp.eq_jac()
+    r = nlp.gradient(z) + nlp.ineq_jac(z).T @ np.asarray(mu, dtype=float)
+    AAt = (A @ A.T).toarray()
+    return np.linalg.solve(AAt, -(A @ r))
+
+
 def newton_kkt(
     nlp: NLP,
     z: np.ndarray,
@@ -96,7 +104,7 @@ def newton_kkt(
             if not np.all(np.isfinite(d)) or np.max(np.abs(K @ d + r)) > 1e-6 * (1 + np.max(np.abs(r))):
                 raise np.linalg.LinAlgError("singular KKT matrix")
         except (RuntimeError, np.linalg.LinAlgError):
-            if K.shape[0] > 4000:
+            if K.shape[0] > 300:  # dense least squares only for small systems (cost is cubic)
                 return PolishOutcome(False, z_start, lam, mu_full, steps, "singular KKT matrix", active)
             d = np.linalg.lstsq(K.toarray(), -r, rcond=None)[0]
         z = z + d[:n]

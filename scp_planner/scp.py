@@ -37,7 +37,7 @@ from .convex import QP_ONLY_SOLVERS, ConvexSubproblem, SubproblemSolution, insta
 from .finalize import finalize
 from .guesses import initial_guess
 from .nlp import NLP
-from .polish import polish
+from .polish import equality_multipliers, polish
 from .problem import Problem
 from .result import Result, Status
 
@@ -256,6 +256,7 @@ def solve_scp(
             "iteration": it, "merit_before": phi, "trust_radius": delta, "penalty_weight": w,
             "subproblem_status": sol.status, "solver": sol.solver,
             "subproblem_solve_time_s": sol.solve_time, "subproblem_wall_time_s": sol.wall_time,
+            "keepout_rows_kept": sol.rows_kept, "subproblem_path": sol.path,
         }
         if not sol.ok:
             rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": float(max(np.max(nlp.ineq(z), initial=0.0), 0.0)),
@@ -311,9 +312,7 @@ def solve_scp(
             key = tuple(act.tolist())
             if (key == prev_active or stalled) and key not in polished_sets:
                 polished_sets.add(key)
-                from .kkt import estimate_multipliers
-
-                lam0, _ = estimate_multipliers(nlp, z)
+                lam0 = equality_multipliers(nlp, z, mu_sub)
                 out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=0.1 * scale)
                 if out.ok:
                     from .kkt import certify
@@ -347,10 +346,8 @@ def solve_scp(
             lam_e = None
             if last_duals is not None:
                 d_obs, d_spd = last_duals
-                from .kkt import estimate_multipliers
-
-                lam_e, _ = estimate_multipliers(nlp, z)
                 mu_e = np.concatenate([d_spd, d_obs])
+                lam_e = equality_multipliers(nlp, z, mu_e)
                 rep = certify(nlp, z, lam_e, mu_e)
                 if rep.satisfied(S.kkt_tol, S.feas_tol):
                     lam_out, mu_out = lam_e, mu_e
