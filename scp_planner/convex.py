@@ -432,7 +432,7 @@ class ConvexSubproblem:
                 o = {k: v for k, v in opts.items()}
                 o.setdefault("verbose", False)
                 solver.setup(P, q, A, lo, b, **o)
-                res = solver.solve()
+                res = solver.solve(raise_error=False)
                 solve_time = float(res.info.solve_time + res.info.setup_time)
                 raw = str(res.info.status)
                 status = {"solved": cp.OPTIMAL, "solved inaccurate": cp.OPTIMAL_INACCURATE}.get(raw, raw)

@@ -234,28 +234,33 @@ class NLP:
             vals += [ms, ms, -ms, -ms]
         mk = mu[T:]
         if self.checks.size and np.any(mk != 0):
-            loc_idx, Hloc = self._keepout_local_hessians(z)
+            nz = np.flatnonzero(mk != 0)  # only rows with a multiplier contribute
+            loc_idx, Hloc = self._keepout_local_hessians(z, nz)
             for a in range(4):
                 for b in range(4):
                     rows.append(loc_idx[:, a])
                     cols.append(loc_idx[:, b])
-                    vals.append(mk * Hloc[:, a, b])
+                    vals.append(mk[nz] * Hloc[:, a, b])
         Hc = sp.csr_matrix(
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(self.n, self.n)
         )
         return (self.H_f + Hc).tocsr()
 
-    def _keepout_local_hessians(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Per keep-out row: its 4 variable indices (x_i0, x_i1, y_i0, y_i1) and 4x4 Hessian."""
+    def _keepout_local_hessians(self, z: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Per keep-out row (all, or the given ``rows``): its 4 variable indices
+        (x_i0, x_i1, y_i0, y_i1) and 4x4 Hessian."""
         N = self.N
         geo = self.check_points(z)
         i0, i1 = geo["i0"], geo["i1"]
         idx = np.stack([i0, i1, N + i0, N + i1], axis=1)
         m = self.checks.size
         if not self.checks.continuous:
-            a = geo["alpha"]
-            n = geo["n"]
-            d = np.maximum(geo["dist"], 1e-12)
+            sel = slice(None) if rows is None else np.asarray(rows, dtype=int)
+            idx = idx[sel]
+            a = geo["alpha"][sel]
+            n = geo["n"][sel]
+            d = np.maximum(geo["dist"][sel], 1e-12)
+            m = a.size
             # Hessian in p of R - ||p - c|| is -(I - n n^T)/d
             Hp = -(np.eye(2)[None] - n[:, :, None] * n[:, None, :]) / d[:, None, None]
             w = np.stack([1 - a, a], axis=1)  # weights on (i0, i1)
@@ -275,6 +280,8 @@ class NLP:
             zm_loc = self._local_grad_perturbed(zz, idx, b, -h)
             H[:, :, b] = (zp_loc - zm_loc) / (2 * h)
         H = 0.5 * (H + np.transpose(H, (0, 2, 1)))
+        if rows is not None:
+            return idx[rows], H[rows]
         return idx, H
 
     def _local_grad_perturbed(self, z: np.ndarray, idx: np.ndarray, b: int, h: float) -> np.ndarray:

@@ -1,0 +1,421 @@
+"""Scaling benchmark: SCP (Clarabel, OSQP) vs SLSQP vs IPOPT on the same seeded scenes.
+
+Every (T, obstacles, method) case runs in its own forked child process so that
+its peak memory (``ru_maxrss`` of the child minus its resident size at the
+start) and a time-out are per case.  Every method's answer goes through the
+same independent check (:func:`scp_planner.kkt.certify` with estimated
+multipliers, ``active_tol`` = :data:`CHECK_ACTIVE_TOL`): a row *passes* when
+the max violation is <= :data:`CHECK_FEAS` and the stationarity is <=
+:data:`CHECK_STAT` x max(1, ||grad f||_inf).  Timings are wall times of the
+whole call (model build included) measured side by side in one run; nothing
+here asserts a timing.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import platform
+import resource
+import time
+import traceback
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .benchscenes import make_scene
+from .kkt import certify
+from .nlp import NLP
+
+FULL_STEPS = (6, 25, 100, 400, 1000)
+FULL_OBSTACLES = (1, 10, 50)
+QUICK_STEPS = (6, 25, 100)
+QUICK_OBSTACLES = (1, 10)
+METHODS = ("scp-clarabel", "scp-osqp", "slsqp", "ipopt")
+CHECK_ACTIVE_TOL = 1e-5
+CHECK_FEAS = 1e-8
+CHECK_STAT = 1e-6
+#: SLSQP's dense least-squares subproblem costs ~ m * n^2 per iteration; above this it is skipped
+SLSQP_WORK_FULL = 1.0e8
+SLSQP_WORK_QUICK = 1.0e7
+#: a method that needed more than this many seconds (or timed out) at some T is skipped at larger T
+#: for the same obstacle count (every method here grows at least linearly in T)
+GROWTH_SKIP_S = {True: 20.0, False: 25.0}
+#: --quick keeps to about a minute: the slow methods only on the small sizes
+QUICK_MAX_STEPS = {"scp-osqp": 25, "slsqp": 25}
+
+FIELDS = [
+    "steps", "obstacles", "method", "status", "check_pass", "objective", "obj_rel_vs_best", "iterations",
+    "wall_s", "build_s", "solver_s", "overhead_per_iter_ms", "other_s", "peak_rss_mb", "delta_rss_mb",
+    "stationarity", "primal", "complementarity", "n_vars", "n_rows", "ratio_slsqp_over", "ratio_ipopt_over", "note",
+]
+
+
+@dataclass
+class Case:
+    steps: int
+    obstacles: int
+    method: str
+    seed: int = 0
+
+
+def _rss_mb() -> float:
+    try:
+        with open("/proc/self/statm") as fh:
+            return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+    except OSError:  # pragma: no cover - non-Linux
+        return float("nan")
+
+
+def _run_method(case: Case) -> dict:
+    pb, _info = make_scene(case.steps, case.obstacles, case.seed)
+    nlp = NLP(pb)
+    rss0 = _rss_mb()
+    t0 = time.perf_counter()
+    res = _run_method_on(pb, case.method)
+    wall = time.perf_counter() - t0
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    z = pb.pack(res.trajectory)
+    rep = certify(nlp, z, active_tol=CHECK_ACTIVE_TOL)
+    gscale = max(1.0, float(np.max(np.abs(nlp.gradient(z)))))
+    passed = rep.primal_feasibility <= CHECK_FEAS and rep.stationarity <= CHECK_STAT * gscale
+    info = res.info
+    build = float(info.get("model_build_time_s", 0.0) or 0.0)
+    solver_s = float(info.get("solver_time_s", 0.0) or 0.0)
+    it = int(res.iterations)
+    overhead = np.nan
+    if case.method.startswith("scp") and it:
+        overhead = 1e3 * (float(info.get("cvxpy_wall_time_s", 0.0)) - solver_s) / it
+    other = wall - build - solver_s - (0.0 if np.isnan(overhead) else overhead * it / 1e3)
+    return {
+        "steps": case.steps, "obstacles": case.obstacles, "method": case.method, "status": res.status.value,
+        "check_pass": bool(passed), "objective": float(res.objective), "iterations": it, "wall_s": wall,
+        "build_s": build, "solver_s": solver_s, "overhead_per_iter_ms": overhead, "other_s": other,
+        "peak_rss_mb": peak, "delta_rss_mb": max(peak - rss0, 0.0), "stationarity": rep.stationarity,
+        "primal": rep.primal_feasibility, "complementarity": rep.complementarity, "n_vars": nlp.n, "n_rows": nlp.m,
+        "note": "",
+    }
+
+
+def _child(case: Case, conn) -> None:
+    try:
+        conn.send(_run_method(case))
+    except Exception as exc:  # report, never hang the parent
+        conn.send({"error": f"{type(exc).__name__}: {exc}", "trace": traceback.format_exc()})
+    finally:
+        conn.close()
+
+
+def run_case(case: Case, timeout: float) -> dict:
+    """Run one case in a forked child with a time-out; returns one row."""
+    ctx = mp.get_context("fork")
+    parent, child = ctx.Pipe(duplex=False)
+    p = ctx.Process(target=_child, args=(case, child))
+    p.start()
+    child.close()
+    row: dict[str, Any] | None = None
+    if parent.poll(timeout):
+        try:
+            row = parent.recv()
+        except EOFError:
+            row = None
+    if p.is_alive():
+        p.kill()
+    p.join()
+    base = {"steps": case.steps, "obstacles": case.obstacles, "method": case.method, "check_pass": False}
+    if row is None:
+        return {**base, "status": "timeout" if p.exitcode in (None, -9) else f"crashed (exit {p.exitcode})",
+                "note": f"no answer within {timeout:.0f} s" if p.exitcode in (None, -9) else "child died"}
+    if "error" in row:
+        return {**base, "status": "error", "note": row["error"]}
+    return row
+
+
+def slsqp_work(steps: int, obstacles: int) -> float:
+    pb, _ = make_scene(steps, obstacles)
+    nlp = NLP(pb)
+    return float(nlp.m) * nlp.n**2
+
+
+def run(steps=FULL_STEPS, obstacles=FULL_OBSTACLES, methods=METHODS, *, quick: bool = False, timeout: float = 900.0,
+        slsqp_max_work: float | None = None, seed: int = 0, progress=print) -> list[dict]:
+    """Run the grid; returns the rows (with ratios filled in)."""
+    from . import ipopt
+
+    limit = slsqp_max_work if slsqp_max_work is not None else (SLSQP_WORK_QUICK if quick else SLSQP_WORK_FULL)
+    warm_up(methods)
+    rows = []
+    slow: dict[tuple[str, int], str] = {}
+    for T in sorted(steps):
+        for n in obstacles:
+            for meth in methods:
+                base = {"steps": T, "obstacles": n, "method": meth, "check_pass": False}
+                if quick and T > QUICK_MAX_STEPS.get(meth, T):
+                    note = f"skipped in --quick above T={QUICK_MAX_STEPS[meth]} (run the full benchmark)"
+                    rows.append({**base, "status": "skipped", "note": note})
+                    progress(f"T={T:5d} obstacles={n:3d} {meth:13s} {note}")
+                    continue
+                if (meth, n) in slow:
+                    rows.append({**base, "status": "skipped", "note": slow[(meth, n)]})
+                    progress(f"T={T:5d} obstacles={n:3d} {meth:13s} {slow[(meth, n)]}")
+                    continue
+                if meth == "ipopt" and not ipopt.available():
+                    rows.append({**base, "status": "skipped", "note": "casadi not installed (pip install .[bench])"})
+                    progress(f"T={T:5d} obstacles={n:3d} {meth:13s} skipped (casadi not installed)")
+                    continue
+                if meth == "slsqp":
+                    w = slsqp_work(T, n)
+                    if w > limit:
+                        note = (f"skipped: dense SLSQP work m*n^2 = {w:.1e} > {limit:.1e} per iteration "
+                                f"(~cubic; would take minutes or more)")
+                        rows.append({**base, "status": "skipped", "note": note})
+                        progress(f"T={T:5d} obstacles={n:3d} {meth:13s} {note}")
+                        continue
+                row = run_case(Case(T, n, meth, seed), timeout)
+                rows.append(row)
+                wall = row.get("wall_s")
+                if row["status"] == "timeout" or (wall is not None and wall > GROWTH_SKIP_S[quick]):
+                    took = "timed out" if wall is None else f"took {wall:.0f} s"
+                    slow[(meth, n)] = f"skipped: {took} at T={T} (time grows with T; would take minutes or more)"
+                progress(_progress_line(row))
+    add_ratios(rows)
+    return rows
+
+
+def warm_up(methods) -> None:
+    """Import and run every method once on a tiny problem in the parent, so forked
+    children measure solves, not first-time imports (CVXPY loads solver modules lazily)."""
+    import warnings
+
+    from .scenarios import scenario
+
+    pb = scenario("baseline", "table1", steps=4, v_max=4.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        for meth in methods:
+            try:
+                _run_method_on(pb, meth)
+            except Exception:  # noqa: BLE001 - a failing warm-up only costs time in the child
+                pass
+
+
+def _run_method_on(pb, method: str):
+    if method == "scp-clarabel":
+        from .scp import solve_scp
+
+        return solve_scp(pb, solver="CLARABEL")
+    if method == "scp-osqp":
+        from .scp import solve_scp
+
+        return solve_scp(pb, solver="OSQP")
+    if method == "slsqp":
+        from .slsqp import solve_slsqp
+
+        return solve_slsqp(pb)
+    if method == "ipopt":
+        from .ipopt import solve_ipopt
+
+        return solve_ipopt(pb)
+    raise ValueError(f"method: unknown {method!r}")
+
+
+def _progress_line(r: dict) -> str:
+    if "wall_s" not in r:
+        return f"T={r['steps']:5d} obstacles={r['obstacles']:3d} {r['method']:13s} {r['status']} {r.get('note', '')}"
+    return (f"T={r['steps']:5d} obstacles={r['obstacles']:3d} {r['method']:13s} {r['status']:14s} "
+            f"check={'pass' if r['check_pass'] else 'FAIL'} obj={r['objective']:.10g} it={r['iterations']:4d} "
+            f"wall={r['wall_s']:.3f}s solver={r['solver_s']:.3f}s peak={r['peak_rss_mb']:.0f}MB")
+
+
+def add_ratios(rows: list[dict]) -> None:
+    """Fill ``obj_rel_vs_best`` and the time ratios ``other_wall / this_wall``."""
+    by_case: dict[tuple, dict[str, dict]] = {}
+    for r in rows:
+        by_case.setdefault((r["steps"], r["obstacles"]), {})[r["method"]] = r
+    for group in by_case.values():
+        good = [r["objective"] for r in group.values() if r.get("check_pass")]
+        best = min(good) if good else None
+        for r in group.values():
+            if "wall_s" not in r:
+                continue
+            r["obj_rel_vs_best"] = (r["objective"] - best) / max(abs(best), 1e-300) if best is not None else np.nan
+            for ref, key in (("slsqp", "ratio_slsqp_over"), ("ipopt", "ratio_ipopt_over")):
+                o = group.get(ref)
+                r[key] = o["wall_s"] / r["wall_s"] if o is not None and "wall_s" in o else np.nan
+
+
+def machine() -> dict:
+    import casadi  # noqa: F401  (version only if present)
+    import clarabel
+    import cvxpy
+    import osqp
+    import scipy
+
+    cpu = platform.processor() or ""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:  # pragma: no cover
+        pass
+    mem = float("nan")
+    try:
+        with open("/proc/meminfo") as fh:
+            mem = int(fh.readline().split()[1]) / 2**20
+    except OSError:  # pragma: no cover
+        pass
+    versions = {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
+                "cvxpy": cvxpy.__version__, "clarabel": clarabel.__version__, "osqp": osqp.__version__}
+    try:
+        import casadi as ca
+
+        versions["casadi"] = ca.__version__
+    except ImportError:  # pragma: no cover
+        pass
+    return {"cpu": cpu, "cores": os.cpu_count(), "memory_gb": round(mem, 1), "platform": platform.platform(),
+            "versions": versions}
+
+
+def _fmt(v: Any, spec: str = ".3g") -> str:
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return ""
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return format(v, spec)
+    return str(v)
+
+
+def to_markdown(rows: list[dict]) -> str:
+    cols = [("T", "steps", "d"), ("obst", "obstacles", "d"), ("method", "method", "s"), ("status", "status", "s"),
+            ("KKT check", "check_pass", ""), ("objective", "objective", ".10g"), ("rel. to best", "obj_rel_vs_best", ".1e"),
+            ("iter", "iterations", "d"), ("wall s", "wall_s", ".3g"), ("build s", "build_s", ".3g"),
+            ("solver s", "solver_s", ".3g"), ("overhead ms/iter", "overhead_per_iter_ms", ".3g"),
+            ("peak MB", "peak_rss_mb", ".0f"), ("+MB", "delta_rss_mb", ".0f"),
+            ("SLSQP/this", "ratio_slsqp_over", ".3g"), ("IPOPT/this", "ratio_ipopt_over", ".3g"),
+            ("stationarity", "stationarity", ".1e"), ("note", "note", "s")]
+    out = ["| " + " | ".join(c[0] for c in cols) + " |", "|" + "---|" * len(cols)]
+    for r in rows:
+        cells = []
+        for _, key, spec in cols:
+            v = r.get(key)
+            if isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+                cells.append(str(int(v)))
+            else:
+                cells.append(_fmt(v, spec or ".3g"))
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def write(rows: list[dict], out_dir: str, *, config: dict) -> dict[str, str]:
+    """Write ``scaling.csv``, ``scaling.md``, ``scaling.json`` and the figure into ``out_dir``."""
+    import csv
+
+    os.makedirs(out_dir, exist_ok=True)
+    paths = {k: os.path.join(out_dir, f"scaling.{k}") for k in ("csv", "md", "json", "png", "svg")}
+    with open(paths["csv"], "w", newline="", encoding="utf-8") as fh:
+        w = csv.DictWriter(fh, fieldnames=FIELDS, extrasaction="ignore")
+        w.writeheader()
+        for r in rows:
+            w.writerow({k: r.get(k, "") for k in FIELDS})
+    mach = machine()
+    with open(paths["md"], "w", encoding="utf-8") as fh:
+        fh.write(f"Machine: {mach['cpu']}, {mach['cores']} cores, {mach['memory_gb']} GB; "
+                 f"{', '.join(f'{k} {v}' for k, v in mach['versions'].items())}\n\n")
+        fh.write(to_markdown(rows) + "\n")
+    from .result import _jsonable
+
+    with open(paths["json"], "w", encoding="utf-8") as fh:
+        json.dump(_jsonable({"config": config, "machine": mach, "rows": rows}), fh, indent=1)
+    figure(rows, paths["png"], paths["svg"])
+    return paths
+
+
+def figure(rows: list[dict], png: str, svg: str | None = None) -> None:
+    """Log-log wall time vs T, one panel per obstacle count, one line per method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    obst = sorted({r["obstacles"] for r in rows})
+    fig, axes = plt.subplots(1, len(obst), figsize=(4.2 * len(obst), 3.6), squeeze=False, sharey=True)
+    marks = {"scp-clarabel": "o-", "scp-osqp": "s--", "slsqp": "^-", "ipopt": "d-."}
+    for ax, n in zip(axes[0], obst):
+        for meth in METHODS:
+            pts = sorted((r["steps"], r["wall_s"], r["check_pass"]) for r in rows
+                         if r["obstacles"] == n and r["method"] == meth and "wall_s" in r)
+            if not pts:
+                continue
+            T, t, ok = zip(*pts)
+            line, = ax.loglog(T, t, marks.get(meth, "o-"), label=meth)
+            bad = [(a, b) for a, b, c in pts if not c]
+            if bad:
+                ax.loglog(*zip(*bad), "x", color=line.get_color(), ms=10)
+        ax.set_title(f"{n} obstacle{'s' if n > 1 else ''}")
+        ax.set_xlabel("steps T")
+        ax.grid(True, which="both", alpha=0.3)
+    axes[0][0].set_ylabel("wall time [s] (x: failed KKT check)")
+    axes[0][-1].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png, dpi=130)
+    if svg:
+        fig.savefig(svg)
+    plt.close(fig)
+
+
+def targets(rows: list[dict]) -> list[str]:
+    """The issue's targets, each with the measured numbers and whether it holds."""
+    idx = {(r["steps"], r["obstacles"], r["method"]): r for r in rows}
+
+    def get(T, n, m):
+        r = idx.get((T, n, m))
+        return r if r is not None and "wall_s" in r else None
+
+    out = []
+
+    def line(name, ok, detail):
+        out.append(f"[{'holds' if ok else 'FAILS' if ok is False else 'n/a  '}] {name}: {detail}")
+
+    s, q = get(6, 1, "scp-clarabel"), get(6, 1, "slsqp")
+    line("T=6 SCP wall <= SLSQP", (s["wall_s"] <= q["wall_s"]) if s and q else None,
+         f"SCP {s['wall_s'] * 1e3:.1f} ms vs SLSQP {q['wall_s'] * 1e3:.1f} ms" if s and q else "not measured")
+    s, q = get(100, 1, "scp-clarabel"), get(100, 1, "slsqp")
+    line("T=100 1 obstacle SCP >= 10x faster than SLSQP", (q["wall_s"] / s["wall_s"] >= 10) if s and q else None,
+         f"{q['wall_s'] / s['wall_s']:.1f}x" if s and q else "not measured")
+    s, q, ip = get(400, 1, "scp-clarabel"), get(400, 1, "slsqp"), get(400, 1, "ipopt")
+    line("T=400 SCP >= 300x faster than SLSQP", (q["wall_s"] / s["wall_s"] >= 300) if s and q else None,
+         f"{q['wall_s'] / s['wall_s']:.1f}x" if s and q else "not measured")
+    line("T=400 SCP >= 2.5x faster than IPOPT", (ip["wall_s"] / s["wall_s"] >= 2.5) if s and ip else None,
+         f"{ip['wall_s'] / s['wall_s']:.2f}x" if s and ip else "not measured")
+    its = [(T, r["iterations"], r["status"]) for (T, n, m), r in idx.items() if n == 10 and m == "scp-clarabel" and "wall_s" in r]
+    if its:
+        line("10 obstacles: SCP <= 15 iterations at every T", all(i <= 15 for _, i, _ in its),
+             ", ".join(f"T={T}: {i} ({st})" for T, i, st in sorted(its)))
+    for T in (100, 400):
+        s, ip = get(T, 10, "scp-clarabel"), get(T, 10, "ipopt")
+        if s and ip:
+            line(f"T={T} 10 obstacles SCP >= 2x faster than IPOPT", ip["wall_s"] / s["wall_s"] >= 2,
+                 f"{ip['wall_s'] / s['wall_s']:.2f}x (SCP {s['wall_s']:.2f} s {s['status']}, IPOPT {ip['wall_s']:.2f} s)")
+    for (T, n, m), r in sorted(idx.items()):
+        if m == "scp-clarabel" and T >= 100 and "wall_s" in r and r["solver_s"] > 0:
+            line(f"T={T} {n} obst: SCP wall <= 1.3x solver time", r["wall_s"] <= 1.3 * r["solver_s"],
+                 f"{r['wall_s'] / r['solver_s']:.2f}x (wall {r['wall_s']:.3f} s, solver {r['solver_s']:.3f} s)")
+    s = get(400, 10, "scp-clarabel")
+    if s:
+        line("T=400 10 obstacles: model build <= 1 s", s["build_s"] <= 1.0, f"{s['build_s']:.3f} s")
+        line("T=400 10 obstacles: peak memory <= 1 GB", s["peak_rss_mb"] <= 1024, f"{s['peak_rss_mb']:.0f} MB peak RSS")
+    s, ip = get(1000, 50, "scp-clarabel"), get(1000, 50, "ipopt")
+    if s:
+        line("T=1000 50 obstacles solves to the KKT tolerance", s["check_pass"] and s["status"] == "converged",
+             f"{s['status']}, stationarity {s['stationarity']:.1e}, violation {s['primal']:.1e}")
+        if ip:
+            line("T=1000 50 obstacles faster than IPOPT", s["wall_s"] < ip["wall_s"],
+                 f"SCP {s['wall_s']:.1f} s vs IPOPT {ip['wall_s']:.1f} s")
+            line("T=1000 50 obstacles within 10x IPOPT's memory", s["peak_rss_mb"] <= 10 * ip["peak_rss_mb"],
+                 f"SCP {s['peak_rss_mb']:.0f} MB vs IPOPT {ip['peak_rss_mb']:.0f} MB")
+    return out

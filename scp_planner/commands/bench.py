@@ -1,0 +1,57 @@
+"""``scp-planner bench [--quick]``: the scaling benchmark (see :mod:`scp_planner.bench`)."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+
+def _int_list(s: str) -> tuple[int, ...]:
+    try:
+        vals = tuple(int(v) for v in s.split(",") if v.strip())
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {s!r}") from None
+    if not vals or min(vals) < 2:
+        raise argparse.ArgumentTypeError(f"expected integers >= 2, got {s!r}")
+    return vals
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from .. import bench
+
+    steps = args.steps or (bench.QUICK_STEPS if args.quick else bench.FULL_STEPS)
+    obst = args.obstacles or (bench.QUICK_OBSTACLES if args.quick else bench.FULL_OBSTACLES)
+    methods = tuple(args.methods.split(",")) if args.methods else bench.METHODS
+    bad = [m for m in methods if m not in bench.METHODS]
+    if bad:
+        raise ValueError(f"--methods: unknown {bad[0]!r} (choose from {', '.join(bench.METHODS)})")
+    for n in obst:
+        if n < 1:
+            raise ValueError("--obstacles: counts must be >= 1")
+    timeout = args.timeout if args.timeout is not None else (60.0 if args.quick else 300.0)
+    t0 = time.perf_counter()
+    rows = bench.run(steps, obst, methods, quick=args.quick, timeout=timeout, seed=args.seed)
+    config = {"steps": list(steps), "obstacles": list(obst), "methods": list(methods), "quick": args.quick,
+              "seed": args.seed, "timeout_s": timeout, "check": {"active_tol": bench.CHECK_ACTIVE_TOL,
+              "feas": bench.CHECK_FEAS, "stationarity_rel": bench.CHECK_STAT}}
+    paths = bench.write(rows, args.out, config=config)
+    print()
+    print(bench.to_markdown(rows))
+    print()
+    for line in bench.targets(rows):
+        print(line)
+    print(f"\nwrote {', '.join(paths.values())} in {time.perf_counter() - t0:.1f} s")
+    bad_rows = [r for r in rows if r.get("status") == "converged" and not r.get("check_pass")]
+    return 1 if bad_rows else 0
+
+
+def register(subparsers, cli) -> None:
+    p = subparsers.add_parser("bench", help="scaling benchmark: SCP vs SLSQP vs IPOPT, writes results/scaling.*")
+    p.add_argument("--quick", action="store_true", help="small grid (about a minute)")
+    p.add_argument("--steps", type=_int_list, default=None, help="comma-separated T values")
+    p.add_argument("--obstacles", type=_int_list, default=None, help="comma-separated obstacle counts")
+    p.add_argument("--methods", default=None, help="comma-separated subset of scp-clarabel,scp-osqp,slsqp,ipopt")
+    p.add_argument("--timeout", type=float, default=None, help="seconds per case (default 60 quick, 300 full)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", default="results", help="output directory (default results)")
+    p.set_defaults(func=cmd_bench)
