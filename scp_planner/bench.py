@@ -40,9 +40,11 @@ CHECK_STAT = 1e-6
 #: SLSQP's dense least-squares subproblem costs ~ m * n^2 per iteration; above this it is skipped
 SLSQP_WORK_FULL = 1.0e8
 SLSQP_WORK_QUICK = 1.0e7
-#: a method that needed more than this many seconds (or timed out) at some T is skipped at larger T
-#: for the same obstacle count (every method here grows at least linearly in T)
+#: a slow reference method that needed more than this many seconds (or timed out) at some T is
+#: skipped at larger T for the same obstacle count (its time grows at least linearly in T)
 GROWTH_SKIP_S = {True: 20.0, False: 25.0}
+#: only the slow references are skipped that way; SCP and IPOPT always run (with the time-out)
+GROWTH_SKIP_METHODS = ("slsqp", "scp-osqp")
 #: --quick keeps to about a minute: the slow methods only on the small sizes
 QUICK_MAX_STEPS = {"scp-osqp": 25, "slsqp": 25}
 
@@ -176,7 +178,8 @@ def run(steps=FULL_STEPS, obstacles=FULL_OBSTACLES, methods=METHODS, *, quick: b
                 row = run_case(Case(T, n, meth, seed), timeout)
                 rows.append(row)
                 wall = row.get("wall_s")
-                if row["status"] == "timeout" or (wall is not None and wall > GROWTH_SKIP_S[quick]):
+                if meth in GROWTH_SKIP_METHODS and (row["status"] == "timeout"
+                                                    or (wall is not None and wall > GROWTH_SKIP_S[quick])):
                     took = "timed out" if wall is None else f"took {wall:.0f} s"
                     slow[(meth, n)] = f"skipped: {took} at T={T} (time grows with T; would take minutes or more)"
                 progress(_progress_line(row))

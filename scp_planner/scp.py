@@ -21,8 +21,17 @@ History fields (one dict per round): ``iteration``, ``objective`` and
 ``trust_radius`` (used in the round), ``ratio``, ``accepted``,
 ``penalty_weight``, ``predicted`` and ``actual`` reduction, ``step_inf``,
 ``subproblem_status``, ``solver``, ``subproblem_solve_time_s`` (solver's own),
-``subproblem_wall_time_s`` (including CVXPY), ``wall_time_s`` (since start),
-``event`` (polish / retry / fallback notes).
+``subproblem_wall_time_s`` (data assembly + solver + unpacking), ``wall_time_s``
+(since start), ``event`` (polish / retry / fallback notes),
+``keepout_rows_kept`` (keep-out rows handed to the solver after exact screening;
+-1 on the ``problem.solve`` path) and ``subproblem_path`` (``"direct"``: compiled
+CVXPY data passed to Clarabel/OSQP; ``"cvxpy"``: ``problem.solve``).
+
+``result.info`` carries ``model_build_time_s`` (posing + compiling the CVXPY
+model once), ``solver_time_s`` (sum of the solver's own times),
+``cvxpy_wall_time_s`` (sum of the subproblem wall times; the name is kept for
+compatibility, ``subproblem_wall_time_s`` is the same number) and
+``subproblem_path``.
 """
 
 from __future__ import annotations
@@ -362,7 +371,9 @@ def solve_scp(
     info = dict(base_info)
     info.update({
         "cvxpy_wall_time_s": cvx_wall_time,
+        "subproblem_wall_time_s": cvx_wall_time,
         "solver_time_s": cvx_solve_time,
+        "subproblem_path": "direct" if sub.layout is not None and sub.solver in ("CLARABEL", "OSQP") else "cvxpy",
         "final_trust_radius": delta,
         "final_penalty_weight": w,
     })

@@ -70,7 +70,7 @@ def test_direct_path_equals_cvxpy_path(preset):
     z = pb.pack(initial_guess(pb)) + 0.05 * rng.standard_normal(nlp.n)
     z[[0, nlp.N, nlp.T, nlp.N + nlp.T]] = [0, 0, 10, 10]
     direct = _sub_solution(sub, z, 0.7, 1e3)
-    sub.data  # the same round data, now through CVXPY (no cached compile)
+    # the same round data, now posed with the real numbers and solved by problem.solve()
     via = sub._solve_cvxpy("CLARABEL", dict(sub.options))
     assert direct.ok and via.ok and direct.path == "direct" and via.path == "cvxpy"
     assert abs(direct.model_value - via.model_value) <= 1e-7 * (1 + abs(via.model_value))

@@ -1,0 +1,66 @@
+"""The scaling benchmark: structure and correctness only (timings are never asserted)."""
+
+from __future__ import annotations
+
+import csv
+import os
+
+import numpy as np
+import pytest
+
+from scp_planner import bench
+from scp_planner.benchscenes import make_scene, witness
+from scp_planner.cli import main
+from scp_planner.nlp import NLP
+
+
+@pytest.mark.parametrize("steps", [2, 6, 25, 101])
+@pytest.mark.parametrize("n_obs", [1, 10, 50])
+def test_scenes_are_feasible_by_construction(steps, n_obs):
+    pb, info = make_scene(steps, n_obs, seed=steps)
+    assert len(pb.obstacles) == n_obs
+    W = witness(pb, np.asarray(info["corner"]))
+    g = NLP(pb).ineq(pb.pack(W))
+    assert np.max(g) <= 0.0  # the witness path satisfies every speed and keep-out row
+    assert np.allclose(W[0], pb.start) and np.allclose(W[-1], pb.goal)
+    # the same seed gives the same scene
+    pb2, _ = make_scene(steps, n_obs, seed=steps)
+    assert pb2.to_dict() == pb.to_dict()
+
+
+def test_bench_rejects_bad_input(capsys):
+    assert main(["bench", "--quick", "--methods", "scp-clarabel,nope"]) == 2
+    assert "error: --methods" in capsys.readouterr().err
+    assert main(["bench", "--steps", "1"]) == 2
+
+
+@pytest.mark.slow
+def test_bench_quick_structure_and_correctness(tmp_path, capsys):
+    out = tmp_path / "res"
+    code = main(["bench", "--quick", "--out", str(out)])
+    printed = capsys.readouterr().out
+    assert code == 0, printed  # exit 1 would mean a method's "converged" failed the independent check
+    for ext in ("csv", "md", "json", "png", "svg"):
+        assert (out / f"scaling.{ext}").stat().st_size > 0
+    with open(out / "scaling.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    assert set(rows[0]) == set(bench.FIELDS)
+    got = {(int(r["steps"]), int(r["obstacles"]), r["method"]) for r in rows}
+    want = {(T, n, m) for T in bench.QUICK_STEPS for n in bench.QUICK_OBSTACLES for m in bench.METHODS}
+    assert got == want
+    for r in rows:
+        if r["status"] == "converged":
+            # the same independent KKT check for every method
+            assert r["check_pass"] == "True", r
+            assert float(r["primal"]) <= bench.CHECK_FEAS
+        if r["status"] == "skipped":
+            assert r["note"].startswith("skipped"), r
+    scp = [r for r in rows if r["method"] == "scp-clarabel"]
+    assert all(r["status"] == "converged" for r in scp), [(r["steps"], r["obstacles"], r["status"]) for r in scp]
+    # SCP's certified point is never worse than the best certified point of any method by
+    # more than solver accuracy, except where methods converge to different local minima
+    # (random scenes): then the gap is reported, so it must at least be a number
+    for r in scp:
+        assert np.isfinite(float(r["obj_rel_vs_best"]))
+    assert "| T | obst | method |" in printed and "T=6 SCP wall <= SLSQP" in printed
+    assert os.path.exists(out / "scaling.json")
