@@ -38,7 +38,7 @@ CHECK_ACTIVE_TOL = 1e-5
 CHECK_FEAS = 1e-8
 CHECK_STAT = 1e-6
 #: SLSQP's dense least-squares subproblem costs ~ m * n^2 per iteration; above this it is skipped
-SLSQP_WORK_FULL = 1.0e8
+SLSQP_WORK_FULL = 2.0e9
 SLSQP_WORK_QUICK = 1.0e7
 #: a slow reference method that needed more than this many seconds (or timed out) at some T is
 #: skipped at larger T for the same obstacle count (its time grows at least linearly in T)
@@ -76,7 +76,7 @@ def _run_method(case: Case) -> dict:
     nlp = NLP(pb)
     rss0 = _rss_mb()
     t0 = time.perf_counter()
-    res = _run_method_on(pb, case.method)
+    res = _run_method_on(pb, case.method, judged=True)
     wall = time.perf_counter() - t0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     z = pb.pack(res.trajectory)
@@ -204,7 +204,11 @@ def warm_up(methods) -> None:
                 pass
 
 
-def _run_method_on(pb, method: str):
+def _run_method_on(pb, method: str, judged: bool = False):
+    """Run one method.  With ``judged`` the reference methods judge their own status at the
+    benchmark's tolerances (SLSQP's default ``kkt_tol`` is 1e-5, looser than the check), so
+    that a ``converged`` row always passes the common check; timings are unaffected."""
+    ref_tols = {"feas_tol": CHECK_FEAS, "kkt_tol": CHECK_STAT} if judged else {}
     if method == "scp-clarabel":
         from .scp import solve_scp
 
@@ -216,11 +220,11 @@ def _run_method_on(pb, method: str):
     if method == "slsqp":
         from .slsqp import solve_slsqp
 
-        return solve_slsqp(pb)
+        return solve_slsqp(pb, **ref_tols)
     if method == "ipopt":
         from .ipopt import solve_ipopt
 
-        return solve_ipopt(pb)
+        return solve_ipopt(pb, **ref_tols)
     raise ValueError(f"method: unknown {method!r}")
 
 

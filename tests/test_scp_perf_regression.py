@@ -109,7 +109,6 @@ def test_fallback_solver_uses_cvxpy_path():
     assert all(h["subproblem_path"] == "cvxpy" for h in res.history)
     ref = solve_slsqp(pb)
     # SCS is a first-order solver; the Newton polish makes the end point exact anyway
-    if res.status.value == "converged":
-        assert abs(res.objective - ref.objective) <= 1e-6 * abs(ref.objective)
-    else:
-        assert res.status.value in ("not_converged", "iteration_limit", "solver_error")
+    assert res.status.value == "converged", res.message
+    assert abs(res.objective - ref.objective) <= 1e-7 * abs(ref.objective)
+    assert res.kkt.primal_feasibility <= 1e-9
