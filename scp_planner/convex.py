@@ -49,6 +49,7 @@ model is posed with the real numbers and solved with ``problem.solve()``.
 
 from __future__ import annotations
 
+import functools
 import time
 from dataclasses import dataclass, field
 
@@ -71,8 +72,14 @@ DEFAULT_SOLVER_OPTIONS: dict[str, dict] = {
 }
 
 
+@functools.lru_cache(maxsize=1)
+def _installed() -> tuple[str, ...]:
+    return tuple(cp.installed_solvers())  # ~4 ms per call in CVXPY: it probes every interface
+
+
 def installed_solvers() -> list[str]:
-    return list(cp.installed_solvers())
+    """CVXPY's installed solvers (cached per process)."""
+    return list(_installed())
 
 
 def resolve_solver(name: str) -> str:
