@@ -23,8 +23,17 @@ History fields (one dict per round): ``iteration``, ``objective`` and
 ``trust_radius`` (used in the round), ``ratio``, ``accepted``,
 ``penalty_weight``, ``predicted`` and ``actual`` reduction, ``step_inf``,
 ``subproblem_status``, ``solver``, ``subproblem_solve_time_s`` (solver's own),
-``subproblem_wall_time_s`` (including CVXPY), ``wall_time_s`` (since start),
-``event`` (polish / retry / fallback notes).
+``subproblem_wall_time_s`` (data assembly + solver + unpacking), ``wall_time_s``
+(since start), ``event`` (polish / retry / fallback notes),
+``keepout_rows_kept`` (keep-out rows handed to the solver after exact screening;
+-1 on the ``problem.solve`` path) and ``subproblem_path`` (``"direct"``: compiled
+CVXPY data passed to Clarabel/OSQP; ``"cvxpy"``: ``problem.solve``).
+
+``result.info`` carries ``model_build_time_s`` (posing + compiling the CVXPY
+model once), ``solver_time_s`` (sum of the solver's own times),
+``cvxpy_wall_time_s`` (sum of the subproblem wall times; the name is kept for
+compatibility, ``subproblem_wall_time_s`` is the same number) and
+``subproblem_path``.
 """
 
 from __future__ import annotations
@@ -38,9 +47,9 @@ import numpy as np
 from .convex import QP_ONLY_SOLVERS, ConvexSubproblem, SubproblemSolution, installed_solvers
 from .finalize import finalize
 from .guesses import initial_guess
-from .kkt import certify, estimate_multipliers
+from .kkt import certify
 from .nlp import NLP
-from .polish import polish
+from .polish import equality_multipliers, polish
 from .problem import Problem
 from .result import Result, Status
 
@@ -266,6 +275,7 @@ def solve_scp(
             "iteration": it, "merit_before": phi, "trust_radius": delta, "penalty_weight": w,
             "subproblem_status": sol.status, "solver": sol.solver,
             "subproblem_solve_time_s": sol.solve_time, "subproblem_wall_time_s": sol.wall_time,
+            "keepout_rows_kept": sol.rows_kept, "subproblem_path": sol.path,
         }
         if not sol.ok:
             rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": float(max(np.max(nlp.ineq(z), initial=0.0), 0.0)),
@@ -354,9 +364,10 @@ def solve_scp(
             # no further progress possible: judge the point as it is (finalize checks it)
             if last_duals is not None:
                 d_obs, d_spd = last_duals
-                lam_e, _ = estimate_multipliers(nlp, z)
                 mu_e = np.concatenate([d_spd, d_obs])
-                if certify(nlp, z, lam_e, mu_e).satisfied(S.kkt_tol, S.feas_tol):
+                lam_e = equality_multipliers(nlp, z, mu_e)
+                rep = certify(nlp, z, lam_e, mu_e)
+                if rep.satisfied(S.kkt_tol, S.feas_tol):
                     lam_out, mu_out = lam_e, mu_e
             status = Status.CONVERGED
             message = "converged: SCP step vanished"
@@ -369,7 +380,9 @@ def solve_scp(
     info = dict(base_info)
     info.update({
         "cvxpy_wall_time_s": cvx_wall_time,
+        "subproblem_wall_time_s": cvx_wall_time,
         "solver_time_s": cvx_solve_time,
+        "subproblem_path": "direct" if sub.layout is not None and sub.solver in ("CLARABEL", "OSQP") else "cvxpy",
         "final_trust_radius": delta,
         "final_penalty_weight": w,
     })
@@ -385,7 +398,7 @@ def solve_scp(
 def _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events):
     """Active-set Newton from ``z``; returns (z, phi, lam, mu, report) when it yields a
     certified KKT point that does not raise the merit, else None (reason in ``events``)."""
-    lam0, _ = estimate_multipliers(nlp, z)
+    lam0 = equality_multipliers(nlp, z, mu_sub)
     out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=0.1 * scale)
     if not out.ok:
         events.append(f"polish failed: {out.reason}")

@@ -5,6 +5,7 @@ what happened in the history."""
 
 from __future__ import annotations
 
+import clarabel
 import cvxpy as cp
 import numpy as np
 import pytest
@@ -93,7 +94,9 @@ def test_cvxpy_solve_raising_never_crashes(monkeypatch, exc):
     def raising(self, *a, **k):
         raise exc
 
+    # both paths: Clarabel called directly on the compiled data, and problem.solve (fallbacks)
     monkeypatch.setattr(cp.Problem, "solve", raising)
+    monkeypatch.setattr(clarabel, "DefaultSolver", lambda *a, **k: raising(None))
     res = api.solve(BASE)
     assert res.status == Status.SOLVER_ERROR
     ev = _events(res)
@@ -106,7 +109,18 @@ def test_cvxpy_reports_infeasible_subproblem_status(monkeypatch):
         self._status = cp.INFEASIBLE
         return np.inf
 
+    class LyingClarabel:
+        def __init__(self, *a, **k):
+            pass
+
+        def solve(self):
+            class R:
+                status, solve_time, x, z = "PrimalInfeasible", 0.0, np.zeros(0), np.zeros(0)
+
+            return R()
+
     monkeypatch.setattr(cp.Problem, "solve", lie)
+    monkeypatch.setattr(clarabel, "DefaultSolver", LyingClarabel)
     res = api.solve(BASE)
     assert res.status == Status.SOLVER_ERROR
     assert "all solvers failed" in _events(res)
@@ -180,8 +194,10 @@ def test_convex_wrapper_maps_exceptions_to_a_failed_solution(monkeypatch):
         raise RuntimeError("native solver crashed")
 
     monkeypatch.setattr(convex.cp.Problem, "solve", raising)
-    sol = sub.solve()
-    assert not sol.ok and "RuntimeError" in sol.status
+    monkeypatch.setattr(clarabel, "DefaultSolver", lambda *a, **k: raising(None))
+    for solver in ("CLARABEL", "SCS"):  # direct path and problem.solve path
+        sol = sub.solve(solver=solver)
+        assert not sol.ok and "RuntimeError" in sol.status, solver
 
 
 # ----------------------------------------------------------------------------- SLSQP
