@@ -70,7 +70,7 @@ def finalize(
             status = Status.NOT_CONVERGED
             message += (
                 f" -- rejected: KKT residuals (stationarity {best.stationarity:.3e}, dual "
-                f"{best.dual_feasibility:.3e}, complementarity {best.complementarity:.3e}) exceed {kkt_tol:.1e}"
+                f"{best.dual_feasibility:.3e}, complementarity {best.complementarity:.3e}) exceed {kkt_tol:.1e} x gradient scale {best.grad_scale:.3g}"
             )
         else:
             kkt = best

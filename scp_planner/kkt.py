@@ -10,6 +10,13 @@ four KKT residuals of the NLP in :mod:`scp_planner.nlp`:
 
 When no multipliers are given they are *estimated*: bounded least squares
 (``lam`` free, ``mu >= 0``) on the near-active rows, ``mu = 0`` elsewhere.
+
+Tolerances: stationarity, dual feasibility and complementarity are judged
+relative to ``grad_scale = max(1, ||grad f(z)||_inf)`` (multipliers scale with
+the cost gradient; in double precision an absolute 1e-8 is out of reach when
+the gradient is 1e4, e.g. beta = 1000).  For the paper's problems the
+gradient is O(1..10) so the test is within a factor 10 of absolute.  Primal
+feasibility is always absolute (metres).
 """
 
 from __future__ import annotations
@@ -35,19 +42,21 @@ class KKTReport:
     lam: np.ndarray = field(repr=False)
     mu: np.ndarray = field(repr=False)
     active_tol: float = 1e-6
+    grad_scale: float = 1.0
 
     @property
     def max_residual(self) -> float:
         return max(self.stationarity, self.primal_feasibility, self.dual_feasibility, self.complementarity)
 
     def satisfied(self, tol: float, feas_tol: float | None = None) -> bool:
-        """True when stationarity, dual feasibility and complementarity are <= ``tol``
-        and primal feasibility is <= ``feas_tol`` (default ``tol``)."""
+        """True when stationarity, dual feasibility and complementarity are <= ``tol * grad_scale``
+        and primal feasibility is <= ``feas_tol`` (default ``tol``, absolute)."""
         ft = tol if feas_tol is None else feas_tol
+        rt = tol * self.grad_scale
         return (
-            self.stationarity <= tol
-            and self.dual_feasibility <= tol
-            and self.complementarity <= tol
+            self.stationarity <= rt
+            and self.dual_feasibility <= rt
+            and self.complementarity <= rt
             and self.primal_feasibility <= ft
         )
 
@@ -56,6 +65,7 @@ class KKTReport:
         d["lam"] = self.lam.tolist()
         d["mu"] = self.mu.tolist()
         d["max_residual"] = self.max_residual
+        d["stationarity_relative"] = self.stationarity / self.grad_scale
         return d
 
 
@@ -101,6 +111,8 @@ def certify(
     r = nlp.lagrangian_gradient(z, lam, mu)
     labels = nlp.constraint_labels()
     primal = max(float(np.max(np.abs(h))) if h.size else 0.0, float(np.max(g, initial=0.0)))
+    grad = nlp.gradient(z)
+    scale = max(1.0, float(np.max(np.abs(grad)))) if grad.size and np.all(np.isfinite(grad)) else 1.0
     return KKTReport(
         stationarity=float(np.max(np.abs(r))),
         primal_feasibility=primal,
@@ -111,4 +123,5 @@ def certify(
         lam=lam,
         mu=mu,
         active_tol=active_tol,
+        grad_scale=scale,
     )

@@ -253,7 +253,7 @@ def solve_multi_scp(
             z, phi, lam_out, mu_out, rep = done
             rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": rep.primal_feasibility})
             status, message = Status.CONVERGED, (
-                f"converged: KKT point certified (stationarity {rep.stationarity:.1e} <= {S.kkt_tol:.0e}, "
+                f"converged: KKT point certified (stationarity {rep.stationarity:.1e} <= {S.kkt_tol:.0e} x gradient scale {rep.grad_scale:.3g}, "
                 f"max violation {rep.primal_feasibility:.1e} <= {S.feas_tol:.0e})")
         rec["wall_time_s"] = time.perf_counter() - t0
         rec["event"] = "; ".join(events)
