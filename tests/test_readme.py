@@ -1,4 +1,4 @@
-"""The README draft's Python examples run as written (a newcomer copies them)."""
+"""The README's Python examples run as written (a newcomer copies them), and its local links exist."""
 
 from __future__ import annotations
 
@@ -7,21 +7,24 @@ from pathlib import Path
 
 import pytest
 
-DRAFT = Path(__file__).resolve().parents[1] / "docs" / "README_draft.md"
+ROOT = Path(__file__).resolve().parents[1]
+DRAFT = ROOT / "README.md"
 BLOCKS = re.findall(r"```python\n(.*?)```", DRAFT.read_text(encoding="utf-8"), flags=re.S)
 
 
 def test_draft_has_python_examples_and_its_figures():
     assert len(BLOCKS) >= 3
-    for fig in re.findall(r"\]\((figures/[^)]+)\)", DRAFT.read_text(encoding="utf-8")):
-        assert (DRAFT.parent / fig).is_file(), fig
+    for link in re.findall(r"\]\(([^)#]+)\)", DRAFT.read_text(encoding="utf-8")):
+        if link.startswith(("http", "results/")):  # results/ is written by `make run`
+            continue
+        assert (ROOT / link).exists(), link
 
 
 @pytest.mark.parametrize("i", [i for i, b in enumerate(BLOCKS) if "tcp://" not in b])
 def test_python_example_runs(i, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     code = BLOCKS[i]  # as written: the sweep block uses the default local process pool
-    exec(compile(code, f"README_draft block {i}", "exec"), {"__name__": "__readme__"})
+    exec(compile(code, f"README block {i}", "exec"), {"__name__": "__readme__"})
     out = capsys.readouterr().out
     if "save(" in code:
         assert (tmp_path / "baseline.png").stat().st_size > 0 and "converged" in out
