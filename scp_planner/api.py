@@ -13,6 +13,8 @@ METHODS = ("scp", "slsqp")
 def solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
     """Solve ``problem`` with ``method`` (``'scp'`` or ``'slsqp'``).
 
+    ``global_search=True`` runs :func:`scp_planner.search.global_solve` (its own
+    options ``max_classes``, ``workers``, ``max_pops``, ``extra_guesses``).
     Options are passed to the method (see :func:`scp_planner.scp.solve_scp` and
     :func:`scp_planner.slsqp.solve_slsqp`); an unknown option raises ``ValueError``.
 
@@ -25,6 +27,10 @@ def solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
     """
     if not isinstance(problem, Problem):
         raise ValueError(f"problem: expected a Problem, got {type(problem).__name__}")
+    if options.pop("global_search", False):  # homotopy-class global search (issue 5)
+        from .search import global_solve
+
+        return global_solve(problem, method=method, **options)
     if method == "slsqp":
         from .slsqp import solve_slsqp as fn
     elif method == "scp":

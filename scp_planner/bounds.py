@@ -1,0 +1,382 @@
+"""Certified lower bounds and infeasibility certificates from the circles' geometry.
+
+Every feasible trajectory is a polyline from ``start`` to ``goal`` that stays out
+of certain disks, so its length is at least the length ``L`` of the shortest
+collision-free *continuous* path among those disks (tangent segments and arcs:
+the tangent/visibility graph below is exact for circles).  Because the step term
+alone satisfies ``sum ||d_t||^2 >= (sum ||d_t||)^2 / T`` (Cauchy-Schwarz) and the
+``beta`` term is ``>= 0``::
+
+    J(z) >= L^2 / T        and        T * v_max >= sum ||d_t|| >= L.
+
+Which disks every feasible polyline avoids depends on the collision mode:
+
+* ``continuous``: whole segments keep ``||p - c|| >= R = r + margin``: disk radius ``R``.
+* ``sampled`` with ``k`` interior points (``waypoints``: ``k = 0``): consecutive
+  checked points on a segment are at most ``v_max / (k + 1)`` apart, and a chord of
+  length ``s`` whose ends are outside a circle of radius ``R`` stays outside the
+  concentric circle of radius ``sqrt(R^2 - (s/2)^2)`` -- the shrunk radius used.
+
+Moving obstacles are left out (dropping an obstacle can only lower ``L``, so the
+bound stays valid).  Radii are further reduced by ``2e-9`` m and ``1e-9``
+relative so that points accepted at the solvers' feasibility tolerance
+(``1e-9``) are covered, and every geometric test in the graph errs on the side
+of *accepting* an edge (which can only lower ``L``).
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .problem import Problem
+
+_TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class Disk:
+    """A keep-out disk of the bound geometry: obstacle ``index`` with centre and radius."""
+
+    index: int
+    center: tuple[float, float]
+    radius: float
+
+
+def bound_disks(problem: Problem, v_max: float | None = None) -> list[Disk]:
+    """The disks every feasible polyline of ``problem`` avoids (see module docstring).
+
+    Parameters
+    ----------
+    problem : Problem
+    v_max : float, optional
+        Speed limit used for the chord shrink in sampled/waypoints modes
+        (default ``problem.v_max``).
+    """
+    v = problem.v_max if v_max is None else float(v_max)
+    col = problem.collision
+    out = []
+    for i, o in enumerate(problem.obstacles):
+        if o.moving:
+            continue
+        R = o.radius + col.margin - 2e-9
+        if col.mode != "continuous":
+            k = col.points_per_segment if col.mode == "sampled" else 0
+            half = 0.5 * v * (1 + 1e-8) / (k + 1)
+            R = math.sqrt(max(R * R - half * half, 0.0))
+        R *= 1 - 1e-9
+        if R > 1e-12:
+            out.append(Disk(i, (float(o.center[0]), float(o.center[1])), R))
+    return out
+
+
+# ---------------------------------------------------------------- the tangent graph
+@dataclass
+class _Piece:
+    """A segment (``kind='seg'``: p -> q) or an arc (``kind='arc'``: centre c, radius r,
+    from angle a0 through signed sweep da)."""
+
+    kind: str
+    p: np.ndarray
+    q: np.ndarray
+    c: np.ndarray | None = None
+    r: float = 0.0
+    a0: float = 0.0
+    da: float = 0.0
+
+    @property
+    def length(self) -> float:
+        if self.kind == "seg":
+            return float(np.hypot(*(self.q - self.p)))
+        return abs(self.da) * self.r
+
+    def points(self, max_angle: float = 0.05) -> np.ndarray:
+        """Polyline approximation (exact for segments)."""
+        if self.kind == "seg":
+            return np.stack([self.p, self.q])
+        n = max(2, int(math.ceil(abs(self.da) / max_angle)) + 1)
+        a = self.a0 + np.linspace(0.0, self.da, n)
+        return self.c + self.r * np.stack([np.cos(a), np.sin(a)], axis=1)
+
+
+def _seg_clear(p: np.ndarray, q: np.ndarray, C: np.ndarray, Rr: np.ndarray) -> bool:
+    """True unless the segment p-q clearly enters a disk (permissive tolerance)."""
+    if C.shape[0] == 0:
+        return True
+    d = q - p
+    dd = float(d @ d)
+    w = C - p
+    s = np.clip((w @ d) / dd, 0.0, 1.0) if dd > 0 else np.zeros(C.shape[0])
+    near = p + s[:, None] * d
+    dist = np.hypot(*(near - C).T)
+    return bool(np.all(dist >= Rr * (1 - 1e-9) - 1e-12))
+
+
+def _winding_increments(pts: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Signed angle swept around each centre by the polyline ``pts``."""
+    if C.shape[0] == 0:
+        return np.zeros(0)
+    u = pts[:-1, None, :] - C[None]
+    v = pts[1:, None, :] - C[None]
+    cr = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+    dt = np.einsum("ijk,ijk->ij", u, v)
+    return np.arctan2(cr, dt).sum(axis=0)
+
+
+@dataclass
+class TangentGraph:
+    """Shortest-path graph among disks: nodes 0 (start), 1 (goal) and oriented tangent
+    points ``(disk, angle, dir)`` (``dir=+1`` counter-clockwise travel)."""
+
+    start: np.ndarray
+    goal: np.ndarray
+    disks: list[Disk]
+    label_centers: np.ndarray
+    nodes: list[tuple[int, float, int]] = field(default_factory=list)
+    pos: list[np.ndarray] = field(default_factory=list)
+    adj: list[list[tuple[int, float, _Piece, np.ndarray]]] = field(default_factory=list)
+
+    def _node(self, j: int, ang: float, dr: int) -> int:
+        d = self.disks[j]
+        self.nodes.append((j, ang, dr))
+        self.pos.append(np.array(d.center) + d.radius * np.array([math.cos(ang), math.sin(ang)]))
+        self.adj.append([])
+        return len(self.nodes) - 1
+
+    def _edge(self, a: int, b: int, piece: _Piece) -> None:
+        dth = _winding_increments(piece.points(), self.label_centers)
+        self.adj[a].append((b, piece.length, piece, dth))
+
+
+def build_tangent_graph(start, goal, disks: list[Disk], label_centers: np.ndarray | None = None) -> TangentGraph:
+    """Build the tangent/visibility graph of ``disks`` between ``start`` and ``goal``.
+
+    ``label_centers`` (default: the disks' centres) are the points whose winding
+    angles are tracked on every edge (for homotopy classes).
+    """
+    s, g = np.asarray(start, float), np.asarray(goal, float)
+    # drop disks contained in another disk (they never touch a shortest path)
+    keep = []
+    for i, a in enumerate(disks):
+        inside = any(
+            j != i and math.hypot(a.center[0] - b.center[0], a.center[1] - b.center[1]) + a.radius <= b.radius
+            and (b.radius > a.radius or j < i)
+            for j, b in enumerate(disks)
+        )
+        if not inside:
+            keep.append(a)
+    disks = keep
+    C = np.array([d.center for d in disks]).reshape(-1, 2)
+    Rr = np.array([d.radius for d in disks])
+    lc = C if label_centers is None else np.asarray(label_centers, float).reshape(-1, 2)
+    G = TangentGraph(s, g, disks, lc)
+    for p in (s, g):
+        G.nodes.append((-1, 0.0, 0))
+        G.pos.append(p)
+        G.adj.append([])
+    on_circle: list[list[int]] = [[] for _ in disks]
+    cache: dict[tuple[int, int, int], int] = {}
+
+    def node(j: int, ang: float, dr: int) -> int:
+        ang = ang % _TWO_PI
+        key = (j, int(round(ang * 1e9)), dr)
+        if key not in cache:
+            cache[key] = G._node(j, ang, dr)
+            on_circle[j].append(cache[key])
+        return cache[key]
+
+    def orient(travel: np.ndarray, t: np.ndarray, c: np.ndarray) -> int:
+        cr = travel[0] * (c[1] - t[1]) - travel[1] * (c[0] - t[0])
+        return 1 if cr > 0 else -1
+
+    if _seg_clear(s, g, C, Rr):
+        G._edge(0, 1, _Piece("seg", s, g))
+    # point <-> circle tangents
+    for j, d in enumerate(disks):
+        c, r = np.array(d.center), d.radius
+        for idx, p in ((0, s), (1, g)):
+            w = p - c
+            dist = float(np.hypot(*w))
+            if dist <= r:
+                continue
+            base = math.atan2(w[1], w[0])
+            beta = math.acos(min(1.0, r / dist))
+            for ang in (base + beta, base - beta):
+                t = c + r * np.array([math.cos(ang), math.sin(ang)])
+                if not _seg_clear(p, t, C, Rr):
+                    continue
+                if idx == 0:  # start -> t
+                    G._edge(0, node(j, ang, orient(t - p, t, c)), _Piece("seg", p, t))
+                else:  # t -> goal
+                    G._edge(node(j, ang, orient(p - t, t, c)), 1, _Piece("seg", t, p))
+    # circle <-> circle bitangents
+    for i in range(len(disks)):
+        ci, ri = np.array(disks[i].center), disks[i].radius
+        for j in range(i + 1, len(disks)):
+            cj, rj = np.array(disks[j].center), disks[j].radius
+            D = float(np.hypot(*(cj - ci)))
+            th = math.atan2(cj[1] - ci[1], cj[0] - ci[0])
+            cand = []
+            if D > abs(ri - rj):
+                a = math.acos(max(-1.0, min(1.0, (ri - rj) / D)))
+                cand += [(th + a, th + a), (th - a, th - a)]
+            if D > ri + rj:
+                a = math.acos(max(-1.0, min(1.0, (ri + rj) / D)))
+                cand += [(th + a, th + a + math.pi), (th - a, th - a + math.pi)]
+            for ai, aj in cand:
+                ti = ci + ri * np.array([math.cos(ai), math.sin(ai)])
+                tj = cj + rj * np.array([math.cos(aj), math.sin(aj)])
+                if not _seg_clear(ti, tj, C, Rr):
+                    continue
+                trav = tj - ti
+                di, dj = orient(trav, ti, ci), orient(trav, tj, cj)
+                G._edge(node(i, ai, di), node(j, aj, dj), _Piece("seg", ti, tj))
+                G._edge(node(j, aj, -dj), node(i, ai, -di), _Piece("seg", tj, ti))
+    # arcs between consecutive tangent points of the same orientation
+    for j, d in enumerate(disks):
+        c, r = np.array(d.center), d.radius
+        others = [k for k in range(len(disks)) if k != j]
+        Co, Ro = C[others], Rr[others]
+        for dr in (1, -1):
+            ids = [n for n in on_circle[j] if G.nodes[n][2] == dr]
+            if len(ids) < 2:
+                continue
+            ids.sort(key=lambda n: G.nodes[n][1])
+            if dr < 0:
+                ids = ids[::-1]
+            for a_id, b_id in zip(ids, ids[1:] + ids[:1]):
+                a0, a1 = G.nodes[a_id][1], G.nodes[b_id][1]
+                sweep = (a1 - a0) % _TWO_PI if dr > 0 else -((a0 - a1) % _TWO_PI)
+                piece = _Piece("arc", G.pos[a_id], G.pos[b_id], c, r, a0, sweep)
+                if Co.shape[0]:
+                    pts = piece.points(0.02)
+                    dist = np.hypot(pts[:, None, 0] - Co[None, :, 0], pts[:, None, 1] - Co[None, :, 1])
+                    if np.any(dist < Ro[None, :] * (1 - 1e-6)):
+                        continue
+                G._edge(a_id, b_id, piece)
+    return G
+
+
+def shortest_path(G: TangentGraph) -> tuple[float, list[_Piece]]:
+    """Dijkstra from start to goal: ``(length, pieces)``; ``(inf, [])`` if unreachable."""
+    dist = {0: 0.0}
+    prev: dict[int, tuple[int, _Piece]] = {}
+    heap = [(0.0, 0)]
+    done = set()
+    while heap:
+        d, u = heapq.heappop(heap)
+        if u in done:
+            continue
+        done.add(u)
+        if u == 1:
+            break
+        for v, w, piece, _ in G.adj[u]:
+            nd = d + w
+            if nd < dist.get(v, math.inf):
+                dist[v] = nd
+                prev[v] = (u, piece)
+                heapq.heappush(heap, (nd, v))
+    if 1 not in dist:
+        return math.inf, []
+    pieces = []
+    u = 1
+    while u != 0:
+        u, pc = prev[u]
+        pieces.append(pc)
+    return dist[1], pieces[::-1]
+
+
+def shortest_length(problem: Problem, v_max: float | None = None) -> float:
+    """Length ``L`` of the shortest continuous path every feasible polyline must exceed."""
+    disks = bound_disks(problem, v_max)
+    if not disks:
+        return float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
+    L, _ = shortest_path(build_tangent_graph(problem.start, problem.goal, disks))
+    return L
+
+
+def lower_bound(problem: Problem) -> dict:
+    """Certified lower bound on the objective: ``{"lower_bound": L^2/T, "length": L, ...}``."""
+    L = shortest_length(problem)
+    return {
+        "lower_bound": L * L / problem.steps if math.isfinite(L) else math.inf,
+        "length": L,
+        "statement": "J >= (sum ||d_t||)^2 / T >= L^2 / T; L = shortest continuous path around the bound disks",
+        "disks": [{"obstacle": d.index, "radius": d.radius} for d in bound_disks(problem)],
+    }
+
+
+def min_speed_lower_bound(problem: Problem, tol: float = 1e-10) -> float:
+    """Smallest ``v`` with ``T v >= L(v)`` (``L`` shrinks as ``v`` grows in sampled modes):
+    no speed limit below it is feasible."""
+    T = problem.steps
+    dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
+    if problem.collision.mode == "continuous":
+        return shortest_length(problem) / T
+    lo, hi = dist / T, max(shortest_length(problem, v_max=dist / T) / T, dist / T)
+    if T * hi >= shortest_length(problem, hi) and T * lo >= shortest_length(problem, lo):
+        return lo
+    for _ in range(200):
+        if hi - lo <= tol * max(1.0, hi):
+            break
+        mid = 0.5 * (lo + hi)
+        if T * mid >= shortest_length(problem, mid):
+            hi = mid
+        else:
+            lo = mid
+    return lo
+
+
+def length_certificate(problem: Problem) -> dict | None:
+    """Infeasibility certificate ``T * v_max < L`` (or ``None`` when it does not apply)."""
+    T, v = problem.steps, problem.v_max
+    reach = T * v
+    if not problem.obstacles:
+        return None
+    L = shortest_length(problem)
+    if not reach < L * (1 - 1e-12):
+        return None
+    disks = bound_disks(problem)
+    return {
+        "kind": "shortest-path reach",
+        "statement": (
+            "every feasible polyline avoids the listed disks, so its length is >= L (shortest continuous path "
+            "among them); T steps of length <= v_max cover at most T*v_max < L"
+        ),
+        "collision_mode": problem.collision.mode,
+        "disks": [{"obstacle": d.index, "center": list(d.center), "radius": d.radius} for d in disks],
+        "distance": L,
+        "distance_name": "L (shortest collision-free path)",
+        "straight_distance": float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1])),
+        "steps": T,
+        "v_max": v,
+        "reach": reach,
+        "v_max_needed": min_speed_lower_bound(problem),
+    }
+
+
+def infeasibility_certificate(problem: Problem) -> dict | None:
+    """The straight-line certificate (``T v_max < |goal - start|``) or the shortest-path one."""
+    dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
+    reach = problem.steps * problem.v_max
+    if reach < dist * (1 - 1e-12):
+        return {
+            "kind": "straight-line reach",
+            "statement": "every path needs length >= |goal - start| but T steps of length <= v_max cover at most T*v_max",
+            "distance": dist,
+            "distance_name": "|goal - start|",
+            "steps": problem.steps,
+            "v_max": problem.v_max,
+            "reach": reach,
+            "v_max_needed": max(dist / problem.steps, min_speed_lower_bound(problem)) if problem.obstacles else dist / problem.steps,
+        }
+    return length_certificate(problem)
+
+
+__all__ = [
+    "Disk", "bound_disks", "TangentGraph", "build_tangent_graph", "shortest_path", "shortest_length",
+    "lower_bound", "min_speed_lower_bound", "length_certificate", "infeasibility_certificate",
+]

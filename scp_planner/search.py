@@ -1,0 +1,248 @@
+"""Global search over homotopy classes, with a certified lower bound and gap.
+
+:func:`global_solve` (``solve(..., global_search=True)``, CLI ``solve --global``):
+
+1. Certificates first: if ``T v_max < |goal - start|`` or ``T v_max < L`` (shortest
+   collision-free path, :mod:`scp_planner.bounds`) the result is ``infeasible``
+   with ``info['certificate']`` and no solver runs.
+2. Candidate guesses: the ``K`` shortest distinct homotopy classes of the tangent
+   graph (:mod:`scp_planner.homotopy`), each resampled to ``T + 1`` waypoints, plus
+   the paper's sine guess and the straight line.
+3. Each class is solved with the local method, shortest first.  A class is
+   *pruned* (never solved) when its shortest path ``L_c`` exceeds ``T v_max``
+   (it cannot be feasible) or ``L_c^2 / T`` is not below the best certified
+   objective so far (it cannot beat it).
+4. The best ``converged`` (certified KKT) result is returned; its status is that
+   result's status, so a global result is ``converged`` only when the best point
+   is a certified KKT point.  ``info`` carries ``homotopy_class``, the table
+   ``classes`` (every class tried or pruned), ``lower_bound`` = ``L^2 / T`` and the
+   relative ``gap`` = ``(J - lower_bound) / J``.
+
+Bounded work: ``K = max_classes`` (default ``min(16, 2 + 2 n)`` for ``n``
+obstacles: linear in ``n``, at most 16, instead of the ``2^n`` side
+assignments) and the class enumeration stops after ``max_pops`` Dijkstra
+pops, so at most ``K + 2`` local solves run whatever the number of obstacles.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from .bounds import bound_disks, infeasibility_certificate, lower_bound
+from .guesses import sine_guess, straight_guess
+from .homotopy import guess_from_class, k_shortest_classes, trajectory_label
+from .problem import Problem
+from .result import Result, Status
+
+
+def default_max_classes(n_obstacles: int) -> int:
+    """Class cap: ``min(16, 2 + 2 n)``."""
+    return int(min(16, 2 + 2 * n_obstacles))
+
+
+def _solve_one(problem: Problem, method: str, guess: np.ndarray, options: dict) -> Result:
+    from .api import solve
+
+    return solve(problem, method=method, guess=guess, **options)
+
+
+def _certificate_result(problem: Problem, method: str, cert: dict, elapsed: float) -> Result:
+    from .finalize import finalize
+    from .nlp import NLP
+
+    z = problem.pack(straight_guess(problem))
+    msg = (f"infeasible (certified, {cert['kind']}): T*v_max = {cert['reach']:.6g} < {cert['distance_name']} = "
+           f"{cert['distance']:.6g}; needs v_max >= {cert['v_max_needed']:.6g}")
+    return finalize(problem, NLP(problem), z, method=method, raw_status=Status.INFEASIBLE, message=msg,
+                    iterations=0, elapsed=elapsed, history=[], feas_tol=1e-9, kkt_tol=1e-8,
+                    info={"global_search": True, "certificate": cert, "classes": [], "homotopy_class": None})
+
+
+def global_solve(
+    problem: Problem,
+    method: str = "scp",
+    *,
+    max_classes: int | None = None,
+    workers: int = 1,
+    max_pops: int = 50_000,
+    extra_guesses: bool = True,
+    **options: Any,
+) -> Result:
+    """Solve every promising homotopy class and return the best certified point.
+
+    Parameters
+    ----------
+    problem : Problem
+    method : str
+        Local method for each class (``'scp'`` or ``'slsqp'``).
+    max_classes : int, optional
+        Cap ``K`` on tangent-graph classes (default :func:`default_max_classes`).
+    workers : int
+        Processes for the local solves (1 = serial, which also prunes best; more
+        pays only when single solves take longer than a process start-up, ~1 s).
+    max_pops : int
+        Dijkstra budget of the class enumeration.
+    extra_guesses : bool
+        Also solve from the paper's sine guess and the straight line.
+    **options
+        Passed to the local method (``guess`` is not allowed: the search makes them).
+
+    Returns
+    -------
+    Result
+        The best result (its own status); ``info`` holds ``homotopy_class``,
+        ``classes``, ``lower_bound``, ``gap``, ``search``; ``metrics`` also
+        gets ``lower_bound`` and ``gap``.
+    """
+    if "guess" in options:
+        raise ValueError("guess: not allowed with global_search (the search generates its guesses)")
+    if max_classes is not None and (isinstance(max_classes, bool) or not isinstance(max_classes, int) or max_classes < 0):
+        raise ValueError(f"max_classes: must be a non-negative integer, got {max_classes!r}")
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ValueError(f"workers: must be a positive integer, got {workers!r}")
+    t0 = time.perf_counter()
+    cert = infeasibility_certificate(problem)
+    if cert is not None:
+        return _certificate_result(problem, method, cert, time.perf_counter() - t0)
+    K = default_max_classes(len(problem.obstacles)) if max_classes is None else max_classes
+    T, vmax = problem.steps, problem.v_max
+    lb = lower_bound(problem)
+    disks = bound_disks(problem)
+    classes, stats = k_shortest_classes(problem, disks, K, max_pops=max_pops) if K > 0 else ([], {"pops": 0})
+    t_enum = time.perf_counter() - t0
+
+    cands: list[dict] = []
+    for i, c in enumerate(classes):
+        cands.append({"source": f"tangent-graph #{i + 1}", "guess_label": c.label, "class_length": c.length,
+                      "class_lower_bound": c.length**2 / T, "guess": guess_from_class(problem, c)})
+    if extra_guesses:
+        for name, P in (("straight", straight_guess(problem)), ("sine", sine_guess(problem))):
+            cands.append({"source": name, "guess_label": trajectory_label(problem, P), "class_length": None,
+                          "class_lower_bound": None, "guess": P})
+
+    rows: list[dict] = []
+    results: list[Result] = []
+    best: Result | None = None
+
+    def consider(cand: dict, res: Result | None, note: str, t: float) -> None:
+        nonlocal best
+        row = {k: cand[k] for k in ("source", "guess_label", "class_length", "class_lower_bound")}
+        if res is None:
+            row.update({"label": None, "status": "pruned", "objective": None, "path_length": None, "time_s": 0.0,
+                        "note": note})
+        else:
+            row.update({"label": trajectory_label(problem, res.trajectory), "status": res.status.value,
+                        "objective": res.objective, "path_length": res.metrics["path_length"], "time_s": t,
+                        "iterations": res.iterations, "note": note})
+            results.append(res)
+            if res.status == Status.CONVERGED and (best is None or best.status != Status.CONVERGED
+                                                   or res.objective < best.objective):
+                best = res
+            elif best is None or (best.status != Status.CONVERGED and _worse(best, res)):
+                best = res
+        rows.append(row)
+
+    def prune_reason(cand: dict) -> str | None:
+        Lc = cand["class_length"]
+        if Lc is None:
+            return None
+        if Lc > T * vmax * (1 + 1e-12):
+            return f"cannot be feasible: L_c = {Lc:.6g} > T*v_max = {T * vmax:.6g}"
+        if best is not None and best.status == Status.CONVERGED and Lc**2 / T >= best.objective:
+            return f"cannot beat best: L_c^2/T = {Lc**2 / T:.6g} >= {best.objective:.6g}"
+        return None
+
+    seen: list[np.ndarray] = []
+
+    def duplicate(P: np.ndarray) -> bool:
+        for Q in seen:
+            if np.max(np.abs(P - Q)) <= 1e-9:
+                return True
+        seen.append(P)
+        return False
+
+    if workers == 1:
+        for cand in cands:
+            why = prune_reason(cand)
+            if why is None and duplicate(cand["guess"]):
+                why = "duplicate guess"
+            if why is not None:
+                consider(cand, None, why, 0.0)
+                continue
+            ts = time.perf_counter()
+            res = _solve_one(problem, method, cand["guess"], options)
+            consider(cand, res, "", time.perf_counter() - ts)
+    else:
+        todo = []
+        for cand in cands:
+            why = prune_reason(cand)
+            if why is None and duplicate(cand["guess"]):
+                why = "duplicate guess"
+            if why is not None:
+                consider(cand, None, why, 0.0)
+            else:
+                todo.append(cand)
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            for i in range(0, len(todo), workers):
+                batch = [c for c in todo[i : i + workers]]
+                live = []
+                for c in batch:
+                    why = prune_reason(c)
+                    if why is not None:
+                        consider(c, None, why, 0.0)
+                    else:
+                        live.append(c)
+                futs = [(c, time.perf_counter(), ex.submit(_solve_one, problem, method, c["guess"], options)) for c in live]
+                for c, ts, f in futs:
+                    res = f.result()
+                    consider(c, res, "", res.solve_time)
+
+    elapsed = time.perf_counter() - t0
+    if best is None:  # every class pruned as infeasible: the shortest one proves it
+        cert = infeasibility_certificate(problem)
+        if cert is not None:  # pragma: no cover - caught above
+            return _certificate_result(problem, method, cert, elapsed)
+        best = _solve_one(problem, method, straight_guess(problem), options)
+    LB = lb["lower_bound"]
+    J = best.objective
+    gap = (J - LB) / max(abs(J), 1e-300) if best.status == Status.CONVERGED else None
+    label = trajectory_label(problem, best.trajectory)
+    n_solved = sum(1 for r in rows if r["status"] != "pruned")
+    info = dict(best.info)
+    info.update({
+        "global_search": True,
+        "homotopy_class": label,
+        "classes": rows,
+        "lower_bound": LB,
+        "lower_bound_length": lb["length"],
+        "lower_bound_statement": lb["statement"],
+        "gap": gap,
+        "search": {"max_classes": K, "cap_rule": "min(16, 2 + 2*n_obstacles) unless given", "classes_found": len(classes),
+                   "local_solves": n_solved, "enumeration_time_s": t_enum, "workers": workers, **stats},
+    })
+    metrics = dict(best.metrics)
+    metrics.update({"lower_bound": LB, "gap": gap})
+    msg = best.message
+    if best.status == Status.CONVERGED:
+        msg = (f"global search: best of {n_solved} local solves, class {label}; {best.message}; "
+               f"lower bound {LB:.6g}, gap {gap:.3%}")
+    else:
+        msg = f"global search: no class gave a certified KKT point (best: {best.status.value}); {best.message}"
+    return replace(best, info=info, metrics=metrics, message=msg, solve_time=elapsed)
+
+
+def _worse(a: Result, b: Result) -> bool:
+    """Among unconverged results prefer the smaller violation, then objective."""
+    va, vb = a.kkt_estimate.primal_feasibility, b.kkt_estimate.primal_feasibility
+    if not math.isclose(va, vb, rel_tol=0, abs_tol=1e-12):
+        return vb < va
+    return b.objective < a.objective
+
+
+__all__ = ["global_solve", "default_max_classes"]
