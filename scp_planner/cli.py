@@ -103,7 +103,10 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
     pb = problem_from_args(args)
     method = args.method
-    res = solve(pb, method=method, **solver_options_from_args(args, method, pb))
+    opts = solver_options_from_args(args, method, pb)
+    if getattr(args, "global_search", False):  # homotopy-class global search (issue 5)
+        opts.update(global_search=True, max_classes=args.max_classes, workers=args.workers)
+    res = solve(pb, method=method, **opts)
     if args.verbose and res.history and method == "scp":
         print(format_history(res.history))
     print(res.summary())
@@ -186,6 +189,11 @@ def build_parser() -> argparse.ArgumentParser:
     add_solver_arguments(p)
     p.add_argument("--out", default=None, help="write the result JSON here")
     p.add_argument("--verbose", action="store_true", help="print the per-iteration table")
+    p.add_argument("--global", dest="global_search", action="store_true",
+                   help="global search over homotopy classes (certified lower bound and gap in the result)")
+    p.add_argument("--max-classes", dest="max_classes", type=_int_arg("--max-classes"), default=None,
+                   help="with --global: cap on tangent-graph classes (default min(16, 2 + 2 n_obstacles))")
+    p.add_argument("--workers", type=_int_arg("--workers"), default=1, help="with --global: processes for the local solves")
     p.set_defaults(func=cmd_solve)
     p = sub.add_parser("problem", help="print a problem JSON")
     add_problem_arguments(p)

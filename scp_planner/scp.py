@@ -187,12 +187,16 @@ def solve_scp(
     base_info: dict[str, Any] = {"settings": asdict(S)}
 
     cert = straight_line_certificate(problem)
+    if cert is None:  # shortest collision-free path certificate T*v_max < L (issue 5)
+        from .bounds import length_certificate
+
+        cert = length_certificate(problem)
     if cert is not None:
         z = problem.pack(initial_guess(problem, guess))
         base_info["certificate"] = cert
         return finalize(
             problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE,
-            message=(f"infeasible (certified): T*v_max = {cert['reach']:.6g} < |goal - start| = "
+            message=(f"infeasible (certified): T*v_max = {cert['reach']:.6g} < {cert.get('distance_name', '|goal - start|')} = "
                      f"{cert['distance']:.6g}; needs v_max >= {cert['v_max_needed']:.6g}"),
             iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol,
             kkt_tol=S.kkt_tol, info=base_info,

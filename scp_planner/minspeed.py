@@ -1,0 +1,126 @@
+"""The smallest feasible speed limit of a problem.
+
+``v_min = min_z max_t ||x_{t+1} - x_t||`` subject to the problem's endpoints and
+keep-outs (its collision model, margin and moving obstacles; its own ``v_max`` is
+ignored).  Solved as the epigraph NLP ::
+
+    min s   s.t.  s^2 - ||d_t||^2 >= 0,   keep-out rows of nlp.NLP <= 0,   h(z) = 0
+
+with scipy's SLSQP and the analytic keep-out Jacobians of :class:`~scp_planner.nlp.NLP`,
+started from the same homotopy-class guesses as the global search (the problem
+is non-convex: each class has its own local minimum), keeping the best point
+that satisfies every keep-out row to ``1e-9``.
+
+What is certified: the returned trajectory is a *witness* -- it is feasible for
+any ``v_max >= v_max_min`` -- and ``lower_bound`` (``T v >= L(v)``, from
+:mod:`scp_planner.bounds`) proves no ``v_max`` below it is feasible.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import minimize
+
+from .bounds import Disk, min_speed_lower_bound
+from .guesses import sine_guess, straight_guess
+from .homotopy import guess_from_class, k_shortest_classes, trajectory_label
+from .nlp import NLP
+from .problem import Problem
+from .search import default_max_classes
+
+
+def _epigraph_slsqp(nlp: NLP, P0: np.ndarray, *, ftol: float = 1e-14, maxiter: int = 1000) -> tuple[np.ndarray, float, bool]:
+    pb = nlp.problem
+    N, T = nlp.N, nlp.T
+    z0 = pb.pack(P0)
+    d0 = np.diff(P0, axis=0)
+    s0 = float(np.max(np.hypot(d0[:, 0], d0[:, 1])))
+    u0 = np.concatenate([z0, [s0]])
+    A = nlp.eq_jac().toarray()
+    A_u = np.hstack([A, np.zeros((A.shape[0], 1))])
+    D1 = nlp.D1.toarray()
+
+    def speed(u):
+        z, s = u[:-1], u[-1]
+        dx, dy = D1 @ z[:N], D1 @ z[N:]
+        return s * s - dx * dx - dy * dy
+
+    def speed_jac(u):
+        z, s = u[:-1], u[-1]
+        dx, dy = D1 @ z[:N], D1 @ z[N:]
+        J = np.zeros((T, 2 * N + 1))
+        J[:, :N] = -2 * dx[:, None] * D1
+        J[:, N : 2 * N] = -2 * dy[:, None] * D1
+        J[:, -1] = 2 * s
+        return J
+
+    cons = [
+        {"type": "eq", "fun": lambda u: nlp.eq(u[:-1]), "jac": lambda u: A_u},
+        {"type": "ineq", "fun": speed, "jac": speed_jac},
+    ]
+    if nlp.checks.size:
+        def keep(u):
+            return -nlp.ineq(u[:-1])[T:]
+
+        def keep_jac(u):
+            G = nlp.ineq_jac(u[:-1])[T:]
+            return -sp.hstack([G, sp.csr_matrix((G.shape[0], 1))]).toarray()
+
+        cons.append({"type": "ineq", "fun": keep, "jac": keep_jac})
+    c = np.zeros(2 * N + 1)
+    c[-1] = 1.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = minimize(lambda u: u[-1], u0, jac=lambda u: c, method="SLSQP", constraints=cons,
+                       bounds=[(None, None)] * (2 * N) + [(0.0, None)], options={"ftol": ftol, "maxiter": maxiter})
+    z = np.asarray(res.x[:-1], dtype=float)
+    return z, float(res.x[-1]), bool(res.success)
+
+
+def min_speed(problem: Problem, *, max_classes: int | None = None, feas_tol: float = 1e-9) -> dict:
+    """Smallest speed limit for which ``problem`` is feasible (see module docstring).
+
+    Returns
+    -------
+    dict
+        ``v_max_min`` (max step of the best feasible witness), ``lower_bound``
+        (certified), ``homotopy_class``, ``trajectory``, ``max_keepout_violation``,
+        ``classes`` (every start tried), ``time_s``.
+    """
+    t0 = time.perf_counter()
+    nlp = NLP(problem)
+    K = default_max_classes(len(problem.obstacles)) if max_classes is None else max_classes
+    m = problem.collision.margin
+    disks = [Disk(i, o.center, o.radius + m) for i, o in enumerate(problem.obstacles) if not o.moving]
+    classes, _ = k_shortest_classes(problem, disks, K) if (K and disks) else ([], {})
+    starts = [(f"tangent-graph #{i + 1}", guess_from_class(problem, c)) for i, c in enumerate(classes)]
+    starts += [("straight", straight_guess(problem)), ("sine", sine_guess(problem))]
+    rows, best = [], None
+    for src, P0 in starts:
+        ts = time.perf_counter()
+        z, s, ok = _epigraph_slsqp(nlp, P0)
+        P = problem.unpack(z)
+        d = np.diff(P, axis=0)
+        vmax = float(np.max(np.hypot(d[:, 0], d[:, 1])))
+        g = nlp.ineq(z)[nlp.T :]
+        viol = float(max(np.max(g, initial=0.0), np.max(np.abs(nlp.eq(z)))))
+        feasible = viol <= feas_tol and np.all(np.isfinite(z))
+        rows.append({"source": src, "label": trajectory_label(problem, P), "v_max": vmax, "feasible": bool(feasible),
+                     "slsqp_success": ok, "max_keepout_violation": viol, "time_s": time.perf_counter() - ts})
+        if feasible and (best is None or vmax < best[0]):
+            best = (vmax, P, viol, rows[-1]["label"])
+    lb = min_speed_lower_bound(problem)
+    out = {"v_max_min": None if best is None else best[0], "lower_bound": lb,
+           "statement": ("v_max_min: largest step of a feasible witness trajectory (local minima over the homotopy-class "
+                         "starts, best kept); lower_bound: no v_max below it is feasible (T v >= L(v))"),
+           "classes": rows, "time_s": time.perf_counter() - t0}
+    if best is not None:
+        out.update({"homotopy_class": best[3], "trajectory": best[1].tolist(), "max_keepout_violation": best[2]})
+    return out
+
+
+__all__ = ["min_speed"]
