@@ -72,6 +72,7 @@ def global_solve(
     workers: int = 1,
     max_pops: int = 50_000,
     extra_guesses: bool = True,
+    refine: bool = True,
     **options: Any,
 ) -> Result:
     """Solve every promising homotopy class and return the best certified point.
@@ -90,6 +91,9 @@ def global_solve(
         Dijkstra budget of the class enumeration.
     extra_guesses : bool
         Also solve from the paper's sine guess and the straight line.
+    refine : bool
+        A class that stops at the iteration limit (nearly feasible, objective
+        better than the best so far) is refined by :func:`refine_point` (serial mode).
     **options
         Passed to the local method (``guess`` is not allowed: the search makes them).
 
@@ -177,7 +181,13 @@ def global_solve(
                 continue
             ts = time.perf_counter()
             res = _solve_one(problem, method, cand["guess"], options)
-            consider(cand, res, "", time.perf_counter() - ts)
+            note = ""
+            if refine and _promising_unfinished(res, best):
+                # SCP's linear tail (e.g. continuous mode sliding along a circle): refine the iterate
+                res2 = refine_point(problem, res, method)
+                note = f"{res.status.value} after {res.iterations} iterations; refined: {res2.message}"
+                res = res2
+            consider(cand, res, note, time.perf_counter() - ts)
     else:
         todo = []
         for cand in cands:
@@ -235,6 +245,44 @@ def global_solve(
     else:
         msg = f"global search: no class gave a certified KKT point (best: {best.status.value}); {best.message}"
     return replace(best, info=info, metrics=metrics, message=msg, solve_time=elapsed)
+
+
+def refine_point(problem: Problem, res: Result, method: str = "scp") -> Result:
+    """Finish an unfinished local solve: SLSQP (BFGS curvature) from its iterate, then the
+    active-set Newton polish of :mod:`scp_planner.polish`; the point is certified
+    independently by :func:`~scp_planner.finalize.finalize` (``converged`` only if it
+    passes at feasibility 1e-9 and KKT 1e-8).  Returns ``res`` when that fails."""
+    from .api import solve
+    from .finalize import finalize
+    from .kkt import estimate_multipliers
+    from .nlp import NLP
+    from .polish import polish
+
+    t0 = time.perf_counter()
+    r = solve(problem, method="slsqp", guess=res.trajectory, maxiter=500)
+    nlp = NLP(problem)
+    z = problem.pack(r.trajectory)
+    lam, mu = estimate_multipliers(nlp, z, active_tol=1e-7)
+    act = np.flatnonzero(nlp.ineq(z) >= -1e-7)
+    dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
+    out = polish(nlp, z, lam, mu, active=act, max_move=0.1 * max(dist, 1.0))
+    if not out.ok:
+        return res
+    fin = finalize(problem, nlp, out.z, method=method, raw_status=Status.CONVERGED,
+                   message=f"SLSQP ({r.iterations} it) + active-set Newton polish ({out.newton_steps} steps)",
+                   iterations=res.iterations + r.iterations, elapsed=res.solve_time + time.perf_counter() - t0,
+                   history=res.history, feas_tol=1e-9, kkt_tol=1e-8, info=dict(res.info), lam=out.lam, mu=out.mu)
+    if fin.status != Status.CONVERGED:
+        return res
+    fin.info["refined"] = "SLSQP from the SCP iterate, then active-set Newton polish; certified independently"
+    return fin
+
+
+def _promising_unfinished(res: Result, best: Result | None) -> bool:
+    """An iteration-limit result with small violation whose objective could beat the best."""
+    if res.status != Status.ITERATION_LIMIT or res.kkt_estimate.primal_feasibility > 1e-3:
+        return False
+    return best is None or best.status != Status.CONVERGED or res.objective < best.objective
 
 
 def _worse(a: Result, b: Result) -> bool:
