@@ -19,7 +19,7 @@ from .guesses import sine_guess, straight_guess
 from .problem import Collision, Obstacle, Problem
 
 
-def random_scene(rng: np.random.Generator) -> Problem:
+def random_scene(rng: np.random.Generator, steps: tuple[int, int] = (8, 30), obstacles: tuple[int, int] = (2, 8)) -> Problem:
     """A random scene: 2-8 static circles along the start-goal corridor, T in 8..30,
     a random collision mode (sampled k=1..4 / waypoints / continuous), margin 0-0.1,
     beta log-uniform in [0.01, 1], v_max 1.3-2.2 times the straight-line step."""
@@ -29,8 +29,8 @@ def random_scene(rng: np.random.Generator) -> Problem:
     goal = dist * np.array([math.cos(phi), math.sin(phi)])
     u = (goal - start) / dist
     nrm = np.array([-u[1], u[0]])
-    n = int(rng.integers(2, 9))
-    T = int(rng.integers(8, 31))
+    n = int(rng.integers(obstacles[0], obstacles[1] + 1))
+    T = int(rng.integers(steps[0], steps[1] + 1))
     mode = str(rng.choice(["sampled", "sampled", "waypoints", "continuous"]))
     k = int(rng.integers(1, 5)) if mode == "sampled" else 0
     margin = float(rng.choice([0.0, 0.05, 0.1]))

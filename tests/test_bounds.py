@@ -1,0 +1,100 @@
+"""Certified lower bound L^2/T and the infeasibility certificates (issue 5)."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from scp_planner import api
+from scp_planner.bounds import (
+    bound_disks, build_tangent_graph, infeasibility_certificate, lower_bound, min_speed_lower_bound,
+    shortest_length, shortest_path,
+)
+from scp_planner.cli import main
+from scp_planner.global_bench import random_scene
+from scp_planner.problem import Collision, Obstacle, Problem
+from scp_planner.scenarios import scenario
+
+
+def _around_one_circle(d_start: float, d_goal: float, angle: float, r: float) -> float:
+    """Exact shortest path around one circle: two tangents and the arc between them."""
+    arc = angle - math.acos(r / d_start) - math.acos(r / d_goal)
+    return math.sqrt(d_start**2 - r**2) + math.sqrt(d_goal**2 - r**2) + r * max(arc, 0.0)
+
+
+def test_length_matches_closed_form_for_one_circle():
+    pb = scenario("baseline").with_(collision=Collision("continuous", 0, 0.0))
+    d = math.hypot(5, 5)
+    assert shortest_length(pb) == pytest.approx(_around_one_circle(d, d, math.pi, 2.0 - 2e-9), abs=1e-7)
+
+
+def test_shrunk_radius_of_sampled_and_waypoint_modes():
+    pb = scenario("baseline", "tables2-5")  # k = 4, margin 0.1, v_max 3
+    (disk,) = bound_disks(pb)
+    assert disk.radius == pytest.approx(math.sqrt(2.1**2 - (3.0 / 10) ** 2), abs=1e-7)
+    (disk,) = bound_disks(scenario("baseline", "table1"))  # waypoints only: k = 0
+    assert disk.radius == pytest.approx(math.sqrt(2.0**2 - 1.5**2), abs=1e-7)
+
+
+@pytest.mark.slow
+def test_shortest_path_is_collision_free_and_tight_for_fine_continuous_solutions():
+    # the exact continuous path is approached from above by converged polylines as T grows
+    pb = scenario("baseline").with_(collision=Collision("continuous", 0, 0.1), steps=24, v_max=1.0, beta=0.01)
+    disks = bound_disks(pb)
+    L, pieces = shortest_path(build_tangent_graph(pb.start, pb.goal, disks))
+    pts = np.concatenate([p.points(0.001) for p in pieces])
+    for dk in disks:
+        assert np.min(np.hypot(*(pts - np.array(dk.center)).T)) >= dk.radius - 1e-7
+    res = api.solve(pb, global_search=True)
+    assert res.status.value == "converged"
+    assert L < res.metrics["path_length"] <= L * (1 + 1e-3)
+
+
+@pytest.mark.slow
+def test_lower_bound_never_exceeds_a_converged_objective_on_random_scenes():
+    rng = np.random.default_rng(12345)
+    checked = 0
+    for _ in range(10):
+        pb = random_scene(rng, steps=(8, 10), obstacles=(2, 4))
+        lb = lower_bound(pb)
+        res = api.solve(pb, method="scp")
+        if res.status.value != "converged":
+            continue
+        checked += 1
+        assert lb["lower_bound"] <= res.objective * (1 + 1e-12)
+        assert lb["length"] <= res.metrics["path_length"] * (1 + 1e-12)
+    assert checked >= 6
+
+
+def test_moving_obstacles_are_left_out_of_the_bound():
+    pb = Problem(start=(0, 0), goal=(10, 0), steps=10, v_max=3.0,
+                 obstacles=(Obstacle((5, 0.5), 1.0, velocity=(0.0, 0.1)), Obstacle((5, -3), 1.0)))
+    assert [d.index for d in bound_disks(pb)] == [1]
+
+
+def test_baseline_at_speed_2_4_is_certified_infeasible_without_solving():
+    pb = scenario("baseline", "tables2-5", v_max=2.4)
+    cert = infeasibility_certificate(pb)
+    assert cert["kind"] == "shortest-path reach"
+    assert cert["reach"] == pytest.approx(14.4) and cert["distance"] > 14.4
+    assert cert["v_max_needed"] == pytest.approx(min_speed_lower_bound(pb))
+    for kw in ({}, {"global_search": True}):
+        res = api.solve(pb, **kw)
+        assert res.status.value == "infeasible"
+        assert res.info["certificate"]["kind"] == "shortest-path reach"
+        assert res.iterations == 0
+        json.dumps(res.to_dict())
+    assert infeasibility_certificate(scenario("baseline", "tables2-5", v_max=2.5)) is None
+
+
+def test_straight_line_certificate_still_first():
+    cert = infeasibility_certificate(scenario("baseline", "tables2-5", v_max=2.0))
+    assert cert["kind"] == "straight-line reach"
+
+
+def test_cli_exit_code_1_with_certificate(capsys):
+    assert main(["solve", "--scenario", "baseline", "--v-max", "2.4", "--global"]) == 1
+    out = capsys.readouterr().out
+    assert "infeasible" in out and "certificate" in out
+    assert main(["solve", "--scenario", "baseline", "--v-max", "2.4"]) == 1

@@ -1,0 +1,101 @@
+"""Homotopy-class global search (issue 5)."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from scp_planner import api
+from scp_planner.cli import main
+from scp_planner.global_bench import random_scene, run_scene
+from scp_planner.homotopy import trajectory_label
+from scp_planner.scenarios import scenario
+from scp_planner.search import default_max_classes
+
+
+@pytest.fixture(scope="module")
+def two_obstacles():
+    return api.solve(scenario("two-obstacles"), global_search=True)
+
+
+def test_two_obstacles_global_is_the_straight_line(two_obstacles):
+    r = two_obstacles
+    assert r.status.value == "converged"
+    assert r.metrics["path_length"] == pytest.approx(10 * math.sqrt(2), abs=1e-6)
+    assert r.objective == pytest.approx(200 / 6, rel=1e-9)  # T * (|goal - start| / T)^2
+    assert r.kkt.max_residual <= 1e-8
+    assert r.info["homotopy_class"] == "RL"  # right of (3,6), left of (7,4): between them
+    assert r.info["lower_bound"] <= r.objective * (1 + 1e-12)
+    assert r.info["gap"] <= 1e-9 and r.metrics["gap"] == r.info["gap"]
+
+
+def test_class_table_shows_the_paper_local_minimum(two_obstacles):
+    rows = two_obstacles.info["classes"]
+    sine = [row for row in rows if row["source"] == "sine"]
+    assert len(sine) == 1 and sine[0]["status"] == "converged"
+    assert sine[0]["path_length"] == pytest.approx(16.16, abs=0.01)  # the paper's Scenario 3 answer
+    assert sine[0]["label"] == "RR"
+    best = two_obstacles.objective
+    for row in rows:
+        if row["status"] == "pruned" and row["note"].startswith("cannot beat"):
+            assert row["class_lower_bound"] >= best
+        if row["status"] == "pruned" and row["note"].startswith("cannot be feasible"):
+            assert row["class_length"] > 6 * 3.0
+    json.dumps(two_obstacles.to_dict())
+
+
+def test_labels_of_straight_and_sine_guesses():
+    pb = scenario("two-obstacles")
+    from scp_planner.guesses import sine_guess, straight_guess
+
+    assert trajectory_label(pb, straight_guess(pb)) == "RL"
+    assert trajectory_label(pb, sine_guess(pb)) == "RR"
+
+
+def test_baseline_global_gap_is_small_and_honest():
+    r = api.solve(scenario("baseline"), global_search=True)
+    assert r.status.value == "converged"
+    assert 0 < r.info["gap"] < 0.02
+    assert r.info["lower_bound"] < r.objective
+
+
+def test_class_cap_grows_linearly_and_saturates():
+    assert [default_max_classes(n) for n in (0, 1, 2, 7, 8, 30)] == [2, 4, 6, 16, 16, 16]
+
+
+def test_bad_options():
+    pb = scenario("baseline")
+    with pytest.raises(ValueError, match="guess"):
+        api.solve(pb, global_search=True, guess="sine")
+    with pytest.raises(ValueError, match="max_classes"):
+        api.solve(pb, global_search=True, max_classes=-1)
+    with pytest.raises(ValueError, match="workers"):
+        api.solve(pb, global_search=True, workers=0)
+
+
+def test_cli_global(capsys):
+    assert main(["solve", "--scenario", "two-obstacles", "--global"]) == 0
+    out = capsys.readouterr().out
+    assert "class RL" in out and "sine" in out
+    assert main(["solve", "--scenario", "two-obstacles", "--global", "--guess", "sine"]) == 2
+
+
+@pytest.mark.slow
+def test_parallel_workers_agree_with_serial(two_obstacles):
+    r = api.solve(scenario("two-obstacles"), global_search=True, workers=2)
+    assert r.status.value == "converged"
+    assert r.objective == pytest.approx(two_obstacles.objective, rel=1e-9)
+
+
+@pytest.mark.slow
+def test_random_scenes_global_not_worse_than_multistart_slsqp():
+    rng = np.random.default_rng(2024)
+    for i in range(2):
+        pb = random_scene(rng, steps=(8, 12), obstacles=(2, 4))
+        rec = run_scene(pb, starts=5, seed=i)
+        assert rec["lower_bound_ok"]
+        if rec["global_vs_slsqp"] is not None:
+            assert rec["global_vs_slsqp"] <= 1e-6
+        if rec["sine_scp"]["status"] == "converged" and rec["global"]["status"] == "converged":
+            assert rec["global"]["objective"] <= rec["sine_scp"]["objective"] * (1 + 1e-9)
