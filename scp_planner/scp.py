@@ -307,7 +307,7 @@ def solve_scp(
             events.append(f"penalty raised to {w:.1e}")
             delta = max(delta, 1e-3 * scale)
         # ---- polish attempt: active set repeated, or stalled feasibly
-        if S.polish and accepted and last_duals is not None and viol <= S.feas_tol:
+        if S.polish and accepted and last_duals is not None and viol <= max(S.feas_tol, 1e-6):  # polish restores small violations (continuous mode)
             d_obs, d_spd = last_duals
             mu_sub = np.concatenate([d_spd, d_obs])
             thr = 1e-9 * max(1.0, float(np.max(mu_sub, initial=0.0)))
