@@ -200,7 +200,7 @@ def global_solve(
                 todo.append(cand)
         with ProcessPoolExecutor(max_workers=workers) as ex:
             for i in range(0, len(todo), workers):
-                batch = [c for c in todo[i : i + workers]]
+                batch = todo[i : i + workers]
                 live = []
                 for c in batch:
                     why = prune_reason(c)
@@ -208,8 +208,8 @@ def global_solve(
                         consider(c, None, why, 0.0)
                     else:
                         live.append(c)
-                futs = [(c, time.perf_counter(), ex.submit(_solve_one, problem, method, c["guess"], options)) for c in live]
-                for c, ts, f in futs:
+                futs = [(c, ex.submit(_solve_one, problem, method, c["guess"], options)) for c in live]
+                for c, f in futs:
                     res = f.result()
                     consider(c, res, "", res.solve_time)
 

@@ -8,8 +8,13 @@ import pytest
 
 from scp_planner import api
 from scp_planner.bounds import (
-    bound_disks, build_tangent_graph, infeasibility_certificate, lower_bound, min_speed_lower_bound,
-    shortest_length, shortest_path,
+    bound_disks,
+    build_tangent_graph,
+    infeasibility_certificate,
+    lower_bound,
+    min_speed_lower_bound,
+    shortest_length,
+    shortest_path,
 )
 from scp_planner.cli import main
 from scp_planner.global_bench import random_scene

@@ -99,3 +99,24 @@ def test_random_scenes_global_not_worse_than_multistart_slsqp():
             assert rec["global_vs_slsqp"] <= 1e-6
         if rec["sine_scp"]["status"] == "converged" and rec["global"]["status"] == "converged":
             assert rec["global"]["objective"] <= rec["sine_scp"]["objective"] * (1 + 1e-9)
+
+
+def test_status_is_honest_when_no_class_converges():
+    r = api.solve(scenario("baseline"), global_search=True, refine=False, max_iterations=1)
+    assert r.status.value != "converged"
+    assert r.info["gap"] is None
+    assert all(row["status"] != "converged" for row in r.info["classes"])
+
+
+def test_moving_obstacle_label_uses_relative_motion():
+    from scp_planner.guesses import straight_guess
+    from scp_planner.problem import Obstacle, Problem
+
+    # the obstacle starts above the line and moves down fast, crossing it before the robot
+    # arrives: relative to the obstacle the robot passes above it -> passes left -> 'L'
+    pb = Problem(start=(0, 0), goal=(10, 0), steps=10, v_max=3.0,
+                 obstacles=(Obstacle((5, 3), 0.5, velocity=(0.0, -1.2)),))
+    P = straight_guess(pb)
+    assert trajectory_label(pb, P) == "L"
+    assert trajectory_label(pb.with_(obstacles=(Obstacle((5, 3), 0.5),)), P) == "R"
+    assert trajectory_label(pb.with_(obstacles=(Obstacle((5, -3), 0.5),)), P) == "L"
