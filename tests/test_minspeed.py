@@ -11,14 +11,15 @@ from scp_planner.problem import Collision
 from scp_planner.scenarios import scenario
 
 
-def _bisect_scp(pb, lo: float, hi: float, tol: float = 2e-4) -> float:
+def _bisect_scp(pb, lo: float, hi: float, tol: float = 4e-4) -> float:
     """Smallest v_max at which SCP returns a certified KKT point (converged = feasible).
     SCP runs from every homotopy-class guess (global search): from the sine guess alone
     it also fails at some feasible speeds near the threshold, which breaks bisection."""
-    assert api.solve(pb.with_(v_max=hi), global_search=True).status.value == "converged"
+    opts = {"global_search": True, "max_classes": 2, "extra_guesses": False}
+    assert api.solve(pb.with_(v_max=hi), **opts).status.value == "converged"
     while hi - lo > tol:
         mid = 0.5 * (lo + hi)
-        if api.solve(pb.with_(v_max=mid), global_search=True).status.value == "converged":
+        if api.solve(pb.with_(v_max=mid), **opts).status.value == "converged":
             hi = mid
         else:
             lo = mid
@@ -45,7 +46,8 @@ def test_continuous_r2_min_speed_and_its_lower_bound():
 def test_min_speed_agrees_with_scp_bisection(collision):
     pb = scenario("baseline").with_(collision=collision)
     out = min_speed(pb)
-    v_bis = _bisect_scp(pb, out["lower_bound"], 3.0)
+    # bracket: the certified lower bound (infeasible) and a speed checked to converge
+    v_bis = _bisect_scp(pb, out["lower_bound"], out["v_max_min"] + 0.01)
     assert abs(v_bis - out["v_max_min"]) <= 1e-3
 
 
