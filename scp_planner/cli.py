@@ -106,6 +106,8 @@ def cmd_solve(args: argparse.Namespace) -> int:
     opts = solver_options_from_args(args, method, pb)
     if getattr(args, "global_search", False):  # homotopy-class global search (issue 5)
         opts.update(global_search=True, max_classes=args.max_classes, workers=args.workers)
+    elif args.max_classes is not None or args.workers != 1:
+        raise ValueError("--max-classes/--workers: only apply with --global")
     res = solve(pb, method=method, **opts)
     if args.verbose and res.history and method == "scp":
         print(format_history(res.history))
