@@ -66,9 +66,11 @@ def test_iteration_limit_is_never_converged():
 
 
 def test_locally_infeasible_case():
-    # T * v_max = 14.4 > |goal - start| = 14.14, so no cheap certificate applies,
-    # but the preset needs v_max >= ~2.467
-    res = solve(scenario("baseline", "tables2-5", v_max=2.4), method="scp")
+    # the preset needs v_max >= ~2.4666; at 2.463 neither certificate applies (T v_max = 14.78 >
+    # L = 14.76, the shortest path around the shrunk disk), so SCP must find the infeasibility itself
+    # (at v_max = 2.4 the shortest-path certificate of issue 5 now answers without solving)
+    res = solve(scenario("baseline", "tables2-5", v_max=2.463), method="scp")
+    assert "certificate" not in res.info
     assert res.status.value == "infeasible"
     assert "locally infeasible" in res.message
     assert res.kkt.primal_feasibility > 1e-3
