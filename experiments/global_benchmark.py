@@ -34,13 +34,14 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenes", type=int, default=200)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--first", type=int, default=0, help="index of the first scene (to split a run)")
     ap.add_argument("--starts", type=int, default=50)
     ap.add_argument("--jobs", type=int, default=1)
     ap.add_argument("--out", default="results/global_benchmark")
     a = ap.parse_args(argv)
     os.makedirs(os.path.dirname(a.out) or ".", exist_ok=True)
     t0 = time.time()
-    tasks = [(i, a.seed, a.starts) for i in range(a.scenes)]
+    tasks = [(i, a.seed, a.starts) for i in range(a.first, a.first + a.scenes)]
     records = []
     from concurrent.futures import as_completed
 
