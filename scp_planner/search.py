@@ -59,9 +59,12 @@ def _certificate_result(problem: Problem, method: str, cert: dict, elapsed: floa
     z = problem.pack(straight_guess(problem))
     msg = (f"infeasible (certified, {cert['kind']}): T*v_max = {cert['reach']:.6g} < {cert['distance_name']} = "
            f"{cert['distance']:.6g}; needs v_max >= {cert['v_max_needed']:.6g}")
-    return finalize(problem, NLP(problem), z, method=method, raw_status=Status.INFEASIBLE, message=msg,
-                    iterations=0, elapsed=elapsed, history=[], feas_tol=1e-9, kkt_tol=1e-8,
-                    info={"global_search": True, "certificate": cert, "classes": [], "homotopy_class": None})
+    res = finalize(problem, NLP(problem), z, method=method, raw_status=Status.INFEASIBLE, message=msg,
+                   iterations=0, elapsed=elapsed, history=[], feas_tol=1e-9, kkt_tol=1e-8,
+                   info={"global_search": True, "certificate": cert, "classes": [], "homotopy_class": None,
+                         "lower_bound": math.inf, "gap": None})
+    res.metrics.update({"lower_bound": math.inf, "gap": None})  # no feasible point: the bound is +inf
+    return res
 
 
 def global_solve(

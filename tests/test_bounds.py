@@ -89,6 +89,8 @@ def test_baseline_at_speed_2_4_is_certified_infeasible_without_solving():
         assert res.status.value == "infeasible"
         assert res.info["certificate"]["kind"] == "shortest-path reach"
         assert res.iterations == 0
+        if kw:
+            assert res.info["lower_bound"] == math.inf and res.info["gap"] is None
         json.dumps(res.to_dict())
     assert infeasibility_certificate(scenario("baseline", "tables2-5", v_max=2.5)) is None
 
