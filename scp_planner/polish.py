@@ -92,7 +92,8 @@ def newton_kkt(
         K = sp.bmat([[H, A.T, G.T], [A, None, None], [G, None, None]], format="csc")
         try:
             with np.errstate(all="ignore"):
-                d = spla.spsolve(K, -r)
+                # dense LU for small systems: SuperLU segfaulted on a rank-deficient KKT matrix (issue 5 benchmark)
+                d = np.linalg.solve(K.toarray(), -r) if K.shape[0] <= 2000 else spla.spsolve(K, -r)
             if not np.all(np.isfinite(d)) or np.max(np.abs(K @ d + r)) > 1e-6 * (1 + np.max(np.abs(r))):
                 raise np.linalg.LinAlgError("singular KKT matrix")
         except (RuntimeError, np.linalg.LinAlgError):
