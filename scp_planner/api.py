@@ -13,6 +13,8 @@ METHODS = ("scp", "slsqp")
 def solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
     """Solve ``problem`` with ``method`` (``'scp'`` or ``'slsqp'``).
 
+    ``global_search=True`` runs :func:`scp_planner.search.global_solve` (its own
+    options ``max_classes``, ``workers``, ``max_pops``, ``extra_guesses``).
     Options are passed to the method (see :func:`scp_planner.scp.solve_scp` and
     :func:`scp_planner.slsqp.solve_slsqp`); an unknown option raises ``ValueError``.
 
@@ -27,6 +29,13 @@ def solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
         raise ValueError(f"problem: expected a Problem, got {type(problem).__name__}")
     if not isinstance(method, str):
         raise ValueError(f"method: expected a name ({', '.join(METHODS)}), got {type(method).__name__}")
+    global_search = options.pop("global_search", False)
+    if not isinstance(global_search, bool):
+        raise ValueError(f"global_search: expected True or False, got {global_search!r}")
+    if global_search:  # homotopy-class global search (issue 5)
+        from .search import global_solve
+
+        return global_solve(problem, method=method, **options)
     if method == "slsqp":
         from .slsqp import solve_slsqp as fn
     elif method == "scp":

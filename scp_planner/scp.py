@@ -204,12 +204,16 @@ def solve_scp(
     base_info: dict[str, Any] = {"settings": asdict(S)}
 
     cert = straight_line_certificate(problem)
+    if cert is None:  # shortest collision-free path certificate T*v_max < L (issue 5)
+        from .bounds import length_certificate
+
+        cert = length_certificate(problem)
     if cert is not None:
         z = problem.pack(initial_guess(problem, guess))
         base_info["certificate"] = cert
         return finalize(
             problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE,
-            message=(f"infeasible (certified): T*v_max = {cert['reach']:.6g} < |goal - start| = "
+            message=(f"infeasible (certified): T*v_max = {cert['reach']:.6g} < {cert.get('distance_name', '|goal - start|')} = "
                      f"{cert['distance']:.6g}; needs v_max >= {cert['v_max_needed']:.6g}"),
             iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol,
             kkt_tol=S.kkt_tol, info=base_info,
@@ -330,7 +334,7 @@ def solve_scp(
                 break
         # ---- polish attempt: active set repeated, or stalled feasibly
         done = None
-        if S.polish and accepted and last_duals is not None and viol <= S.feas_tol:
+        if S.polish and accepted and last_duals is not None and viol <= max(S.feas_tol, 1e-6):  # polish restores small violations (continuous mode)
             d_obs, d_spd = last_duals
             mu_sub = np.concatenate([d_spd, d_obs])
             thr = 1e-9 * max(1.0, float(np.max(mu_sub, initial=0.0)))
