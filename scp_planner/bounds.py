@@ -358,8 +358,8 @@ def length_certificate(problem: Problem) -> dict | None:
     }
 
 
-def infeasibility_certificate(problem: Problem) -> dict | None:
-    """The straight-line certificate (``T v_max < |goal - start|``) or the shortest-path one."""
+def straight_line_certificate(problem: Problem) -> dict | None:
+    """``T * v_max < |goal - start|`` proves infeasibility: returns the certificate or None."""
     dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
     reach = problem.steps * problem.v_max
     if reach < dist * (1 - 1e-12):
@@ -371,12 +371,23 @@ def infeasibility_certificate(problem: Problem) -> dict | None:
             "steps": problem.steps,
             "v_max": problem.v_max,
             "reach": reach,
-            "v_max_needed": max(dist / problem.steps, min_speed_lower_bound(problem)) if problem.obstacles else dist / problem.steps,
+            "v_max_needed": dist / problem.steps,
         }
-    return length_certificate(problem)
+    return None
+
+
+def infeasibility_certificate(problem: Problem) -> dict | None:
+    """The straight-line certificate (``T v_max < |goal - start|``) or the shortest-path one."""
+    cert = straight_line_certificate(problem)
+    if cert is None:
+        return length_certificate(problem)
+    if problem.obstacles:
+        cert["v_max_needed"] = max(cert["v_max_needed"], min_speed_lower_bound(problem))
+    return cert
 
 
 __all__ = [
     "Disk", "bound_disks", "TangentGraph", "build_tangent_graph", "shortest_path", "shortest_length",
     "lower_bound", "min_speed_lower_bound", "length_certificate", "infeasibility_certificate",
+    "straight_line_certificate",
 ]

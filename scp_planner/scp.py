@@ -44,6 +44,7 @@ from typing import Any
 
 import numpy as np
 
+from .bounds import straight_line_certificate
 from .convex import QP_ONLY_SOLVERS, ConvexSubproblem, SubproblemSolution, installed_solvers
 from .finalize import finalize
 from .guesses import initial_guess
@@ -89,23 +90,6 @@ class SCPSettings:
             raise ValueError("shrink, grow: need shrink < 1 < grow")
         if self.penalty_max < self.penalty:
             raise ValueError("penalty_max: must be >= penalty")
-
-
-def straight_line_certificate(problem: Problem) -> dict | None:
-    """``T * v_max < |goal - start|`` proves infeasibility: returns the certificate or None."""
-    dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
-    reach = problem.steps * problem.v_max
-    if reach < dist * (1 - 1e-12):
-        return {
-            "kind": "straight-line reach",
-            "statement": "every path needs length >= |goal - start| but T steps of length <= v_max cover at most T*v_max",
-            "distance": dist,
-            "steps": problem.steps,
-            "v_max": problem.v_max,
-            "reach": reach,
-            "v_max_needed": dist / problem.steps,
-        }
-    return None
 
 
 class _Merit:
