@@ -165,3 +165,19 @@ def test_moving_obstacle_changes_the_answer():
     # the frozen-obstacle answer is infeasible for the moving obstacle
     with pytest.raises(AssertionError):
         assert_independently_feasible(pb, r_f.trajectory)
+
+
+@pytest.mark.parametrize("mode", ["sampled", "continuous"])
+def test_global_search_never_worse_than_multistart_slsqp_on_a_moving_obstacle(mode):
+    """Issue 6: --global against an SLSQP multistart over the timing classes and the usual guesses."""
+    p = scenario("crossing")
+    if mode == "continuous":
+        p = p.with_(collision=Collision("continuous", 0, p.collision.margin))
+    g = solve(p, global_search=True)
+    assert g.status.value == "converged"
+    starts = list(timing_guesses(p).values()) + ["sine", "straight"]
+    ref = [r.objective for r in (solve(p, method="slsqp", guess=s) for s in starts) if r.success]
+    assert ref, "the SLSQP multistart found no certified point"
+    assert g.objective <= min(ref) * (1 + 1e-9)
+    # both timing classes (in front of / behind the mover) are in the class table
+    assert {"L", "R"} <= {c.get("label") for c in g.info["classes"]}
