@@ -254,7 +254,6 @@ def add_ratios(rows: list[dict]) -> None:
 
 
 def machine() -> dict:
-    import casadi  # noqa: F401  (version only if present)
     import clarabel
     import cvxpy
     import osqp
