@@ -27,9 +27,8 @@ from .multi import MultiProblem
 from .multi_convex import MultiSubproblem
 from .multi_nlp import MultiNLP
 from .multi_result import MultiResult, finalize_multi
-from .polish import polish
 from .result import Status
-from .scp import SCPSettings, straight_line_certificate
+from .scp import SCPSettings, _try_polish, straight_line_certificate
 
 MULTI_METHODS = ("scp", "slsqp", "independent")
 MULTI_GUESSES = ("sine", "straight", "independent")
@@ -161,24 +160,10 @@ def solve_multi_scp(
         return sol, events
 
     def try_polish(act: np.ndarray, mu_sub: np.ndarray, events: list[str]):
-        act = nlp.dedupe_active(z, act)
-        lam0, _ = estimate_multipliers(nlp, z)
+        # the single-robot polish step, on the stacked NLP (its own duplicate-row filter first)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # a singular KKT matrix is handled (and reported) by polish
-            out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=0.1 * scale)
-        if not out.ok:
-            events.append(f"polish failed: {out.reason}")
-            return None
-        rep = certify(nlp, out.z, out.lam, out.mu)
-        phi_p = merit(out.z, w)
-        if not rep.satisfied(S.kkt_tol, S.feas_tol):
-            events.append(f"polish rejected: certificate not met (stationarity {rep.stationarity:.1e})")
-            return None
-        if phi_p > phi + 1e-9 * (1 + abs(phi)):
-            events.append("polish rejected: merit increased")
-            return None
-        events.append(f"active-set Newton polish: {out.newton_steps} steps, stationarity {rep.stationarity:.1e}")
-        return out.z, phi_p, out.lam, out.mu, rep
+            return _try_polish(nlp, z, mu_sub, nlp.dedupe_active(z, act), S, merit, w, phi, scale, events)
 
     for it in range(1, S.max_iterations + 1):
         sub.update(z, delta, w)
