@@ -17,8 +17,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import scipy.linalg as sla
 import scipy.sparse as sp
-import scipy.sparse.linalg as spla
+from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from .nlp import NLP
 
@@ -56,6 +57,36 @@ def _dedupe_active(nlp: NLP, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
             seen.add(key)
         keep.append(r)
     return np.array(keep, dtype=int)
+
+
+def solve_kkt(K: sp.spmatrix, rhs: np.ndarray, *, max_band: int = 400) -> np.ndarray:
+    """Solve the (symmetric, indefinite, possibly singular) KKT system ``K d = rhs``.
+
+    The trajectory structure makes ``K`` banded after a reverse Cuthill-McKee
+    ordering (each row couples neighbouring waypoints only), so the solve is a
+    banded LU with partial pivoting (LAPACK ``gbsv``): linear in T and robust
+    on rank-deficient matrices (it reports singularity; SuperLU once crashed on
+    one).  Wide bands (many coincident rows) fall back to dense LU.  Raises
+    ``np.linalg.LinAlgError`` when ``K`` is singular.
+    """
+    K = sp.csr_matrix(K)
+    n = K.shape[0]
+    perm = reverse_cuthill_mckee(K, symmetric_mode=True)
+    Kp = K[perm][:, perm].tocoo()
+    band = int(np.max(np.abs(Kp.row - Kp.col), initial=0))
+    if band > max_band or n <= 3 * band:
+        with np.errstate(all="ignore"):
+            d = np.linalg.solve(K.toarray(), rhs)
+    else:
+        ab = np.zeros((2 * band + 1, n))
+        np.add.at(ab, (band + Kp.row - Kp.col, Kp.col), Kp.data)
+        with np.errstate(all="ignore"):
+            dp = sla.solve_banded((band, band), ab, rhs[perm], check_finite=False)
+        d = np.empty(n)
+        d[perm] = dp
+    if not np.all(np.isfinite(d)):
+        raise np.linalg.LinAlgError("singular KKT matrix")
+    return d
 
 
 def equality_multipliers(nlp: NLP, z: np.ndarray, mu: np.ndarray) -> np.ndarray:
@@ -98,14 +129,14 @@ def newton_kkt(
             steps -= 1
             break
         K = sp.bmat([[H, A.T, G.T], [A, None, None], [G, None, None]], format="csc")
+        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(K.data))):
+            return PolishOutcome(False, z_start, lam, mu_full, steps, "non-finite KKT data", active)
         try:
-            with np.errstate(all="ignore"):
-                # dense LU for small systems: SuperLU segfaulted on a rank-deficient KKT matrix (issue 5 benchmark)
-                d = np.linalg.solve(K.toarray(), -r) if K.shape[0] <= 2000 else spla.spsolve(K, -r)
+            d = solve_kkt(K, -r)
             if not np.all(np.isfinite(d)) or np.max(np.abs(K @ d + r)) > 1e-6 * (1 + np.max(np.abs(r))):
                 raise np.linalg.LinAlgError("singular KKT matrix")
         except (RuntimeError, np.linalg.LinAlgError):
-            if K.shape[0] > 300:  # dense least squares only for small systems (cost is cubic)
+            if K.shape[0] > 160:  # dense least squares only for small systems (cost is cubic: ~5 ms at 160)
                 return PolishOutcome(False, z_start, lam, mu_full, steps, "singular KKT matrix", active)
             d = np.linalg.lstsq(K.toarray(), -r, rcond=None)[0]
         z = z + d[:n]
