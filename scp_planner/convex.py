@@ -106,7 +106,7 @@ class SubproblemSolution:
     model_value: float  # J(z) + w * sum(slack) at the solution
     dual_obs: np.ndarray | None
     dual_spd: np.ndarray | None
-    solve_time: float  # the solver's own time
+    solve_time: float  # the solver library's own time (setup + solve, measured around the call)
     wall_time: float  # wall time of the whole solve call (data assembly + solver + unpacking)
     solver: str
     rows_kept: int = -1  # keep-out rows handed to the solver (-1: all, no screening)
@@ -130,8 +130,7 @@ class RoundData:
 @dataclass
 class PosedModel:
     prob: cp.Problem
-    x: cp.Variable
-    y: cp.Variable
+    z: cp.Variable  # [x; y], one variable so CVXPY keeps P = H_f on its columns
     s_spd: cp.Variable
     s_obs: cp.Variable | None
     obs_con: cp.Constraint | None
@@ -144,14 +143,15 @@ def pose(nlp: NLP, qp_form: bool, sides: int, coef: np.ndarray, rhs: np.ndarray,
     pb = nlp.problem
     N, T = nlp.N, nlp.T
     m = nlp.checks.size
-    x = cp.Variable(N, name="x")
-    y = cp.Variable(N, name="y")
+    zv = cp.Variable(2 * N, name="z")
+    x, y = zv[:N], zv[N:]
     s_spd = cp.Variable(T, name="s_speed")
-    D1, D2 = nlp.D1, nlp.D2
+    D1 = nlp.D1
     dx, dy = D1 @ x, D1 @ y
-    cost = cp.sum_squares(dx) + cp.sum_squares(dy)
-    if pb.beta > 0 and T >= 2:
-        cost = cost + pb.beta * (cp.sum_squares(D2 @ x) + cp.sum_squares(D2 @ y))
+    # J(z) = 1/2 z^T H_f z exactly (J is a homogeneous quadratic).  As a quad_form with the constant
+    # PSD matrix, CVXPY puts P = H_f directly on the x, y columns (no auxiliary difference variables):
+    # smaller subproblems, and the SQP curvature term can be added to the same columns.
+    cost = 0.5 * cp.quad_form(zv, nlp.H_f, assume_PSD=True)
     cons = [
         x[0] == pb.start[0], y[0] == pb.start[1], x[T] == pb.goal[0], y[T] == pb.goal[1],
         x <= ub[:N], x >= lb[:N], y <= ub[N:], y >= lb[N:],
@@ -177,11 +177,11 @@ def pose(nlp: NLP, qp_form: bool, sides: int, coef: np.ndarray, rhs: np.ndarray,
         Cm = sp.csr_matrix(
             (coef.T.ravel(), (np.tile(k, 4), np.concatenate([i0, i1, N + i0, N + i1]))), shape=(m, 2 * N)
         )
-        obs_con = Cm @ cp.hstack([x, y]) + s_obs >= rhs
+        obs_con = Cm @ zv + s_obs >= rhs
         cons += [obs_con, s_obs >= l_obs]
         objective = objective + w_obs @ s_obs
     prob = cp.Problem(cp.Minimize(objective), cons)
-    return PosedModel(prob, x, y, s_spd, s_obs, obs_con, speed_con)
+    return PosedModel(prob, zv, s_spd, s_obs, obs_con, speed_con)
 
 
 class _LayoutError(RuntimeError):
@@ -226,7 +226,7 @@ class _Layout:
         self.compile_time = time.perf_counter() - t0
         pp = data["param_prob"]
         cols = pp.var_id_to_col
-        for v in (model.x, model.y, model.s_spd) + ((model.s_obs,) if model.s_obs is not None else ()):
+        for v in (model.z, model.s_spd) + ((model.s_obs,) if model.s_obs is not None else ()):
             if v.id not in cols:
                 raise _LayoutError(f"variable {v.name()} not found in the compiled problem")
         A = sp.csr_matrix(data["A"])
@@ -241,8 +241,8 @@ class _Layout:
         if dims.exp or dims.psd or dims.p3d:
             raise _LayoutError("unexpected cone types")
         nrow, ncol = A.shape
-        self.xcol = cols[model.x.id] + np.arange(N)
-        self.ycol = cols[model.y.id] + np.arange(N)
+        self.xcol = cols[model.z.id] + np.arange(N)
+        self.ycol = cols[model.z.id] + N + np.arange(N)
         self.spd_col = cols[model.s_spd.id] + np.arange(T)
         # locate placeholders
         self.c_spd_pos, _ = _locate(c, w_spd, "objective weights (speed slack)")
@@ -337,8 +337,19 @@ class ConvexSubproblem:
         self.last_overhead = 0.0
 
     # ------------------------------------------------------------------ update
-    def update(self, z_ref: np.ndarray, delta: float, weight: float) -> None:
-        """Linearize the keep-out rows at ``z_ref`` and set the trust region and penalty."""
+    @property
+    def supports_curvature(self) -> bool:
+        """Whether :meth:`update` accepts a curvature term (the direct Clarabel/OSQP path)."""
+        return self.layout is not None and self.solver in DIRECT_SOLVERS
+
+    def update(self, z_ref: np.ndarray, delta: float, weight: float, curvature=None) -> None:
+        """Linearize the keep-out rows at ``z_ref`` and set the trust region and penalty.
+
+        ``curvature`` (a :class:`~scp_planner.curvature.Curvature`, direct path only) adds
+        ``1/2 (z - z_ref)^T Q (z - z_ref)`` to the objective (an SQP step; see that module).
+        """
+        if curvature is not None and not self.supports_curvature:
+            raise ValueError(f"curvature: not supported on the {self.solver} problem.solve path")
         nlp = self.nlp
         m = nlp.checks.size
         delta = float(delta)
@@ -357,6 +368,14 @@ class ConvexSubproblem:
         else:
             coef, rhs, keep = np.zeros((0, 4)), np.zeros(0), np.zeros(0, dtype=bool)
         self.data = RoundData(coef, rhs, z_ref - delta, z_ref + delta, float(weight), keep)
+        if curvature is not None:
+            L = self.layout
+            zc = np.concatenate([L.xcol, L.ycol])
+            Q = sp.coo_matrix(curvature.Q)
+            up = Q.row <= Q.col
+            Qc = sp.csc_matrix((Q.data[up], (zc[Q.row[up]], zc[Q.col[up]])), shape=L.P.shape)
+            self.data.extra.update({"Q": curvature.Q, "P": (L.P + Qc).tocsc(), "q_add": zc,
+                                    "q_val": -(curvature.Q @ z_ref), "z_ref": z_ref.copy()})
 
     # ------------------------------------------------------------------ solve
     def solve(self, solver: str | None = None, options: dict | None = None) -> SubproblemSolution:
@@ -382,6 +401,9 @@ class ConvexSubproblem:
         b[L.b_lb_pos] = L.b_lb_sign * d.lb
         b[L.b_lspd_pos] = 0.0
         c[L.c_spd_pos] = d.weight
+        P = d.extra.get("P", L.P)
+        if "q_add" in d.extra:
+            c[d.extra["q_add"]] += d.extra["q_val"]
         if L.m:
             A.data[L.a_pos] = L.a_sign * d.coef.T.ravel()
             b[L.b_rhs_pos] = L.b_rhs_sign * d.rhs
@@ -400,10 +422,10 @@ class ConvexSubproblem:
             colmap = np.full(L.ncol, -1, dtype=np.int64)
             colmap[cols] = np.arange(cols.size)
             As = sp.csr_matrix((As.data, colmap[As.indices], As.indptr), shape=(rows.size, cols.size))
-            Ps = L.P[cols][:, cols] if L.P.nnz else sp.csc_matrix((cols.size, cols.size))
+            Ps = P[cols][:, cols] if P.nnz else sp.csc_matrix((cols.size, cols.size))
             n_nonneg = L.n_nonneg - 2 * int(drop.sum())
             return Ps.tocsc(), c[cols], As.tocsc(), b[rows], n_nonneg, rows, cols
-        return L.P, c, A.tocsc(), b, L.n_nonneg, None, None
+        return P, c, A.tocsc(), b, L.n_nonneg, None, None
 
     def _solve_direct(self, name: str, opts: dict) -> SubproblemSolution:
         L, d = self.layout, self.data
@@ -427,7 +449,8 @@ class ConvexSubproblem:
                         setattr(st, k, v)
                 ts = time.perf_counter()
                 res = clarabel.DefaultSolver(P, q, A, b, cones, st).solve()
-                solve_time = float(res.solve_time) if res.solve_time else time.perf_counter() - ts
+                # the solver library's own time: setup (copy, equilibration, symbolic factorization) + solve
+                solve_time = time.perf_counter() - ts
                 raw = str(res.status)
                 status = {"Solved": cp.OPTIMAL, "AlmostSolved": cp.OPTIMAL_INACCURATE}.get(raw, raw)
                 xs, zs = np.asarray(res.x), np.asarray(res.z)
@@ -470,6 +493,9 @@ class ConvexSubproblem:
         np.add.at(d_spd, L.spd_which, np.maximum(zf[L.spd_rows], 0.0) if self.qp_form else zf[L.spd_rows])
         d_spd = np.maximum(d_spd, 0.0)
         model = self.nlp.objective(z) + d.weight * (float(s_spd.sum()) + float(s_obs.sum()))
+        if "Q" in d.extra:
+            dz = z - d.extra["z_ref"]
+            model += 0.5 * float(dz @ (d.extra["Q"] @ dz))
         wall = time.perf_counter() - t0
         if not np.isfinite(model):
             return SubproblemSolution(False, "nonfinite", None, None, None, np.nan, None, None, solve_time, wall, name)
@@ -495,10 +521,10 @@ class ConvexSubproblem:
         wall = time.perf_counter() - t0
         stats = getattr(model.prob, "solver_stats", None)
         st = float(getattr(stats, "solve_time", None) or 0.0) if stats is not None else 0.0
-        ok = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and model.x.value is not None
+        ok = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and model.z.value is not None
         if not ok:
             return SubproblemSolution(False, str(status), None, None, None, np.nan, None, None, st, wall, name, path="cvxpy")
-        z = np.concatenate([model.x.value, model.y.value])
+        z = np.asarray(model.z.value, dtype=float).copy()
         s_spd = np.maximum(model.s_spd.value, 0.0)
         s_obs = np.maximum(model.s_obs.value, 0.0) if model.s_obs is not None else np.zeros(0)
         mv = nlp.objective(z) + d.weight * (float(s_spd.sum()) + float(s_obs.sum()))

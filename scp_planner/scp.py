@@ -25,7 +25,8 @@ History fields (one dict per round): ``iteration``, ``objective`` and
 ``subproblem_status``, ``solver``, ``subproblem_solve_time_s`` (solver's own),
 ``subproblem_wall_time_s`` (data assembly + solver + unpacking), ``wall_time_s``
 (since start), ``event`` (polish / retry / fallback notes),
-``keepout_rows_kept`` (keep-out rows handed to the solver after exact screening;
+``curvature_theta`` (scale of the keep-out curvature term in the round's model, None
+without one; see :mod:`scp_planner.curvature`), ``keepout_rows_kept`` (keep-out rows handed to the solver after exact screening;
 -1 on the ``problem.solve`` path) and ``subproblem_path`` (``"direct"``: compiled
 CVXPY data passed to Clarabel/OSQP; ``"cvxpy"``: ``problem.solve``).
 
@@ -46,6 +47,7 @@ import numpy as np
 
 from .bounds import straight_line_certificate
 from .convex import QP_ONLY_SOLVERS, ConvexSubproblem, SubproblemSolution, installed_solvers
+from .curvature import keepout_curvature
 from .finalize import finalize
 from .guesses import initial_guess
 from .kkt import certify
@@ -74,6 +76,7 @@ class SCPSettings:
     xtol: float = 1e-10
     polish: bool = True
     polygon_sides: int = 16
+    second_order: bool = False
 
     def __post_init__(self) -> None:
         if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, (int, np.integer)) or self.max_iterations < 1:
@@ -137,6 +140,7 @@ def solve_scp(
     kkt_tol: float = 1e-8,
     polish_kkt: bool = True,
     polygon_sides: int = 16,
+    second_order: bool = False,
     solver_options: dict | None = None,
     verbose: bool = False,
     settings: SCPSettings | None = None,
@@ -167,6 +171,10 @@ def solve_scp(
         Try the active-set Newton polish (recommended: SCP alone converges linearly).
     polygon_sides : int
         Sides of the inscribed speed polygon for QP-only solvers.
+    second_order : bool
+        Add the keep-out rows' Lagrangian curvature (multipliers of the last accepted round),
+        convexified, to the subproblem: an SQP step that removes SCP's linear tail
+        (:mod:`scp_planner.curvature`; Clarabel/OSQP direct path only).
     solver_options : dict, optional
         Extra options for the CVXPY solver.
     verbose : bool
@@ -181,6 +189,7 @@ def solve_scp(
         settings = SCPSettings(
             max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty, penalty_max=penalty_max,
             feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt, polygon_sides=polygon_sides,
+            second_order=second_order,
         )
     S = settings
     nlp = NLP(problem)
@@ -254,8 +263,10 @@ def solve_scp(
         return sol, events
 
     phi = merit(z, w)
+    use_curv = S.second_order and sub.supports_curvature and nlp.checks.size > 0
     for it in range(1, S.max_iterations + 1):
-        sub.update(z, delta, w)
+        curv = keepout_curvature(nlp, z, last_duals[0]) if use_curv and last_duals is not None else None
+        sub.update(z, delta, w, curvature=curv)
         sol, events = subsolve()
         cvx_solve_time += sol.solve_time
         cvx_wall_time += sol.wall_time
@@ -264,6 +275,7 @@ def solve_scp(
             "subproblem_status": sol.status, "solver": sol.solver,
             "subproblem_solve_time_s": sol.solve_time, "subproblem_wall_time_s": sol.wall_time,
             "keepout_rows_kept": sol.rows_kept, "subproblem_path": sol.path,
+            "curvature_theta": None if curv is None else curv.theta,
         }
         if not sol.ok:
             rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": float(max(np.max(nlp.ineq(z), initial=0.0), 0.0)),
@@ -318,7 +330,10 @@ def solve_scp(
                 break
         # ---- polish attempt: active set repeated, or stalled feasibly
         done = None
-        if S.polish and accepted and last_duals is not None and viol <= max(S.feas_tol, 1e-6):  # polish restores small violations (continuous mode)
+        as_is = None
+        if stalled and viol <= S.feas_tol and slack <= S.feas_tol and last_duals is not None:
+            as_is = _certified_as_is(nlp, z, last_duals, S)  # already a KKT point: do not move it
+        if S.polish and as_is is None and (accepted or stalled) and last_duals is not None and viol <= max(S.feas_tol, 1e-6):  # polish restores small violations (continuous mode)
             d_obs, d_spd = last_duals
             mu_sub = np.concatenate([d_spd, d_obs])
             thr = 1e-9 * max(1.0, float(np.max(mu_sub, initial=0.0)))
@@ -328,12 +343,19 @@ def solve_scp(
             if (key == prev_active or stalled) and key not in polished_sets:
                 polished_sets.add(key)
                 done = _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events)
-                if done is None and stalled:
-                    # second chance: the geometric active set (rows at the boundary)
-                    act2 = np.flatnonzero(g >= -1e-9 * scale)
-                    if tuple(act2.tolist()) not in polished_sets:
-                        polished_sets.add(tuple(act2.tolist()))
-                        done = _try_polish(nlp, z, mu_sub, act2, S, merit, w, phi, scale, events)
+            tail = stalled or (accepted and actual <= 1e-7 * (1.0 + abs(phi)))
+            if done is None and tail and (key == prev_active or stalled):
+                # second chance in the tail: geometric active sets (rows within tol of the boundary; the
+                # SCP iterates approach it from inside, and sampled rows switch one by one)
+                for tol in (1e-9, 1e-7, 1e-6, 1e-5):
+                    act2 = np.flatnonzero(g >= -tol * scale)
+                    k2 = tuple(act2.tolist())
+                    if act2.size == 0 or k2 in polished_sets:
+                        continue
+                    polished_sets.add(k2)
+                    done = _try_polish(nlp, z, mu_sub, act2, S, merit, w, phi, scale, events, rounds=30)
+                    if done is not None:
+                        break
             prev_active = key
         if done is not None:
             z, phi, lam_out, mu_out, rep = done
@@ -350,13 +372,8 @@ def solve_scp(
             break
         if stalled and viol <= S.feas_tol and slack <= S.feas_tol:
             # no further progress possible: judge the point as it is (finalize checks it)
-            if last_duals is not None:
-                d_obs, d_spd = last_duals
-                mu_e = np.concatenate([d_spd, d_obs])
-                lam_e = equality_multipliers(nlp, z, mu_e)
-                rep = certify(nlp, z, lam_e, mu_e)
-                if rep.satisfied(S.kkt_tol, S.feas_tol):
-                    lam_out, mu_out = lam_e, mu_e
+            if as_is is not None:
+                lam_out, mu_out = as_is
             status = Status.CONVERGED
             message = "converged: SCP step vanished"
             break
@@ -383,11 +400,20 @@ def solve_scp(
     )
 
 
-def _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events):
+def _certified_as_is(nlp, z, last_duals, S):
+    """(lam, mu) when ``z`` with the last accepted round's duals already passes the KKT check, else None."""
+    d_obs, d_spd = last_duals
+    mu_e = np.concatenate([d_spd, d_obs])
+    lam_e = equality_multipliers(nlp, z, mu_e)
+    rep = certify(nlp, z, lam_e, mu_e)
+    return (lam_e, mu_e) if rep.satisfied(S.kkt_tol, S.feas_tol) else None
+
+
+def _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events, rounds=6):
     """Active-set Newton from ``z``; returns (z, phi, lam, mu, report) when it yields a
     certified KKT point that does not raise the merit, else None (reason in ``events``)."""
     lam0 = equality_multipliers(nlp, z, mu_sub)
-    out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=0.1 * scale)
+    out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=0.1 * scale, rounds=rounds)
     if not out.ok:
         events.append(f"polish failed: {out.reason}")
         return None
