@@ -49,6 +49,7 @@ model is posed with the real numbers and solved with ``problem.solve()``.
 
 from __future__ import annotations
 
+import copy
 import functools
 import time
 import warnings
@@ -129,75 +130,127 @@ class RoundData:
 # ---------------------------------------------------------------------- the model
 @dataclass
 class PosedModel:
+    """The CVXPY model: one stacked variable ``z = [x, y, s_speed, s_obs]``."""
+
     prob: cp.Problem
-    x: cp.Variable
-    y: cp.Variable
-    s_spd: cp.Variable
-    s_obs: cp.Variable | None
+    z: cp.Variable
+    N: int
+    T: int
+    m: int
     obs_con: cp.Constraint | None
     speed_con: cp.Constraint
 
+    def values(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+        """``(z_xy, s_speed, s_obs)`` after a solve, or None."""
+        v = self.z.value
+        if v is None:
+            return None
+        n = 2 * self.N
+        return v[:n], v[n : n + self.T], v[n + self.T :]
+
+
+def _speed_rows(N: int, T: int, n_var: int, qp_form: bool, sides: int) -> sp.csr_matrix:
+    """Speed constraint matrix on ``z``: SOC form ``[s_t; dx_t; dy_t]`` blocks as three
+    stacked T-blocks; QP form the rows ``C_j dx_t + S_j dy_t - s_t`` (row ``j*T + t``)."""
+    t = np.arange(T)
+    if not qp_form:
+        # rows 0..T-1: s_t ; rows T..2T-1: dx_t ; rows 2T..3T-1: dy_t
+        r = np.concatenate([t, T + t, T + t, 2 * T + t, 2 * T + t])
+        c = np.concatenate([2 * N + t, t + 1, t, N + t + 1, N + t])
+        v = np.concatenate([np.ones(T), np.ones(T), -np.ones(T), np.ones(T), -np.ones(T)])
+        return sp.csr_matrix((v, (r, c)), shape=(3 * T, n_var))
+    th = 2 * np.pi * np.arange(sides) / sides
+    C, S = np.cos(th), np.sin(th)
+    j = np.repeat(np.arange(sides), T)
+    tt = np.tile(t, sides)
+    row = j * T + tt
+    r = np.concatenate([row, row, row, row, row])
+    c = np.concatenate([tt + 1, tt, N + tt + 1, N + tt, 2 * N + tt])
+    v = np.concatenate([C[j], -C[j], S[j], -S[j], -np.ones(sides * T)])
+    return sp.csr_matrix((v, (r, c)), shape=(sides * T, n_var))
+
 
 def pose(nlp: NLP, qp_form: bool, sides: int, coef: np.ndarray, rhs: np.ndarray, lb: np.ndarray, ub: np.ndarray,
-         w_spd: np.ndarray, w_obs: np.ndarray, l_spd: np.ndarray, l_obs: np.ndarray) -> PosedModel:
-    """The subproblem in CVXPY with the given numbers (see the module docstring)."""
+         w_spd: np.ndarray, w_obs: np.ndarray, l_spd: np.ndarray, l_obs: np.ndarray,
+         ends: np.ndarray | None = None, v_rhs: np.ndarray | None = None) -> PosedModel:
+    """The subproblem in CVXPY with the given numbers (see the module docstring).
+
+    One stacked variable and one vectorized constraint object per family keep the
+    CVXPY compile short.  ``ends`` are ``(x_0, y_0, x_T, y_T)`` (default the
+    problem's start and goal) and ``v_rhs`` the right-hand sides of the speed
+    rows (default ``v_max``, SOC: one per step; QP: ``v_max cos(pi/sides)``
+    per polygon row ``j*T + t``); both are placeholders when the layout is compiled.
+    """
     pb = nlp.problem
     N, T = nlp.N, nlp.T
     m = nlp.checks.size
-    x = cp.Variable(N, name="x")
-    y = cp.Variable(N, name="y")
-    s_spd = cp.Variable(T, name="s_speed")
-    D1, D2 = nlp.D1, nlp.D2
-    dx, dy = D1 @ x, D1 @ y
-    cost = cp.sum_squares(dx) + cp.sum_squares(dy)
-    if pb.beta > 0 and T >= 2:
-        cost = cost + pb.beta * (cp.sum_squares(D2 @ x) + cp.sum_squares(D2 @ y))
-    cons = [
-        x[0] == pb.start[0], y[0] == pb.start[1], x[T] == pb.goal[0], y[T] == pb.goal[1],
-        x <= ub[:N], x >= lb[:N], y <= ub[N:], y >= lb[N:],
-        s_spd >= l_spd,
-    ]
-    v = pb.v_max
+    n_var = 2 * N + T + m
+    if ends is None:
+        ends = nlp.b_eq
+    if v_rhs is None:
+        v_rhs = np.full(sides * T if qp_form else T, pb.v_max * (np.cos(np.pi / sides) if qp_form else 1.0))
+    z = cp.Variable(n_var, name="z")
+    # cost: x'Qx + y'Qy with Q = D1'D1 + beta D2'D2 (the NLP's own matrix)
+    Pq = sp.block_diag([nlp.Q, nlp.Q, sp.csr_matrix((T + m, T + m))], format="csr")
+    c_lin = np.concatenate([np.zeros(2 * N), w_spd, w_obs])
+    objective = cp.quad_form(z, Pq, assume_PSD=True) + c_lin @ z
+    E = sp.hstack([nlp.A_eq, sp.csr_matrix((4, T + m))], format="csr")
+    xy = z[: 2 * N]
+    cons = [E @ z == ends, xy <= ub, xy >= lb, z[2 * N :] >= np.concatenate([l_spd, l_obs])]
+    G = _speed_rows(N, T, n_var, qp_form, sides)
     if qp_form:
-        th = 2 * np.pi * np.arange(sides) / sides
-        C, S = np.cos(th), np.sin(th)
-        speed_con = (cp.multiply(np.outer(C, np.ones(T)), cp.vstack([dx] * sides))
-                     + cp.multiply(np.outer(S, np.ones(T)), cp.vstack([dy] * sides))
-                     <= v * np.cos(np.pi / sides) + cp.vstack([s_spd] * sides))
+        speed_con = G @ z <= v_rhs
     else:
-        speed_con = cp.SOC(v + s_spd, cp.vstack([dx, dy]), axis=0)
+        u = G @ z
+        speed_con = cp.SOC(u[:T] + v_rhs, cp.reshape(u[T:], (2, T), order="C"), axis=0)
     cons.append(speed_con)
-    objective = cost + w_spd @ s_spd
-    obs_con = s_obs = None
+    obs_con = None
     if m:
-        s_obs = cp.Variable(m, name="s_obs")
         i0 = nlp.checks.seg
         i1 = np.minimum(i0 + 1, T)
         k = np.arange(m)
         Cm = sp.csr_matrix(
-            (coef.T.ravel(), (np.tile(k, 4), np.concatenate([i0, i1, N + i0, N + i1]))), shape=(m, 2 * N)
+            (np.concatenate([coef.T.ravel(), np.ones(m)]),
+             (np.tile(k, 5), np.concatenate([i0, i1, N + i0, N + i1, 2 * N + T + k]))), shape=(m, n_var)
         )
-        obs_con = Cm @ cp.hstack([x, y]) + s_obs >= rhs
-        cons += [obs_con, s_obs >= l_obs]
-        objective = objective + w_obs @ s_obs
+        obs_con = Cm @ z >= rhs
+        cons.append(obs_con)
     prob = cp.Problem(cp.Minimize(objective), cons)
-    return PosedModel(prob, x, y, s_spd, s_obs, obs_con, speed_con)
+    return PosedModel(prob, z, N, T, m, obs_con, speed_con)
 
 
 class _LayoutError(RuntimeError):
     pass
 
 
-def _locate(values: np.ndarray, magic: np.ndarray, what: str) -> tuple[np.ndarray, np.ndarray]:
-    """Index in ``values`` and sign of every ``magic`` entry (each must occur exactly once)."""
-    order = np.argsort(magic)
-    ms = magic[order]
+#: placeholders lie on the grid ``_MAGIC_LO + k * step`` inside [_MAGIC_LO, _MAGIC_HI) (exact in
+#: binary floating point); the compiled model's own numbers (differences, polygon normals,
+#: unit slack coefficients, zeros) all lie far below, and a sum of two placeholders above
+_MAGIC_LO, _MAGIC_HI = 1024.0, 2048.0
+
+
+def _magic_step(total: int) -> float:
+    """The largest power-of-two grid step that fits ``total`` placeholders below ``_MAGIC_HI``."""
+    step = 1.0
+    while total * step >= _MAGIC_HI - _MAGIC_LO:
+        step *= 0.5
+    return step
+
+
+def _locate(values: np.ndarray, magic: np.ndarray, step: float, what: str) -> tuple[np.ndarray, np.ndarray]:
+    """Index in ``values`` and sign of every ``magic`` entry (each must occur exactly once).
+
+    ``magic`` is a contiguous run of the placeholder grid, so an entry's grid index is
+    read off its value (no search).
+    """
     av = np.abs(values)
-    j = np.clip(np.searchsorted(ms, av), 0, ms.size - 1)
-    hit = ms[j] == av
-    idx = np.flatnonzero(hit)
-    which = order[j[idx]]
-    if idx.size != magic.size or np.unique(which).size != magic.size:
+    k0 = int(round((magic[0] - _MAGIC_LO) / step)) if magic.size else 0
+    kf = (av - _MAGIC_LO) / step - k0
+    cand = np.flatnonzero((kf > -0.5) & (kf < magic.size - 0.5))
+    which = np.rint(kf[cand]).astype(np.int64)
+    exact = av[cand] == magic[which]
+    idx, which = cand[exact], which[exact]
+    if idx.size != magic.size or np.any(np.bincount(which, minlength=magic.size) != 1):
         raise _LayoutError(f"{what}: found {idx.size} placeholders for {magic.size}")
     pos = np.empty(magic.size, dtype=np.int64)
     sign = np.empty(magic.size)
@@ -211,24 +264,25 @@ class _Layout:
 
     def __init__(self, nlp: NLP, qp_form: bool, sides: int):
         N, T, m = nlp.N, nlp.T, nlp.checks.size
-        rng = np.random.default_rng(20261213)
-        # distinct placeholders, one block per role, from a continuous range
-        total = 4 * m + m + 4 * N + T + m + T + m
-        mag = rng.uniform(1000.0, 2000.0, size=total)
-        if np.unique(mag).size != total:  # pragma: no cover - probability ~0
-            raise _LayoutError("placeholders collide")
-        cut = np.cumsum([4 * m, m, 2 * N, 2 * N, T, m, T, m])
-        coef, rhs, ub, lb, w_spd, w_obs, l_spd, l_obs = np.split(mag, cut[:-1])
+        n_v = sides * T if qp_form else T
+        # distinct placeholders, one block per role, on an exact grid
+        sizes = [4 * m, m, 2 * N, 2 * N, T, m, T, m, 4, n_v]
+        total = int(np.sum(sizes))
+        step = _magic_step(total)
+        if step < 2.0 ** -30:  # pragma: no cover - ~10^12 placeholders
+            raise _LayoutError("too many placeholders")
+        mag = _MAGIC_LO + step * np.arange(total)
+        coef, rhs, ub, lb, w_spd, w_obs, l_spd, l_obs, ends, v_rhs = np.split(mag, np.cumsum(sizes)[:-1])
         # lb must stay below ub only for the model's meaning, not for compiling
-        model = pose(nlp, qp_form, sides, coef.reshape(4, m).T, rhs, lb, ub, w_spd, w_obs, l_spd, l_obs)
+        model = pose(nlp, qp_form, sides, coef.reshape(4, m).T, rhs, lb, ub, w_spd, w_obs, l_spd, l_obs,
+                     ends=ends, v_rhs=v_rhs)
         t0 = time.perf_counter()
         data, _chain, _inv = model.prob.get_problem_data(cp.CLARABEL)
         self.compile_time = time.perf_counter() - t0
         pp = data["param_prob"]
         cols = pp.var_id_to_col
-        for v in (model.x, model.y, model.s_spd) + ((model.s_obs,) if model.s_obs is not None else ()):
-            if v.id not in cols:
-                raise _LayoutError(f"variable {v.name()} not found in the compiled problem")
+        if model.z.id not in cols:
+            raise _LayoutError("variable z not found in the compiled problem")
         A = sp.csr_matrix(data["A"])
         A.sort_indices()
         b = np.asarray(data["b"], dtype=float).copy()
@@ -241,21 +295,27 @@ class _Layout:
         if dims.exp or dims.psd or dims.p3d:
             raise _LayoutError("unexpected cone types")
         nrow, ncol = A.shape
-        self.xcol = cols[model.x.id] + np.arange(N)
-        self.ycol = cols[model.y.id] + np.arange(N)
-        self.spd_col = cols[model.s_spd.id] + np.arange(T)
+        z0 = cols[model.z.id]
+        self.xcol = z0 + np.arange(N)
+        self.ycol = z0 + N + np.arange(N)
+        self.spd_col = z0 + 2 * N + np.arange(T)
+        # problem constants that enter only b: endpoints and speed limit (filled per problem by bind())
+        self.b_ends_pos, self.b_ends_sign = _locate(b, ends, step, "endpoint constraints")
+        self.b_v_pos, self.b_v_sign = _locate(b, v_rhs, step, "speed limit right-hand sides")
+        self.qp_form, self.sides = qp_form, sides
         # locate placeholders
-        self.c_spd_pos, _ = _locate(c, w_spd, "objective weights (speed slack)")
-        self.b_ub_pos, self.b_ub_sign = _locate(b, ub, "trust box upper bounds")
-        self.b_lb_pos, self.b_lb_sign = _locate(b, lb, "trust box lower bounds")
-        self.b_lspd_pos, self.b_lspd_sign = _locate(b, l_spd, "speed slack bounds")
+        self.c_spd_pos, _ = _locate(c, w_spd, step, "objective weights (speed slack)")
+        self.b_ub_pos, self.b_ub_sign = _locate(b, ub, step, "trust box upper bounds")
+        self.b_lb_pos, self.b_lb_sign = _locate(b, lb, step, "trust box lower bounds")
+        self.b_lspd_pos, self.b_lspd_sign = _locate(b, l_spd, step, "speed slack bounds")
         self.m = m
+        Acsc = A.tocsc()
         if m:
-            self.obs_col = cols[model.s_obs.id] + np.arange(m)
-            self.c_obs_pos, _ = _locate(c, w_obs, "objective weights (keep-out slack)")
-            self.a_pos, self.a_sign = _locate(A.data, coef, "keep-out coefficients")
-            self.b_rhs_pos, self.b_rhs_sign = _locate(b, rhs, "keep-out right-hand sides")
-            self.b_lobs_pos, self.b_lobs_sign = _locate(b, l_obs, "keep-out slack bounds")
+            self.obs_col = z0 + 2 * N + T + np.arange(m)
+            self.c_obs_pos, _ = _locate(c, w_obs, step, "objective weights (keep-out slack)")
+            self.a_pos, self.a_sign = _locate(A.data, coef, step, "keep-out coefficients")
+            self.b_rhs_pos, self.b_rhs_sign = _locate(b, rhs, step, "keep-out right-hand sides")
+            self.b_lobs_pos, self.b_lobs_sign = _locate(b, l_obs, step, "keep-out slack bounds")
             row_of_entry = np.repeat(np.arange(nrow), np.diff(A.indptr))
             rows = row_of_entry[self.a_pos].reshape(4, m)
             if not np.all(rows == rows[0]) or not np.array_equal(rows[0], self.b_rhs_pos):
@@ -267,22 +327,18 @@ class _Layout:
             if rr.min() < nonneg.start or rr.max() >= nonneg.stop:
                 raise _LayoutError("keep-out rows outside the nonnegative cone block")
             # the keep-out slack columns must appear only in their two rows
-            Acsc = A.tocsc()
             cnt = np.diff(Acsc.indptr)[self.obs_col]
             if not np.all(cnt == 2):
                 raise _LayoutError("keep-out slack columns touch other rows")
         else:
             self.obs_col = np.zeros(0, dtype=int)
         # speed multiplier rows: rows (other than its bound) touching each speed slack column
-        Acsc = A.tocsc()
-        spd_rows, spd_which = [], []
-        for t in range(T):
-            rws = Acsc.indices[Acsc.indptr[self.spd_col[t]] : Acsc.indptr[self.spd_col[t] + 1]]
-            rws = rws[rws != self.b_lspd_pos[t]]
-            spd_rows.append(rws)
-            spd_which.append(np.full(rws.size, t))
-        self.spd_rows = np.concatenate(spd_rows)
-        self.spd_which = np.concatenate(spd_which)
+        lo, hi = Acsc.indptr[self.spd_col], Acsc.indptr[self.spd_col + 1]
+        which = np.repeat(np.arange(T), hi - lo)
+        rws = Acsc.indices[lo[0] : hi[-1]]  # the speed slack columns are contiguous
+        keep = rws != self.b_lspd_pos[which]
+        self.spd_rows = rws[keep]
+        self.spd_which = which[keep]
         self.A, self.b, self.c, self.P = A, b, c, P
         self.nrow, self.ncol = nrow, ncol
         self.obs_row_mask = np.zeros(nrow, dtype=bool)
@@ -292,6 +348,19 @@ class _Layout:
             self.obs_row_mask[self.lobs_row] = True
             self.obs_col_mask[self.obs_col] = True
         self.n_nonneg_fixed = self.n_nonneg - 2 * m
+
+    def bind(self, nlp: NLP) -> _Layout:
+        """A per-problem copy: start, goal and ``v_max`` written into its own ``b``,
+        and its own ``A.data`` (rounds write the keep-out coefficients there).  All
+        other arrays are shared with ``self``, which is never written."""
+        out = copy.copy(self)
+        b = self.b.copy()
+        b[self.b_ends_pos] = self.b_ends_sign * nlp.b_eq
+        v = nlp.problem.v_max * (np.cos(np.pi / self.sides) if self.qp_form else 1.0)
+        b[self.b_v_pos] = self.b_v_sign * v
+        out.b = b
+        out.A = sp.csr_matrix((self.A.data.copy(), self.A.indices, self.A.indptr), shape=self.A.shape)
+        return out
 
 
 class ConvexSubproblem:
@@ -328,7 +397,7 @@ class ConvexSubproblem:
         self.layout_error: str | None = None
         t0 = time.perf_counter()
         try:
-            self.layout = _Layout(nlp, self.qp_form, polygon_sides)
+            self.layout = _Layout(nlp, self.qp_form, polygon_sides).bind(nlp)
         except _LayoutError as exc:  # pragma: no cover - exercised only if CVXPY changes its canonical form
             self.layout_error = str(exc)
         self.build_time = time.perf_counter() - t0
@@ -495,20 +564,20 @@ class ConvexSubproblem:
         wall = time.perf_counter() - t0
         stats = getattr(model.prob, "solver_stats", None)
         st = float(getattr(stats, "solve_time", None) or 0.0) if stats is not None else 0.0
-        ok = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and model.x.value is not None
-        if not ok:
+        vals = model.values() if status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) else None
+        if vals is None:
             return SubproblemSolution(False, str(status), None, None, None, np.nan, None, None, st, wall, name, path="cvxpy")
-        z = np.concatenate([model.x.value, model.y.value])
-        s_spd = np.maximum(model.s_spd.value, 0.0)
-        s_obs = np.maximum(model.s_obs.value, 0.0) if model.s_obs is not None else np.zeros(0)
+        z = np.array(vals[0], dtype=float)
+        s_spd = np.maximum(vals[1], 0.0)
+        s_obs = np.maximum(vals[2], 0.0)
         mv = nlp.objective(z) + d.weight * (float(s_spd.sum()) + float(s_obs.sum()))
         d_obs = (np.maximum(np.asarray(model.obs_con.dual_value, dtype=float), 0.0)
                  if model.obs_con is not None else np.zeros(0))
         dv = model.speed_con.dual_value
         if dv is None:
             d_spd = np.zeros(T)
-        elif qp:
-            d_spd = np.maximum(np.asarray(dv, dtype=float), 0.0).sum(axis=0)
+        elif qp:  # polygon row j*T + t
+            d_spd = np.maximum(np.asarray(dv, dtype=float), 0.0).reshape(self.polygon_sides, T).sum(axis=0)
         else:
             t_dual = np.asarray(dv[0] if isinstance(dv, (list, tuple)) else dv, dtype=float).ravel()
             d_spd = np.maximum(t_dual[:T], 0.0)
