@@ -51,8 +51,10 @@ from __future__ import annotations
 
 import copy
 import functools
+import threading
 import time
 import warnings
+from collections import OrderedDict
 from dataclasses import dataclass, field
 
 import cvxpy as cp
@@ -363,6 +365,63 @@ class _Layout:
         return out
 
 
+# ---------------------------------------------------------------------- the layout cache
+#: compiled layouts kept per process (least recently used dropped first)
+LAYOUT_CACHE_SIZE = 16
+_LAYOUT_CACHE: OrderedDict[tuple, _Layout] = OrderedDict()
+_LAYOUT_LOCK = threading.Lock()
+
+
+def layout_key(nlp: NLP, qp_form: bool, sides: int) -> tuple:
+    """What the compiled data depend on: steps, beta (the cost matrix), which segment
+    every keep-out row sits on (obstacle count and collision model), and the form
+    (and polygon sides for the QP form).  Every other problem number -- start,
+    goal, ``v_max``, obstacle centres, radii and velocities, the linearization,
+    trust box and penalty -- is written into the data per problem or per round."""
+    return (int(nlp.T), float(nlp.problem.beta), bool(qp_form), int(sides) if qp_form else 0,
+            nlp.checks.seg.astype(np.int64).tobytes())
+
+
+def _freeze(L: _Layout) -> _Layout:
+    """Make every array of a shared layout read-only: a write raises instead of corrupting the cache."""
+    for v in vars(L).values():
+        if isinstance(v, np.ndarray):
+            v.flags.writeable = False
+        elif sp.issparse(v):
+            for a in (v.data, v.indices, v.indptr):
+                a.flags.writeable = False
+    return L
+
+
+def cached_layout(nlp: NLP, qp_form: bool, sides: int) -> tuple[_Layout, bool]:
+    """The compiled layout for ``nlp``'s structure and whether it came from the cache."""
+    key = layout_key(nlp, qp_form, sides)
+    with _LAYOUT_LOCK:
+        L = _LAYOUT_CACHE.get(key)
+        if L is not None:
+            _LAYOUT_CACHE.move_to_end(key)
+            return L, True
+    L = _freeze(_Layout(nlp, qp_form, sides))  # compile outside the lock
+    with _LAYOUT_LOCK:
+        _LAYOUT_CACHE[key] = L
+        _LAYOUT_CACHE.move_to_end(key)
+        while len(_LAYOUT_CACHE) > LAYOUT_CACHE_SIZE:
+            _LAYOUT_CACHE.popitem(last=False)
+    return L, False
+
+
+def clear_layout_cache() -> None:
+    """Forget every compiled layout (the next solve of each structure compiles again)."""
+    with _LAYOUT_LOCK:
+        _LAYOUT_CACHE.clear()
+
+
+def layout_cache_size() -> int:
+    """Number of compiled layouts currently cached."""
+    with _LAYOUT_LOCK:
+        return len(_LAYOUT_CACHE)
+
+
 class ConvexSubproblem:
     """The SCP subproblem for one :class:`~scp_planner.nlp.NLP`.
 
@@ -379,10 +438,14 @@ class ConvexSubproblem:
         Overrides of :data:`DEFAULT_SOLVER_OPTIONS` for this solver.
     screening : bool
         Drop keep-out rows that provably cannot become active in this round (exact).
+    cache : bool
+        Reuse a compiled layout of the same structure (:func:`layout_key`) from this
+        process's LRU cache, and store a new one there.  ``cache_hit`` says whether
+        the compile was skipped; ``build_time`` is the time actually spent.
     """
 
     def __init__(self, nlp: NLP, solver: str = "CLARABEL", polygon_sides: int = 16, solver_options: dict | None = None,
-                 screening: bool = True):
+                 screening: bool = True, cache: bool = True):
         self.nlp = nlp
         self.solver = resolve_solver(solver)
         self.qp_form = self.solver in QP_ONLY_SOLVERS
@@ -395,9 +458,14 @@ class ConvexSubproblem:
         self.screening = bool(screening)
         self.layout: _Layout | None = None
         self.layout_error: str | None = None
+        self.cache_hit = False
         t0 = time.perf_counter()
         try:
-            self.layout = _Layout(nlp, self.qp_form, polygon_sides).bind(nlp)
+            if cache:
+                shared, self.cache_hit = cached_layout(nlp, self.qp_form, polygon_sides)
+            else:
+                shared = _Layout(nlp, self.qp_form, polygon_sides)
+            self.layout = shared.bind(nlp)
         except _LayoutError as exc:  # pragma: no cover - exercised only if CVXPY changes its canonical form
             self.layout_error = str(exc)
         self.build_time = time.perf_counter() - t0

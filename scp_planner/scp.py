@@ -30,8 +30,9 @@ History fields (one dict per round): ``iteration``, ``objective`` and
 CVXPY data passed to Clarabel/OSQP; ``"cvxpy"``: ``problem.solve``).
 
 ``result.info`` carries ``model_build_time_s`` (posing + compiling the CVXPY
-model once), ``solver_time_s`` (sum of the solver's own times),
-``cvxpy_wall_time_s`` (sum of the subproblem wall times; the name is kept for
+model once, or only binding this problem's numbers to a cached compile of the
+same structure), ``model_cache_hit`` (whether that cached compile was used),
+``solver_time_s`` (sum of the solver's own times), ``cvxpy_wall_time_s`` (sum of the subproblem wall times; the name is kept for
 compatibility, ``subproblem_wall_time_s`` is the same number) and
 ``subproblem_path``.
 """
@@ -208,6 +209,7 @@ def solve_scp(
         "solver": sub.solver,
         "form": "QP (speed cone -> inscribed polygon)" if sub.qp_form else "SOCP (exact speed cones)",
         "model_build_time_s": sub.build_time,
+        "model_cache_hit": sub.cache_hit,
     })
     if sub.qp_form:
         base_info["approximation"] = (
