@@ -9,6 +9,13 @@ the max violation is <= :data:`CHECK_FEAS` and the stationarity is <=
 :data:`CHECK_STAT` x max(1, ||grad f||_inf).  Timings are wall times of the
 whole call (model build included) measured side by side in one run; nothing
 here asserts a timing.
+
+Two wall times per case: ``wall_s`` is *cold* -- the first solve in a fresh
+child process, model compile included (the child starts with an empty layout
+cache, whatever the parent's warm-up compiled); ``warm_wall_s`` is a second
+solve of the same problem in the same child, after the first (for SCP a
+layout-cache hit, ``warm_cache_hit``), run only when the cold solve took at
+most :data:`WARM_MAX_S` (and well inside the case's time-out).  Peak memory and the check are those of the cold solve.
 """
 
 from __future__ import annotations
@@ -47,10 +54,12 @@ GROWTH_SKIP_S = {True: 20.0, False: 25.0}
 GROWTH_SKIP_METHODS = ("slsqp", "scp-osqp")
 #: --quick keeps to about a minute: the slow methods only on the small sizes
 QUICK_MAX_STEPS = {"scp-osqp": 25, "slsqp": 25}
+#: the warm (second) solve runs only when the cold one took at most this many seconds
+WARM_MAX_S = 10.0
 
 FIELDS = [
     "steps", "obstacles", "method", "status", "check_pass", "objective", "obj_rel_vs_best", "iterations",
-    "wall_s", "build_s", "solver_s", "overhead_per_iter_ms", "other_s", "peak_rss_mb", "delta_rss_mb",
+    "wall_s", "warm_wall_s", "warm_cache_hit", "build_s", "solver_s", "overhead_per_iter_ms", "other_s", "peak_rss_mb", "delta_rss_mb",
     "stationarity", "primal", "complementarity", "n_vars", "n_rows", "ratio_slsqp_over", "ratio_ipopt_over", "note",
 ]
 
@@ -71,14 +80,23 @@ def _rss_mb() -> float:
         return float("nan")
 
 
-def _run_method(case: Case) -> dict:
+def _run_method(case: Case, timeout: float = float("inf")) -> dict:
+    from .convex import clear_layout_cache
+
     pb, _info = make_scene(case.steps, case.obstacles, case.seed)
     nlp = NLP(pb)
+    clear_layout_cache()  # cold means cold: nothing compiled by the parent's warm-up is reused
     rss0 = _rss_mb()
     t0 = time.perf_counter()
     res = _run_method_on(pb, case.method, judged=True)
     wall = time.perf_counter() - t0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    warm = warm_hit = None
+    if wall <= WARM_MAX_S and 2.5 * wall < timeout:  # a second solve of the same problem in this process
+        t1 = time.perf_counter()
+        res2 = _run_method_on(pb, case.method, judged=True)
+        warm = time.perf_counter() - t1
+        warm_hit = res2.info.get("model_cache_hit")
     z = pb.pack(res.trajectory)
     rep = certify(nlp, z, active_tol=CHECK_ACTIVE_TOL)
     gscale = max(1.0, float(np.max(np.abs(nlp.gradient(z)))))
@@ -94,16 +112,16 @@ def _run_method(case: Case) -> dict:
     return {
         "steps": case.steps, "obstacles": case.obstacles, "method": case.method, "status": res.status.value,
         "check_pass": bool(passed), "objective": float(res.objective), "iterations": it, "wall_s": wall,
-        "build_s": build, "solver_s": solver_s, "overhead_per_iter_ms": overhead, "other_s": other,
+        "warm_wall_s": warm, "warm_cache_hit": warm_hit, "build_s": build, "solver_s": solver_s, "overhead_per_iter_ms": overhead, "other_s": other,
         "peak_rss_mb": peak, "delta_rss_mb": max(peak - rss0, 0.0), "stationarity": rep.stationarity,
         "primal": rep.primal_feasibility, "complementarity": rep.complementarity, "n_vars": nlp.n, "n_rows": nlp.m,
         "note": "",
     }
 
 
-def _child(case: Case, conn) -> None:
+def _child(case: Case, conn, timeout: float = float("inf")) -> None:
     try:
-        conn.send(_run_method(case))
+        conn.send(_run_method(case, timeout))
     except Exception as exc:  # report, never hang the parent
         conn.send({"error": f"{type(exc).__name__}: {exc}", "trace": traceback.format_exc()})
     finally:
@@ -114,7 +132,7 @@ def run_case(case: Case, timeout: float) -> dict:
     """Run one case in a forked child with a time-out; returns one row."""
     ctx = mp.get_context("fork")
     parent, child = ctx.Pipe(duplex=False)
-    p = ctx.Process(target=_child, args=(case, child))
+    p = ctx.Process(target=_child, args=(case, child, timeout))
     p.start()
     child.close()
     row: dict[str, Any] | None = None
@@ -233,7 +251,7 @@ def _progress_line(r: dict) -> str:
         return f"T={r['steps']:5d} obstacles={r['obstacles']:3d} {r['method']:13s} {r['status']} {r.get('note', '')}"
     return (f"T={r['steps']:5d} obstacles={r['obstacles']:3d} {r['method']:13s} {r['status']:14s} "
             f"check={'pass' if r['check_pass'] else 'FAIL'} obj={r['objective']:.10g} it={r['iterations']:4d} "
-            f"wall={r['wall_s']:.3f}s solver={r['solver_s']:.3f}s peak={r['peak_rss_mb']:.0f}MB")
+            f"wall={r['wall_s']:.3f}s warm={_fmt(r.get('warm_wall_s'), '.3f')}s solver={r['solver_s']:.3f}s peak={r['peak_rss_mb']:.0f}MB")
 
 
 def add_ratios(rows: list[dict]) -> None:
@@ -299,7 +317,8 @@ def _fmt(v: Any, spec: str = ".3g") -> str:
 def to_markdown(rows: list[dict]) -> str:
     cols = [("T", "steps", "d"), ("obst", "obstacles", "d"), ("method", "method", "s"), ("status", "status", "s"),
             ("KKT check", "check_pass", ""), ("objective", "objective", ".10g"), ("rel. to best", "obj_rel_vs_best", ".1e"),
-            ("iter", "iterations", "d"), ("wall s", "wall_s", ".3g"), ("build s", "build_s", ".3g"),
+            ("iter", "iterations", "d"), ("wall s", "wall_s", ".3g"), ("warm wall s", "warm_wall_s", ".3g"),
+            ("warm cache hit", "warm_cache_hit", ""), ("build s", "build_s", ".3g"),
             ("solver s", "solver_s", ".3g"), ("overhead ms/iter", "overhead_per_iter_ms", ".3g"),
             ("peak MB", "peak_rss_mb", ".0f"), ("+MB", "delta_rss_mb", ".0f"),
             ("SLSQP/this", "ratio_slsqp_over", ".3g"), ("IPOPT/this", "ratio_ipopt_over", ".3g"),
@@ -388,8 +407,15 @@ def targets(rows: list[dict]) -> list[str]:
         out.append(f"[{'holds' if ok else 'FAILS' if ok is False else 'n/a  '}] {name}: {detail}")
 
     s, q = get(6, 1, "scp-clarabel"), get(6, 1, "slsqp")
-    line("T=6 SCP wall <= SLSQP", (s["wall_s"] <= q["wall_s"]) if s and q else None,
-         f"SCP {s['wall_s'] * 1e3:.1f} ms vs SLSQP {q['wall_s'] * 1e3:.1f} ms" if s and q else "not measured")
+    line("T=6 SCP wall <= SLSQP (cold: first solve in a fresh process, compile included)",
+         (s["wall_s"] <= q["wall_s"]) if s and q else None,
+         f"SCP {s['wall_s'] * 1e3:.1f} ms (build {s['build_s'] * 1e3:.1f} ms) vs SLSQP {q['wall_s'] * 1e3:.1f} ms"
+         if s and q else "not measured")
+    sw, qw = (s or {}).get("warm_wall_s"), (q or {}).get("warm_wall_s")
+    line("T=6 SCP wall <= SLSQP (warm: second solve of the same problem, compiled layout reused)",
+         (sw <= qw) if sw is not None and qw is not None else None,
+         f"SCP {sw * 1e3:.1f} ms (cache hit: {_fmt(s.get('warm_cache_hit'))}) vs SLSQP {qw * 1e3:.1f} ms"
+         if sw is not None and qw is not None else "not measured")
     s, q = get(100, 1, "scp-clarabel"), get(100, 1, "slsqp")
     line("T=100 1 obstacle SCP >= 10x faster than SLSQP", (q["wall_s"] / s["wall_s"] >= 10) if s and q else None,
          f"{q['wall_s'] / s['wall_s']:.1f}x" if s and q else "not measured")
