@@ -43,6 +43,19 @@ subproblem; the row, its slack column and the slack's bound row are dropped
 from the data handed to the solver (multiplier 0).  The subproblem's solution
 set is unchanged.
 
+*Layout cache*: the compiled data depend only on the problem's *structure*
+(:func:`layout_key`: steps, beta, the segment of every keep-out row, SOC or
+polygon form) -- start, goal and ``v_max`` are placeholders too, written per
+problem by :meth:`_Layout.bind`.  So a process keeps the last
+:data:`LAYOUT_CACHE_SIZE` compiled layouts and a second problem of the same
+shape (a global search's classes, a sweep, a re-solve) skips the compile.
+Cached layouts are read-only; every :class:`ConvexSubproblem` works on its own
+copy of ``b`` and ``A.data``.
+
+The model itself uses one stacked variable ``z = [x, y, s_speed, s_obs]`` and
+one vectorized constraint object per family, which keeps CVXPY's one-off
+canonicalization short (about 5 ms at T=6).
+
 For any other solver (SCS, ECOS, ...) or if the layout check ever fails, the
 model is posed with the real numbers and solved with ``problem.solve()``.
 """
