@@ -147,7 +147,7 @@ class TangentGraph:
         return len(self.nodes) - 1
 
     def _edge(self, a: int, b: int, piece: _Piece) -> None:
-        dth = _winding_increments(piece.points(), self.label_centers)
+        dth = _winding_increments(piece.points(), self.label_centers) if self.label_centers.shape[0] else np.zeros(0)
         self.adj[a].append((b, piece.length, piece, dth))
 
 
@@ -294,7 +294,8 @@ def shortest_length(problem: Problem, v_max: float | None = None) -> float:
     disks = bound_disks(problem, v_max)
     if not disks:
         return float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
-    L, _ = shortest_path(build_tangent_graph(problem.start, problem.goal, disks))
+    # no winding labels needed for a length (they are most of the graph's build time)
+    L, _ = shortest_path(build_tangent_graph(problem.start, problem.goal, disks, label_centers=np.zeros((0, 2))))
     return L
 
 

@@ -109,7 +109,6 @@ def certify(
     g = nlp.ineq(z)
     h = nlp.eq(z)
     r = nlp.lagrangian_gradient(z, lam, mu)
-    labels = nlp.constraint_labels()
     primal = max(float(np.max(np.abs(h))) if h.size else 0.0, float(np.max(g, initial=0.0)))
     grad = nlp.gradient(z)
     scale = max(1.0, float(np.max(np.abs(grad)))) if grad.size and np.all(np.isfinite(grad)) else 1.0
@@ -118,7 +117,7 @@ def certify(
         primal_feasibility=primal,
         dual_feasibility=float(max(0.0, -np.min(mu, initial=0.0))),
         complementarity=float(np.max(np.abs(mu * g), initial=0.0)),
-        active_set=[labels[i] for i in np.flatnonzero(g >= -active_tol)],
+        active_set=nlp.constraint_labels(np.flatnonzero(g >= -active_tol)),
         multiplier_source=source,
         lam=lam,
         mu=mu,

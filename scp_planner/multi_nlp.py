@@ -232,8 +232,11 @@ class MultiNLP:
             (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(self.m, self.n)
         )
 
-    def constraint_labels(self) -> list[str]:
-        """Human-readable name of every inequality row."""
+    def constraint_labels(self, rows: np.ndarray | None = None) -> list[str]:
+        """Human-readable name of every inequality row (or of the given row indices)."""
+        if rows is not None:
+            every = self.constraint_labels()
+            return [every[int(i)] for i in rows]
         labels = [f"robot[{r}].speed[{t}]" for r in range(self.R) for t in range(self.T)]
         for r, q in enumerate(self.robot_nlps):
             labels += [f"robot[{r}].{s}" for s in q.constraint_labels()[self.T :]]

@@ -120,6 +120,19 @@ class NLP:
         self.n_speed = T
         self.m = T + self.checks.size
 
+    def restricted(self, rows: np.ndarray) -> NLP:
+        """A view with only the keep-out rows ``rows`` (indices into the keep-out block; the
+        speed rows and everything else are shared).  Used where a method works near the
+        boundary (the polish): rows far from it cost time and cannot change the answer
+        there, and the caller re-checks every row of the full problem afterwards."""
+        rows = np.asarray(rows, dtype=int)
+        ch = self.checks
+        view = object.__new__(NLP)
+        view.__dict__.update(self.__dict__)
+        view.checks = CheckSet(ch.seg[rows], ch.alpha[rows], ch.obs[rows], ch.R[rows], ch.continuous)
+        view.m = self.T + rows.size
+        return view
+
     # ----------------------------------------------------------- objective
     def objective(self, z: np.ndarray) -> float:
         x, y = z[: self.N], z[self.N :]
@@ -202,15 +215,21 @@ class NLP:
         )
         return J
 
-    def constraint_labels(self) -> list[str]:
-        """Human-readable name of every inequality row."""
-        labels = [f"speed[{t}]" for t in range(self.T)]
-        ch = self.checks
-        for s, a, o in zip(ch.seg, ch.alpha, ch.obs):
+    def constraint_labels(self, rows: np.ndarray | None = None) -> list[str]:
+        """Human-readable name of every inequality row (or of the given row indices)."""
+        T, ch = self.T, self.checks
+        idx = range(self.m) if rows is None else (int(i) for i in rows)
+        labels = []
+        for i in idx:
+            if i < T:
+                labels.append(f"speed[{i}]")
+                continue
+            k = i - T
+            s, o = ch.seg[k], ch.obs[k]
             if ch.continuous:
                 labels.append(f"segment[{s}]~obstacle[{o}]")
             else:
-                labels.append(f"point[t={s + a:.4g}]~obstacle[{o}]")
+                labels.append(f"point[t={s + ch.alpha[k]:.4g}]~obstacle[{o}]")
         return labels
 
     # ----------------------------------------------------------- Lagrangian

@@ -166,7 +166,39 @@ def polish(
 
     Returns ``ok=True`` only for a point with all multipliers >= -1e-12 and all
     rows ``g <= feas_tol``.
+
+    Keep-out rows farther than ``max_move * sqrt(2)`` inside the boundary at ``z``
+    cannot be reached by any accepted Newton iterate (each point moves at most
+    that far), so the work is done on the restricted NLP of the other rows and the
+    multipliers are mapped back.
     """
+    full = nlp
+    T = nlp.T
+    restrict = False
+    if hasattr(nlp, "restricted"):  # single-robot row layout (speed rows, then keep-out rows)
+        g0 = nlp.ineq(z)
+        near = np.flatnonzero(g0[T:] >= -np.sqrt(2.0) * max_move * (1 + 1e-9))
+        restrict = near.size < nlp.checks.size
+    if restrict:
+        pos = np.full(nlp.m, -1, dtype=int)
+        pos[:T] = np.arange(T)
+        pos[T + near] = T + np.arange(near.size)
+        act = np.asarray(active, dtype=int)
+        active = pos[act[pos[act] >= 0]]
+        mu = np.concatenate([np.asarray(mu, dtype=float)[:T], np.asarray(mu, dtype=float)[T + near]])
+        nlp = nlp.restricted(near)
+    out = _polish(nlp, z, lam, mu, active=active, feas_tol=feas_tol, max_move=max_move, rounds=rounds)
+    if restrict:
+        back = np.concatenate([np.arange(T), T + near])
+        mu_full = np.zeros(full.m)
+        mu_full[back] = out.mu
+        out.mu = mu_full
+        out.active = back[out.active]
+    return out
+
+
+def _polish(nlp: NLP, z: np.ndarray, lam: np.ndarray, mu: np.ndarray, *, active: np.ndarray, feas_tol: float,
+            max_move: float, rounds: int) -> PolishOutcome:
     active = _dedupe_active(nlp, z, np.unique(np.asarray(active, dtype=int)))
     out = PolishOutcome(False, z, lam, mu, 0, "not run", active)
     total = 0

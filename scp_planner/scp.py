@@ -58,6 +58,13 @@ from .problem import Problem
 from .result import Result, Status
 
 
+#: the linear tail: a round whose merit decrease is below this (relative) tries the geometric polish
+TAIL_DECREASE = 1e-7
+TAIL_NEEDS_REPEAT = True
+#: boundary tolerances (x scene scale) of the geometric active sets tried by the tail polish
+TAIL_TOLS = (1e-9, 1e-7, 1e-6, 1e-5)
+
+
 @dataclass
 class SCPSettings:
     """Validated settings of :func:`solve_scp` (see there)."""
@@ -345,11 +352,11 @@ def solve_scp(
             if (key == prev_active or stalled) and key not in polished_sets:
                 polished_sets.add(key)
                 done = _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events)
-            tail = stalled or (accepted and actual <= 1e-7 * (1.0 + abs(phi)))
-            if done is None and tail and (key == prev_active or stalled):
+            tail = stalled or (accepted and actual <= TAIL_DECREASE * (1.0 + abs(phi)))
+            if done is None and tail and (key == prev_active or stalled or not TAIL_NEEDS_REPEAT):
                 # second chance in the tail: geometric active sets (rows within tol of the boundary; the
                 # SCP iterates approach it from inside, and sampled rows switch one by one)
-                for tol in (1e-9, 1e-7, 1e-6, 1e-5):
+                for tol in TAIL_TOLS:
                     act2 = np.flatnonzero(g >= -tol * scale)
                     k2 = tuple(act2.tolist())
                     if act2.size == 0 or k2 in polished_sets:
