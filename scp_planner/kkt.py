@@ -82,10 +82,15 @@ def estimate_multipliers(nlp: NLP, z: np.ndarray, active_tol: float = 1e-6) -> t
     ub = np.full(n_eq + active.size, np.inf)
     if M.shape[1] == 0:
         return np.zeros(n_eq), np.zeros(nlp.m)
-    sol = lsq_linear(M, rhs, bounds=(lb, ub), method="bvls", tol=1e-14, lsmr_tol=None, max_iter=None)
-    lam = sol.x[:n_eq]
+    # the unconstrained least-squares solution, when its mu is already >= 0, is the bounded one
+    # (one dense solve instead of BVLS's many; BVLS took seconds at T=400 with ~60 near-active rows)
+    x = np.linalg.lstsq(M, rhs, rcond=None)[0] if np.all(np.isfinite(M)) and np.all(np.isfinite(rhs)) else None
+    if x is None or np.any(x[n_eq:] < 0):
+        x = lsq_linear(M, rhs, bounds=(lb, ub), method="bvls", tol=1e-14, lsmr_tol=None, max_iter=None).x
+    sol_x = x
+    lam = sol_x[:n_eq]
     mu = np.zeros(nlp.m)
-    mu[active] = sol.x[n_eq:]
+    mu[active] = sol_x[n_eq:]
     return lam, mu
 
 

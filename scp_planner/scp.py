@@ -57,7 +57,6 @@ from .polish import equality_multipliers, polish
 from .problem import Problem
 from .result import Result, Status
 
-
 #: the linear tail: a round whose merit decrease is below this (relative) tries the geometric polish
 TAIL_DECREASE = 1e-7
 TAIL_NEEDS_REPEAT = True
@@ -341,8 +340,9 @@ def solve_scp(
         done = None
         as_is = None
         if stalled and viol <= S.feas_tol and slack <= S.feas_tol and last_duals is not None:
-            as_is = _certified_as_is(nlp, z, last_duals, S)  # already a KKT point: do not move it
-        if S.polish and as_is is None and (accepted or stalled) and last_duals is not None and viol <= max(S.feas_tol, 1e-6):  # polish restores small violations (continuous mode)
+            as_is = _certified_as_is(nlp, z, last_duals, S)
+        exact = as_is is not None and as_is[2].stationarity <= 1e-12 * as_is[2].grad_scale  # nothing to polish
+        if S.polish and not exact and (accepted or stalled) and last_duals is not None and viol <= max(S.feas_tol, 1e-6):  # polish restores small violations (continuous mode)
             d_obs, d_spd = last_duals
             mu_sub = np.concatenate([d_spd, d_obs])
             thr = 1e-9 * max(1.0, float(np.max(mu_sub, initial=0.0)))
@@ -366,6 +366,11 @@ def solve_scp(
                     if done is not None:
                         break
             prev_active = key
+        if done is not None and as_is is not None and nlp.objective(done[0]) > nlp.objective(z) - 1e-12 * (1.0 + abs(nlp.objective(z))):
+            # the stalled point was already certified and the polish bought nothing (on a flat minimum,
+            # e.g. table1's, Newton slides along the valley): keep the point as it is
+            events.append("polish gained nothing over the certified point; kept it")
+            done = None
         if done is not None:
             z, phi, lam_out, mu_out, rep = done
             rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": rep.primal_feasibility})
@@ -382,7 +387,7 @@ def solve_scp(
         if stalled and viol <= S.feas_tol and slack <= S.feas_tol:
             # no further progress possible: judge the point as it is (finalize checks it)
             if as_is is not None:
-                lam_out, mu_out = as_is
+                lam_out, mu_out = as_is[0], as_is[1]
             status = Status.CONVERGED
             message = "converged: SCP step vanished"
             break
@@ -410,12 +415,12 @@ def solve_scp(
 
 
 def _certified_as_is(nlp, z, last_duals, S):
-    """(lam, mu) when ``z`` with the last accepted round's duals already passes the KKT check, else None."""
+    """(lam, mu, report) when ``z`` with the last accepted round's duals already passes the KKT check, else None."""
     d_obs, d_spd = last_duals
     mu_e = np.concatenate([d_spd, d_obs])
     lam_e = equality_multipliers(nlp, z, mu_e)
     rep = certify(nlp, z, lam_e, mu_e)
-    return (lam_e, mu_e) if rep.satisfied(S.kkt_tol, S.feas_tol) else None
+    return (lam_e, mu_e, rep) if rep.satisfied(S.kkt_tol, S.feas_tol) else None
 
 
 def _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events, rounds=6):
