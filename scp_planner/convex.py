@@ -489,8 +489,10 @@ class ConvexSubproblem:
     # ------------------------------------------------------------------ update
     @property
     def supports_curvature(self) -> bool:
-        """Whether :meth:`update` accepts a curvature term (the direct Clarabel/OSQP path)."""
-        return self.layout is not None and self.solver in DIRECT_SOLVERS
+        """Whether :meth:`update` accepts a curvature term: the direct Clarabel path (an
+        interior-point solve of the modified P is as accurate as of the plain one; OSQP's
+        first-order iterations on it stalled with spurious slack in our tests)."""
+        return self.layout is not None and self.solver == "CLARABEL"
 
     def update(self, z_ref: np.ndarray, delta: float, weight: float, curvature=None) -> None:
         """Linearize the keep-out rows at ``z_ref`` and set the trust region and penalty.

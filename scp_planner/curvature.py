@@ -117,11 +117,14 @@ def keepout_curvature(nlp: NLP, z: np.ndarray, mu_obs: np.ndarray, *, min_theta:
     M = theta * M + rho * GG
     # endpoint term: zero on the feasible set, large enough that the full matrix is PSD
     ends = np.array([0, T, N, N + T])
-    cap = 10.0 * float(np.max(np.abs(H.diagonal()), initial=1.0) + np.max(np.abs(M.diagonal()), initial=0.0))
-    E = sp.csr_matrix((np.full(4, cap), (ends, ends)), shape=(n, n))
-    Q = (M + E).tocsr()
-    full = (H + Q)[order][:, order]
-    if not _is_pd_banded((full + shift * sp.eye(n)).tocsr()):
+    base = float(np.max(np.abs(H.diagonal()), initial=1.0) + np.max(np.abs(M.diagonal()), initial=0.0))
+    Hfull = H[order][:, order]
+    for cap in (10.0 * base, 1e3 * base, 1e5 * base):
+        E = sp.csr_matrix((np.full(4, cap), (ends, ends)), shape=(n, n))
+        Q = (M + E).tocsr()
+        if _is_pd_banded((Hfull + Q[order][:, order] + shift * sp.eye(n)).tocsr()):
+            break
+    else:
         return None
     rows = int(np.count_nonzero(mu_obs > 0))
     return Curvature(Q=Q, theta=theta, rows=rows, rho=rho)

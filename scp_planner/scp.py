@@ -58,10 +58,10 @@ from .problem import Problem
 from .result import Result, Status
 
 #: the linear tail: a round whose merit decrease is below this (relative) tries the geometric polish
-TAIL_DECREASE = 1e-7
-TAIL_NEEDS_REPEAT = True
+TAIL_DECREASE = 1e-4
+TAIL_NEEDS_REPEAT = False
 #: boundary tolerances (x scene scale) of the geometric active sets tried by the tail polish
-TAIL_TOLS = (1e-9, 1e-7, 1e-6, 1e-5)
+TAIL_TOLS = (1e-9, 1e-6, 1e-4, 1e-3)
 
 
 @dataclass
@@ -83,7 +83,7 @@ class SCPSettings:
     xtol: float = 1e-10
     polish: bool = True
     polygon_sides: int = 16
-    second_order: bool = False
+    second_order: bool = True
 
     def __post_init__(self) -> None:
         if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, (int, np.integer)) or self.max_iterations < 1:
@@ -147,7 +147,7 @@ def solve_scp(
     kkt_tol: float = 1e-8,
     polish_kkt: bool = True,
     polygon_sides: int = 16,
-    second_order: bool = False,
+    second_order: bool = True,
     solver_options: dict | None = None,
     verbose: bool = False,
     settings: SCPSettings | None = None,
@@ -181,7 +181,7 @@ def solve_scp(
     second_order : bool
         Add the keep-out rows' Lagrangian curvature (multipliers of the last accepted round),
         convexified, to the subproblem: an SQP step that removes SCP's linear tail
-        (:mod:`scp_planner.curvature`; Clarabel/OSQP direct path only).
+        (:mod:`scp_planner.curvature`; Clarabel direct path, waypoint/sampled checks only).
     solver_options : dict, optional
         Extra options for the CVXPY solver.
     verbose : bool
@@ -271,7 +271,9 @@ def solve_scp(
         return sol, events
 
     phi = merit(z, w)
-    use_curv = S.second_order and sub.supports_curvature and nlp.checks.size > 0
+    # not in continuous mode: there the closest point moves with z and the fixed-point curvature
+    # misleads the model (measured: iteration limit on a moving-obstacle scene that plain SCP solves in 5)
+    use_curv = S.second_order and sub.supports_curvature and nlp.checks.size > 0 and not nlp.checks.continuous
     for it in range(1, S.max_iterations + 1):
         curv = keepout_curvature(nlp, z, last_duals[0]) if use_curv and last_duals is not None else None
         sub.update(z, delta, w, curvature=curv)
@@ -326,6 +328,18 @@ def solve_scp(
                 phi = merit(z, w)
                 events.append(f"penalty raised to {w:.1e}")
                 delta = max(delta, 1e-3 * scale)
+            elif stalled and viol <= S.feas_tol:
+                # the iterate satisfies every constraint; only the subproblem keeps a slack (solver
+                # inaccuracy): not an infeasibility certificate of any kind
+                rec["wall_time_s"] = time.perf_counter() - t0
+                rec["event"] = "; ".join(events + ["stalled at the penalty cap with a feasible iterate"])
+                if store_iterates:
+                    rec["iterate"] = problem.unpack(z).tolist()
+                history.append(rec)
+                status = Status.NOT_CONVERGED
+                message = (f"not converged: stalled at the penalty cap {w_max:.1e} with a feasible iterate "
+                           f"(max violation {viol:.1e}) but subproblem slack {slack:.3e} (inaccurate subproblem solves)")
+                break
             elif stalled:
                 rec["wall_time_s"] = time.perf_counter() - t0
                 rec["event"] = "; ".join(events + ["stalled with positive slack at the penalty cap"])
@@ -402,6 +416,7 @@ def solve_scp(
         "subproblem_wall_time_s": cvx_wall_time,
         "solver_time_s": cvx_solve_time,
         "subproblem_path": "direct" if sub.layout is not None and sub.solver in ("CLARABEL", "OSQP") else "cvxpy",
+        "second_order": bool(use_curv),  # the keep-out curvature term was available to the rounds
         "final_trust_radius": delta,
         "final_penalty_weight": w,
     })

@@ -100,7 +100,14 @@ def assert_feasible_independently(res) -> None:
     k = res.kkt
     assert k is not None
     assert k.primal_feasibility <= tol["feasibility"], k
-    assert k.stationarity <= tol["kkt"] and k.dual_feasibility <= tol["kkt"] and k.complementarity <= tol["kkt"], k
+    # the KKT tolerance is relative to max(1, ||grad J||_inf) (stated in the result); recompute that scale here
+    P0 = np.asarray(res.trajectory, dtype=float)
+    n1 = P0.shape[0]
+    D1 = np.diff(np.eye(n1), axis=0)
+    D2 = np.diff(np.eye(n1), n=2, axis=0)
+    gJ = 2 * (D1.T @ D1 + pd["beta"] * D2.T @ D2) @ P0
+    rt = tol["kkt"] * max(1.0, float(np.max(np.abs(gJ))))
+    assert k.stationarity <= rt and k.dual_feasibility <= rt and k.complementarity <= rt, (k, rt)
     # the objective is what the result says it is (recomputed from the formula)
     P = res.trajectory
     d1 = np.diff(P, axis=0)

@@ -1,0 +1,119 @@
+"""The SQP curvature term (scp_planner.curvature), the banded KKT solve and the restricted NLP view."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+from scp_planner import certify, scenario
+from scp_planner.benchscenes import make_scene
+from scp_planner.convex import ConvexSubproblem
+from scp_planner.curvature import keepout_curvature
+from scp_planner.nlp import NLP
+from scp_planner.polish import polish, solve_kkt
+from scp_planner.scp import solve_scp
+
+
+def _iterate_and_duals(problem, rounds=2):
+    """A mid-run SCP iterate with the keep-out duals of its round (from a short run)."""
+    nlp = NLP(problem)
+    sub = ConvexSubproblem(nlp)
+    z = problem.pack(solve_scp(problem, max_iterations=rounds, polish_kkt=False).trajectory)
+    sub.update(z, 0.5, 1e4 * max(1.0, float(np.max(np.abs(nlp.gradient(z))))))
+    sol = sub.solve()
+    assert sol.ok
+    return nlp, sol.z, sol.dual_obs
+
+
+@pytest.mark.parametrize("name, steps, n_obs", [("bench", 40, 10), ("bench", 25, 1), ("two-obstacles", 20, 0)])
+def test_curvature_term_keeps_the_subproblem_convex(name, steps, n_obs):
+    pb = make_scene(steps, n_obs, 3)[0] if name == "bench" else scenario(name, "tables2-5", steps=steps)
+    nlp, z, mu = _iterate_and_duals(pb)
+    assert np.max(mu) > 0  # some keep-out row is active, so there is curvature to add
+    curv = keepout_curvature(nlp, z, mu)
+    assert curv is not None and 0 < curv.theta <= 1
+    Q = curv.Q.toarray()
+    assert np.allclose(Q, Q.T, atol=1e-12)
+    # the subproblem's quadratic H_f + Q is PSD on the whole space (Clarabel / OSQP need it)
+    w = np.linalg.eigvalsh(nlp.H_f.toarray() + Q)
+    assert w.min() >= -1e-8 * max(1.0, w.max())
+    # the keep-out part is the Lagrangian curvature: negative along some tangent direction
+    M = (nlp.lagrangian_hessian(z, np.concatenate([np.zeros(nlp.T), mu])) - nlp.H_f).toarray()
+    assert np.linalg.eigvalsh(M).min() < 0
+
+
+def test_no_curvature_without_positive_multipliers():
+    pb = scenario("baseline", "tables2-5")
+    nlp = NLP(pb)
+    z = pb.pack(solve_scp(pb).trajectory)
+    assert keepout_curvature(nlp, z, np.zeros(nlp.checks.size)) is None
+
+
+@pytest.mark.parametrize("solver", ["CLARABEL"])
+@pytest.mark.parametrize("case", ["baseline", "two-obstacles", "bench25x10", "bench100x10"])
+def test_second_order_reaches_a_certified_point_no_worse(case, solver):
+    if case.startswith("bench"):
+        T, n = (int(v) for v in case[5:].split("x"))
+        pb = make_scene(T, n, 0)[0]
+    else:
+        pb = scenario(case, "tables2-5")
+    off = solve_scp(pb, solver=solver, second_order=False)
+    on = solve_scp(pb, solver=solver, second_order=True)
+    assert on.info["second_order"] is True and off.info["second_order"] is False
+    assert on.status.value == "converged", on.message
+    assert on.kkt.primal_feasibility <= 1e-9
+    indep = certify(NLP(pb), pb.pack(on.trajectory))
+    assert indep.stationarity <= 1e-8 * indep.grad_scale
+    # the same local minimum here (both start from the sine guess); SQP may pick a better one elsewhere
+    assert on.objective <= off.objective * (1 + 1e-8)
+    assert any(h["curvature_theta"] for h in on.history)
+
+
+@pytest.mark.parametrize("solver", ["SCS", "OSQP"])
+def test_second_order_is_ignored_off_the_direct_clarabel_path(solver):
+    pb = scenario("baseline", "tables2-5")
+    res = solve_scp(pb, solver=solver, second_order=True)
+    assert res.status.value == "converged", res.message
+    assert res.info["second_order"] is False
+    assert all(h["curvature_theta"] is None for h in res.history)
+
+
+def test_banded_kkt_solve_matches_dense_and_flags_singular():
+    pb = make_scene(60, 10, 1)[0]
+    nlp = NLP(pb)
+    res = solve_scp(pb)
+    z = pb.pack(res.trajectory)
+    act = np.flatnonzero(nlp.ineq(z) >= -1e-7)
+    G = nlp.ineq_jac(z)[act]
+    H = nlp.lagrangian_hessian(z, res.kkt.mu)
+    A = nlp.eq_jac()
+    K = sp.bmat([[H, A.T, G.T], [A, None, None], [G, None, None]], format="csc")
+    rhs = np.random.default_rng(0).normal(size=K.shape[0])
+    d = solve_kkt(K, rhs)
+    assert np.max(np.abs(K @ d - rhs)) <= 1e-9 * np.max(np.abs(rhs))
+    assert np.allclose(d, np.linalg.solve(K.toarray(), rhs), atol=1e-8)
+    # a duplicated active row makes the matrix singular: an error, never a silent garbage step
+    Gd = sp.vstack([G, G[:1]])
+    Kd = sp.bmat([[H, A.T, Gd.T], [A, None, None], [Gd, None, None]], format="csc")
+    with pytest.raises(np.linalg.LinAlgError):
+        solve_kkt(Kd, np.random.default_rng(1).normal(size=Kd.shape[0]))
+
+
+def test_restricted_view_is_the_row_subset_and_polish_agrees():
+    pb = make_scene(50, 10, 2)[0]
+    nlp = NLP(pb)
+    z = pb.pack(solve_scp(pb, max_iterations=6, polish_kkt=False).trajectory)
+    rows = np.flatnonzero(nlp.ineq(z)[nlp.T:] >= -1.0)
+    view = nlp.restricted(rows)
+    T = nlp.T
+    assert np.array_equal(view.ineq(z), np.concatenate([nlp.ineq(z)[:T], nlp.ineq(z)[T + rows]]))
+    assert (view.ineq_jac(z) != nlp.ineq_jac(z)[np.concatenate([np.arange(T), T + rows])]).nnz == 0
+    # polish with and without the restriction (max_move large enough that nothing is dropped) agree
+    lam = np.zeros(4)
+    mu = np.zeros(nlp.m)
+    act = np.flatnonzero(nlp.ineq(z) >= -1e-6)
+    a = polish(nlp, z, lam, mu, active=act, max_move=0.5, rounds=30)
+    b = polish(nlp, z, lam, mu, active=act, max_move=1e6, rounds=30)
+    assert a.ok == b.ok
+    if a.ok:
+        assert np.max(np.abs(a.z - b.z)) <= 1e-9
+        assert a.mu.size == nlp.m and np.max(np.abs(a.mu - b.mu)) <= 1e-7 * max(1.0, np.max(b.mu))
