@@ -12,6 +12,22 @@ instead (``0`` = L, ``1`` = R, other integers = extra loops).
 classes that reach the goal are the ``k`` shortest classes, each with its
 shortest collision-free continuous path ``L_c`` (a lower bound on the length of
 any path of that class).
+
+:func:`guess_from_class` turns a class path into waypoints outside every
+keep-out disk.  Pushing a waypoint radially out of one disk at a time can leave it
+wedged inside a neighbouring, overlapping disk, and SCP started there stalls at a
+locally infeasible point (the violation stays constant while the penalty rises to
+its cap); such a waypoint is moved to the *nearest point outside the union* of the
+disks instead (exact: that point is a radial projection onto one circle or a
+corner where two circles cross).  From a guess outside every disk the convexified
+keep-out half-planes are inner approximations of the keep-out constraints, so the
+SCP iterates stay collision-free.
+
+:func:`obstacle_disks` are the full keep-out disks (radius ``r + margin``).  In
+waypoints/sampled modes the bound disks shrink (or vanish when ``v_max`` is large
+against the radius), so their tangent graph cannot tell the two sides of a
+vanished obstacle apart; the classes of the full-disk graph supply those
+arrangements as extra candidates (:mod:`scp_planner.search`).
 """
 
 from __future__ import annotations
@@ -71,6 +87,7 @@ class PathClass:
     length: float
     pieces: list[_Piece]
     key: tuple[int, ...]
+    sides: tuple[int, ...] = ()
 
     def polyline(self) -> np.ndarray:
         pts = [self.pieces[0].points()[0:1]] + [p.points()[1:] for p in self.pieces]
@@ -78,15 +95,24 @@ class PathClass:
 
 
 def k_shortest_classes(
-    problem: Problem, disks: list[Disk], k: int, *, max_pops: int = 50_000, graph: TangentGraph | None = None
+    problem: Problem, disks: list[Disk], k: int, *, max_pops: int = 50_000, graph: TangentGraph | None = None,
+    label_centers: np.ndarray | None = None,
 ) -> tuple[list[PathClass], dict]:
     """The ``k`` shortest distinct homotopy classes among ``disks``.
 
-    Returns the classes (shortest first) and search statistics (``pops``,
-    ``exhausted`` when the budget ``max_pops`` ran out first).
+    Classes are told apart by the winding around ``label_centers`` (default: every
+    obstacle centre; the ``graph``'s own when one is given).  Returns the classes
+    (shortest first; ``sides`` holds one side index per label centre) and search
+    statistics (``pops``, ``budget_exhausted`` when ``max_pops`` ran out first,
+    ``complete`` when every class was found before ``k``).
     """
     start, goal = np.asarray(problem.start, float), np.asarray(problem.goal, float)
-    centers = np.array([o.center for o in problem.obstacles], dtype=float).reshape(-1, 2)
+    if graph is not None:
+        centers = graph.label_centers
+    elif label_centers is not None:
+        centers = np.asarray(label_centers, dtype=float).reshape(-1, 2)
+    else:
+        centers = np.array([o.center for o in problem.obstacles], dtype=float).reshape(-1, 2)
     G = graph or build_tangent_graph(start, goal, disks, label_centers=centers)
     scale = 1e6
     heap: list = [(0.0, 0, 0, ())]
@@ -120,7 +146,7 @@ def k_shortest_classes(
                     pieces.append(pc)
                 pieces.reverse()
                 idx = [_side_index(float(th[i]), start, goal, centers[i]) for i in range(len(centers))]
-                found.append(PathClass(_label_from_indices(idx), d, pieces, key))
+                found.append(PathClass(_label_from_indices(idx), d, pieces, key, tuple(idx)))
             continue
         for v, w, piece, dth in G.adj[u]:
             nth = th + dth
@@ -134,7 +160,8 @@ def k_shortest_classes(
             prev[ns] = (state, piece)
             heapq.heappush(heap, (nd, counter, v, nkey))
             counter += 1
-    return found, {"pops": pops, "budget_exhausted": exhausted, "graph_nodes": len(G.nodes)}
+    return found, {"pops": pops, "budget_exhausted": exhausted, "graph_nodes": len(G.nodes),
+                   "complete": not heap and not exhausted}
 
 
 def resample(pieces: list[_Piece], n_steps: int) -> np.ndarray:
@@ -156,24 +183,97 @@ def resample(pieces: list[_Piece], n_steps: int) -> np.ndarray:
     return out
 
 
-def guess_from_class(problem: Problem, cls: PathClass) -> np.ndarray:
-    """Resample the class's path to ``T + 1`` waypoints and push waypoints that lie
-    inside an inflated obstacle (plus the chord depth of the spacing) out radially."""
-    P = resample(cls.pieces, problem.steps)
-    T = problem.steps
-    spacing = cls.length / T
+def obstacle_disks(problem: Problem) -> list[Disk]:
+    """The full keep-out disks (radius ``r + margin``) of the static obstacles."""
     m = problem.collision.margin
-    for o in problem.obstacles:
-        if o.moving:
+    return [Disk(i, (float(o.center[0]), float(o.center[1])), float(o.radius + m))
+            for i, o in enumerate(problem.obstacles) if not o.moving]
+
+
+def _circle_corners(C: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """Points where two circles cross and that lie outside every disk."""
+    out = []
+    n = len(R)
+    for i in range(n):
+        for j in range(i + 1, n):
+            e = C[j] - C[i]
+            D = float(math.hypot(e[0], e[1]))
+            if D >= R[i] + R[j] or D <= abs(R[i] - R[j]) or D <= 0.0:
+                continue
+            a = (R[i] ** 2 - R[j] ** 2 + D * D) / (2 * D)
+            h = math.sqrt(max(R[i] ** 2 - a * a, 0.0))
+            e = e / D
+            mid, nrm = C[i] + a * e, np.array([-e[1], e[0]])
+            out += [mid + h * nrm, mid - h * nrm]
+    if not out:
+        return np.zeros((0, 2))
+    Q = np.array(out)
+    d = np.hypot(Q[:, None, 0] - C[None, :, 0], Q[:, None, 1] - C[None, :, 1])
+    return Q[np.all(d >= R[None] * (1 - 1e-12), axis=1)]
+
+
+def project_outside(P: np.ndarray, C: np.ndarray, R: np.ndarray) -> tuple[np.ndarray, int]:
+    """Move every interior waypoint of ``P`` that lies inside a disk ``(C, R)`` to the
+    nearest point outside the union of the disks.
+
+    The nearest exterior point lies on the union's boundary: either the radial
+    projection onto one circle or a corner where two circles cross, so the
+    candidates are enumerated exactly.  Returns the new waypoints and the number of
+    waypoints that had no exterior candidate (left to a radial push).
+    """
+    P = np.array(P, dtype=float)
+    if len(R) == 0:
+        return P, 0
+    corners = _circle_corners(C, R)
+    left = 0
+    for t in range(1, len(P) - 1):
+        p = P[t]
+        w = p - C
+        d = np.hypot(w[:, 0], w[:, 1])
+        if np.all(d >= R):
             continue
-        c = np.asarray(o.center)
-        R = o.radius + m
-        Rg = R + spacing * spacing / (8 * R) + 1e-3 * max(R, 1.0)
+        u = np.where(d[:, None] > 1e-12, w / np.maximum(d, 1e-300)[:, None], np.array([1.0, 0.0]))
+        rad = C + R[:, None] * u
+        dr = np.hypot(rad[:, None, 0] - C[None, :, 0], rad[:, None, 1] - C[None, :, 1])
+        cand = np.concatenate([rad[np.all(dr >= R[None] * (1 - 1e-12), axis=1)], corners])
+        if cand.shape[0] == 0:
+            left += 1
+            j = int(np.argmin(d - R))  # no exterior candidate: push out of the deepest disk only
+            P[t] = C[j] + R[j] * u[j]
+            continue
+        P[t] = cand[int(np.argmin(np.hypot(cand[:, 0] - p[0], cand[:, 1] - p[1])))]
+    return P, left
+
+
+def guess_from_class(problem: Problem, cls: PathClass) -> np.ndarray:
+    """Waypoints for a class: the path resampled to ``T + 1`` points (equal arc length,
+    so steps are ``L_c / T`` long), then waypoints inside a static obstacle's inflated
+    keep-out disk (radius plus the chord depth of the spacing plus ``1e-3 max(R, 1)``)
+    are pushed out radially, one disk after the other.  A waypoint that this push
+    leaves inside another disk (overlapping obstacles: it was wedged) is instead put
+    at the nearest point outside the union of the disks (:func:`project_outside`)."""
+    P0 = resample(cls.pieces, problem.steps)
+    spacing = cls.length / problem.steps
+    disks = obstacle_disks(problem)
+    if not disks:
+        return P0
+    C = np.array([d.center for d in disks])
+    R = np.array([d.radius for d in disks])
+    Rg = R + spacing * spacing / (8 * R) + 1e-3 * np.maximum(R, 1.0)
+    P = P0.copy()
+    for c, r in zip(C, Rg):
         w = P[1:-1] - c
         d = np.hypot(w[:, 0], w[:, 1])
-        inside = (d < Rg) & (d > 1e-12)
-        P[1:-1][inside] = c + w[inside] * (Rg / d[inside])[:, None]
+        inside = (d < r) & (d > 1e-12)
+        P[1:-1][inside] = c + w[inside] * (r / d[inside])[:, None]
+    d = np.hypot(P[:, None, 0] - C[None, :, 0], P[:, None, 1] - C[None, :, 1])
+    wedged = np.any(d < Rg[None] * (1 - 1e-9), axis=1)
+    wedged[[0, -1]] = False
+    if np.any(wedged):
+        Q, _ = project_outside(P0, C, Rg)
+        P[wedged] = Q[wedged]
     return P
 
 
-__all__ = ["PathClass", "k_shortest_classes", "resample", "guess_from_class", "trajectory_label"]
+__all__ = ["PathClass", "k_shortest_classes", "resample", "guess_from_class", "obstacle_disks", "project_outside",
+           "trajectory_label"]

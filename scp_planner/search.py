@@ -36,7 +36,7 @@ import numpy as np
 
 from .bounds import bound_disks, infeasibility_certificate, lower_bound
 from .guesses import sine_guess, straight_guess
-from .homotopy import guess_from_class, k_shortest_classes, trajectory_label
+from .homotopy import guess_from_class, k_shortest_classes, obstacle_disks, trajectory_label
 from .problem import Problem
 from .result import Result, Status
 
@@ -124,14 +124,12 @@ def global_solve(
     classes, stats = k_shortest_classes(problem, disks, K, max_pops=max_pops) if K > 0 else ([], {"pops": 0})
     t_enum = time.perf_counter() - t0
 
-    cands: list[dict] = []
-    for i, c in enumerate(classes):
-        cands.append({"source": f"tangent-graph #{i + 1}", "guess_label": c.label, "class_length": c.length,
-                      "class_lower_bound": c.length**2 / T, "guess": guess_from_class(problem, c)})
+    cands = class_candidates(problem, disks, classes, K, max_pops=max_pops, lb_length=lb["length"])
+    n_class_cands = len(cands)
     if extra_guesses:
         for name, P in (("straight", straight_guess(problem)), ("sine", sine_guess(problem))):
             cands.append({"source": name, "guess_label": trajectory_label(problem, P), "class_length": None,
-                          "class_lower_bound": None, "guess": P})
+                          "class_lower_bound": None, "bound_length": None, "guess": P})
 
     rows: list[dict] = []
     results: list[Result] = []
@@ -140,6 +138,8 @@ def global_solve(
     def consider(cand: dict, res: Result | None, note: str, t: float) -> None:
         nonlocal best
         row = {k: cand[k] for k in ("source", "guess_label", "class_length", "class_lower_bound")}
+        if cand.get("bound_length") is not None:
+            row["class_bound_length"] = cand["bound_length"]
         if res is None:
             row.update({"label": None, "status": "pruned", "objective": None, "path_length": None, "time_s": 0.0,
                         "note": note})
@@ -155,14 +155,18 @@ def global_solve(
                 best = res
         rows.append(row)
 
+    class_solves = 0
+
     def prune_reason(cand: dict) -> str | None:
-        Lc = cand["class_length"]
+        Lc = cand["bound_length"]
         if Lc is None:
             return None
         if Lc > T * vmax * (1 + 1e-12):
             return f"cannot be feasible: L_c = {Lc:.6g} > T*v_max = {T * vmax:.6g}"
         if best is not None and best.status == Status.CONVERGED and Lc**2 / T >= best.objective:
             return f"cannot beat best: L_c^2/T = {Lc**2 / T:.6g} >= {best.objective:.6g}"
+        if class_solves >= K:
+            return f"class cap: {K} class guesses already solved"
         return None
 
     seen: list[np.ndarray] = []
@@ -184,6 +188,8 @@ def global_solve(
                 continue
             ts = time.perf_counter()
             res = _solve_one(problem, method, cand["guess"], options)
+            if cand["bound_length"] is not None:
+                class_solves += 1
             note = ""
             if refine and _promising_unfinished(res, best):
                 # SCP's linear tail (e.g. continuous mode sliding along a circle): refine the iterate
@@ -191,9 +197,19 @@ def global_solve(
                 note = f"{res.status.value} after {res.iterations} iterations; refined: {res2.message}"
                 res = res2
             consider(cand, res, note, time.perf_counter() - ts)
+            alt = cand.get("alternate")
+            if alt is not None and res.status != Status.CONVERGED:
+                # same class from the full-disk graph: a guess outside every obstacle
+                why = prune_reason(alt)
+                if why is None:
+                    ts = time.perf_counter()
+                    res = _solve_one(problem, method, alt["guess"], options)
+                    class_solves += 1
+                    consider(alt, res, "alternate guess of the same class (first guess did not converge)",
+                             time.perf_counter() - ts)
     else:
         todo = []
-        for cand in cands:
+        for cand in [x for c in cands for x in (c, c.get("alternate")) if x is not None]:
             why = prune_reason(cand)
             if why is None and duplicate(cand["guess"]):
                 why = "duplicate guess"
@@ -211,6 +227,7 @@ def global_solve(
                         consider(c, None, why, 0.0)
                     else:
                         live.append(c)
+                        class_solves += c["bound_length"] is not None
                 futs = [(c, ex.submit(_solve_one, problem, method, c["guess"], options)) for c in live]
                 for c, f in futs:
                     res = f.result()
@@ -237,6 +254,7 @@ def global_solve(
         "lower_bound_statement": lb["statement"],
         "gap": gap,
         "search": {"max_classes": K, "cap_rule": "min(16, 2 + 2*n_obstacles) unless given", "classes_found": len(classes),
+                   "class_candidates": n_class_cands,
                    "local_solves": n_solved, "enumeration_time_s": t_enum, "workers": workers, **stats},
     })
     metrics = dict(best.metrics)
@@ -248,6 +266,67 @@ def global_solve(
     else:
         msg = f"global search: no class gave a certified KKT point (best: {best.status.value}); {best.message}"
     return replace(best, info=info, metrics=metrics, message=msg, solve_time=elapsed)
+
+
+def class_candidates(
+    problem: Problem, disks: list, classes: list, K: int, *, max_pops: int = 50_000, lb_length: float = 0.0
+) -> list[dict]:
+    """Class guesses of the search, shortest guess path first.
+
+    * the ``K`` classes of the bound disks (``classes``);
+    * in waypoints/sampled modes, where the bound disks are shrunk (or gone), also
+      the ``K`` shortest classes of the full keep-out disks
+      (:func:`~scp_planner.homotopy.obstacle_disks`): their paths are collision-free
+      for every collision model and they tell apart the sides of obstacles whose
+      bound disk vanished.  A full-disk class with the label of a bound class
+      becomes that candidate's ``alternate`` (solved only if the first guess fails).
+
+    Each candidate carries ``bound_length``: a certified lower bound on the length of
+    any feasible trajectory with the candidate's winding around the *bound* disks
+    (the only windings every feasible polyline keeps): the length of that class in
+    the tangent graph of the bound disks labelled by their own centres, or, when that
+    class is not among the first ``K`` found, the length of the last one found
+    (Dijkstra finds classes shortest first).  ``lb_length`` (the global shortest path)
+    is the fallback.
+    """
+    T = problem.steps
+    bidx = [d.index for d in disks]
+    n_static = sum(1 for o in problem.obstacles if not o.moving)
+    if len(disks) == len(problem.obstacles):
+        coarse = classes  # every obstacle has a bound disk: the class labels are already the coarse ones
+    else:
+        lc = np.array([d.center for d in disks], dtype=float).reshape(-1, 2)
+        coarse = k_shortest_classes(problem, disks, max(K, 1), max_pops=max_pops, label_centers=lc)[0] if disks else []
+
+    def bound_length(sides: tuple[int, ...]) -> float:
+        want = tuple(sides[i] for i in bidx)
+        for c in coarse:
+            if c.sides == want:
+                return max(c.length, lb_length)
+        # not among the classes found: Dijkstra finds them shortest first, so it is no shorter than the last one
+        return max(coarse[-1].length, lb_length) if coarse else lb_length
+
+    cands: list[dict] = []
+    for i, c in enumerate(classes):
+        Lb = bound_length(c.sides)
+        cands.append({"source": f"tangent-graph #{i + 1}", "guess_label": c.label, "class_length": c.length,
+                      "class_lower_bound": Lb**2 / T, "bound_length": Lb, "guess": guess_from_class(problem, c)})
+    if problem.collision.mode != "continuous" and n_static and K > 0:
+        full = obstacle_disks(problem)
+        fclasses, _ = k_shortest_classes(problem, full, K, max_pops=max_pops)
+        by_label = {c["guess_label"]: c for c in cands}
+        for i, c in enumerate(fclasses):
+            Lb = bound_length(c.sides)
+            cand = {"source": f"obstacle-graph #{i + 1}", "guess_label": c.label, "class_length": c.length,
+                    "class_lower_bound": Lb**2 / T, "bound_length": Lb, "guess": guess_from_class(problem, c)}
+            if c.label in by_label:
+                if by_label[c.label].get("alternate") is None:
+                    by_label[c.label]["alternate"] = cand
+            else:
+                by_label[c.label] = cand
+                cands.append(cand)
+        cands.sort(key=lambda c: c["class_length"])
+    return cands
 
 
 def refine_point(problem: Problem, res: Result, method: str = "scp") -> Result:
