@@ -245,13 +245,14 @@ def project_outside(P: np.ndarray, C: np.ndarray, R: np.ndarray) -> tuple[np.nda
     return P, left
 
 
-def guess_from_class(problem: Problem, cls: PathClass) -> np.ndarray:
+def guess_from_class(problem: Problem, cls: PathClass, *, unwedge: bool = False) -> np.ndarray:
     """Waypoints for a class: the path resampled to ``T + 1`` points (equal arc length,
     so steps are ``L_c / T`` long), then waypoints inside a static obstacle's inflated
     keep-out disk (radius plus the chord depth of the spacing plus ``1e-3 max(R, 1)``)
-    are pushed out radially, one disk after the other.  A waypoint that this push
-    leaves inside another disk (overlapping obstacles: it was wedged) is instead put
-    at the nearest point outside the union of the disks (:func:`project_outside`)."""
+    are pushed out radially, one disk after the other.  With ``unwedge`` a waypoint
+    that this push leaves inside another disk (overlapping obstacles: it is wedged)
+    is put at the nearest point outside the union of the disks instead
+    (:func:`project_outside`), so every waypoint is outside every disk."""
     P0 = resample(cls.pieces, problem.steps)
     spacing = cls.length / problem.steps
     disks = obstacle_disks(problem)
@@ -269,7 +270,7 @@ def guess_from_class(problem: Problem, cls: PathClass) -> np.ndarray:
     d = np.hypot(P[:, None, 0] - C[None, :, 0], P[:, None, 1] - C[None, :, 1])
     wedged = np.any(d < Rg[None] * (1 - 1e-9), axis=1)
     wedged[[0, -1]] = False
-    if np.any(wedged):
+    if unwedge and np.any(wedged):
         Q, _ = project_outside(P0, C, Rg)
         P[wedged] = Q[wedged]
     return P

@@ -8,10 +8,19 @@
 2. Candidate guesses: the ``K`` shortest distinct homotopy classes of the tangent
    graph (:mod:`scp_planner.homotopy`), each resampled to ``T + 1`` waypoints, plus
    the paper's sine guess and the straight line.
-3. Each class is solved with the local method, shortest first.  A class is
-   *pruned* (never solved) when its shortest path ``L_c`` exceeds ``T v_max``
-   (it cannot be feasible) or ``L_c^2 / T`` is not below the best certified
-   objective so far (it cannot beat it).
+   In waypoints/sampled modes the bound disks are shrunk (they vanish when
+   ``v_max`` is large against the radius) and cannot tell the sides of those
+   obstacles apart, so the ``K`` shortest classes of the *full* keep-out disks are
+   candidates too (:func:`class_candidates`).
+3. Each class is solved with the local method, shortest guess path first.  A class
+   is *pruned* (never solved) when ``L_c`` -- a certified lower bound on the length
+   of any feasible path with the class's winding around the bound disks -- exceeds
+   ``T v_max`` (it cannot be feasible) or ``L_c^2 / T`` is not below the best
+   certified objective so far (it cannot beat it).  A class whose solve does not
+   converge is retried (at most twice): from its guess with wedged waypoints (a
+   waypoint pushed out of one disk into an overlapping one, where SCP stalls at a
+   locally infeasible point) moved to the nearest point outside the union of the
+   disks, then from the full-disk path of the same class.
 4. The best ``converged`` (certified KKT) result is returned; its status is that
    result's status, so a global result is ``converged`` only when the best point
    is a certified KKT point.  ``info`` carries ``homotopy_class``, the table
@@ -20,8 +29,9 @@
 
 Bounded work: ``K = max_classes`` (default ``min(16, 2 + 2 n)`` for ``n``
 obstacles: linear in ``n``, at most 16, instead of the ``2^n`` side
-assignments) and the class enumeration stops after ``max_pops`` Dijkstra
-pops, so at most ``K + 2`` local solves run whatever the number of obstacles.
+assignments), each class enumeration stops after ``max_pops`` Dijkstra
+pops, and at most ``2 K`` class solves (first guesses and retries together)
+plus the 2 extra guesses run, whatever the number of obstacles.
 """
 
 from __future__ import annotations
@@ -156,6 +166,7 @@ def global_solve(
         rows.append(row)
 
     class_solves = 0
+    cap = 2 * K
 
     def prune_reason(cand: dict) -> str | None:
         Lc = cand["bound_length"]
@@ -165,8 +176,8 @@ def global_solve(
             return f"cannot be feasible: L_c = {Lc:.6g} > T*v_max = {T * vmax:.6g}"
         if best is not None and best.status == Status.CONVERGED and Lc**2 / T >= best.objective:
             return f"cannot beat best: L_c^2/T = {Lc**2 / T:.6g} >= {best.objective:.6g}"
-        if class_solves >= K:
-            return f"class cap: {K} class guesses already solved"
+        if class_solves >= cap:
+            return f"work cap: {cap} class solves done (2 * max_classes)"
         return None
 
     seen: list[np.ndarray] = []
@@ -178,60 +189,55 @@ def global_solve(
         seen.append(P)
         return False
 
+    def admit(cand: dict) -> bool:
+        """Prune or count the solve of ``cand`` (a pruned one gets its table row here)."""
+        nonlocal class_solves
+        why = prune_reason(cand)
+        if why is None and duplicate(cand["guess"]):
+            why = "duplicate guess"
+        if why is not None:
+            consider(cand, None, why, 0.0)
+            return False
+        class_solves += cand["bound_length"] is not None
+        return True
+
+    def retries(cand: dict) -> list[dict]:
+        return [{**cand, "source": f"{cand['source']} ({name})", "guess": P, "retry_note": note}
+                for name, P, note in cand.get("retries", [])]
+
     if workers == 1:
         for cand in cands:
-            why = prune_reason(cand)
-            if why is None and duplicate(cand["guess"]):
-                why = "duplicate guess"
-            if why is not None:
-                consider(cand, None, why, 0.0)
-                continue
-            ts = time.perf_counter()
-            res = _solve_one(problem, method, cand["guess"], options)
-            if cand["bound_length"] is not None:
-                class_solves += 1
-            note = ""
-            if refine and _promising_unfinished(res, best):
-                # SCP's linear tail (e.g. continuous mode sliding along a circle): refine the iterate
-                res2 = refine_point(problem, res, method)
-                note = f"{res.status.value} after {res.iterations} iterations; refined: {res2.message}"
-                res = res2
-            consider(cand, res, note, time.perf_counter() - ts)
-            alt = cand.get("alternate")
-            if alt is not None and res.status != Status.CONVERGED:
-                # same class from the full-disk graph: a guess outside every obstacle
-                why = prune_reason(alt)
-                if why is None:
-                    ts = time.perf_counter()
-                    res = _solve_one(problem, method, alt["guess"], options)
-                    class_solves += 1
-                    consider(alt, res, "alternate guess of the same class (first guess did not converge)",
-                             time.perf_counter() - ts)
+            for attempt in [cand, *retries(cand)]:
+                if not admit(attempt):
+                    continue
+                ts = time.perf_counter()
+                res = _solve_one(problem, method, attempt["guess"], options)
+                note = attempt.get("retry_note", "")
+                if refine and _promising_unfinished(res, best):
+                    # SCP's linear tail (e.g. continuous mode sliding along a circle): refine the iterate
+                    res2 = refine_point(problem, res, method)
+                    note = f"{note}{'; ' if note else ''}{res.status.value} after {res.iterations} iterations; refined: {res2.message}"
+                    res = res2
+                consider(attempt, res, note, time.perf_counter() - ts)
+                if res.status == Status.CONVERGED:
+                    break
     else:
-        todo = []
-        for cand in [x for c in cands for x in (c, c.get("alternate")) if x is not None]:
-            why = prune_reason(cand)
-            if why is None and duplicate(cand["guess"]):
-                why = "duplicate guess"
-            if why is not None:
-                consider(cand, None, why, 0.0)
-            else:
-                todo.append(cand)
         with ProcessPoolExecutor(max_workers=workers) as ex:
-            for i in range(0, len(todo), workers):
-                batch = todo[i : i + workers]
-                live = []
-                for c in batch:
-                    why = prune_reason(c)
-                    if why is not None:
-                        consider(c, None, why, 0.0)
-                    else:
-                        live.append(c)
-                        class_solves += c["bound_length"] is not None
-                futs = [(c, ex.submit(_solve_one, problem, method, c["guess"], options)) for c in live]
-                for c, f in futs:
-                    res = f.result()
-                    consider(c, res, "", res.solve_time)
+            level = [{**c, "pending": retries(c)} for c in cands]
+            while level:  # first guesses, then the retries of the classes that did not converge
+                failed = []
+                for i in range(0, len(level), workers):
+                    live = [c for c in level[i : i + workers] if admit(c)]
+                    futs = [(c, ex.submit(_solve_one, problem, method, c["guess"], options)) for c in live]
+                    for c, f in futs:
+                        res = f.result()
+                        consider(c, res, c.get("retry_note", ""), res.solve_time)
+                        if res.status != Status.CONVERGED and c.get("pending"):
+                            failed.append(c)
+                level = []
+                for c in failed:
+                    nxt = c["pending"][0]
+                    level.append({**nxt, "pending": c["pending"][1:]})
 
     elapsed = time.perf_counter() - t0
     if best is None:  # every class pruned as infeasible: the shortest one proves it
@@ -279,7 +285,12 @@ def class_candidates(
       (:func:`~scp_planner.homotopy.obstacle_disks`): their paths are collision-free
       for every collision model and they tell apart the sides of obstacles whose
       bound disk vanished.  A full-disk class with the label of a bound class
-      becomes that candidate's ``alternate`` (solved only if the first guess fails).
+      becomes one of that candidate's ``retries``.
+
+    ``retries`` are solved, in order, only while the class's solves do not converge:
+    the guess with wedged waypoints moved to the nearest point outside the union of
+    the disks (:func:`~scp_planner.homotopy.guess_from_class` ``unwedge=True``), then
+    the full-disk path of the same class.
 
     Each candidate carries ``bound_length``: a certified lower bound on the length of
     any feasible trajectory with the candidate's winding around the *bound* disks
@@ -306,22 +317,27 @@ def class_candidates(
         # not among the classes found: Dijkstra finds them shortest first, so it is no shorter than the last one
         return max(coarse[-1].length, lb_length) if coarse else lb_length
 
-    cands: list[dict] = []
-    for i, c in enumerate(classes):
-        Lb = bound_length(c.sides)
-        cands.append({"source": f"tangent-graph #{i + 1}", "guess_label": c.label, "class_length": c.length,
-                      "class_lower_bound": Lb**2 / T, "bound_length": Lb, "guess": guess_from_class(problem, c)})
+    unwedge_note = ("retry: the first guess had a waypoint wedged between overlapping disks; "
+                    "here it sits at the nearest point outside their union")
+
+    def candidate(source: str, c, Lb: float) -> dict:
+        P = guess_from_class(problem, c)
+        Pu = guess_from_class(problem, c, unwedge=True)
+        tries = [("un-wedged", Pu, unwedge_note)] if np.max(np.abs(Pu - P)) > 1e-12 else []
+        return {"source": source, "guess_label": c.label, "class_length": c.length, "class_lower_bound": Lb**2 / T,
+                "bound_length": Lb, "guess": P, "retries": tries}
+
+    cands = [candidate(f"tangent-graph #{i + 1}", c, bound_length(c.sides)) for i, c in enumerate(classes)]
     if problem.collision.mode != "continuous" and n_static and K > 0:
-        full = obstacle_disks(problem)
-        fclasses, _ = k_shortest_classes(problem, full, K, max_pops=max_pops)
+        fclasses, _ = k_shortest_classes(problem, obstacle_disks(problem), K, max_pops=max_pops)
         by_label = {c["guess_label"]: c for c in cands}
         for i, c in enumerate(fclasses):
-            Lb = bound_length(c.sides)
-            cand = {"source": f"obstacle-graph #{i + 1}", "guess_label": c.label, "class_length": c.length,
-                    "class_lower_bound": Lb**2 / T, "bound_length": Lb, "guess": guess_from_class(problem, c)}
-            if c.label in by_label:
-                if by_label[c.label].get("alternate") is None:
-                    by_label[c.label]["alternate"] = cand
+            cand = candidate(f"obstacle-graph #{i + 1}", c, bound_length(c.sides))
+            if c.label in by_label:  # same class: its full-disk path is one more retry
+                prim = by_label[c.label]
+                if not any(name.startswith("full-disk") for name, _, _ in prim["retries"]):
+                    prim["retries"].append(("full-disk path", cand["guess"],
+                                            "retry: the same class along the full keep-out disks"))
             else:
                 by_label[c.label] = cand
                 cands.append(cand)
