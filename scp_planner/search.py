@@ -209,7 +209,7 @@ def global_solve(
         for cand in cands:
             for attempt in [cand, *retries(cand)]:
                 if not admit(attempt):
-                    continue
+                    break  # a retry has the first guess's class bound: pruned too
                 ts = time.perf_counter()
                 res = _solve_one(problem, method, attempt["guess"], options)
                 note = attempt.get("retry_note", "")
