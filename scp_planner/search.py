@@ -11,7 +11,9 @@
    In waypoints/sampled modes the bound disks are shrunk (they vanish when
    ``v_max`` is large against the radius) and cannot tell the sides of those
    obstacles apart, so the ``K`` shortest classes of the *full* keep-out disks are
-   candidates too (:func:`class_candidates`).
+   candidates too (:func:`class_candidates`); one whose full-disk path is longer
+   than ``T v_max`` is skipped (a heuristic, noted as such in the table: its guess
+   breaks the speed limit).
 3. Each class is solved with the local method, shortest guess path first.  A class
    is *pruned* (never solved) when ``L_c`` -- a certified lower bound on the length
    of any feasible path with the class's winding around the bound disks -- exceeds
@@ -172,6 +174,9 @@ def global_solve(
         Lc = cand["bound_length"]
         if Lc is None:
             return None
+        if cand.get("full_disk") and cand["class_length"] > T * vmax * (1 + 1e-12):
+            return (f"skipped (heuristic): full-disk path {cand['class_length']:.6g} > T*v_max = {T * vmax:.6g}, "
+                    "its guess breaks the speed limit")
         if Lc > T * vmax * (1 + 1e-12):
             return f"cannot be feasible: L_c = {Lc:.6g} > T*v_max = {T * vmax:.6g}"
         if best is not None and best.status == Status.CONVERGED and Lc**2 / T >= best.objective:
@@ -284,7 +289,8 @@ def class_candidates(
       the ``K`` shortest classes of the full keep-out disks
       (:func:`~scp_planner.homotopy.obstacle_disks`): their paths are collision-free
       for every collision model and they tell apart the sides of obstacles whose
-      bound disk vanished.  A full-disk class with the label of a bound class
+      bound disk vanished (classes that loop around an obstacle are left out: they
+      add no side arrangement).  A full-disk class with the label of a bound class
       becomes one of that candidate's ``retries``.
 
     ``retries`` are solved, in order, only while the class's solves do not converge:
@@ -332,7 +338,9 @@ def class_candidates(
         fclasses, _ = k_shortest_classes(problem, obstacle_disks(problem), K, max_pops=max_pops)
         by_label = {c["guess_label"]: c for c in cands}
         for i, c in enumerate(fclasses):
-            cand = candidate(f"obstacle-graph #{i + 1}", c, bound_length(c.sides))
+            if any(a not in (0, 1) for a in c.sides):
+                continue  # loops around an obstacle: no new side arrangement, only a longer path
+            cand = {**candidate(f"obstacle-graph #{i + 1}", c, bound_length(c.sides)), "full_disk": True}
             if c.label in by_label:  # same class: its full-disk path is one more retry
                 prim = by_label[c.label]
                 if not any(name.startswith("full-disk") for name, _, _ in prim["retries"]):
