@@ -8,9 +8,9 @@
 2. Candidate guesses: the ``K`` shortest distinct homotopy classes of the tangent
    graph (:mod:`scp_planner.homotopy`), each resampled to ``T + 1`` waypoints, plus
    the paper's sine guess and the straight line.
-   In waypoints/sampled modes the bound disks are shrunk (they vanish when
-   ``v_max`` is large against the radius) and cannot tell the sides of those
-   obstacles apart, so the ``K`` shortest classes of the *full* keep-out disks are
+   In waypoints/sampled modes the bound disks are shrunk; when one vanishes
+   (``v_max`` large against its radius) the tangent graph cannot tell the sides of
+   that obstacle apart, so the ``K`` shortest classes of the *full* keep-out disks are
    candidates too (:func:`class_candidates`); one whose full-disk path is longer
    than ``T v_max`` is skipped (a heuristic, noted as such in the table: its guess
    breaks the speed limit).
@@ -285,8 +285,8 @@ def class_candidates(
     """Class guesses of the search, shortest guess path first.
 
     * the ``K`` classes of the bound disks (``classes``);
-    * in waypoints/sampled modes, where the bound disks are shrunk (or gone), also
-      the ``K`` shortest classes of the full keep-out disks
+    * in waypoints/sampled modes when a bound disk vanished (``v_max`` large against
+      its radius), also the ``K`` shortest classes of the full keep-out disks
       (:func:`~scp_planner.homotopy.obstacle_disks`): their paths are collision-free
       for every collision model and they tell apart the sides of obstacles whose
       bound disk vanished (classes that loop around an obstacle are left out: they
@@ -334,7 +334,8 @@ def class_candidates(
                 "bound_length": Lb, "guess": P, "retries": tries}
 
     cands = [candidate(f"tangent-graph #{i + 1}", c, bound_length(c.sides)) for i, c in enumerate(classes)]
-    if problem.collision.mode != "continuous" and n_static and K > 0:
+    if problem.collision.mode != "continuous" and len(disks) < n_static and K > 0:
+        # some bound disk vanished: its obstacle's sides are only told apart by the full disks
         fclasses, _ = k_shortest_classes(problem, obstacle_disks(problem), K, max_pops=max_pops)
         by_label = {c["guess_label"]: c for c in cands}
         for i, c in enumerate(fclasses):
