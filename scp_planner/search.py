@@ -8,10 +8,21 @@
 2. Candidate guesses: the ``K`` shortest distinct homotopy classes of the tangent
    graph (:mod:`scp_planner.homotopy`), each resampled to ``T + 1`` waypoints, plus
    the paper's sine guess and the straight line.
-3. Each class is solved with the local method, shortest first.  A class is
-   *pruned* (never solved) when its shortest path ``L_c`` exceeds ``T v_max``
-   (it cannot be feasible) or ``L_c^2 / T`` is not below the best certified
-   objective so far (it cannot beat it).
+   In waypoints/sampled modes the bound disks are shrunk; when one vanishes
+   (``v_max`` large against its radius) the tangent graph cannot tell the sides of
+   that obstacle apart, so the ``K`` shortest classes of the *full* keep-out disks are
+   candidates too (:func:`class_candidates`); one whose full-disk path is longer
+   than ``T v_max`` is skipped (a heuristic, noted as such in the table: its guess
+   breaks the speed limit).
+3. Each class is solved with the local method, shortest guess path first.  A class
+   is *pruned* (never solved) when ``L_c`` -- a certified lower bound on the length
+   of any feasible path with the class's winding around the bound disks -- exceeds
+   ``T v_max`` (it cannot be feasible) or ``L_c^2 / T`` is not below the best
+   certified objective so far (it cannot beat it).  A class whose solve does not
+   converge is retried (at most twice): from its guess with wedged waypoints (a
+   waypoint pushed out of one disk into an overlapping one, where SCP stalls at a
+   locally infeasible point) moved to the nearest point outside the union of the
+   disks, then from the full-disk path of the same class.
 4. The best ``converged`` (certified KKT) result is returned; its status is that
    result's status, so a global result is ``converged`` only when the best point
    is a certified KKT point.  ``info`` carries ``homotopy_class``, the table
@@ -20,8 +31,9 @@
 
 Bounded work: ``K = max_classes`` (default ``min(16, 2 + 2 n)`` for ``n``
 obstacles: linear in ``n``, at most 16, instead of the ``2^n`` side
-assignments) and the class enumeration stops after ``max_pops`` Dijkstra
-pops, so at most ``K + 2`` local solves run whatever the number of obstacles.
+assignments), each class enumeration stops after ``max_pops`` Dijkstra
+pops, and at most ``2 K`` class solves (first guesses and retries together)
+plus the 2 extra guesses run, whatever the number of obstacles.
 """
 
 from __future__ import annotations
@@ -36,7 +48,7 @@ import numpy as np
 
 from .bounds import bound_disks, infeasibility_certificate, lower_bound
 from .guesses import sine_guess, straight_guess
-from .homotopy import guess_from_class, k_shortest_classes, trajectory_label
+from .homotopy import guess_from_class, k_shortest_classes, obstacle_disks, trajectory_label
 from .problem import Problem
 from .result import Result, Status
 
@@ -124,14 +136,12 @@ def global_solve(
     classes, stats = k_shortest_classes(problem, disks, K, max_pops=max_pops) if K > 0 else ([], {"pops": 0})
     t_enum = time.perf_counter() - t0
 
-    cands: list[dict] = []
-    for i, c in enumerate(classes):
-        cands.append({"source": f"tangent-graph #{i + 1}", "guess_label": c.label, "class_length": c.length,
-                      "class_lower_bound": c.length**2 / T, "guess": guess_from_class(problem, c)})
+    cands = class_candidates(problem, disks, classes, K, max_pops=max_pops, lb_length=lb["length"])
+    n_class_cands = len(cands)
     if extra_guesses:
         for name, P in (("straight", straight_guess(problem)), ("sine", sine_guess(problem))):
             cands.append({"source": name, "guess_label": trajectory_label(problem, P), "class_length": None,
-                          "class_lower_bound": None, "guess": P})
+                          "class_lower_bound": None, "bound_length": None, "guess": P})
 
     rows: list[dict] = []
     results: list[Result] = []
@@ -140,6 +150,8 @@ def global_solve(
     def consider(cand: dict, res: Result | None, note: str, t: float) -> None:
         nonlocal best
         row = {k: cand[k] for k in ("source", "guess_label", "class_length", "class_lower_bound")}
+        if cand.get("bound_length") is not None:
+            row["class_bound_length"] = cand["bound_length"]
         if res is None:
             row.update({"label": None, "status": "pruned", "objective": None, "path_length": None, "time_s": 0.0,
                         "note": note})
@@ -155,14 +167,22 @@ def global_solve(
                 best = res
         rows.append(row)
 
+    class_solves = 0
+    cap = 2 * K
+
     def prune_reason(cand: dict) -> str | None:
-        Lc = cand["class_length"]
+        Lc = cand["bound_length"]
         if Lc is None:
             return None
+        if cand.get("full_disk") and cand["class_length"] > T * vmax * (1 + 1e-12):
+            return (f"skipped (heuristic): full-disk path {cand['class_length']:.6g} > T*v_max = {T * vmax:.6g}, "
+                    "its guess breaks the speed limit")
         if Lc > T * vmax * (1 + 1e-12):
             return f"cannot be feasible: L_c = {Lc:.6g} > T*v_max = {T * vmax:.6g}"
         if best is not None and best.status == Status.CONVERGED and Lc**2 / T >= best.objective:
             return f"cannot beat best: L_c^2/T = {Lc**2 / T:.6g} >= {best.objective:.6g}"
+        if class_solves >= cap:
+            return f"work cap: {cap} class solves done (2 * max_classes)"
         return None
 
     seen: list[np.ndarray] = []
@@ -174,47 +194,55 @@ def global_solve(
         seen.append(P)
         return False
 
+    def admit(cand: dict) -> bool:
+        """Prune or count the solve of ``cand`` (a pruned one gets its table row here)."""
+        nonlocal class_solves
+        why = prune_reason(cand)
+        if why is None and duplicate(cand["guess"]):
+            why = "duplicate guess"
+        if why is not None:
+            consider(cand, None, why, 0.0)
+            return False
+        class_solves += cand["bound_length"] is not None
+        return True
+
+    def retries(cand: dict) -> list[dict]:
+        return [{**cand, "source": f"{cand['source']} ({name})", "guess": P, "retry_note": note}
+                for name, P, note in cand.get("retries", [])]
+
     if workers == 1:
         for cand in cands:
-            why = prune_reason(cand)
-            if why is None and duplicate(cand["guess"]):
-                why = "duplicate guess"
-            if why is not None:
-                consider(cand, None, why, 0.0)
-                continue
-            ts = time.perf_counter()
-            res = _solve_one(problem, method, cand["guess"], options)
-            note = ""
-            if refine and _promising_unfinished(res, best):
-                # SCP's linear tail (e.g. continuous mode sliding along a circle): refine the iterate
-                res2 = refine_point(problem, res, method)
-                note = f"{res.status.value} after {res.iterations} iterations; refined: {res2.message}"
-                res = res2
-            consider(cand, res, note, time.perf_counter() - ts)
+            for attempt in [cand, *retries(cand)]:
+                if not admit(attempt):
+                    break  # a retry has the first guess's class bound: pruned too
+                ts = time.perf_counter()
+                res = _solve_one(problem, method, attempt["guess"], options)
+                note = attempt.get("retry_note", "")
+                if refine and _promising_unfinished(res, best):
+                    # SCP's linear tail (e.g. continuous mode sliding along a circle): refine the iterate
+                    res2 = refine_point(problem, res, method)
+                    note = f"{note}{'; ' if note else ''}{res.status.value} after {res.iterations} iterations; refined: {res2.message}"
+                    res = res2
+                consider(attempt, res, note, time.perf_counter() - ts)
+                if res.status == Status.CONVERGED:
+                    break
     else:
-        todo = []
-        for cand in cands:
-            why = prune_reason(cand)
-            if why is None and duplicate(cand["guess"]):
-                why = "duplicate guess"
-            if why is not None:
-                consider(cand, None, why, 0.0)
-            else:
-                todo.append(cand)
         with ProcessPoolExecutor(max_workers=workers) as ex:
-            for i in range(0, len(todo), workers):
-                batch = todo[i : i + workers]
-                live = []
-                for c in batch:
-                    why = prune_reason(c)
-                    if why is not None:
-                        consider(c, None, why, 0.0)
-                    else:
-                        live.append(c)
-                futs = [(c, ex.submit(_solve_one, problem, method, c["guess"], options)) for c in live]
-                for c, f in futs:
-                    res = f.result()
-                    consider(c, res, "", res.solve_time)
+            level = [{**c, "pending": retries(c)} for c in cands]
+            while level:  # first guesses, then the retries of the classes that did not converge
+                failed = []
+                for i in range(0, len(level), workers):
+                    live = [c for c in level[i : i + workers] if admit(c)]
+                    futs = [(c, ex.submit(_solve_one, problem, method, c["guess"], options)) for c in live]
+                    for c, f in futs:
+                        res = f.result()
+                        consider(c, res, c.get("retry_note", ""), res.solve_time)
+                        if res.status != Status.CONVERGED and c.get("pending"):
+                            failed.append(c)
+                level = []
+                for c in failed:
+                    nxt = c["pending"][0]
+                    level.append({**nxt, "pending": c["pending"][1:]})
 
     elapsed = time.perf_counter() - t0
     if best is None:  # every class pruned as infeasible: the shortest one proves it
@@ -237,6 +265,7 @@ def global_solve(
         "lower_bound_statement": lb["statement"],
         "gap": gap,
         "search": {"max_classes": K, "cap_rule": "min(16, 2 + 2*n_obstacles) unless given", "classes_found": len(classes),
+                   "class_candidates": n_class_cands,
                    "local_solves": n_solved, "enumeration_time_s": t_enum, "workers": workers, **stats},
     })
     metrics = dict(best.metrics)
@@ -248,6 +277,81 @@ def global_solve(
     else:
         msg = f"global search: no class gave a certified KKT point (best: {best.status.value}); {best.message}"
     return replace(best, info=info, metrics=metrics, message=msg, solve_time=elapsed)
+
+
+def class_candidates(
+    problem: Problem, disks: list, classes: list, K: int, *, max_pops: int = 50_000, lb_length: float = 0.0
+) -> list[dict]:
+    """Class guesses of the search, shortest guess path first.
+
+    * the ``K`` classes of the bound disks (``classes``);
+    * in waypoints/sampled modes when a bound disk vanished (``v_max`` large against
+      its radius), also the ``K`` shortest classes of the full keep-out disks
+      (:func:`~scp_planner.homotopy.obstacle_disks`): their paths are collision-free
+      for every collision model and they tell apart the sides of obstacles whose
+      bound disk vanished (classes that loop around an obstacle are left out: they
+      add no side arrangement).  A full-disk class with the label of a bound class
+      becomes one of that candidate's ``retries``.
+
+    ``retries`` are solved, in order, only while the class's solves do not converge:
+    the guess with wedged waypoints moved to the nearest point outside the union of
+    the disks (:func:`~scp_planner.homotopy.guess_from_class` ``unwedge=True``), then
+    the full-disk path of the same class.
+
+    Each candidate carries ``bound_length``: a certified lower bound on the length of
+    any feasible trajectory with the candidate's winding around the *bound* disks
+    (the only windings every feasible polyline keeps): the length of that class in
+    the tangent graph of the bound disks labelled by their own centres, or, when that
+    class is not among the first ``K`` found, the length of the last one found
+    (Dijkstra finds classes shortest first).  ``lb_length`` (the global shortest path)
+    is the fallback.
+    """
+    T = problem.steps
+    bidx = [d.index for d in disks]
+    n_static = sum(1 for o in problem.obstacles if not o.moving)
+    if len(disks) == len(problem.obstacles):
+        coarse = classes  # every obstacle has a bound disk: the class labels are already the coarse ones
+    else:
+        lc = np.array([d.center for d in disks], dtype=float).reshape(-1, 2)
+        coarse = k_shortest_classes(problem, disks, max(K, 1), max_pops=max_pops, label_centers=lc)[0] if disks else []
+
+    def bound_length(sides: tuple[int, ...]) -> float:
+        want = tuple(sides[i] for i in bidx)
+        for c in coarse:
+            if c.sides == want:
+                return max(c.length, lb_length)
+        # not among the classes found: Dijkstra finds them shortest first, so it is no shorter than the last one
+        return max(coarse[-1].length, lb_length) if coarse else lb_length
+
+    unwedge_note = ("retry: the first guess had a waypoint wedged between overlapping disks; "
+                    "here it sits at the nearest point outside their union")
+
+    def candidate(source: str, c, Lb: float) -> dict:
+        P = guess_from_class(problem, c)
+        Pu = guess_from_class(problem, c, unwedge=True)
+        tries = [("un-wedged", Pu, unwedge_note)] if np.max(np.abs(Pu - P)) > 1e-12 else []
+        return {"source": source, "guess_label": c.label, "class_length": c.length, "class_lower_bound": Lb**2 / T,
+                "bound_length": Lb, "guess": P, "retries": tries}
+
+    cands = [candidate(f"tangent-graph #{i + 1}", c, bound_length(c.sides)) for i, c in enumerate(classes)]
+    if problem.collision.mode != "continuous" and len(disks) < n_static and K > 0:
+        # some bound disk vanished: its obstacle's sides are only told apart by the full disks
+        fclasses, _ = k_shortest_classes(problem, obstacle_disks(problem), K, max_pops=max_pops)
+        by_label = {c["guess_label"]: c for c in cands}
+        for i, c in enumerate(fclasses):
+            if any(a not in (0, 1) for a in c.sides):
+                continue  # loops around an obstacle: no new side arrangement, only a longer path
+            cand = {**candidate(f"obstacle-graph #{i + 1}", c, bound_length(c.sides)), "full_disk": True}
+            if c.label in by_label:  # same class: its full-disk path is one more retry
+                prim = by_label[c.label]
+                if not any(name.startswith("full-disk") for name, _, _ in prim["retries"]):
+                    prim["retries"].append(("full-disk path", cand["guess"],
+                                            "retry: the same class along the full keep-out disks"))
+            else:
+                by_label[c.label] = cand
+                cands.append(cand)
+        cands.sort(key=lambda c: c["class_length"])
+    return cands
 
 
 def refine_point(problem: Problem, res: Result, method: str = "scp") -> Result:
