@@ -32,6 +32,17 @@ def test_bench_rejects_bad_input(capsys):
     assert main(["bench", "--quick", "--methods", "scp-clarabel,nope"]) == 2
     assert "error: --methods" in capsys.readouterr().err
     assert main(["bench", "--steps", "1"]) == 2
+    assert main(["bench", "--obstacles", "0"]) == 2
+    assert "expected integers >= 1" in capsys.readouterr().err
+
+
+def test_bench_accepts_one_obstacle(tmp_path):
+    # --obstacles 1 (the paper's circle) is a valid count (it used to be parsed as a step count)
+    assert main(["bench", "--steps", "6", "--obstacles", "1", "--methods", "scp-clarabel", "--timeout", "60",
+                 "--out", str(tmp_path)]) == 0
+    with open(tmp_path / "scaling.csv", newline="", encoding="utf-8") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [(r["steps"], r["obstacles"], r["method"], r["status"]) for r in rows] == [("6", "1", "scp-clarabel", "converged")]
 
 
 @pytest.mark.slow

@@ -6,14 +6,20 @@ import argparse
 import time
 
 
-def _int_list(s: str) -> tuple[int, ...]:
-    try:
-        vals = tuple(int(v) for v in s.split(",") if v.strip())
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {s!r}") from None
-    if not vals or min(vals) < 2:
-        raise argparse.ArgumentTypeError(f"expected integers >= 2, got {s!r}")
-    return vals
+def _int_list_min(lo: int):
+    def parse(s: str) -> tuple[int, ...]:
+        try:
+            vals = tuple(int(v) for v in s.split(",") if v.strip())
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected comma-separated integers, got {s!r}") from None
+        if not vals or min(vals) < lo:
+            raise argparse.ArgumentTypeError(f"expected integers >= {lo}, got {s!r}")
+        return vals
+
+    return parse
+
+
+_int_list = _int_list_min(2)  # steps: the benchmark scenes need T >= 2
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -49,7 +55,7 @@ def register(subparsers, cli) -> None:
     p = subparsers.add_parser("bench", help="scaling benchmark: SCP vs SLSQP vs IPOPT, writes results/scaling.*")
     p.add_argument("--quick", action="store_true", help="small grid (about a minute)")
     p.add_argument("--steps", type=_int_list, default=None, help="comma-separated T values")
-    p.add_argument("--obstacles", type=_int_list, default=None, help="comma-separated obstacle counts")
+    p.add_argument("--obstacles", type=_int_list_min(1), default=None, help="comma-separated obstacle counts")
     p.add_argument("--methods", default=None, help="comma-separated subset of scp-clarabel,scp-osqp,slsqp,ipopt")
     p.add_argument("--timeout", type=float, default=None, help="seconds per case (default 60 quick, 300 full)")
     p.add_argument("--seed", type=int, default=0)
