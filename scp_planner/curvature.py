@@ -60,8 +60,18 @@ def _interleave(N: int) -> np.ndarray:
     return np.stack([np.arange(N), N + np.arange(N)], axis=1).ravel()
 
 
-def _is_pd_banded(K: sp.csr_matrix) -> bool:
-    """Cholesky test of a symmetric banded matrix (already in banded order)."""
+#: below this size the tests run on dense arrays (scipy.sparse bookkeeping costs more than the flops)
+DENSE_MAX = 300
+
+
+def _is_pd_banded(K) -> bool:
+    """Cholesky test of a symmetric banded matrix (already in banded order; dense arrays too)."""
+    if isinstance(K, np.ndarray):
+        try:
+            np.linalg.cholesky(K)
+        except np.linalg.LinAlgError:
+            return False
+        return True
     Kc = sp.triu(K).tocoo()
     u = int(np.max(Kc.col - Kc.row, initial=0))
     n = K.shape[0]
@@ -100,14 +110,21 @@ def keepout_curvature(nlp: NLP, z: np.ndarray, mu_obs: np.ndarray, *, min_theta:
     wk = mu_obs[k] / np.maximum(geo["dist"][k], 1e-12)
     G = nlp.ineq_jac(z)[T + k]
     GG = (G.T @ sp.diags(wk) @ G).tocsr()
-    Hff, Mff, GGff = H[free][:, free], M[free][:, free], GG[free][:, free]
+    dense = n <= DENSE_MAX
+    if dense:
+        Hd, Md, GGd = H.toarray(), M.toarray(), GG.toarray()
+        Hff, Mff, GGff = Hd[np.ix_(free, free)], Md[np.ix_(free, free)], GGd[np.ix_(free, free)]
+        eye = np.eye(free.size)
+    else:
+        Hff, Mff, GGff = H[free][:, free], M[free][:, free], GG[free][:, free]
+        eye = sp.eye(free.size)
     hscale = float(np.max(np.abs(Hff.diagonal()), initial=1.0))
     shift = margin * hscale
-    eye = sp.eye(free.size)
     theta, rho, found = 1.0, 0.0, False
     while theta >= min_theta and not found:
         for rho in RHO_GRID:
-            if _is_pd_banded((Hff + theta * Mff + rho * GGff - shift * eye).tocsr()):
+            K = Hff + theta * Mff + rho * GGff - shift * eye
+            if _is_pd_banded(K if dense else K.tocsr()):
                 found = True
                 break
         else:
@@ -118,11 +135,14 @@ def keepout_curvature(nlp: NLP, z: np.ndarray, mu_obs: np.ndarray, *, min_theta:
     # endpoint term: zero on the feasible set, large enough that the full matrix is PSD
     ends = np.array([0, T, N, N + T])
     base = float(np.max(np.abs(H.diagonal()), initial=1.0) + np.max(np.abs(M.diagonal()), initial=0.0))
-    Hfull = H[order][:, order]
     for cap in (10.0 * base, 1e3 * base, 1e5 * base):
         E = sp.csr_matrix((np.full(4, cap), (ends, ends)), shape=(n, n))
         Q = (M + E).tocsr()
-        if _is_pd_banded((Hfull + Q[order][:, order] + shift * sp.eye(n)).tocsr()):
+        if dense:
+            ok = _is_pd_banded(Hd + Q.toarray() + shift * np.eye(n))
+        else:
+            ok = _is_pd_banded((H[order][:, order] + Q[order][:, order] + shift * sp.eye(n)).tocsr())
+        if ok:
             break
     else:
         return None
