@@ -115,6 +115,25 @@ def _seg_clear(p: np.ndarray, q: np.ndarray, C: np.ndarray, Rr: np.ndarray) -> b
     return bool(np.all(dist >= Rr * (1 - 1e-9) - 1e-12))
 
 
+def _segs_clear(P: np.ndarray, Q: np.ndarray, C: np.ndarray, Rr: np.ndarray, block: int = 4096) -> np.ndarray:
+    """:func:`_seg_clear` for many segments ``P[e] - Q[e]`` at once (same tolerance)."""
+    out = np.ones(P.shape[0], dtype=bool)
+    if C.shape[0] == 0:
+        return out
+    for s0 in range(0, P.shape[0], block):
+        p, q = P[s0 : s0 + block], Q[s0 : s0 + block]
+        d = q - p
+        dd = np.einsum("ij,ij->i", d, d)
+        w = C[None, :, :] - p[:, None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(dd[:, None] > 0, np.einsum("ekj,ej->ek", w, d) / dd[:, None], 0.0)
+        s = np.clip(s, 0.0, 1.0)
+        near = p[:, None, :] + s[..., None] * d[:, None, :]
+        dist = np.hypot(near[..., 0] - C[None, :, 0], near[..., 1] - C[None, :, 1])
+        out[s0 : s0 + block] = np.all(dist >= Rr[None, :] * (1 - 1e-9) - 1e-12, axis=1)
+    return out
+
+
 def _winding_increments(pts: np.ndarray, C: np.ndarray) -> np.ndarray:
     """Signed angle swept around each centre by the polyline ``pts``."""
     if C.shape[0] == 0:
@@ -212,34 +231,54 @@ def build_tangent_graph(start, goal, disks: list[Disk], label_centers: np.ndarra
                     G._edge(0, node(j, ang, orient(t - p, t, c)), _Piece("seg", p, t))
                 else:  # t -> goal
                     G._edge(node(j, ang, orient(p - t, t, c)), 1, _Piece("seg", t, p))
-    # circle <-> circle bitangents
+    # circle <-> circle bitangents: all candidates first, their clearance tested in one batch
+    cands = []
     for i in range(len(disks)):
         ci, ri = np.array(disks[i].center), disks[i].radius
         for j in range(i + 1, len(disks)):
             cj, rj = np.array(disks[j].center), disks[j].radius
             D = float(np.hypot(*(cj - ci)))
             th = math.atan2(cj[1] - ci[1], cj[0] - ci[0])
-            cand = []
             if D > abs(ri - rj):
                 a = math.acos(max(-1.0, min(1.0, (ri - rj) / D)))
-                cand += [(th + a, th + a), (th - a, th - a)]
+                cands += [(i, j, th + a, th + a), (i, j, th - a, th - a)]
             if D > ri + rj:
                 a = math.acos(max(-1.0, min(1.0, (ri + rj) / D)))
-                cand += [(th + a, th + a + math.pi), (th - a, th - a + math.pi)]
-            for ai, aj in cand:
-                ti = ci + ri * np.array([math.cos(ai), math.sin(ai)])
-                tj = cj + rj * np.array([math.cos(aj), math.sin(aj)])
-                if not _seg_clear(ti, tj, C, Rr):
-                    continue
-                trav = tj - ti
-                di, dj = orient(trav, ti, ci), orient(trav, tj, cj)
-                G._edge(node(i, ai, di), node(j, aj, dj), _Piece("seg", ti, tj))
-                G._edge(node(j, aj, -dj), node(i, ai, -di), _Piece("seg", tj, ti))
+                cands += [(i, j, th + a, th + a + math.pi), (i, j, th - a, th - a + math.pi)]
+    if cands:
+        ci_ = np.array([disks[c[0]].center for c in cands], dtype=float)
+        cj_ = np.array([disks[c[1]].center for c in cands], dtype=float)
+        ri_ = np.array([disks[c[0]].radius for c in cands])
+        rj_ = np.array([disks[c[1]].radius for c in cands])
+        ai_ = np.array([c[2] for c in cands])
+        aj_ = np.array([c[3] for c in cands])
+        TI = ci_ + ri_[:, None] * np.stack([np.cos(ai_), np.sin(ai_)], axis=1)
+        TJ = cj_ + rj_[:, None] * np.stack([np.cos(aj_), np.sin(aj_)], axis=1)
+        clear = _segs_clear(TI, TJ, C, Rr)
+    for e, (i, j, ai, aj) in enumerate(cands):
+        if not clear[e]:
+            continue
+        ci, cj = np.array(disks[i].center), np.array(disks[j].center)
+        ti, tj = TI[e], TJ[e]
+        trav = tj - ti
+        di, dj = orient(trav, ti, ci), orient(trav, tj, cj)
+        G._edge(node(i, ai, di), node(j, aj, dj), _Piece("seg", ti, tj))
+        G._edge(node(j, aj, -dj), node(i, ai, -di), _Piece("seg", tj, ti))
     # arcs between consecutive tangent points of the same orientation
     for j, d in enumerate(disks):
         c, r = np.array(d.center), d.radius
         others = [k for k in range(len(disks)) if k != j]
         Co, Ro = C[others], Rr[others]
+        # angular intervals of circle j that lie inside another disk (shrunk by 1e-6 relative: grazing is allowed)
+        Dv = Co - c
+        D = np.hypot(Dv[:, 0], Dv[:, 1])
+        Rs = Ro * (1 - 1e-6)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            kappa = (r * r + D * D - Rs * Rs) / (2 * r * D)
+        hit = kappa < 1.0
+        b_lo = np.arctan2(Dv[hit, 1], Dv[hit, 0]) - np.arccos(np.clip(kappa[hit], -1.0, 1.0))
+        b_len = 2 * np.arccos(np.clip(kappa[hit], -1.0, 1.0))
+        b_all = bool(np.any(kappa[hit] <= -1.0))  # circle j lies inside another disk entirely
         for dr in (1, -1):
             ids = [n for n in on_circle[j] if G.nodes[n][2] == dr]
             if len(ids) < 2:
@@ -251,10 +290,12 @@ def build_tangent_graph(start, goal, disks: list[Disk], label_centers: np.ndarra
                 a0, a1 = G.nodes[a_id][1], G.nodes[b_id][1]
                 sweep = (a1 - a0) % _TWO_PI if dr > 0 else -((a0 - a1) % _TWO_PI)
                 piece = _Piece("arc", G.pos[a_id], G.pos[b_id], c, r, a0, sweep)
-                if Co.shape[0]:
-                    pts = piece.points(0.02)
-                    dist = np.hypot(pts[:, None, 0] - Co[None, :, 0], pts[:, None, 1] - Co[None, :, 1])
-                    if np.any(dist < Ro[None, :] * (1 - 1e-6)):
+                if b_all:
+                    continue
+                if b_len.size:
+                    s0, ln = (a0, sweep) if sweep > 0 else (a0 + sweep, -sweep)
+                    # two arcs of a circle overlap iff one's start lies inside the other
+                    if np.any(((b_lo - s0) % _TWO_PI < ln) | ((s0 - b_lo) % _TWO_PI < b_len)):
                         continue
                 G._edge(a_id, b_id, piece)
     return G

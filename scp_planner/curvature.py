@@ -61,7 +61,7 @@ def _interleave(N: int) -> np.ndarray:
 
 
 #: below this size the tests run on dense arrays (scipy.sparse bookkeeping costs more than the flops)
-DENSE_MAX = 300
+DENSE_MAX = 80
 
 
 def _is_pd_banded(K) -> bool:
@@ -96,19 +96,25 @@ def keepout_curvature(nlp: NLP, z: np.ndarray, mu_obs: np.ndarray, *, min_theta:
     if mu_obs.size == 0 or not np.any(mu_obs > 0):
         return None
     T, N, n = nlp.T, nlp.N, nlp.n
-    mu = np.concatenate([np.zeros(T), mu_obs])
-    M = (nlp.lagrangian_hessian(z, mu) - nlp.H_f).tocsr()
+    k = np.flatnonzero(mu_obs > 0)
+    sub = nlp.restricted(k) if hasattr(nlp, "restricted") else None  # only the rows that contribute
+    if sub is not None:
+        M = (sub.lagrangian_hessian(z, np.concatenate([np.zeros(T), mu_obs[k]])) - nlp.H_f).tocsr()
+        dist = sub.check_points(z)["dist"]
+        G = sub.ineq_jac(z)[T:]
+    else:
+        M = (nlp.lagrangian_hessian(z, np.concatenate([np.zeros(T), mu_obs])) - nlp.H_f).tocsr()
+        dist = nlp.check_points(z)["dist"][k]
+        G = nlp.ineq_jac(z)[T + k]
+    M.eliminate_zeros()
     if M.nnz == 0:
         return None
     order = _interleave(N)
     free = order[2:-2]  # waypoints 1..T-1 (endpoints are fixed)
     H = nlp.H_f.tocsr()
-    k = np.flatnonzero(mu_obs > 0)
-    geo = nlp.check_points(z)
     # normal-direction weights mu_k / dist_k: the same scale as the row's (tangential) curvature, so a
     # row about to leave the active set (mu_k -> 0) is not held in place by the term
-    wk = mu_obs[k] / np.maximum(geo["dist"][k], 1e-12)
-    G = nlp.ineq_jac(z)[T + k]
+    wk = mu_obs[k] / np.maximum(dist, 1e-12)
     GG = (G.T @ sp.diags(wk) @ G).tocsr()
     dense = n <= DENSE_MAX
     if dense:

@@ -130,6 +130,7 @@ class NLP:
         view = object.__new__(NLP)
         view.__dict__.update(self.__dict__)
         view.checks = CheckSet(ch.seg[rows], ch.alpha[rows], ch.obs[rows], ch.R[rows], ch.continuous)
+        view._geo_memo = None
         view.m = self.T + rows.size
         return view
 
@@ -155,7 +156,21 @@ class NLP:
     # ----------------------------------------------------------- keep-out geometry
     def check_points(self, z: np.ndarray) -> dict[str, np.ndarray]:
         """Geometry of every keep-out row at ``z``: fraction ``alpha``, point ``p``,
-        centre ``c``, distance ``dist``, unit normal ``n`` (from the centre to the point)."""
+        centre ``c``, distance ``dist``, unit normal ``n`` (from the centre to the point).
+
+        The last result is memoized (``ineq``, ``ineq_jac`` and the Hessian are usually
+        asked at the same ``z`` in a row); the returned arrays must not be modified."""
+        z = np.asarray(z, dtype=float)
+        memo = self.__dict__.get("_geo_memo")
+        if memo is not None and memo[0].shape == z.shape and np.array_equal(memo[0], z):
+            return memo[1]
+        geo = self._check_points(z)
+        for v in geo.values():
+            v.flags.writeable = False  # shared with later callers: an in-place write would corrupt them
+        self._geo_memo = (z.copy(), geo)
+        return geo
+
+    def _check_points(self, z: np.ndarray) -> dict[str, np.ndarray]:
         ch = self.checks
         P = np.stack([z[: self.N], z[self.N :]], axis=1)
         i0 = ch.seg

@@ -377,8 +377,7 @@ def solve_scp(
                         continue
                     polished_sets.add(k2)
                     done = _try_polish(nlp, z, mu_sub, act2, S, merit, w, phi, scale, events, rounds=30)
-                    if done is not None:
-                        break
+                    break  # at most one new geometric set per round (each failed attempt costs Newton solves)
             prev_active = key
         if done is not None and as_is is not None and nlp.objective(done[0]) > nlp.objective(z) - 1e-12 * (1.0 + abs(nlp.objective(z))):
             # the stalled point was already certified and the polish bought nothing (on a flat minimum,
