@@ -35,6 +35,10 @@ class PolishOutcome:
     active: np.ndarray
 
 
+#: budget of one polish call over all its active-set corrections (each restart costs a Newton solve)
+MAX_TOTAL_NEWTON_STEPS = 40
+
+
 def _dedupe_active(nlp: NLP, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """Drop rows whose gradient duplicates another's: in continuous mode the
     closest point of segments t and t+1 can both be waypoint t+1."""
@@ -117,13 +121,23 @@ def newton_kkt(
     A = nlp.eq_jac()
     n, ne, na = nlp.n, A.shape[0], active.size
     z_start = z.copy()
+    # evaluate only the active rows: a view with the active keep-out rows (all speed rows are cheap)
+    if hasattr(nlp, "restricted") and active.size and np.all(np.diff(active) > 0):
+        T = nlp.T
+        ko = active[active >= T] - T
+        ev = nlp.restricted(ko)
+        vidx = np.concatenate([active[active < T], T + np.arange(ko.size)])
+    else:
+        ev, vidx = nlp, active
+    mu_ev = np.zeros(ev.m)
     steps = 0
     for steps in range(1, max_steps + 1):
-        G = nlp.ineq_jac(z)[active] if na else sp.csr_matrix((0, n))
-        H = nlp.lagrangian_hessian(z, mu_full)
+        mu_ev[vidx] = mu_full[active]
+        G = ev.ineq_jac(z)[vidx] if na else sp.csr_matrix((0, n))
+        H = ev.lagrangian_hessian(z, mu_ev)
         r1 = nlp.gradient(z) + A.T @ lam + (G.T @ mu_full[active] if na else 0.0)
         r2 = nlp.eq(z)
-        r3 = nlp.ineq(z)[active] if na else np.zeros(0)
+        r3 = ev.ineq(z)[vidx] if na else np.zeros(0)
         r = np.concatenate([r1, r2, r3])
         if np.max(np.abs(r)) <= tol:
             steps -= 1
@@ -207,6 +221,10 @@ def _polish(nlp: NLP, z: np.ndarray, lam: np.ndarray, mu: np.ndarray, *, active:
         total += out.newton_steps
         out.newton_steps = total
         if not out.ok:
+            return out
+        if total > MAX_TOTAL_NEWTON_STEPS:
+            out.ok = False
+            out.reason = f"active set did not settle within {MAX_TOTAL_NEWTON_STEPS} Newton steps"
             return out
         g = nlp.ineq(out.z)
         neg = active[out.mu[active] < -1e-12]
