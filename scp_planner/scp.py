@@ -240,7 +240,7 @@ def solve_scp(
     delta = S.trust_radius if S.trust_radius is not None else max(dist / problem.steps, 1e-3)
     delta_max = 2.0 * scale + 10.0
     gscale = max(1.0, float(np.max(np.abs(nlp.gradient(z)))))
-    w = S.penalty * gscale
+    w = w0 = S.penalty * gscale
     w_max = S.penalty_max * gscale
     history: list[dict] = []
     prev_active: tuple | None = None
@@ -273,9 +273,12 @@ def solve_scp(
     phi = merit(z, w)
     # not in continuous mode: there the closest point moves with z and the fixed-point curvature
     # misleads the model (measured: iteration limit on a moving-obstacle scene that plain SCP solves in 5)
+    plain_rounds = 0  # rounds to run without the curvature term (after a second-order model stalled)
     use_curv = S.second_order and sub.supports_curvature and nlp.checks.size > 0 and not nlp.checks.continuous
     for it in range(1, S.max_iterations + 1):
-        curv = keepout_curvature(nlp, z, last_duals[0]) if use_curv and last_duals is not None else None
+        curv = (keepout_curvature(nlp, z, last_duals[0])
+                if use_curv and last_duals is not None and plain_rounds == 0 else None)
+        plain_rounds = max(0, plain_rounds - 1)
         sub.update(z, delta, w, curvature=curv)
         sol, events = subsolve()
         cvx_solve_time += sol.solve_time
@@ -316,6 +319,12 @@ def solve_scp(
         elif ratio > S.eta2 and step_inf >= 0.99 * delta:
             delta = min(delta * S.grow, delta_max)
         stalled = step_inf <= S.xtol * scale or pred <= 1e-12 * (1.0 + abs(phi))
+        if stalled and curv is not None:
+            # the curvature model uses last round's multipliers; a row that should leave the active set is
+            # held by its normal term, so "no predicted progress" is not trusted: judge with a plain round
+            stalled = False
+            plain_rounds = 1
+            events.append("second-order model predicts no progress; next round without it")
         g = nlp.ineq(z)
         viol = float(np.max(g, initial=0.0))
         rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": viol, "ratio": ratio,
@@ -350,6 +359,16 @@ def solve_scp(
                 message = (f"locally infeasible: SCP stalled at the penalty cap {w_max:.1e} with constraint "
                            f"violation {viol:.3e} (slack {slack:.3e}); this is a local certificate only")
                 break
+        elif accepted and viol <= S.feas_tol and slack <= S.feas_tol and w >= w_max > w0:
+            # feasible again with no slack while w sits at the cap: an exact penalty only needs w above the
+            # multipliers, and the cap (reached while the guess was infeasible) scales the subproblem's
+            # slack noise into the ratio test (measured: stalls at T=1000).  Lower it back to that need.
+            need = 10.0 * float(max(np.max(sol.dual_obs, initial=0.0), np.max(sol.dual_spd, initial=0.0)))
+            w_new = max(w0, need)
+            if w_new < w:
+                w = w_new
+                phi = merit(z, w)
+                events.append(f"penalty lowered to {w:.1e} (feasible, multipliers <= {need / 10:.2e})")
         # ---- polish attempt: active set repeated, or stalled feasibly
         done = None
         as_is = None
