@@ -63,6 +63,8 @@ def add_solver_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--solver", default=None, help="CVXPY solver for SCP subproblems (default CLARABEL; OSQP = QP form)")
     p.add_argument("--max-iterations", dest="max_iterations", type=_int_arg("--max-iterations"), default=None)
     p.add_argument("--guess", default=None, help="initial guess: sine (paper, default), straight, or a JSON file of [[x,y],...]")
+    p.add_argument("--first-order", dest="first_order", action="store_true",
+                   help="SCP rounds without the keep-out curvature term (plain SCP; default: SQP rounds)")
 
 
 def _int_arg(name: str):
@@ -115,6 +117,10 @@ def solver_options_from_args(args: argparse.Namespace, method: str, problem: Pro
         if method != "scp":
             raise ValueError("--solver: only applies to --method scp")
         opts["solver"] = args.solver
+    if getattr(args, "first_order", False):
+        if method != "scp":
+            raise ValueError("--first-order: only applies to --method scp")
+        opts["second_order"] = False
     g = getattr(args, "guess", None)
     if g:
         if g in ("sine", "straight"):

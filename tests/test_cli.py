@@ -37,6 +37,20 @@ def test_solve_scp_verbose_prints_history_table(capsys):
     assert "ratio" in stdout and "radius" in stdout
 
 
+@pytest.mark.parametrize("flag, expect", [([], True), (["--first-order"], False)])
+def test_first_order_flag_switches_the_curvature_term(flag, expect, tmp_path, capsys):
+    out = tmp_path / "r.json"
+    code, _, _ = run(["solve", "--scenario", "two-obstacles", "--preset", "tables2-5", "--out", str(out), *flag], capsys)
+    assert code == 0
+    r = json.loads(out.read_text())
+    assert r["info"]["second_order"] is expect
+    from scp_planner import scenario, solve
+
+    ref = solve(scenario("two-obstacles", "tables2-5"), method="slsqp").objective
+    assert abs(r["objective"] - ref) <= 1e-7 * ref  # the SLSQP reference's local minimum either way
+    assert run(["solve", "--scenario", "baseline", "--method", "slsqp", "--first-order"], capsys)[0] == 2
+
+
 def test_iteration_limit_exit_1(capsys):
     code, stdout, _ = run(["solve", "--scenario", "baseline", "--max-iterations", "1"], capsys)
     assert code == 1 and "iteration_limit" in stdout
