@@ -2,7 +2,9 @@
 
 Each round solves the convex subproblem of :mod:`scp_planner.convex` (exact
 cost, exact speed cones, keep-outs linearized at the iterate, l1-penalized
-slacks, box trust region) and applies the classic ratio test on the merit ::
+slacks, box trust region; by default plus the keep-out rows' convexified
+Lagrangian curvature, which makes the round an SQP step -- see
+:mod:`scp_planner.curvature`) and applies the classic ratio test on the merit ::
 
     phi(z) = J(z) + w * ( sum max(0, g_keepout(z)) + sum max(0, speed excess) )
     rho    = (phi(z) - phi(z+)) / (phi(z) - model(z+))
