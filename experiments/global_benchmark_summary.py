@@ -10,18 +10,8 @@ import argparse
 import json
 import sys
 
+from scp_planner.global_bench import load_records as load
 from scp_planner.global_bench import summarize
-
-
-def load(paths: list[str]) -> dict[int, dict]:
-    out: dict[int, dict] = {}
-    for p in paths:
-        with open(p, encoding="utf-8") as fh:
-            for line in fh:
-                if line.strip():
-                    rec = json.loads(line)
-                    out.setdefault(rec["scene"], rec)
-    return out
 
 
 def main(argv: list[str] | None = None) -> int:

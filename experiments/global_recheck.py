@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from scp_planner.api import solve
-from scp_planner.global_bench import random_scene
+from scp_planner.global_bench import load_records, random_scene
 
 DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "global_benchmark")
 REFERENCE = ["multistart_slsqp_50_starts.jsonl", "global_and_multistart_slsqp_50_starts_scenes_118-199.jsonl"]
@@ -28,13 +28,7 @@ SINE = "global_vs_sine_200_scenes.jsonl"
 
 
 def _load(name: str) -> dict[int, dict]:
-    out: dict[int, dict] = {}
-    with open(os.path.join(DATA, name), encoding="utf-8") as fh:
-        for line in fh:
-            if line.strip():
-                rec = json.loads(line)
-                out.setdefault(rec["scene"], rec)
-    return out
+    return load_records([os.path.join(DATA, name)])
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,6 +9,7 @@ results only (certified by the package's independent KKT check).
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from typing import Any
@@ -104,6 +105,18 @@ def run_scene(problem: Problem, *, starts: int = 50, seed: int = 0, global_optio
     else:
         rec["global_vs_sine"] = None
     return rec
+
+
+def load_records(paths: list[str]) -> dict[int, dict]:
+    """The benchmark's JSON-lines records by scene number (the first record of each scene wins)."""
+    out: dict[int, dict] = {}
+    for p in paths:
+        with open(p, encoding="utf-8") as fh:
+            for line in fh:
+                if line.strip():
+                    rec = json.loads(line)
+                    out.setdefault(rec["scene"], rec)
+    return out
 
 
 def summarize(records: list[dict], rel_tol: float = 1e-6) -> dict[str, Any]:

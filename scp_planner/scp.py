@@ -339,27 +339,24 @@ def solve_scp(
                 phi = merit(z, w)
                 events.append(f"penalty raised to {w:.1e}")
                 delta = max(delta, 1e-3 * scale)
-            elif stalled and viol <= S.feas_tol:
-                # the iterate satisfies every constraint; only the subproblem keeps a slack (solver
-                # inaccuracy): not an infeasibility certificate of any kind
-                rec["wall_time_s"] = time.perf_counter() - t0
-                rec["event"] = "; ".join(events + ["stalled at the penalty cap with a feasible iterate"])
-                if store_iterates:
-                    rec["iterate"] = problem.unpack(z).tolist()
-                history.append(rec)
-                status = Status.NOT_CONVERGED
-                message = (f"not converged: stalled at the penalty cap {w_max:.1e} with a feasible iterate "
-                           f"(max violation {viol:.1e}) but subproblem slack {slack:.3e} (inaccurate subproblem solves)")
-                break
             elif stalled:
+                # a feasible iterate whose subproblem keeps a slack (solver inaccuracy) is no infeasibility
+                # certificate of any kind; a violated one is a local certificate only
+                feasible = viol <= S.feas_tol
                 rec["wall_time_s"] = time.perf_counter() - t0
-                rec["event"] = "; ".join(events + ["stalled with positive slack at the penalty cap"])
+                rec["event"] = "; ".join(events + ["stalled at the penalty cap with a feasible iterate" if feasible
+                                                   else "stalled with positive slack at the penalty cap"])
                 if store_iterates:
                     rec["iterate"] = problem.unpack(z).tolist()
                 history.append(rec)
-                status = Status.INFEASIBLE
-                message = (f"locally infeasible: SCP stalled at the penalty cap {w_max:.1e} with constraint "
-                           f"violation {viol:.3e} (slack {slack:.3e}); this is a local certificate only")
+                if feasible:
+                    status = Status.NOT_CONVERGED
+                    message = (f"not converged: stalled at the penalty cap {w_max:.1e} with a feasible iterate "
+                               f"(max violation {viol:.1e}) but subproblem slack {slack:.3e} (inaccurate subproblem solves)")
+                else:
+                    status = Status.INFEASIBLE
+                    message = (f"locally infeasible: SCP stalled at the penalty cap {w_max:.1e} with constraint "
+                               f"violation {viol:.3e} (slack {slack:.3e}); this is a local certificate only")
                 break
         elif accepted and viol <= S.feas_tol and slack <= S.feas_tol and w >= w_max > w0:
             # feasible again with no slack while w sits at the cap: an exact penalty only needs w above the
