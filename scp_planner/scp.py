@@ -278,15 +278,19 @@ def solve_scp(
     plain_rounds = 0  # rounds to run without the curvature term (after a second-order model stalled)
     use_curv = S.second_order and sub.supports_curvature and nlp.checks.size > 0 and not nlp.checks.continuous
     for it in range(1, S.max_iterations + 1):
+        # every keep-out row is screened out of a box this wide and holds exactly inside it, so the
+        # round's model equals the problem there: such a step is exact whatever the trust radius.  The
+        # radius itself keeps its own history (a wide box keeps many rows through screening later on).
+        delta_round = max(delta, min(_obstacle_free_radius(nlp, z), delta_max))
         curv = (keepout_curvature(nlp, z, last_duals[0])
                 if use_curv and last_duals is not None and plain_rounds == 0 else None)
         plain_rounds = max(0, plain_rounds - 1)
-        sub.update(z, delta, w, curvature=curv)
+        sub.update(z, delta_round, w, curvature=curv)
         sol, events = subsolve()
         cvx_solve_time += sol.solve_time
         cvx_wall_time += sol.wall_time
         rec: dict[str, Any] = {
-            "iteration": it, "merit_before": phi, "trust_radius": delta, "penalty_weight": w,
+            "iteration": it, "merit_before": phi, "trust_radius": delta_round, "penalty_weight": w,
             "subproblem_status": sol.status, "solver": sol.solver,
             "subproblem_solve_time_s": sol.solve_time, "subproblem_wall_time_s": sol.wall_time,
             "keepout_rows_kept": sol.rows_kept, "subproblem_path": sol.path,
@@ -332,7 +336,7 @@ def solve_scp(
         rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": viol, "ratio": ratio,
                     "accepted": bool(accepted), "predicted": pred, "actual": actual, "step_inf": step_inf})
         # ---- penalty update: stalled with slack -> raise w, or declare local infeasibility
-        limited = step_inf >= 0.99 * delta
+        limited = step_inf >= 0.99 * delta_round
         if (slack > S.feas_tol and (stalled or not limited)) or (stalled and viol > S.feas_tol):
             if w < w_max:
                 w = min(w * 10.0, w_max)
@@ -444,6 +448,20 @@ def solve_scp(
         elapsed=elapsed, history=history, feas_tol=S.feas_tol, kkt_tol=S.kkt_tol, info=info,
         lam=lam_out, mu=mu_out,
     )
+
+
+def _obstacle_free_radius(nlp: NLP, z: np.ndarray) -> float:
+    """Largest box half-width around ``z`` in which no checked point can reach a keep-out disk.
+
+    Each checked point moves at most ``sqrt(2) * Delta`` within the box, so with the smallest
+    clearance ``d_min - R`` the box of half-width ``(d_min - R) / sqrt(2)`` keeps every keep-out row
+    strictly satisfied: there the subproblem (exact cost and speed cones, keep-out rows screened out)
+    *is* the problem.  0 when some row is at or past its boundary; infinite without obstacles.
+    """
+    if nlp.checks.size == 0:
+        return np.inf
+    clear = float(np.min(nlp.check_points(z)["dist"] - nlp.checks.R))
+    return max(0.0, clear / np.sqrt(2.0) * (1.0 - 1e-6))
 
 
 def _certified_as_is(nlp, z, last_duals, S):
