@@ -101,6 +101,126 @@ def equality_multipliers(nlp: NLP, z: np.ndarray, mu: np.ndarray) -> np.ndarray:
     return np.linalg.solve(AAt, -(A @ r))
 
 
+class _BandedKKT:
+    """The KKT matrix of one active set, assembled straight into LAPACK band storage.
+
+    Unknowns are the interior waypoints and the active rows' multipliers; the
+    endpoints are fixed (the equality constraints are solved exactly by setting
+    them, and their multipliers follow from the endpoint rows of the gradient).
+    The unknowns are ordered along the path -- waypoint ``t``'s ``x_t, y_t``, then
+    the multipliers of the active rows on segment ``t`` -- so the matrix is
+    banded with a width set by the rows per segment, never by ``T``: assembly is
+    a few numpy ``bincount`` calls, and the solve is LAPACK's banded LU with
+    partial pivoting (``gbsv``), linear in ``T``.  The sparsity pattern is built
+    once per active set; each Newton step only writes new values.
+    """
+
+    def __init__(self, nlp: NLP, active: np.ndarray):
+        T, N = nlp.T, nlp.N
+        self.T, self.N = T, N
+        active = np.asarray(active, dtype=int)
+        self.spd = active[active < T]
+        self.ko = active[active >= T] - T
+        # anchor segment of each active row: speed row t -> t, keep-out row -> its segment
+        anchor = np.concatenate([self.spd, nlp.checks.seg[self.ko]]).astype(int)
+        order = np.argsort(anchor, kind="stable")
+        interior = np.zeros(T, dtype=int)
+        interior[1:] = 2  # block t holds (x_t, y_t) for 1 <= t <= T-1, then its rows' multipliers
+        rows_per = np.bincount(anchor, minlength=T)
+        size = interior + rows_per
+        off = np.concatenate([[0], np.cumsum(size)[:-1]])
+        self.size = int(size.sum())
+        zpos = np.full(2 * N, -1, dtype=int)
+        zpos[1:T] = off[1:T]
+        zpos[N + 1 : N + T] = off[1:T] + 1
+        self.zpos = zpos
+        rank = np.empty(anchor.size, dtype=int)  # position of each row within its block
+        sorted_anchor = anchor[order]
+        first = np.searchsorted(sorted_anchor, sorted_anchor, side="left")
+        rank[order] = np.arange(anchor.size) - first
+        self.mpos = off[anchor] + interior[anchor] + rank  # (spd rows, then keep-out rows)
+        self.n_mult = anchor.size
+        # constant part: the cost Hessian 2Q on x and on y, restricted to free coordinates
+        Q = sp.coo_matrix(nlp.Q)
+        ri, ci, vi = [], [], []
+        for o in (0, N):
+            ri.append(zpos[o + Q.row])
+            ci.append(zpos[o + Q.col])
+            vi.append(2.0 * Q.data)
+        ri, ci, vi = np.concatenate(ri), np.concatenate(ci), np.concatenate(vi)
+        keep = (ri >= 0) & (ci >= 0)
+        self.c_rows, self.c_cols, self.c_vals = ri[keep], ci[keep], vi[keep]
+        # speed rows: gradient entries on (x_t, x_t+1, y_t, y_t+1) and Hessian (1/v)[[1,-1],[-1,1]] per axis
+        t = self.spd
+        self.spd_z = np.stack([t, t + 1, N + t, N + t + 1], axis=1)
+
+    def assemble(self, nlp: NLP, z: np.ndarray, mu_spd: np.ndarray, mu_ko: np.ndarray, ev: NLP):
+        """Triplets of K (values at ``z``) and the gradient blocks of the active rows."""
+        v = nlp.problem.v_max
+        zp = self.zpos
+        N = self.N
+        # active rows' gradients: (rows, 4 z-indices, 4 values)
+        t = self.spd
+        dx = (z[t + 1] - z[t]) / v
+        dy = (z[N + t + 1] - z[N + t]) / v
+        g_spd = np.stack([-dx, dx, -dy, dy], axis=1)
+        if self.ko.size:
+            geo = ev.check_points(z)
+            a, n = geo["alpha"], geo["n"]
+            i0, i1 = geo["i0"], geo["i1"]
+            ko_z = np.stack([i0, i1, N + i0, N + i1], axis=1)
+            g_ko = np.stack([-(1 - a) * n[:, 0], -a * n[:, 0], -(1 - a) * n[:, 1], -a * n[:, 1]], axis=1)
+            idx_h, Hloc = ev._keepout_local_hessians(z, np.arange(self.ko.size))
+        else:
+            ko_z = np.zeros((0, 4), dtype=int)
+            g_ko = np.zeros((0, 4))
+            idx_h, Hloc = ko_z, np.zeros((0, 4, 4))
+        Gz = np.vstack([self.spd_z, ko_z])
+        Gv = np.vstack([g_spd, g_ko])
+        R, C, V = [self.c_rows], [self.c_cols], [self.c_vals]
+        # speed Hessians (only same-axis pairs)
+        ms = mu_spd / v
+        for a_, b_, sgn in ((0, 0, 1.0), (1, 1, 1.0), (0, 1, -1.0), (1, 0, -1.0)):
+            for o in (0, 2):
+                R.append(zp[self.spd_z[:, o + a_]])
+                C.append(zp[self.spd_z[:, o + b_]])
+                V.append(sgn * ms)
+        if self.ko.size:
+            w = mu_ko[:, None, None] * Hloc
+            R.append(zp[np.repeat(idx_h, 4, axis=1)].ravel())
+            C.append(zp[np.tile(idx_h, (1, 4))].ravel())
+            V.append(w.reshape(-1))
+        mrow = np.repeat(self.mpos, 4)
+        gcol = zp[Gz.ravel()]
+        R += [mrow, gcol]
+        C += [gcol, mrow]
+        V += [Gv.ravel(), Gv.ravel()]
+        R, C, V = np.concatenate(R), np.concatenate(C), np.concatenate(V)
+        ok = (R >= 0) & (C >= 0)
+        return R[ok], C[ok], V[ok], Gz, Gv
+
+    def solve(self, R: np.ndarray, C: np.ndarray, V: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        n = self.size
+        band = int(np.max(np.abs(R - C), initial=0))
+        if n <= 3 * band + 1 or band > 400:
+            K = np.zeros((n, n))
+            np.add.at(K, (R, C), V)
+            with np.errstate(all="ignore"):
+                d = np.linalg.solve(K, rhs)
+        else:
+            ab = np.bincount((band + R - C) * n + C, weights=V, minlength=(2 * band + 1) * n).reshape(2 * band + 1, n)
+            with np.errstate(all="ignore"):
+                d = sla.solve_banded((band, band), ab, rhs, check_finite=False)
+        if not np.all(np.isfinite(d)):
+            raise np.linalg.LinAlgError("singular KKT matrix")
+        return d
+
+    def dense(self, R: np.ndarray, C: np.ndarray, V: np.ndarray) -> np.ndarray:
+        K = np.zeros((self.size, self.size))
+        np.add.at(K, (R, C), V)
+        return K
+
+
 def newton_kkt(
     nlp: NLP,
     z: np.ndarray,
@@ -112,7 +232,86 @@ def newton_kkt(
     tol: float = 1e-12,
     max_move: float | None = None,
 ) -> PolishOutcome:
-    """Newton's method on the KKT equations of ``active`` rows (equalities kept)."""
+    """Newton's method on the KKT equations of the ``active`` rows (equalities kept).
+
+    The endpoints are set exactly (the four equality constraints); the unknowns
+    are the interior waypoints and the active multipliers (:class:`_BandedKKT`);
+    the equality multipliers ``lam`` are recovered from the endpoint rows of the
+    stationarity condition at the end (``lam`` on input is not needed).
+    """
+    if type(nlp) is not NLP:  # another row layout (the stacked multi-robot NLP): general sparse path
+        return _newton_generic(nlp, z, active, lam, mu, max_steps=max_steps, tol=tol, max_move=max_move)
+    z = np.array(z, dtype=float)
+    z_start = z.copy()
+    active = np.asarray(active, dtype=int)
+    mu_full = np.zeros(nlp.m)
+    mu_full[active] = np.maximum(np.asarray(mu, dtype=float)[active], 0.0)
+    T, N = nlp.T, nlp.N
+    ends = np.array([0, N, T, N + T])  # A_eq's columns, in its row order
+    z[ends] = nlp.b_eq
+    kkt = _BandedKKT(nlp, active)
+    # evaluate only the active keep-out rows (a restricted view; speed rows are computed inline)
+    ev = nlp.restricted(kkt.ko) if kkt.ko.size else nlp
+    free = np.flatnonzero(kkt.zpos >= 0)
+    v = nlp.problem.v_max
+    mu_spd = mu_full[kkt.spd]
+    mu_ko = mu_full[T + kkt.ko]
+    steps = 0
+    lam_out = np.asarray(lam, dtype=float)
+    for steps in range(1, max_steps + 1):
+        R, C, V, Gz, Gv = kkt.assemble(nlp, z, mu_spd, mu_ko, ev)
+        mu_a = np.concatenate([mu_spd, mu_ko])
+        grad = nlp.gradient(z) + np.bincount(Gz.ravel(), weights=(Gv * mu_a[:, None]).ravel(), minlength=nlp.n)
+        t = kkt.spd
+        dx, dy = z[t + 1] - z[t], z[N + t + 1] - z[N + t]
+        g_spd = (dx * dx + dy * dy - v * v) / (2 * v)
+        g_ko = nlp.checks.R[kkt.ko] - ev.check_points(z)["dist"] if kkt.ko.size else np.zeros(0)
+        r = np.zeros(kkt.size)
+        r[kkt.zpos[free]] = grad[free]
+        r[kkt.mpos] = np.concatenate([g_spd, g_ko])
+        lam_out = -grad[ends]
+        if not (np.all(np.isfinite(r)) and np.all(np.isfinite(V))):
+            return PolishOutcome(False, z_start, lam_out, mu_full, steps, "non-finite KKT data", active)
+        if np.max(np.abs(r), initial=0.0) <= tol:
+            steps -= 1
+            break
+        try:
+            d = kkt.solve(R, C, V, -r)
+            Kd = np.bincount(R, weights=V * d[C], minlength=kkt.size)
+            if np.max(np.abs(Kd + r)) > 1e-6 * (1 + np.max(np.abs(r))):
+                raise np.linalg.LinAlgError("singular KKT matrix")
+        except (RuntimeError, np.linalg.LinAlgError, ValueError):
+            if kkt.size > 160:  # dense least squares only for small systems (cost is cubic: ~5 ms at 160)
+                return PolishOutcome(False, z_start, lam_out, mu_full, steps, "singular KKT matrix", active)
+            d = np.linalg.lstsq(kkt.dense(R, C, V), -r, rcond=None)[0]
+        z[free] += d[kkt.zpos[free]]
+        dm = d[kkt.mpos]
+        mu_spd = mu_spd + dm[: kkt.spd.size]
+        mu_ko = mu_ko + dm[kkt.spd.size :]
+        mu_full[kkt.spd] = mu_spd
+        mu_full[T + kkt.ko] = mu_ko
+        if max_move is not None and np.max(np.abs(z - z_start)) > max_move:
+            return PolishOutcome(False, z_start, lam_out, mu_full, steps, "Newton moved too far", active)
+        if not np.all(np.isfinite(z)):
+            return PolishOutcome(False, z_start, lam_out, mu_full, steps, "non-finite Newton step", active)
+    else:
+        return PolishOutcome(False, z, lam_out, mu_full, steps, "Newton did not converge", active)
+    return PolishOutcome(True, z, lam_out, mu_full, steps, "ok", active)
+
+
+def _newton_generic(
+    nlp: NLP,
+    z: np.ndarray,
+    active: np.ndarray,
+    lam: np.ndarray,
+    mu: np.ndarray,
+    *,
+    max_steps: int = 30,
+    tol: float = 1e-12,
+    max_move: float | None = None,
+) -> PolishOutcome:
+    """Newton on the KKT equations with a general sparse KKT matrix (any NLP with the
+    :class:`~scp_planner.nlp.NLP` interface, e.g. the stacked multi-robot one)."""
     z = np.array(z, dtype=float)
     lam = np.array(lam, dtype=float)
     mu_full = np.zeros(nlp.m)
