@@ -20,8 +20,8 @@ Finsler's lemma it makes the matrix definite for ``rho`` large enough, and it
 does not change the step along the active rows (only their multiplier shifts
 by ``rho * g``, which vanishes at the solution).  :func:`keepout_curvature`
 tries ``rho`` in :data:`RHO_GRID` and, failing those,
-scales ``M`` by ``theta = 1/2, 1/4, ...`` (banded Cholesky tests: linear in
-T); it returns ``None`` when even the smallest ``theta`` fails.  The fixed endpoints get a diagonal term ``E``
+scales ``M`` by ``theta = 1/2, 1/4, ...`` (Cholesky tests on band storage
+assembled straight from the rows' 4x4 blocks: linear in T); it returns ``None`` when even the smallest ``theta`` fails.  The fixed endpoints get a diagonal term ``E``
 that vanishes on the feasible set (``x_0 = start``, ``x_T = goal``) and keeps
 the whole matrix PSD, as Clarabel and OSQP require.
 
@@ -55,28 +55,50 @@ class Curvature:
 RHO_GRID = (1.0, 10.0, 100.0)
 
 
-def _interleave(N: int) -> np.ndarray:
-    """Order (x_0, y_0, x_1, y_1, ...) of the z indices: every block is banded in it."""
-    return np.stack([np.arange(N), N + np.arange(N)], axis=1).ravel()
+def _hf_triplets(nlp: NLP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The cost Hessian ``H_f`` as (row, col, value) triplets in z coordinates (cached on the NLP)."""
+    cached = nlp.__dict__.get("_hf_coo")
+    if cached is None:
+        H = sp.coo_matrix(nlp.H_f)
+        cached = (H.row.astype(np.int64), H.col.astype(np.int64), H.data.copy())
+        nlp._hf_coo = cached
+    return cached
 
 
-#: below this size the tests run on dense arrays (scipy.sparse bookkeeping costs more than the flops)
-DENSE_MAX = 80
+class _Band:
+    """Symmetric matrices on the interleaved order (x_0, y_0, x_1, y_1, ...) in LAPACK upper band
+    storage.  Every term here couples a waypoint with its neighbours only (the cost's second
+    differences reach two waypoints away), so the half-bandwidth is 5 whatever ``T``: assembling is
+    one ``bincount`` and a Cholesky test is linear in ``T``."""
+
+    U = 5
+
+    def __init__(self, N: int, free: bool):
+        self.N = N
+        pos = np.empty(2 * N, dtype=np.int64)
+        pos[:N] = 2 * np.arange(N)
+        pos[N:] = 2 * np.arange(N) + 1
+        if free:  # waypoints 1..T-1 only (the endpoints are fixed)
+            pos = pos - 2
+            pos[[0, N - 1, N, 2 * N - 1]] = -1
+            self.n = 2 * N - 4
+        else:
+            self.n = 2 * N
+        self.pos = pos
+
+    def upper(self, r: np.ndarray, c: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Band storage ``ab[U + i - j, j] = A[i, j]`` (i <= j) of the symmetric matrix with these triplets."""
+        i, j = self.pos[r], self.pos[c]
+        ok = (i >= 0) & (j >= 0) & (i <= j)
+        i, j, v = i[ok], j[ok], v[ok]
+        if np.any(j - i > self.U):  # pragma: no cover - the row structure guarantees the band
+            raise ValueError("curvature: entry outside the band")
+        n, U = self.n, self.U
+        return np.bincount((U + i - j) * n + j, weights=v, minlength=(U + 1) * n).reshape(U + 1, n)
 
 
-def _is_pd_banded(K) -> bool:
-    """Cholesky test of a symmetric banded matrix (already in banded order; dense arrays too)."""
-    if isinstance(K, np.ndarray):
-        try:
-            np.linalg.cholesky(K)
-        except np.linalg.LinAlgError:
-            return False
-        return True
-    Kc = sp.triu(K).tocoo()
-    u = int(np.max(Kc.col - Kc.row, initial=0))
-    n = K.shape[0]
-    ab = np.zeros((u + 1, n))
-    np.add.at(ab, (u + Kc.row - Kc.col, Kc.col), Kc.data)
+def _is_pd(ab: np.ndarray) -> bool:
+    """Cholesky test of a symmetric matrix in upper band storage."""
     try:
         sla.cholesky_banded(ab, lower=False, check_finite=False)
     except (np.linalg.LinAlgError, ValueError):
@@ -97,63 +119,57 @@ def keepout_curvature(nlp: NLP, z: np.ndarray, mu_obs: np.ndarray, *, min_theta:
         return None
     T, N, n = nlp.T, nlp.N, nlp.n
     k = np.flatnonzero(mu_obs > 0)
-    sub = nlp.restricted(k) if hasattr(nlp, "restricted") else None  # only the rows that contribute
-    if sub is not None:
-        M = (sub.lagrangian_hessian(z, np.concatenate([np.zeros(T), mu_obs[k]])) - nlp.H_f).tocsr()
-        dist = sub.check_points(z)["dist"]
-        G = sub.ineq_jac(z)[T:]
-    else:
-        M = (nlp.lagrangian_hessian(z, np.concatenate([np.zeros(T), mu_obs])) - nlp.H_f).tocsr()
-        dist = nlp.check_points(z)["dist"][k]
-        G = nlp.ineq_jac(z)[T + k]
-    M.eliminate_zeros()
-    if M.nnz == 0:
+    sub = nlp.restricted(k)  # only the rows that contribute
+    mk = mu_obs[k]
+    idx, Hloc = sub._keepout_local_hessians(z, np.arange(k.size))
+    geo = sub.check_points(z)
+    a, nrm, dist = geo["alpha"], geo["n"], geo["dist"]
+    g = np.stack([-(1 - a) * nrm[:, 0], -a * nrm[:, 0], -(1 - a) * nrm[:, 1], -a * nrm[:, 1]], axis=1)
+    # triplets (4x4 per row) of M = sum mu_k Hess g_k and of GG = G^T diag(w) G
+    rr = np.repeat(idx, 4, axis=1).ravel()
+    cc = np.tile(idx, (1, 4)).ravel()
+    mv = (mk[:, None, None] * Hloc).ravel()
+    if not np.any(mv != 0):
         return None
-    order = _interleave(N)
-    free = order[2:-2]  # waypoints 1..T-1 (endpoints are fixed)
-    H = nlp.H_f.tocsr()
     # normal-direction weights mu_k / dist_k: the same scale as the row's (tangential) curvature, so a
     # row about to leave the active set (mu_k -> 0) is not held in place by the term
-    wk = mu_obs[k] / np.maximum(dist, 1e-12)
-    GG = (G.T @ sp.diags(wk) @ G).tocsr()
-    dense = n <= DENSE_MAX
-    if dense:
-        Hd, Md, GGd = H.toarray(), M.toarray(), GG.toarray()
-        Hff, Mff, GGff = Hd[np.ix_(free, free)], Md[np.ix_(free, free)], GGd[np.ix_(free, free)]
-        eye = np.eye(free.size)
-    else:
-        Hff, Mff, GGff = H[free][:, free], M[free][:, free], GG[free][:, free]
-        eye = sp.eye(free.size)
-    hscale = float(np.max(np.abs(Hff.diagonal()), initial=1.0))
+    wk = mk / np.maximum(dist, 1e-12)
+    gv = (wk[:, None, None] * g[:, :, None] * g[:, None, :]).ravel()
+    hr, hc, hv = _hf_triplets(nlp)
+    bf = _Band(N, free=True)
+    abH, abM, abG = bf.upper(hr, hc, hv), bf.upper(rr, cc, mv), bf.upper(rr, cc, gv)
+    hscale = float(np.max(np.abs(abH[_Band.U]), initial=1.0))
     shift = margin * hscale
+    abH[_Band.U] -= shift
     theta, rho, found = 1.0, 0.0, False
     while theta >= min_theta and not found:
         for rho in RHO_GRID:
-            K = Hff + theta * Mff + rho * GGff - shift * eye
-            if _is_pd_banded(K if dense else K.tocsr()):
+            if _is_pd(abH + theta * abM + rho * abG):
                 found = True
                 break
         else:
             theta *= 0.5
     if not found:
         return None
-    M = theta * M + rho * GG
+    qr, qc, qv = np.concatenate([rr, rr]), np.concatenate([cc, cc]), np.concatenate([theta * mv, rho * gv])
     # endpoint term: zero on the feasible set, large enough that the full matrix is PSD
     ends = np.array([0, T, N, N + T])
-    base = float(np.max(np.abs(H.diagonal()), initial=1.0) + np.max(np.abs(M.diagonal()), initial=0.0))
+    ba = _Band(N, free=False)
+    abQ = ba.upper(qr, qc, qv)
+    abF = ba.upper(hr, hc, hv) + abQ
+    abF[_Band.U] += shift
+    base = float(np.max(np.abs(nlp.H_f.diagonal()), initial=1.0) + np.max(np.abs(abQ[_Band.U]), initial=0.0))
+    diag_end = ba.pos[ends]
     for cap in (10.0 * base, 1e3 * base, 1e5 * base):
-        E = sp.csr_matrix((np.full(4, cap), (ends, ends)), shape=(n, n))
-        Q = (M + E).tocsr()
-        if dense:
-            ok = _is_pd_banded(Hd + Q.toarray() + shift * np.eye(n))
-        else:
-            ok = _is_pd_banded((H[order][:, order] + Q[order][:, order] + shift * sp.eye(n)).tocsr())
-        if ok:
+        trial = abF.copy()
+        trial[_Band.U, diag_end] += cap
+        if _is_pd(trial):
             break
     else:
         return None
-    rows = int(np.count_nonzero(mu_obs > 0))
-    return Curvature(Q=Q, theta=theta, rows=rows, rho=rho)
+    Q = sp.csr_matrix((np.concatenate([qv, np.full(4, cap)]), (np.concatenate([qr, ends]), np.concatenate([qc, ends]))),
+                      shape=(n, n))
+    return Curvature(Q=Q, theta=theta, rows=int(k.size), rho=rho)
 
 
 __all__ = ["Curvature", "keepout_curvature"]

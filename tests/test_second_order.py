@@ -39,6 +39,17 @@ def test_curvature_term_keeps_the_subproblem_convex(name, steps, n_obs):
     # the keep-out part is the Lagrangian curvature: negative along some tangent direction
     M = (nlp.lagrangian_hessian(z, np.concatenate([np.zeros(nlp.T), mu])) - nlp.H_f).toarray()
     assert np.linalg.eigvalsh(M).min() < 0
+    # Q off the endpoints is exactly theta * M + rho * G^T diag(mu/dist) G, rebuilt here from the NLP's
+    # own sparse Hessian and Jacobian (the module assembles it in band storage, separately)
+    k = mu > 0
+    G = nlp.ineq_jac(z)[nlp.T:].toarray()[k]
+    wk = mu[k] / nlp.check_points(z)["dist"][k]
+    ref = curv.theta * M + curv.rho * (G.T * wk) @ G
+    ends = [0, nlp.T, nlp.N, nlp.N + nlp.T]
+    off = np.ones_like(Q, dtype=bool)
+    off[ends, ends] = False
+    assert np.max(np.abs(Q - ref)[off]) <= 1e-12 * max(1.0, np.max(np.abs(ref)))
+    assert np.all(np.diag(Q)[ends] - np.diag(ref)[ends] > 0)  # the endpoint term is a positive diagonal
 
 
 def test_no_curvature_without_positive_multipliers():
@@ -117,3 +128,38 @@ def test_restricted_view_is_the_row_subset_and_polish_agrees():
     if a.ok:
         assert np.max(np.abs(a.z - b.z)) <= 1e-9
         assert a.mu.size == nlp.m and np.max(np.abs(a.mu - b.mu)) <= 1e-7 * max(1.0, np.max(b.mu))
+
+
+def test_banded_newton_matches_the_general_sparse_newton():
+    from scp_planner.polish import _newton_generic, newton_kkt
+
+    pb = make_scene(60, 10, 1)[0]
+    nlp = NLP(pb)
+    z = pb.pack(solve_scp(pb, max_iterations=8, polish_kkt=False).trajectory)
+    res = solve_scp(pb)
+    act = np.flatnonzero(nlp.ineq(pb.pack(res.trajectory)) >= -1e-9)
+    mu = res.kkt.mu
+    a = newton_kkt(nlp, z, act, np.zeros(4), mu, max_move=1.0)
+    b = _newton_generic(nlp, z, act, np.zeros(4), mu, max_move=1.0)
+    assert a.ok and b.ok
+    assert np.max(np.abs(a.z - b.z)) <= 1e-9
+    assert np.max(np.abs(a.mu - b.mu)) <= 1e-7 * max(1.0, np.max(np.abs(b.mu)))
+    assert np.max(np.abs(a.lam - b.lam)) <= 1e-7 * max(1.0, np.max(np.abs(b.lam)))
+    # and the point is a KKT point of its active set to Newton's tolerance
+    rep = certify(nlp, a.z, a.lam, a.mu)
+    assert rep.stationarity <= 1e-10 and rep.primal_feasibility <= 1e-9
+
+
+def test_obstacle_free_box_round_is_exact_and_stays_outside_the_disks():
+    pb = make_scene(100, 1, 0)[0]
+    nlp = NLP(pb)
+    res = solve_scp(pb, store_iterates=True)
+    assert res.status.value == "converged"
+    dist = float(np.hypot(pb.goal[0] - pb.start[0], pb.goal[1] - pb.start[1]))
+    h0 = res.history[0]
+    # the sine guess is clear of the disk: round 1 uses the widest box no checked point can leave clear
+    assert h0["trust_radius"] > 2 * dist / pb.steps
+    assert h0["keepout_rows_kept"] == 0
+    assert abs(h0["ratio"] - 1.0) <= 1e-6  # the model is the problem inside that box
+    z1 = pb.pack(np.asarray(h0["iterate"]))
+    assert np.max(nlp.ineq(z1)[nlp.T:]) < 0  # every checked point still outside the disk
