@@ -25,6 +25,8 @@ inflated obstacle, so they carry no keep-out rows.
 
 from __future__ import annotations
 
+import functools
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -42,6 +44,15 @@ def difference_matrices(T: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
     else:
         D2 = sp.csr_matrix((0, n))
     return D1, D2
+
+
+@functools.lru_cache(maxsize=32)
+def _cost_matrices(T: int, beta: float) -> tuple[sp.csr_matrix, sp.csr_matrix, sp.csr_matrix, sp.csr_matrix]:
+    """``D1, D2, Q = D1^T D1 + beta D2^T D2`` and the cost Hessian ``H_f = diag(2Q, 2Q)``
+    (cached per ``(T, beta)``: a sweep or a global search builds many NLPs of one shape)."""
+    D1, D2 = difference_matrices(T)
+    Q = (D1.T @ D1 + beta * (D2.T @ D2)).tocsr()
+    return D1, D2, Q, sp.block_diag([2 * Q, 2 * Q], format="csr")
 
 
 @dataclass(frozen=True)
@@ -102,12 +113,8 @@ class NLP:
         self.T = T
         self.N = T + 1
         self.n = 2 * self.N
-        D1, D2 = difference_matrices(T)
-        Q = (D1.T @ D1 + problem.beta * (D2.T @ D2)).tocsr()
-        self.Q = Q
-        self.H_f = sp.block_diag([2 * Q, 2 * Q], format="csr")  # Hessian of f
-        self.D1 = D1
-        self.D2 = D2
+        # shared by every NLP of the same (T, beta): treat as read-only
+        self.D1, self.D2, self.Q, self.H_f = _cost_matrices(T, float(problem.beta))
         self.checks = build_checks(problem)
         obs = problem.obstacles
         self._c0 = np.array([o.center for o in obs]).reshape(-1, 2)
@@ -248,8 +255,32 @@ class NLP:
         return labels
 
     # ----------------------------------------------------------- Lagrangian
+    def ineq_jac_t_dot(self, z: np.ndarray, mu: np.ndarray) -> np.ndarray:
+        """``ineq_jac(z).T @ mu`` without forming the Jacobian (each row touches 4 coordinates)."""
+        T, N = self.T, self.N
+        mu = np.asarray(mu, dtype=float)
+        x, y = z[:N], z[N:]
+        v = self.problem.v_max
+        ms = mu[:T] / v
+        dx, dy = np.diff(x) * ms, np.diff(y) * ms
+        out = np.zeros(self.n)
+        out[1:N] += dx
+        out[: N - 1] -= dx
+        out[N + 1 :] += dy
+        out[N : 2 * N - 1] -= dy
+        if self.checks.size:
+            geo = self.check_points(z)
+            a, n = geo["alpha"], geo["n"]
+            mk = mu[T:]
+            idx = np.concatenate([geo["i0"], geo["i1"], N + geo["i0"], N + geo["i1"]])
+            vals = np.concatenate([-(1 - a) * n[:, 0] * mk, -a * n[:, 0] * mk, -(1 - a) * n[:, 1] * mk, -a * n[:, 1] * mk])
+            out += np.bincount(idx, weights=vals, minlength=self.n)
+        return out
+
     def lagrangian_gradient(self, z: np.ndarray, lam: np.ndarray, mu: np.ndarray) -> np.ndarray:
-        return self.gradient(z) + self.A_eq.T @ lam + self.ineq_jac(z).T @ mu
+        r = self.gradient(z) + self.ineq_jac_t_dot(z, mu)
+        r[[0, self.N, self.T, self.N + self.T]] += np.asarray(lam, dtype=float)  # A_eq's columns, in its row order
+        return r
 
     def lagrangian_hessian(self, z: np.ndarray, mu: np.ndarray) -> sp.csr_matrix:
         """Hessian of L in z (equalities are linear).  Keep-out rows: analytic at

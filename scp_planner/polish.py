@@ -96,6 +96,9 @@ def solve_kkt(K: sp.spmatrix, rhs: np.ndarray, *, max_band: int = 400) -> np.nda
 def equality_multipliers(nlp: NLP, z: np.ndarray, mu: np.ndarray) -> np.ndarray:
     """Least-squares ``lam`` for given ``mu``: ``min ||grad f + A^T lam + G^T mu||`` (A has 4 rows)."""
     A = nlp.eq_jac()
+    if type(nlp) is NLP:  # A selects the four endpoint coordinates: A A^T = I
+        r = nlp.gradient(z) + nlp.ineq_jac_t_dot(z, mu)
+        return -r[[0, nlp.N, nlp.T, nlp.N + nlp.T]]
     r = nlp.gradient(z) + nlp.ineq_jac(z).T @ np.asarray(mu, dtype=float)
     AAt = (A @ A.T).toarray()
     return np.linalg.solve(AAt, -(A @ r))
