@@ -363,6 +363,14 @@ class _Layout:
             self.obs_row_mask[self.lobs_row] = True
             self.obs_col_mask[self.obs_col] = True
         self.n_nonneg_fixed = self.n_nonneg - 2 * m
+        # CSC view of A's pattern for the solver: csc data = csr data[csc_perm] (Clarabel and OSQP take CSC)
+        probe = sp.csr_matrix((np.arange(A.nnz, dtype=float), A.indices, A.indptr), shape=A.shape).tocsc()
+        probe.sort_indices()
+        self.csc_perm = probe.data.astype(np.int64)
+        self.csc_indices, self.csc_indptr = probe.indices.astype(np.int64), probe.indptr.astype(np.int64)
+        self.csc_col_of_entry = np.repeat(np.arange(ncol), np.diff(self.csc_indptr))
+        if m and np.any(np.diff(P.indptr)[self.obs_col]):
+            raise _LayoutError("the cost touches keep-out slack columns")
 
     def bind(self, nlp: NLP) -> _Layout:
         """A per-problem copy: start, goal and ``v_max`` written into its own ``b``,
@@ -561,7 +569,10 @@ class ConvexSubproblem:
             b[L.b_rhs_pos] = L.b_rhs_sign * d.rhs
             b[L.b_lobs_pos] = 0.0
             c[L.c_obs_pos] = d.weight
+        csc_data = A.data[L.csc_perm]
         if L.m and not np.all(d.keep):
+            # drop the screened rows (keep-out row + slack bound row) and their slack columns on the CSC
+            # arrays directly: a slack column has entries only in its own two rows, and the cost none
             drop = ~d.keep
             row_keep = np.ones(L.nrow, dtype=bool)
             row_keep[L.obs_row[drop]] = False
@@ -570,14 +581,21 @@ class ConvexSubproblem:
             col_keep[L.obs_col[drop]] = False
             rows = np.flatnonzero(row_keep)
             cols = np.flatnonzero(col_keep)
-            As = A[rows]
+            rowmap = np.full(L.nrow, -1, dtype=np.int64)
+            rowmap[rows] = np.arange(rows.size)
+            ent = row_keep[L.csc_indices]
+            counts = np.bincount(L.csc_col_of_entry[ent], minlength=L.ncol)[cols]
+            As = sp.csc_matrix((csc_data[ent], rowmap[L.csc_indices[ent]], np.concatenate([[0], np.cumsum(counts)])),
+                               shape=(rows.size, cols.size))
             colmap = np.full(L.ncol, -1, dtype=np.int64)
             colmap[cols] = np.arange(cols.size)
-            As = sp.csr_matrix((As.data, colmap[As.indices], As.indptr), shape=(rows.size, cols.size))
-            Ps = P[cols][:, cols] if P.nnz else sp.csc_matrix((cols.size, cols.size))
+            P = sp.csc_matrix(P)
+            Ps = sp.csc_matrix((P.data, colmap[P.indices], np.concatenate([P.indptr[cols], [P.nnz]])),
+                               shape=(cols.size, cols.size))
             n_nonneg = L.n_nonneg - 2 * int(drop.sum())
-            return Ps.tocsc(), c[cols], As.tocsc(), b[rows], n_nonneg, rows, cols
-        return P, c, A.tocsc(), b, L.n_nonneg, None, None
+            return Ps, c[cols], As, b[rows], n_nonneg, rows, cols
+        Af = sp.csc_matrix((csc_data, L.csc_indices, L.csc_indptr), shape=A.shape)
+        return P, c, Af, b, L.n_nonneg, None, None
 
     def _solve_direct(self, name: str, opts: dict) -> SubproblemSolution:
         L, d = self.layout, self.data
