@@ -364,6 +364,8 @@ class _Layout:
             self.obs_col_mask[self.obs_col] = True
         self.n_nonneg_fixed = self.n_nonneg - 2 * m
         # CSC view of A's pattern for the solver: csc data = csr data[csc_perm] (Clarabel and OSQP take CSC)
+        Pc = P.tocoo()
+        self.P_triplets = (Pc.row.astype(np.int64), Pc.col.astype(np.int64), Pc.data.copy())
         probe = sp.csr_matrix((np.arange(A.nnz, dtype=float), A.indices, A.indptr), shape=A.shape).tocsc()
         probe.sort_indices()
         self.csc_perm = probe.data.astype(np.int64)
@@ -531,11 +533,13 @@ class ConvexSubproblem:
         if curvature is not None:
             L = self.layout
             zc = np.concatenate([L.xcol, L.ycol])
-            Q = sp.coo_matrix(curvature.Q)
-            up = Q.row <= Q.col
-            Qc = sp.csc_matrix((Q.data[up], (zc[Q.row[up]], zc[Q.col[up]])), shape=L.P.shape)
-            self.data.extra.update({"Q": curvature.Q, "P": (L.P + Qc).tocsc(), "q_add": zc,
-                                    "q_val": -(curvature.Q @ z_ref), "z_ref": z_ref.copy()})
+            qr, qc, qv = curvature.triplets
+            up = qr <= qc  # P is stored as its upper triangle
+            pr, pc, pv = L.P_triplets
+            P = sp.csc_matrix((np.concatenate([pv, qv[up]]), (np.concatenate([pr, zc[qr[up]]]), np.concatenate([pc, zc[qc[up]]]))),
+                              shape=L.P.shape)
+            self.data.extra.update({"curvature": curvature, "P": P, "q_add": zc,
+                                    "q_val": -curvature.matvec(z_ref), "z_ref": z_ref.copy()})
 
     # ------------------------------------------------------------------ solve
     def solve(self, solver: str | None = None, options: dict | None = None) -> SubproblemSolution:
@@ -663,9 +667,8 @@ class ConvexSubproblem:
         np.add.at(d_spd, L.spd_which, np.maximum(zf[L.spd_rows], 0.0) if self.qp_form else zf[L.spd_rows])
         d_spd = np.maximum(d_spd, 0.0)
         model = self.nlp.objective(z) + d.weight * (float(s_spd.sum()) + float(s_obs.sum()))
-        if "Q" in d.extra:
-            dz = z - d.extra["z_ref"]
-            model += 0.5 * float(dz @ (d.extra["Q"] @ dz))
+        if "curvature" in d.extra:
+            model += 0.5 * d.extra["curvature"].quad(z - d.extra["z_ref"])
         wall = time.perf_counter() - t0
         if not np.isfinite(model):
             return SubproblemSolution(False, "nonfinite", None, None, None, np.nan, None, None, solve_time, wall, name)

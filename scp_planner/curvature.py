@@ -38,17 +38,33 @@ import numpy as np
 import scipy.linalg as sla
 import scipy.sparse as sp
 
-from .nlp import NLP
+from .nlp import NLP, cost_hessian_triplets
 
 
 @dataclass
 class Curvature:
-    """``Q`` (n x n, symmetric, in z = [x; y] coordinates) and the scale that made it convex."""
+    """``Q`` (n x n, symmetric, in z = [x; y] coordinates) and the scale that made it convex.
 
-    Q: sp.csr_matrix
+    ``rows, cols, vals`` are ``Q``'s triplets (duplicates summed); ``Q`` itself is built on demand."""
+
     theta: float
     rows: int  # keep-out rows with a positive multiplier that contributed
     rho: float = 0.0  # weight of the normal-direction term rho * G_A^T W G_A (see keepout_curvature)
+    triplets: tuple = ()
+    n: int = 0
+
+    @property
+    def Q(self) -> sp.csr_matrix:
+        r, c, v = self.triplets
+        return sp.csr_matrix((v, (r, c)), shape=(self.n, self.n))
+
+    def matvec(self, x: np.ndarray) -> np.ndarray:
+        r, c, v = self.triplets
+        return np.bincount(r, weights=v * x[c], minlength=self.n)
+
+    def quad(self, x: np.ndarray) -> float:
+        r, c, v = self.triplets
+        return float(np.sum(v * x[r] * x[c]))
 
 
 #: multiples of the rows' own curvature scale tried for the normal-direction term
@@ -56,13 +72,8 @@ RHO_GRID = (1.0, 10.0, 100.0)
 
 
 def _hf_triplets(nlp: NLP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The cost Hessian ``H_f`` as (row, col, value) triplets in z coordinates (cached on the NLP)."""
-    cached = nlp.__dict__.get("_hf_coo")
-    if cached is None:
-        H = sp.coo_matrix(nlp.H_f)
-        cached = (H.row.astype(np.int64), H.col.astype(np.int64), H.data.copy())
-        nlp._hf_coo = cached
-    return cached
+    """The cost Hessian ``H_f`` as (row, col, value) triplets in z coordinates."""
+    return cost_hessian_triplets(nlp.T, float(nlp.problem.beta))
 
 
 class _Band:
@@ -167,9 +178,8 @@ def keepout_curvature(nlp: NLP, z: np.ndarray, mu_obs: np.ndarray, *, min_theta:
             break
     else:
         return None
-    Q = sp.csr_matrix((np.concatenate([qv, np.full(4, cap)]), (np.concatenate([qr, ends]), np.concatenate([qc, ends]))),
-                      shape=(n, n))
-    return Curvature(Q=Q, theta=theta, rows=int(k.size), rho=rho)
+    trip = (np.concatenate([qr, ends]), np.concatenate([qc, ends]), np.concatenate([qv, np.full(4, cap)]))
+    return Curvature(theta=theta, rows=int(k.size), rho=rho, triplets=trip, n=n)
 
 
 __all__ = ["Curvature", "keepout_curvature"]

@@ -26,7 +26,6 @@ inflated obstacle, so they carry no keep-out rows.
 from __future__ import annotations
 
 import functools
-
 from dataclasses import dataclass
 
 import numpy as np
@@ -53,6 +52,23 @@ def _cost_matrices(T: int, beta: float) -> tuple[sp.csr_matrix, sp.csr_matrix, s
     D1, D2 = difference_matrices(T)
     Q = (D1.T @ D1 + beta * (D2.T @ D2)).tocsr()
     return D1, D2, Q, sp.block_diag([2 * Q, 2 * Q], format="csr")
+
+
+@functools.lru_cache(maxsize=32)
+def _endpoint_matrix(T: int) -> sp.csr_matrix:
+    """``A_eq`` (4 x 2(T+1)): rows x_0, y_0, x_T, y_T (cached per ``T``; read-only)."""
+    N = T + 1
+    return sp.csr_matrix((np.ones(4), ([0, 1, 2, 3], [0, N, T, N + T])), shape=(4, 2 * N))
+
+
+@functools.lru_cache(maxsize=32)
+def cost_hessian_triplets(T: int, beta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``H_f`` as (row, col, value) triplets in z coordinates (cached per ``(T, beta)``; read-only)."""
+    H = sp.coo_matrix(_cost_matrices(T, beta)[3])
+    out = (H.row.astype(np.int64), H.col.astype(np.int64), H.data.copy())
+    for a in out:
+        a.flags.writeable = False
+    return out
 
 
 @dataclass(frozen=True)
@@ -120,9 +136,7 @@ class NLP:
         self._c0 = np.array([o.center for o in obs]).reshape(-1, 2)
         self._vel = np.array([o.velocity for o in obs]).reshape(-1, 2)
         # equality constraints: x_0, y_0, x_T, y_T
-        rows = [0, 1, 2, 3]
-        cols = [0, self.N, T, self.N + T]
-        self.A_eq = sp.csr_matrix((np.ones(4), (rows, cols)), shape=(4, self.n))
+        self.A_eq = _endpoint_matrix(T)
         self.b_eq = np.array([problem.start[0], problem.start[1], problem.goal[0], problem.goal[1]])
         self.n_speed = T
         self.m = T + self.checks.size

@@ -21,7 +21,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
-from .nlp import NLP
+from .nlp import NLP, cost_hessian_triplets
 
 
 @dataclass
@@ -88,7 +88,8 @@ def solve_kkt(K: sp.spmatrix, rhs: np.ndarray, *, max_band: int = 400) -> np.nda
             dp = sla.solve_banded((band, band), ab, rhs[perm], check_finite=False)
         d = np.empty(n)
         d[perm] = dp
-    if not np.all(np.isfinite(d)):
+    # a singular matrix does not always give an exact zero pivot in floating point: also demand a residual
+    if not np.all(np.isfinite(d)) or np.max(np.abs(K @ d - rhs), initial=0.0) > 1e-6 * (1.0 + np.max(np.abs(rhs), initial=0.0)):
         raise np.linalg.LinAlgError("singular KKT matrix")
     return d
 
@@ -144,13 +145,8 @@ class _BandedKKT:
         self.mpos = off[anchor] + interior[anchor] + rank  # (spd rows, then keep-out rows)
         self.n_mult = anchor.size
         # constant part: the cost Hessian 2Q on x and on y, restricted to free coordinates
-        Q = sp.coo_matrix(nlp.Q)
-        ri, ci, vi = [], [], []
-        for o in (0, N):
-            ri.append(zpos[o + Q.row])
-            ci.append(zpos[o + Q.col])
-            vi.append(2.0 * Q.data)
-        ri, ci, vi = np.concatenate(ri), np.concatenate(ci), np.concatenate(vi)
+        hr, hc, hv = cost_hessian_triplets(T, float(nlp.problem.beta))
+        ri, ci, vi = zpos[hr], zpos[hc], hv
         keep = (ri >= 0) & (ci >= 0)
         self.c_rows, self.c_cols, self.c_vals = ri[keep], ci[keep], vi[keep]
         # speed rows: gradient entries on (x_t, x_t+1, y_t, y_t+1) and Hessian (1/v)[[1,-1],[-1,1]] per axis
