@@ -372,11 +372,83 @@ def min_speed_lower_bound(problem: Problem, tol: float = 1e-10) -> float:
     return lo
 
 
+def _arc_clear(c: np.ndarray, r: float, a0: float, sweep: float, C: np.ndarray, Rr: np.ndarray) -> bool:
+    """True when the arc of circle (c, r) from angle ``a0`` through signed ``sweep`` enters none of the
+    disks (C, Rr) -- exact angular intervals, with a tolerance that errs towards *not* clear."""
+    if C.shape[0] == 0:
+        return True
+    Dv = C - c
+    D = np.hypot(Dv[:, 0], Dv[:, 1])
+    Rs = Rr * (1 + 1e-9) + 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kappa = (r * r + D * D - Rs * Rs) / (2 * r * D)
+    if np.any(D + r <= Rs):  # the whole circle lies inside another disk
+        return False
+    hit = kappa < 1.0
+    if not np.any(hit):
+        return True
+    half = np.arccos(np.clip(kappa[hit], -1.0, 1.0))
+    lo = np.arctan2(Dv[hit, 1], Dv[hit, 0]) - half
+    s0, ln = (a0, sweep) if sweep > 0 else (a0 + sweep, -sweep)
+    return not bool(np.any(((lo - s0) % _TWO_PI < ln) | ((s0 - lo) % _TWO_PI < 2 * half)))
+
+
+def detour_length(start, goal, disks: list[Disk]) -> float | None:
+    """Length of an explicit collision-free path: the straight line, going round every disk it
+    crosses along that disk's shorter clear arc -- or ``None`` when this simple construction does
+    not give a clear path (crossed disks overlap along the line, an arc meets another disk, or an
+    endpoint lies in a disk).  An upper bound on the shortest path length ``L``."""
+    s, g = np.asarray(start, float), np.asarray(goal, float)
+    d = g - s
+    dd = float(d @ d)
+    total = math.sqrt(dd)
+    if not disks:
+        return total
+    if dd == 0.0:
+        return None
+    C = np.array([k.center for k in disks], dtype=float).reshape(-1, 2)
+    Rr = np.array([k.radius for k in disks], dtype=float)
+    w = C - s
+    tc = (w @ d) / dd  # foot of each centre on the line, as a fraction
+    h2 = np.einsum("ij,ij->i", w, w) - tc * tc * dd  # squared distance centre -> line
+    cross = np.flatnonzero(h2 < Rr * Rr)
+    if cross.size == 0:
+        return total
+    half = np.sqrt(np.maximum(Rr[cross] ** 2 - h2[cross], 0.0)) / math.sqrt(dd)
+    t1, t2 = tc[cross] - half, tc[cross] + half
+    if np.any(t1 <= 0.0) or np.any(t2 >= 1.0):
+        return None  # the line starts or ends inside a disk (or the chord reaches past an endpoint)
+    order = np.argsort(t1)
+    if np.any(t1[order][1:] <= t2[order][:-1]):
+        return None  # overlapping crossings: the simple detour does not apply
+    for k in order:
+        j = int(cross[k])
+        c, r = C[j], float(Rr[j])
+        p1, p2 = s + t1[k] * d, s + t2[k] * d
+        a1 = math.atan2(p1[1] - c[1], p1[0] - c[0])
+        a2 = math.atan2(p2[1] - c[1], p2[0] - c[0])
+        ccw = (a2 - a1) % _TWO_PI
+        others = np.arange(C.shape[0]) != j
+        best = None
+        for sweep in sorted((ccw, ccw - _TWO_PI), key=abs):
+            if _arc_clear(c, r, a1, sweep, C[others], Rr[others]):
+                best = abs(sweep) * r
+                break
+        if best is None:
+            return None
+        total += best - float(np.hypot(*(p2 - p1)))
+    return total
+
+
 def length_certificate(problem: Problem) -> dict | None:
     """Infeasibility certificate ``T * v_max < L`` (or ``None`` when it does not apply)."""
     T, v = problem.steps, problem.v_max
     reach = T * v
     if not problem.obstacles:
+        return None
+    # an explicit clear path no longer than the reach proves L <= reach: no certificate, and no graph
+    W = detour_length(problem.start, problem.goal, bound_disks(problem))
+    if W is not None and W <= reach:
         return None
     L = shortest_length(problem)
     if not reach < L * (1 - 1e-12):

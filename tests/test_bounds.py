@@ -8,9 +8,12 @@ import pytest
 
 from scp_planner import api
 from scp_planner.bounds import (
+    Disk,
     bound_disks,
     build_tangent_graph,
+    detour_length,
     infeasibility_certificate,
+    length_certificate,
     lower_bound,
     min_speed_lower_bound,
     shortest_length,
@@ -105,3 +108,35 @@ def test_cli_exit_code_1_with_certificate(capsys):
     out = capsys.readouterr().out
     assert "infeasible" in out and "certificate" in out
     assert main(["solve", "--scenario", "baseline", "--v-max", "2.4"]) == 1
+
+
+def test_detour_length_is_an_upper_bound_on_the_shortest_path_over_random_disk_soups():
+    rng = np.random.default_rng(11)
+    used = 0
+    for _ in range(150):
+        n = int(rng.integers(1, 12))
+        disks = [Disk(k, tuple(rng.uniform(1, 9, 2)), float(rng.uniform(0.2, 1.8))) for k in range(n)]
+        if any(math.hypot(d.center[0] - p[0], d.center[1] - p[1]) <= d.radius for d in disks for p in ((0, 0), (10, 10))):
+            continue
+        W = detour_length((0, 0), (10, 10), disks)
+        L, pieces = shortest_path(build_tangent_graph((0, 0), (10, 10), disks, label_centers=np.zeros((0, 2))))
+        if W is None:
+            continue
+        used += 1
+        # an explicit clear path is never shorter than the exact shortest one, and at least the straight line
+        assert W >= L * (1 - 1e-9)
+        assert W >= math.hypot(10, 10) * (1 - 1e-12)
+        if L == pytest.approx(math.hypot(10, 10), rel=1e-12):
+            assert W == pytest.approx(L, rel=1e-12)  # nothing crossed: the line itself
+    assert used >= 40  # the construction applies often enough to matter
+
+
+def test_detour_shortcut_gives_the_same_certificate_decision_as_the_graph():
+    rng = np.random.default_rng(3)
+    for _ in range(60):
+        pb = random_scene(rng, obstacles=(1, 10))
+        for v in (0.8, 1.0, 1.3):
+            q = pb.with_(v_max=v * math.hypot(pb.goal[0] - pb.start[0], pb.goal[1] - pb.start[1]) / pb.steps * 1.2)
+            L = shortest_length(q)
+            cert = length_certificate(q)
+            assert (cert is not None) == (q.steps * q.v_max < L * (1 - 1e-12))
