@@ -157,12 +157,25 @@ class NLP:
 
     # ----------------------------------------------------------- objective
     def objective(self, z: np.ndarray) -> float:
-        x, y = z[: self.N], z[self.N :]
-        return float(x @ (self.Q @ x) + y @ (self.Q @ y))
+        """``sum ||d_t||^2 + beta sum ||a_t||^2`` (= ``x^T Q x + y^T Q y``), by differences."""
+        P = np.asarray(z, dtype=float).reshape(2, self.N)
+        d1 = np.diff(P, axis=1)
+        J = float(np.einsum("ij,ij->", d1, d1))
+        if self.T >= 2 and self.problem.beta:
+            d2 = np.diff(d1, axis=1)
+            J += float(self.problem.beta) * float(np.einsum("ij,ij->", d2, d2))
+        return J
 
     def gradient(self, z: np.ndarray) -> np.ndarray:
-        x, y = z[: self.N], z[self.N :]
-        return np.concatenate([2 * (self.Q @ x), 2 * (self.Q @ y)])
+        """``2 Q x, 2 Q y`` by differences: ``D^T v`` is minus the difference of ``v`` padded with zeros."""
+        P = np.asarray(z, dtype=float).reshape(2, self.N)
+        d1 = np.diff(P, axis=1)
+        pad = np.zeros((2, 1))
+        g = -np.diff(np.hstack([pad, d1, pad]), axis=1)
+        if self.T >= 2 and self.problem.beta:
+            d2 = np.diff(d1, axis=1)
+            g += float(self.problem.beta) * np.diff(np.hstack([pad, pad, d2, pad, pad]), n=2, axis=1)
+        return 2.0 * g.ravel()
 
     def hessian(self) -> sp.csr_matrix:
         return self.H_f
