@@ -41,7 +41,9 @@ of Python per round.  So instead:
 slack) by every point of the trust box, so it is redundant in this round's
 subproblem; the row, its slack column and the slack's bound row are dropped
 from the data handed to the solver (multiplier 0).  The subproblem's solution
-set is unchanged.
+set is unchanged.  The drop works on CSC arrays precomputed with the layout (a
+slack column has entries only in its own two rows, and the cost none), so a
+round costs a few numpy gathers, not ``scipy.sparse`` slicing.
 
 *Layout cache*: the compiled data depend only on the problem's *structure*
 (:func:`layout_key`: steps, beta, the segment of every keep-out row, SOC or

@@ -10,6 +10,11 @@ steps with quadratic convergence -- this removes the linear tail of SCP and
 brings stationarity to ~1e-12.  The result is accepted only if every
 multiplier is >= 0 and every inactive row stays feasible; otherwise rows
 with negative multipliers are dropped / violated rows added and it retries.
+
+For the single-robot NLP the KKT matrix is assembled straight into LAPACK band
+storage (:class:`_BandedKKT`: unknowns ordered along the path, endpoints fixed,
+no ``scipy.sparse`` per step); other NLPs (the stacked multi-robot one) use a
+general sparse KKT matrix with a reverse Cuthill-McKee banded solve.
 """
 
 from __future__ import annotations

@@ -11,6 +11,10 @@ Lagrangian curvature, which makes the round an SQP step -- see
 
 Accept if ``rho > eta0``; shrink the radius (x ``shrink``) if ``rho < eta1`` or
 rejected; grow it (x ``grow``) if ``rho > eta2`` and the step reached the box.
+A round whose iterate is clear of every disk uses the larger of the radius and
+the *obstacle-free box* (half-width ``min_k (dist_k - R_k) / sqrt(2)``: no checked
+point can reach a disk inside it, so every keep-out row is screened out and the
+model *is* the problem there); the radius itself keeps its own history.
 The penalty ``w`` (relative to the cost-gradient scale ``max(1, ||grad J(z0)||_inf)``)
 is raised x10 whenever a round ends with positive slack although the trust
 region did not limit the step (or the iterate stalled); stalled at
