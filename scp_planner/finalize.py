@@ -27,6 +27,7 @@ def finalize(
     info: dict,
     lam: np.ndarray | None = None,
     mu: np.ndarray | None = None,
+    own_report: KKTReport | None = None,
 ) -> Result:
     """Check the point independently and demote the status when it fails.
 
@@ -35,7 +36,10 @@ def finalize(
     given, else estimated ones) are <= ``kkt_tol`` and the speeds and clearances
     recomputed by :mod:`scp_planner.metrics` (separate code from the NLP) agree;
     otherwise it becomes ``not_converged`` with the reason in the message.  A
-    non-finite point is always ``solver_error``.
+    non-finite point is always ``solver_error``.  ``own_report`` is the method's own
+    :func:`~scp_planner.kkt.certify` of exactly ``(z, lam, mu)`` when it already has one (the
+    same deterministic computation, not repeated); the estimated-multiplier check and the
+    metrics cross-check are always computed here.
     """
     z = np.asarray(z, dtype=float)
     P = problem.unpack(z)
@@ -46,7 +50,12 @@ def finalize(
         message += " -- the returned point is not finite"
     with np.errstate(all="ignore"):
         est = _certify_or_none(nlp, z, None, None)
-        own = _certify_or_none(nlp, z, lam, mu) if lam is not None and mu is not None else None
+        if lam is None or mu is None:
+            own = None
+        elif own_report is not None:
+            own = own_report
+        else:
+            own = _certify_or_none(nlp, z, lam, mu)
         metrics = compute_metrics(problem, P)
         objective = float(nlp.objective(z))
     if est is None:

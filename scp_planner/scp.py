@@ -254,6 +254,7 @@ def solve_scp(
     last_duals: tuple[np.ndarray, np.ndarray] | None = None
     status, message = Status.ITERATION_LIMIT, f"iteration limit ({S.max_iterations}) reached"
     lam_out = mu_out = None
+    own_report = None  # the certificate of (z, lam_out, mu_out) when one was computed here
     cvx_solve_time = cvx_wall_time = 0.0
     it = 0
 
@@ -412,6 +413,7 @@ def solve_scp(
             done = None
         if done is not None:
             z, phi, lam_out, mu_out, rep = done
+            own_report = rep
             rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": rep.primal_feasibility})
             status, message = Status.CONVERGED, (
                 f"converged: KKT point certified (stationarity {rep.stationarity:.1e} <= {S.kkt_tol:.0e} x gradient scale {rep.grad_scale:.3g}, "
@@ -426,7 +428,7 @@ def solve_scp(
         if stalled and viol <= S.feas_tol and slack <= S.feas_tol:
             # no further progress possible: judge the point as it is (finalize checks it)
             if as_is is not None:
-                lam_out, mu_out = as_is[0], as_is[1]
+                lam_out, mu_out, own_report = as_is
             status = Status.CONVERGED
             message = "converged: SCP step vanished"
             break
@@ -446,11 +448,11 @@ def solve_scp(
         "final_penalty_weight": w,
     })
     if status == Status.ITERATION_LIMIT:
-        lam_out = mu_out = None
+        lam_out = mu_out = own_report = None
     return finalize(
         problem, nlp, z, method="scp", raw_status=status, message=message, iterations=it if history else 0,
         elapsed=elapsed, history=history, feas_tol=S.feas_tol, kkt_tol=S.kkt_tol, info=info,
-        lam=lam_out, mu=mu_out,
+        lam=lam_out, mu=mu_out, own_report=own_report,
     )
 
 
