@@ -54,6 +54,10 @@ def _cost_matrices(T: int, beta: float) -> tuple[sp.csr_matrix, sp.csr_matrix, s
     return D1, D2, Q, sp.block_diag([2 * Q, 2 * Q], format="csr")
 
 
+#: how many points' keep-out geometry an NLP remembers (see :meth:`NLP.check_points`)
+_GEO_MEMO_SIZE = 4
+
+
 @functools.lru_cache(maxsize=32)
 def _endpoint_matrix(T: int) -> sp.csr_matrix:
     """``A_eq`` (4 x 2(T+1)): rows x_0, y_0, x_T, y_T (cached per ``T``; read-only)."""
@@ -192,16 +196,22 @@ class NLP:
         """Geometry of every keep-out row at ``z``: fraction ``alpha``, point ``p``,
         centre ``c``, distance ``dist``, unit normal ``n`` (from the centre to the point).
 
-        The last result is memoized (``ineq``, ``ineq_jac`` and the Hessian are usually
+        The last few results are memoized (``ineq``, ``ineq_jac`` and the Hessian are usually
         asked at the same ``z`` in a row); the returned arrays must not be modified."""
         z = np.asarray(z, dtype=float)
         memo = self.__dict__.get("_geo_memo")
-        if memo is not None and memo[0].shape == z.shape and np.array_equal(memo[0], z):
-            return memo[1]
+        if memo is None:
+            memo = self._geo_memo = []
+        for i, (zk, geo) in enumerate(memo):
+            if zk.shape == z.shape and np.array_equal(zk, z):
+                if i:
+                    memo.insert(0, memo.pop(i))
+                return geo
         geo = self._check_points(z)
         for v in geo.values():
             v.flags.writeable = False  # shared with later callers: an in-place write would corrupt them
-        self._geo_memo = (z.copy(), geo)
+        memo.insert(0, (z.copy(), geo))
+        del memo[_GEO_MEMO_SIZE:]  # the last few points: a round alternates between iterate and candidate
         return geo
 
     def _check_points(self, z: np.ndarray) -> dict[str, np.ndarray]:
