@@ -68,12 +68,31 @@ def violations(problem: Problem, P: np.ndarray) -> dict[str, float]:
     return out
 
 
+def gradient_scale(problem: Problem, P: np.ndarray) -> float:
+    """``max(1, ||grad J||_inf)`` for ``J = sum ||p_{t+1} - p_t||^2 + beta sum ||p_{t+1} - 2 p_t + p_{t-1}||^2``,
+    differentiated by hand over every waypoint coordinate (endpoints included)."""
+    P = np.asarray(P, dtype=float)
+    if not np.all(np.isfinite(P)):
+        return math.inf
+    grad = np.zeros_like(P)
+    d = P[1:] - P[:-1]
+    grad[1:] += 2 * d
+    grad[:-1] -= 2 * d
+    if P.shape[0] >= 3 and problem.beta:
+        a = P[2:] - 2 * P[1:-1] + P[:-2]
+        b = 2 * problem.beta * a
+        grad[2:] += b
+        grad[1:-1] -= 2 * b
+        grad[:-2] += b
+    return max(1.0, float(np.max(np.abs(grad))))
+
+
 def audit(result: Any) -> dict[str, Any]:
     """Judge a :class:`~scp_planner.result.Result` independently.
 
     Returns a dict with the violations, ``feasible`` (every violation <= the result's
     feasibility tolerance plus rounding), ``kkt_ok`` (the reported residuals meet the
-    stated KKT tolerance), ``false_success`` (``converged`` but not feasible or not
+    stated KKT tolerance, relative to the gradient scale :func:`gradient_scale`), ``false_success`` (``converged`` but not feasible or not
     KKT) and ``false_certificate`` (an infeasibility certificate whose claim
     ``T * v_max < |goal - start|`` does not hold).
     """
@@ -84,7 +103,8 @@ def audit(result: Any) -> dict[str, Any]:
     slack = tol + ROUNDING * scale
     feasible = v["boundary"] <= 1e-9 * scale and v["speed"] <= slack and v["keepout"] <= slack
     k = result.kkt
-    kt = result.tolerances.get("kkt", 0.0)
+    # the stated KKT test is relative: residuals <= kkt_tol x max(1, ||grad J||_inf), the scale recomputed here
+    kt = result.tolerances.get("kkt", 0.0) * gradient_scale(pb, result.trajectory)
     kkt_ok = k is not None and (k.stationarity <= kt and k.dual_feasibility <= kt and k.complementarity <= kt
                                 and k.primal_feasibility <= tol)
     converged = result.status.value == "converged"

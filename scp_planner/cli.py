@@ -65,6 +65,8 @@ def add_solver_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--guess", default=None, help="initial guess: sine (paper, default), straight, or a JSON file of [[x,y],...]")
     p.add_argument("--first-order", dest="first_order", action="store_true",
                    help="SCP rounds without the keep-out curvature term (plain SCP; default: SQP rounds)")
+    p.add_argument("--no-fallback", dest="no_fallback", action="store_true",
+                   help="do not retry from the shortest collision-free path when the named guess ends uncertified")
 
 
 def _int_arg(name: str):
@@ -121,6 +123,10 @@ def solver_options_from_args(args: argparse.Namespace, method: str, problem: Pro
         if method != "scp":
             raise ValueError("--first-order: only applies to --method scp")
         opts["second_order"] = False
+    if getattr(args, "no_fallback", False):
+        if method != "scp":
+            raise ValueError("--no-fallback: only applies to --method scp")
+        opts["fallback"] = False
     g = getattr(args, "guess", None)
     if g:
         if g in ("sine", "straight"):

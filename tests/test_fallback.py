@@ -1,0 +1,71 @@
+"""The shortest-path fallback of solve_scp and the audit's relative KKT scale."""
+
+import numpy as np
+import pytest
+
+from scp_planner import api
+from scp_planner.audit import audit, gradient_scale
+from scp_planner.global_bench import random_scene
+from scp_planner.nlp import NLP
+from scp_planner.scenarios import scenario
+from scp_planner.scp import shortest_path_guess, solve_scp
+from scp_planner.slsqp import solve_slsqp
+
+
+@pytest.mark.parametrize("index", [4, 23, 27])
+def test_fallback_turns_a_failed_sine_start_into_a_certified_point(index):
+    pb = random_scene(np.random.default_rng([0, index]))  # feasible scenes where the sine start fails
+    first = solve_scp(pb, fallback=False)
+    assert first.status.value in ("infeasible", "iteration_limit", "not_converged")
+    assert "certificate" not in first.info  # a local failure, not a proof
+    res = api.solve(pb)
+    assert res.status.value == "converged"
+    fb = res.info["fallback"]
+    assert fb["first_status"] == first.status.value and fb["status"] == "converged"
+    a = audit(res)
+    assert a["feasible"] and a["kkt_ok"] and not a["false_success"]
+    # the point is a real local minimum: SLSQP started there does not find anything lower
+    ref = solve_slsqp(pb, guess=res.trajectory)
+    assert ref.objective >= res.objective - 1e-6 * (1 + abs(res.objective))
+
+
+def test_no_fallback_for_arrays_certificates_or_when_off():
+    pb = random_scene(np.random.default_rng([0, 4]))
+    g = shortest_path_guess(pb)
+    assert g.shape == (pb.steps + 1, 2)
+    # every waypoint of the guess is outside every keep-out disk
+    nlp = NLP(pb)
+    assert np.max(nlp.ineq(pb.pack(g))[nlp.T:][nlp.checks.alpha == 0], initial=-1) < 0
+    bad = np.linspace(pb.start, pb.goal, pb.steps + 1)
+    r = solve_scp(pb, guess=bad, max_iterations=2)  # a given array is used as it is
+    assert "fallback" not in r.info
+    cert = solve_scp(scenario("baseline", "tables2-5", v_max=2.4))
+    assert cert.status.value == "infeasible" and "certificate" in cert.info and "fallback" not in cert.info
+    off = solve_scp(pb, fallback=False)
+    assert "fallback" not in off.info
+
+
+def test_audit_gradient_scale_matches_the_nlp_gradient():
+    rng = np.random.default_rng(7)
+    for T, beta in ((1, 0.5), (2, 0.3), (9, 0.0), (30, 1000.0)):
+        pb = scenario("baseline", "tables2-5", steps=T, beta=beta)
+        P = rng.normal(size=(T + 1, 2)) * 3
+        ref = max(1.0, float(np.max(np.abs(NLP(pb).gradient(pb.pack(P))))))
+        assert gradient_scale(pb, P) == pytest.approx(ref, rel=1e-12)
+
+
+def test_fallback_option_is_validated_and_has_a_cli_switch(tmp_path, capsys):
+    from scp_planner.cli import main
+
+    pb = random_scene(np.random.default_rng([0, 4]))
+    with pytest.raises(ValueError, match="fallback"):
+        api.solve(pb, fallback="yes")
+    path = tmp_path / "pb.json"
+    path.write_text(pb.to_json())
+    out = tmp_path / "r.json"
+    code = main(["solve", str(path), "--no-fallback", "--out", str(out)])
+    assert code == 1  # the sine start alone ends locally infeasible on this scene
+    code = main(["solve", str(path), "--out", str(out)])
+    assert code == 0
+    assert main(["solve", str(path), "--method", "slsqp", "--no-fallback"]) == 2
+    assert "--no-fallback: only applies" in capsys.readouterr().err
