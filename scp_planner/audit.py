@@ -68,6 +68,113 @@ def violations(problem: Problem, P: np.ndarray) -> dict[str, float]:
     return out
 
 
+def _avoided_disks(problem: Problem) -> list[tuple[np.ndarray, float]]:
+    """Disks every feasible polyline avoids entirely, derived here from the problem statement: the
+    static keep-out circles (radius + margin), in ``sampled`` / ``waypoints`` mode shrunk to
+    ``sqrt(R^2 - (s/2)^2)`` where ``s = v_max / (k + 1)`` bounds the spacing of checked points on a
+    segment (a chord with both ends outside radius ``R`` stays outside that radius).  Moving obstacles
+    are left out (fewer obstacles can only shorten paths)."""
+    col = problem.collision
+    out = []
+    for ob in problem.obstacles:
+        if np.any(np.asarray(ob.velocity, dtype=float) != 0):
+            continue
+        R = ob.radius + col.margin
+        if col.mode != "continuous":
+            k = col.points_per_segment if col.mode == "sampled" else 0
+            half = problem.v_max / (2.0 * (k + 1))
+            R = math.sqrt(max(R * R - half * half, 0.0))
+        R *= 1 - 1e-7  # a little smaller again: a lower bound may only err downwards
+        if R > 0:
+            out.append((np.asarray(ob.center, dtype=float), R))
+    return out
+
+
+def path_length_lower_bound(problem: Problem, sides: int = 32, max_nodes: int = 700) -> float | None:
+    """A lower bound on the length of every feasible trajectory: the shortest path from start to goal
+    around regular ``sides``-gons *inscribed* in the avoided disks (smaller obstacles, so a shorter
+    path), by Dijkstra on the exact visibility graph of the polygon vertices.  Segments that only
+    graze a polygon count as free (again erring downwards).  ``None`` when the graph would be too large.
+
+    Independent of :mod:`scp_planner.bounds` (circles, tangent graph): used to check its certificates.
+    """
+    a, b = np.asarray(problem.start, dtype=float), np.asarray(problem.goal, dtype=float)
+    disks = _avoided_disks(problem)
+    if not disks:
+        return float(np.hypot(*(b - a)))
+    th = 2 * np.pi * np.arange(sides) / sides
+    unit = np.stack([np.cos(th), np.sin(th)], axis=1)
+    polys = np.stack([c + r * unit for c, r in disks])  # (n, sides, 2), counter-clockwise
+    # inside half-planes of every polygon edge: nrm . x < h
+    e0, e1 = polys, np.roll(polys, -1, axis=1)
+    d = e1 - e0
+    nrm = np.stack([d[..., 1], -d[..., 0]], axis=-1)  # outward normals (ccw order)
+    nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
+    h = np.einsum("nsk,nsk->ns", nrm, e0)
+    verts = polys.reshape(-1, 2)
+    scale = 1.0 + float(np.max(np.abs(np.concatenate([verts, a[None], b[None]]))))
+    eps = 1e-9 * scale
+    inside_any = np.zeros(verts.shape[0], dtype=bool)
+    for i in range(polys.shape[0]):  # vertices strictly inside another polygon are never on a path
+        inside_any |= np.all(verts @ nrm[i].T - h[i][None] < -eps, axis=1)
+    nodes = np.concatenate([a[None], b[None], verts[~inside_any]])
+    if nodes.shape[0] > max_nodes:
+        return None
+    V = nodes.shape[0]
+    W = np.full((V, V), np.inf)
+    iu, ju = np.triu_indices(V, 1)
+    for s0 in range(0, iu.size, 20000):
+        ia, ja = iu[s0 : s0 + 20000], ju[s0 : s0 + 20000]
+        p, q = nodes[ia], nodes[ja]
+        blocked = np.zeros(ia.size, dtype=bool)
+        for i in range(polys.shape[0]):
+            # x(t) = p + t (q - p) is strictly inside polygon i for t in (lo, hi)
+            fp = p @ nrm[i].T - h[i][None]  # (E, sides): < 0 inside that edge's half-plane
+            fd = (q - p) @ nrm[i].T
+            lo = np.zeros(ia.size)
+            hi = np.ones(ia.size)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                t = (-eps - fp) / fd  # where fp + t fd = -eps
+            pos, neg = fd > 0, fd < 0
+            hi = np.minimum(hi, np.where(pos, t, np.inf).min(axis=1))
+            lo = np.maximum(lo, np.where(neg, t, -np.inf).max(axis=1))
+            never = np.any((fd == 0) & (fp >= -eps), axis=1)
+            blocked |= (hi - lo > 1e-12) & ~never
+        L = np.hypot(*(q - p).T)
+        W[ia[~blocked], ja[~blocked]] = L[~blocked]
+        W[ja[~blocked], ia[~blocked]] = L[~blocked]
+    dist = np.full(V, np.inf)
+    dist[0] = 0.0
+    done = np.zeros(V, dtype=bool)
+    for _ in range(V):
+        u = int(np.argmin(np.where(done, np.inf, dist)))
+        if done[u] or not np.isfinite(dist[u]):
+            break
+        done[u] = True
+        if u == 1:
+            break
+        dist = np.minimum(dist, dist[u] + W[u])
+    return float(dist[1])
+
+
+def certificate_holds(result: Any) -> bool | None:
+    """Whether the result's infeasibility certificate is confirmed here: ``T * v_max`` below the straight
+    distance, or below :func:`path_length_lower_bound` for a shortest-path certificate (32-gons, then
+    64-gons when the margin is thin).  ``None`` without a certificate."""
+    pb = result.problem
+    cert = result.info.get("certificate")
+    if cert is None:
+        return None
+    reach = pb.steps * pb.v_max
+    if reach < math.hypot(pb.goal[0] - pb.start[0], pb.goal[1] - pb.start[1]):
+        return True
+    for sides in (32, 64):
+        L = path_length_lower_bound(pb, sides=sides)
+        if L is not None and reach < L:
+            return True
+    return False
+
+
 def gradient_scale(problem: Problem, P: np.ndarray) -> float:
     """``max(1, ||grad J||_inf)`` for ``J = sum ||p_{t+1} - p_t||^2 + beta sum ||p_{t+1} - 2 p_t + p_{t-1}||^2``,
     differentiated by hand over every waypoint coordinate (endpoints included)."""
@@ -93,8 +200,9 @@ def audit(result: Any) -> dict[str, Any]:
     Returns a dict with the violations, ``feasible`` (every violation <= the result's
     feasibility tolerance plus rounding), ``kkt_ok`` (the reported residuals meet the
     stated KKT tolerance, relative to the gradient scale :func:`gradient_scale`), ``false_success`` (``converged`` but not feasible or not
-    KKT) and ``false_certificate`` (an infeasibility certificate whose claim
-    ``T * v_max < |goal - start|`` does not hold).
+    KKT) and ``false_certificate`` (an infeasibility certificate that
+    :func:`certificate_holds` cannot confirm: ``T * v_max`` is neither below ``|goal - start|`` nor below an
+    independent lower bound on the length of every feasible path).
     """
     pb = result.problem
     v = violations(pb, result.trajectory)
@@ -108,9 +216,7 @@ def audit(result: Any) -> dict[str, Any]:
     kkt_ok = k is not None and (k.stationarity <= kt and k.dual_feasibility <= kt and k.complementarity <= kt
                                 and k.primal_feasibility <= tol)
     converged = result.status.value == "converged"
-    cert = result.info.get("certificate")
-    dist = math.hypot(pb.goal[0] - pb.start[0], pb.goal[1] - pb.start[1])
-    false_cert = cert is not None and not (pb.steps * pb.v_max < dist)
+    false_cert = certificate_holds(result) is False
     return {
         **{f"viol_{key}": val for key, val in v.items()},
         "feasible": bool(feasible),
