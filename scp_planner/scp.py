@@ -192,7 +192,7 @@ def solve_scp(
     solver_options : dict, optional
         Extra options for the CVXPY solver.
     verbose : bool
-        Print the per-iteration table.
+        Print the per-iteration table and the final message after the solve.
     settings : SCPSettings, optional
         Full settings (the keyword arguments above override nothing when given).
     store_iterates : bool
@@ -208,27 +208,38 @@ def solve_scp(
         guess ended uncertified on 33, the fallback converged on all 33 (median 21 ms).
         Arrays given as ``guess`` are used as they are.
     """
-    kwargs = dict(solver=solver, guess=guess, max_iterations=max_iterations, trust_radius=trust_radius,
-                  penalty=penalty, penalty_max=penalty_max, feas_tol=feas_tol, kkt_tol=kkt_tol,
-                  polish_kkt=polish_kkt, polygon_sides=polygon_sides, second_order=second_order,
-                  solver_options=solver_options, verbose=verbose, settings=settings, store_iterates=store_iterates)
-    first = _solve_scp(problem, **kwargs)
+    if settings is None:
+        settings = SCPSettings(
+            max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty, penalty_max=penalty_max,
+            feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt, polygon_sides=polygon_sides,
+            second_order=second_order,
+        )
+    kwargs = dict(solver=solver, solver_options=solver_options, store_iterates=store_iterates)
+    res = _solve_scp(problem, guess, settings, **kwargs)
     named = guess is None or isinstance(guess, str)
-    if not (fallback and named and _worth_a_fallback(first)):
-        return first
+    if fallback and named and _worth_a_fallback(res):
+        res = _with_fallback(problem, res, "sine" if guess is None else guess, settings, kwargs)
+    if verbose:
+        print(format_history(res.history))
+        print(res.message)
+    return res
+
+
+def _with_fallback(problem: Problem, first: Result, first_guess: str, settings: SCPSettings, kwargs: dict) -> Result:
+    """Run again from :func:`shortest_path_guess`; the better of the two results, with ``info['fallback']``."""
     t0 = time.perf_counter()
     g = shortest_path_guess(problem)
     if g is None:
         return first
-    second = _solve_scp(problem, **{**kwargs, "guess": g})
-    note = {"first_guess": "sine" if guess is None else guess, "first_status": first.status.value,
+    second = _solve_scp(problem, g, settings, **kwargs)
+    note = {"first_guess": first_guess, "first_status": first.status.value,
             "first_message": first.message, "first_iterations": first.iterations,
             "first_objective": first.objective, "guess": "shortest collision-free path",
             "status": second.status.value, "time_s": time.perf_counter() - t0}
     better = second if _rank(second) < _rank(first) else first
     better.info["fallback"] = note
     if better is second:
-        better.message = (f"{second.message} (from the shortest-path guess: the {note['first_guess']} guess ended "
+        better.message = (f"{second.message} (from the shortest-path guess: the {first_guess} guess ended "
                           f"{first.status.value} after {first.iterations} rounds)")
         better.solve_time += first.solve_time
     return better
@@ -261,32 +272,9 @@ def shortest_path_guess(problem: Problem):
     return guess_from_class(problem, classes[0], unwedge=True)
 
 
-def _solve_scp(
-    problem: Problem,
-    *,
-    solver: str = "CLARABEL",
-    guess: Any = "sine",
-    max_iterations: int = 100,
-    trust_radius: float | None = None,
-    penalty: float = 1e2,
-    penalty_max: float = 1e6,
-    feas_tol: float = 1e-9,
-    kkt_tol: float = 1e-8,
-    polish_kkt: bool = True,
-    polygon_sides: int = 16,
-    second_order: bool = True,
-    solver_options: dict | None = None,
-    verbose: bool = False,
-    settings: SCPSettings | None = None,
-    store_iterates: bool = False,
-) -> Result:
+def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: str, solver_options: dict | None,
+               store_iterates: bool) -> Result:
     """One SCP run from one guess (see :func:`solve_scp`)."""
-    if settings is None:
-        settings = SCPSettings(
-            max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty, penalty_max=penalty_max,
-            feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt, polygon_sides=polygon_sides,
-            second_order=second_order,
-        )
     S = settings
     nlp = NLP(problem)
     t0 = time.perf_counter()

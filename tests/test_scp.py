@@ -125,3 +125,12 @@ def test_unknown_solver_and_option_are_value_errors():
         solve(p, method="scp", tolerance=1e-3)
     with pytest.raises(ValueError, match="method"):
         solve(p, method="ipopt")
+
+
+def test_verbose_prints_the_history_table_and_the_message(capsys):
+    from scp_planner.scp import format_history, solve_scp
+
+    res = solve_scp(scenario("baseline", "tables2-5"), verbose=True)
+    out = capsys.readouterr().out
+    assert format_history(res.history) in out and res.message in out
+    assert len(res.history) >= 1
