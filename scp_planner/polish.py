@@ -225,6 +225,15 @@ class _BandedKKT:
         return K
 
 
+def _bad_step(z: np.ndarray, z_start: np.ndarray, max_move: float | None) -> str | None:
+    """Why a Newton iterate is refused (moved beyond ``max_move`` from the start, or not finite), else None."""
+    if max_move is not None and np.max(np.abs(z - z_start)) > max_move:
+        return "Newton moved too far"
+    if not np.all(np.isfinite(z)):
+        return "non-finite Newton step"
+    return None
+
+
 def newton_kkt(
     nlp: NLP,
     z: np.ndarray,
@@ -294,10 +303,9 @@ def newton_kkt(
         mu_ko = mu_ko + dm[kkt.spd.size :]
         mu_full[kkt.spd] = mu_spd
         mu_full[T + kkt.ko] = mu_ko
-        if max_move is not None and np.max(np.abs(z - z_start)) > max_move:
-            return PolishOutcome(False, z_start, lam_out, mu_full, steps, "Newton moved too far", active)
-        if not np.all(np.isfinite(z)):
-            return PolishOutcome(False, z_start, lam_out, mu_full, steps, "non-finite Newton step", active)
+        bad = _bad_step(z, z_start, max_move)
+        if bad:
+            return PolishOutcome(False, z_start, lam_out, mu_full, steps, bad, active)
     else:
         return PolishOutcome(False, z, lam_out, mu_full, steps, "Newton did not converge", active)
     return PolishOutcome(True, z, lam_out, mu_full, steps, "ok", active)
@@ -359,10 +367,9 @@ def _newton_generic(
         z = z + d[:n]
         lam = lam + d[n : n + ne]
         mu_full[active] = mu_full[active] + d[n + ne :]
-        if max_move is not None and np.max(np.abs(z - z_start)) > max_move:
-            return PolishOutcome(False, z_start, lam, mu_full, steps, "Newton moved too far", active)
-        if not np.all(np.isfinite(z)):
-            return PolishOutcome(False, z_start, lam, mu_full, steps, "non-finite Newton step", active)
+        bad = _bad_step(z, z_start, max_move)
+        if bad:
+            return PolishOutcome(False, z_start, lam, mu_full, steps, bad, active)
     else:
         return PolishOutcome(False, z, lam, mu_full, steps, "Newton did not converge", active)
     return PolishOutcome(True, z, lam, mu_full, steps, "ok", active)
