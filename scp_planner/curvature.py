@@ -71,11 +71,6 @@ class Curvature:
 RHO_GRID = (1.0, 10.0, 100.0)
 
 
-def _hf_triplets(nlp: NLP) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The cost Hessian ``H_f`` as (row, col, value) triplets in z coordinates."""
-    return cost_hessian_triplets(nlp.T, float(nlp.problem.beta))
-
-
 class _Band:
     """Symmetric matrices on the interleaved order (x_0, y_0, x_1, y_1, ...) in LAPACK upper band
     storage.  Every term here couples a waypoint with its neighbours only (the cost's second
@@ -146,7 +141,7 @@ def keepout_curvature(nlp: NLP, z: np.ndarray, mu_obs: np.ndarray, *, min_theta:
     # row about to leave the active set (mu_k -> 0) is not held in place by the term
     wk = mk / np.maximum(dist, 1e-12)
     gv = (wk[:, None, None] * g[:, :, None] * g[:, None, :]).ravel()
-    hr, hc, hv = _hf_triplets(nlp)
+    hr, hc, hv = cost_hessian_triplets(T, float(nlp.problem.beta))
     bf = _Band(N, free=True)
     abH, abM, abG = bf.upper(hr, hc, hv), bf.upper(rr, cc, mv), bf.upper(rr, cc, gv)
     hscale = float(np.max(np.abs(abH[_Band.U]), initial=1.0))
