@@ -70,6 +70,7 @@ class Case:
     obstacles: int
     method: str
     seed: int = 0
+    guess: str = "sine"
 
 
 def _rss_mb() -> float:
@@ -88,13 +89,13 @@ def _run_method(case: Case, timeout: float = float("inf")) -> dict:
     clear_layout_cache()  # cold means cold: nothing compiled by the parent's warm-up is reused
     rss0 = _rss_mb()
     t0 = time.perf_counter()
-    res = _run_method_on(pb, case.method, judged=True)
+    res = _run_method_on(pb, case.method, judged=True, guess=case.guess)
     wall = time.perf_counter() - t0
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     warm = warm_hit = None
     if wall <= WARM_MAX_S and 2.5 * wall < timeout:  # a second solve of the same problem in this process
         t1 = time.perf_counter()
-        res2 = _run_method_on(pb, case.method, judged=True)
+        res2 = _run_method_on(pb, case.method, judged=True, guess=case.guess)
         warm = time.perf_counter() - t1
         warm_hit = res2.info.get("model_cache_hit")
     z = pb.pack(res.trajectory)
@@ -160,8 +161,13 @@ def slsqp_work(steps: int, obstacles: int) -> float:
 
 
 def run(steps=FULL_STEPS, obstacles=FULL_OBSTACLES, methods=METHODS, *, quick: bool = False, timeout: float = 900.0,
-        slsqp_max_work: float | None = None, seed: int = 0, progress=print) -> list[dict]:
-    """Run the grid; returns the rows (with ratios filled in)."""
+        slsqp_max_work: float | None = None, seed: int = 0, guess: str = "sine", progress=print) -> list[dict]:
+    """Run the grid; returns the rows (with ratios filled in).  Every method starts from the same
+    named ``guess`` (default the paper's sine; ``'shortest'``: the shortest collision-free path)."""
+    from .guesses import GUESSES
+
+    if guess not in GUESSES:
+        raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(GUESSES)})")
     from . import ipopt
 
     limit = slsqp_max_work if slsqp_max_work is not None else (SLSQP_WORK_QUICK if quick else SLSQP_WORK_FULL)
@@ -193,7 +199,7 @@ def run(steps=FULL_STEPS, obstacles=FULL_OBSTACLES, methods=METHODS, *, quick: b
                         rows.append({**base, "status": "skipped", "note": note})
                         progress(f"T={T:5d} obstacles={n:3d} {meth:13s} {note}")
                         continue
-                row = run_case(Case(T, n, meth, seed), timeout)
+                row = run_case(Case(T, n, meth, seed, guess), timeout)
                 rows.append(row)
                 wall = row.get("wall_s")
                 if meth in GROWTH_SKIP_METHODS and (row["status"] == "timeout"
@@ -222,27 +228,27 @@ def warm_up(methods) -> None:
                 pass
 
 
-def _run_method_on(pb, method: str, judged: bool = False):
-    """Run one method.  With ``judged`` the reference methods judge their own status at the
+def _run_method_on(pb, method: str, judged: bool = False, guess: str = "sine"):
+    """Run one method from the named ``guess``.  With ``judged`` the reference methods judge their own status at the
     benchmark's tolerances (SLSQP's default ``kkt_tol`` is 1e-5, looser than the check), so
     that a ``converged`` row always passes the common check; timings are unaffected."""
     ref_tols = {"feas_tol": CHECK_FEAS, "kkt_tol": CHECK_STAT} if judged else {}
     if method == "scp-clarabel":
         from .scp import solve_scp
 
-        return solve_scp(pb, solver="CLARABEL")
+        return solve_scp(pb, solver="CLARABEL", guess=guess)
     if method == "scp-osqp":
         from .scp import solve_scp
 
-        return solve_scp(pb, solver="OSQP")
+        return solve_scp(pb, solver="OSQP", guess=guess)
     if method == "slsqp":
         from .slsqp import solve_slsqp
 
-        return solve_slsqp(pb, **ref_tols)
+        return solve_slsqp(pb, guess=guess, **ref_tols)
     if method == "ipopt":
         from .ipopt import solve_ipopt
 
-        return solve_ipopt(pb, **ref_tols)
+        return solve_ipopt(pb, guess=guess, **ref_tols)
     raise ValueError(f"method: unknown {method!r}")
 
 
@@ -351,6 +357,7 @@ def write(rows: list[dict], out_dir: str, *, config: dict) -> dict[str, str]:
     with open(paths["md"], "w", encoding="utf-8") as fh:
         fh.write(f"Machine: {mach['cpu']}, {mach['cores']} cores, {mach['memory_gb']} GB; "
                  f"{', '.join(f'{k} {v}' for k, v in mach['versions'].items())}\n\n")
+        fh.write(f"Start: every method from the {config.get('guess', 'sine')!r} guess.\n\n")
         fh.write(to_markdown(rows) + "\n")
     from .result import _jsonable
 

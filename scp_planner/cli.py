@@ -18,6 +18,7 @@ import sys
 from collections.abc import Sequence
 from typing import Any
 
+from .guesses import GUESSES
 from .problem import Problem
 from .scenarios import DEFAULT_PRESET, PRESETS, SCENARIOS, scenario
 
@@ -62,7 +63,7 @@ def add_problem_arguments(p: argparse.ArgumentParser, *, positional: bool = True
 def add_solver_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--solver", default=None, help="CVXPY solver for SCP subproblems (default CLARABEL; OSQP = QP form)")
     p.add_argument("--max-iterations", dest="max_iterations", type=_int_arg("--max-iterations"), default=None)
-    p.add_argument("--guess", default=None, help="initial guess: sine (paper, default), straight, or a JSON file of [[x,y],...]")
+    p.add_argument("--guess", default=None, help="initial guess: sine (paper, default), straight, shortest (the shortest collision-free path), or a JSON file of [[x,y],...]")
     p.add_argument("--first-order", dest="first_order", action="store_true",
                    help="SCP rounds without the keep-out curvature term (plain SCP; default: SQP rounds)")
     p.add_argument("--no-fallback", dest="no_fallback", action="store_true",
@@ -129,7 +130,7 @@ def solver_options_from_args(args: argparse.Namespace, method: str, problem: Pro
         opts["fallback"] = False
     g = getattr(args, "guess", None)
     if g:
-        if g in ("sine", "straight"):
+        if g in GUESSES:
             opts["guess"] = g
         else:
             try:

@@ -56,7 +56,7 @@ from .bounds import straight_line_certificate
 from .convex import QP_ONLY_SOLVERS, ConvexSubproblem, SubproblemSolution, installed_solvers
 from .curvature import keepout_curvature
 from .finalize import finalize
-from .guesses import initial_guess
+from .guesses import initial_guess, shortest_path_guess
 from .kkt import certify
 from .nlp import NLP
 from .polish import equality_multipliers, polish
@@ -199,7 +199,7 @@ def solve_scp(
         Put the iterate after each round, ``iterate`` (list of ``[x, y]``), into
         its history record (for plots and animations).
     fallback : bool
-        When the run from a *named* guess (``'sine'``, ``'straight'``) ends without a
+        When the run from the guess ``'sine'`` or ``'straight'`` ends without a
         certified point -- locally infeasible (not certified), not converged, or at the
         iteration limit -- run once more from the shortest collision-free path's guess
         (:func:`shortest_path_guess`) and return the better result; ``info['fallback']``
@@ -216,7 +216,7 @@ def solve_scp(
         )
     kwargs = dict(solver=solver, solver_options=solver_options, store_iterates=store_iterates)
     res = _solve_scp(problem, guess, settings, **kwargs)
-    named = guess is None or isinstance(guess, str)
+    named = guess is None or (isinstance(guess, str) and guess != "shortest")  # 'shortest' is the fallback's own start
     if fallback and named and _worth_a_fallback(res):
         res = _with_fallback(problem, res, "sine" if guess is None else guess, settings, kwargs)
     if verbose:
@@ -255,21 +255,6 @@ def _worth_a_fallback(res: Result) -> bool:
 def _rank(res: Result) -> tuple:
     """Order results: converged first (lower objective first), then everything else as it was."""
     return (0, res.objective) if res.status == Status.CONVERGED else (1, 0.0)
-
-
-def shortest_path_guess(problem: Problem):
-    """Waypoints along the shortest collision-free path around the keep-out disks (the first homotopy
-    class of :func:`scp_planner.homotopy.k_shortest_classes`), resampled and pushed outside the disks
-    (:func:`scp_planner.homotopy.guess_from_class`); ``None`` without obstacles or when no path exists."""
-    from .homotopy import guess_from_class, k_shortest_classes, obstacle_disks
-
-    disks = obstacle_disks(problem)
-    if not disks:
-        return None
-    classes, _ = k_shortest_classes(problem, disks, 1)
-    if not classes:
-        return None
-    return guess_from_class(problem, classes[0], unwedge=True)
 
 
 def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: str, solver_options: dict | None,

@@ -7,7 +7,8 @@
    with ``info['certificate']`` and no solver runs.
 2. Candidate guesses: the ``K`` shortest distinct homotopy classes of the tangent
    graph (:mod:`scp_planner.homotopy`), each resampled to ``T + 1`` waypoints, plus
-   the paper's sine guess and the straight line.
+   the paper's sine guess and the straight line (and, when the enumeration ran out of
+   budget before any class, the shortest path by plain Dijkstra).
    In waypoints/sampled modes the bound disks are shrunk; when one vanishes
    (``v_max`` large against its radius) the tangent graph cannot tell the sides of
    that obstacle apart, so the ``K`` shortest classes of the *full* keep-out disks are
@@ -47,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from .bounds import bound_disks, infeasibility_certificate, lower_bound
-from .guesses import sine_guess, straight_guess
+from .guesses import shortest_path_guess, sine_guess, straight_guess
 from .homotopy import guess_from_class, k_shortest_classes, obstacle_disks, trajectory_label
 from .problem import Problem
 from .result import Result, Status
@@ -139,7 +140,12 @@ def global_solve(
     cands = class_candidates(problem, disks, classes, K, max_pops=max_pops, lb_length=lb["length"])
     n_class_cands = len(cands)
     if extra_guesses:
-        for name, P in (("straight", straight_guess(problem)), ("sine", sine_guess(problem))):
+        extra = [("straight", straight_guess(problem)), ("sine", sine_guess(problem))]
+        if n_class_cands == 0:  # the class enumeration ran out of budget (many obstacles): plain Dijkstra still finds the shortest path
+            P = shortest_path_guess(problem)
+            if P is not None:
+                extra.insert(0, ("shortest path", P))
+        for name, P in extra:
             cands.append({"source": name, "guess_label": trajectory_label(problem, P), "class_length": None,
                           "class_lower_bound": None, "bound_length": None, "guess": P})
 

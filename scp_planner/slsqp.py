@@ -39,7 +39,7 @@ def solve_slsqp(
     Parameters
     ----------
     problem : Problem
-    guess : 'sine' | 'straight' | array (T+1, 2)
+    guess : 'sine' | 'straight' | 'shortest' | array (T+1, 2)
         Initial guess (default: the paper's sine wave).
     ftol, maxiter
         SLSQP's own stopping tolerance and iteration cap.

@@ -45,6 +45,24 @@ def test_bench_accepts_one_obstacle(tmp_path):
     assert [(r["steps"], r["obstacles"], r["method"], r["status"]) for r in rows] == [("6", "1", "scp-clarabel", "converged")]
 
 
+def test_bench_guess_is_the_start_of_every_method(tmp_path):
+    # the same named start for every method; it is recorded in the outputs
+    assert main(["bench", "--steps", "25", "--obstacles", "10", "--methods", "scp-clarabel,slsqp", "--guess", "shortest",
+                 "--timeout", "120", "--out", str(tmp_path)]) == 0
+    with open(tmp_path / "scaling.csv", newline="", encoding="utf-8") as fh:
+        rows = {r["method"]: r for r in csv.DictReader(fh)}
+    pb, _ = make_scene(25, 10)
+    from scp_planner.scp import solve_scp
+    from scp_planner.slsqp import solve_slsqp
+
+    ref = solve_scp(pb, guess="shortest")
+    assert float(rows["scp-clarabel"]["objective"]) == pytest.approx(ref.objective, rel=1e-9)
+    sl = solve_slsqp(pb, guess="shortest", feas_tol=bench.CHECK_FEAS, kkt_tol=bench.CHECK_STAT)
+    assert float(rows["slsqp"]["objective"]) == pytest.approx(sl.objective, rel=1e-9)
+    assert "'shortest' guess" in (tmp_path / "scaling.md").read_text(encoding="utf-8")
+    assert main(["bench", "--guess", "nope"]) == 2
+
+
 @pytest.mark.slow
 def test_bench_quick_structure_and_correctness(tmp_path, capsys):
     out = tmp_path / "res"

@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import time
 
+from ..guesses import GUESSES
+
 
 def _int_list_min(lo: int):
     def parse(s: str) -> tuple[int, ...]:
@@ -36,9 +38,9 @@ def cmd_bench(args: argparse.Namespace) -> int:
             raise ValueError("--obstacles: counts must be >= 1")
     timeout = args.timeout if args.timeout is not None else (60.0 if args.quick else 300.0)
     t0 = time.perf_counter()
-    rows = bench.run(steps, obst, methods, quick=args.quick, timeout=timeout, seed=args.seed)
+    rows = bench.run(steps, obst, methods, quick=args.quick, timeout=timeout, seed=args.seed, guess=args.guess)
     config = {"steps": list(steps), "obstacles": list(obst), "methods": list(methods), "quick": args.quick,
-              "seed": args.seed, "timeout_s": timeout, "check": {"active_tol": bench.CHECK_ACTIVE_TOL,
+              "seed": args.seed, "guess": args.guess, "timeout_s": timeout, "check": {"active_tol": bench.CHECK_ACTIVE_TOL,
               "feas": bench.CHECK_FEAS, "stationarity_rel": bench.CHECK_STAT}}
     paths = bench.write(rows, args.out, config=config)
     print()
@@ -59,5 +61,7 @@ def register(subparsers, cli) -> None:
     p.add_argument("--methods", default=None, help="comma-separated subset of scp-clarabel,scp-osqp,slsqp,ipopt")
     p.add_argument("--timeout", type=float, default=None, help="seconds per case (default 60 quick, 300 full)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--guess", choices=GUESSES, default="sine",
+                   help="the start of every method (default: the paper's sine; shortest: the shortest collision-free path)")
     p.add_argument("--out", default="results", help="output directory (default results)")
     p.set_defaults(func=cmd_bench)
