@@ -9,8 +9,8 @@ Lagrangian curvature, which makes the round an SQP step -- see
     phi(z) = J(z) + w * ( sum max(0, g_keepout(z)) + sum max(0, speed excess) )
     rho    = (phi(z) - phi(z+)) / (phi(z) - model(z+))
 
-Accept if ``rho > eta0``; shrink the radius (x ``shrink``) if ``rho < eta1`` or
-rejected; grow it (x ``grow``) if ``rho > eta2`` and the step reached the box.
+Accept if ``rho > eta0``; shrink the radius to ``shrink`` x min(radius, step length)
+if ``rho < eta1`` or rejected; grow it (x ``grow``) if ``rho > eta2`` and the step reached the box.
 A round whose iterate is clear of every disk uses the larger of the radius and
 the *obstacle-free box* (half-width ``min_k (dist_k - R_k) / sqrt(2)``: no checked
 point can reach a disk inside it, so every keep-out row is screened out and the
@@ -382,7 +382,12 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
             z, phi = zc, phi_c
             last_duals = (sol.dual_obs, sol.dual_spd)
         if ratio < S.eta1:
-            delta = max(delta * S.shrink, S.trust_min * 0.5)
+            # shrink from the step actually taken: a step far inside the box (the curvature term or the
+            # cost held it short) would otherwise need several rejected rounds before the box binds.  Not
+            # when the predicted decrease is at noise level (the ratio then says nothing about the step)
+            # and at most x1000 below the box per round.
+            base = min(delta, max(step_inf, 1e-3 * delta)) if pred > tiny else delta
+            delta = max(base * S.shrink, S.trust_min * 0.5)
         elif ratio > S.eta2 and step_inf >= 0.99 * delta:
             delta = min(delta * S.grow, delta_max)
         stalled = step_inf <= S.xtol * scale or pred <= 1e-12 * (1.0 + abs(phi))

@@ -59,6 +59,36 @@ def test_rejection_shrinks_the_trust_radius():
     assert res.metrics["min_clearance_continuous"] >= -1e-9
 
 
+def test_a_rejected_short_step_shrinks_the_box_to_the_step():
+    # a step held far inside the box (by the curvature term) and rejected: the next box is half that
+    # step (at most x1000 below the box), not half the box -- one rejection instead of a run of them
+    from scp_planner.benchscenes import make_scene
+    from scp_planner.nlp import NLP
+    from scp_planner.scp import _obstacle_free_radius
+
+    pb, _ = make_scene(6, 50, seed=0)
+    nlp = NLP(pb)
+    res = solve(pb, method="scp", guess="shortest", store_iterates=True)
+    assert res.status.value == "converged"
+    hist = res.history
+    checked = 0
+    for k, h in enumerate(hist[:-1]):
+        pred = h["predicted"]
+        if h["accepted"] or pred is None or pred <= 1e-12 * (1 + abs(h["merit_before"])):
+            continue
+        z = pb.pack(np.asarray(hist[k - 1]["iterate"])) if k else None  # the (unchanged) iterate
+        free = _obstacle_free_radius(nlp, z) if z is not None else np.inf
+        cap = 0.5 * max(h["step_inf"], 1e-3 * h["trust_radius"])
+        assert hist[k + 1]["trust_radius"] <= max(cap, free) * (1 + 1e-12)
+        checked += 1
+    assert checked >= 1
+    # no run of rejections whose steps all stay far inside the box
+    run = 0
+    for h in hist:
+        run = run + 1 if (not h["accepted"] and h["step_inf"] < 0.25 * h["trust_radius"]) else 0
+        assert run <= 2
+
+
 def test_iteration_limit_is_never_converged():
     res = solve(scenario("baseline", "tables2-5"), method="scp", max_iterations=1)
     assert res.status.value == "iteration_limit"
