@@ -102,3 +102,16 @@ def test_disk_type_is_what_the_graph_uses():
     pb = scenario("baseline", "tables2-5")
     d = obstacle_disks(pb)
     assert isinstance(d[0], Disk) and d[0].radius == pytest.approx(pb.obstacles[0].radius + pb.collision.margin)
+
+
+def test_global_search_keeps_the_shortest_path_when_the_class_enumeration_runs_out():
+    # with a tiny Dijkstra budget no class reaches the goal; the plain shortest path is still a candidate
+    pb, _ = make_scene(25, 50, seed=1)
+    r = api.solve(pb, global_search=True, max_pops=50)
+    rows = r.info["classes"]
+    sources = [row["source"] for row in rows]
+    assert "shortest path" in sources and "sine" in sources
+    assert r.status.value == "converged"
+    done = [row["objective"] for row in rows if row["status"] == "converged"]
+    assert r.objective <= min(done) * (1 + 1e-12)
+    assert r.objective >= lower_bound(pb)["lower_bound"] * (1 - 1e-12)
