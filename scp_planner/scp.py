@@ -205,7 +205,7 @@ def solve_scp(
         (:func:`shortest_path_guess`) and return the better result; ``info['fallback']``
         says what the first run ended with.  Each run has its own ``max_iterations``.
         Measured on 160 seeded random scenes (``experiments/fallback_check.py``): the sine
-        guess ended uncertified on 33, the fallback converged on all 33 (median 21 ms).
+        guess ended uncertified on 37, the fallback converged on all 37 (median 18 ms).
         Arrays given as ``guess`` are used as they are.
     """
     if settings is None:
