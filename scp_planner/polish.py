@@ -225,6 +225,17 @@ class _BandedKKT:
         return K
 
 
+def _roundoff_floor(nlp: NLP, z: np.ndarray) -> float:
+    """The KKT residual that rounding alone leaves: ``16 eps (max|H_f| max|z| + max|grad f| + 1)``.
+
+    A fixed absolute tolerance (1e-12) is out of reach when the cost Hessian is large (beta = 1000 gives
+    entries ~1e4: measured floor ~1e-11), and Newton then reported "did not converge" at a point the
+    relative KKT test accepts."""
+    hmax = float(abs(nlp.H_f).max()) if nlp.H_f.nnz else 0.0
+    return 16.0 * np.finfo(float).eps * (hmax * float(np.max(np.abs(z), initial=0.0))
+                                          + float(np.max(np.abs(nlp.gradient(z)), initial=0.0)) + 1.0)
+
+
 def _bad_step(z: np.ndarray, z_start: np.ndarray, max_move: float | None) -> str | None:
     """Why a Newton iterate is refused (moved beyond ``max_move`` from the start, or not finite), else None."""
     if max_move is not None and np.max(np.abs(z - z_start)) > max_move:
@@ -271,6 +282,7 @@ def newton_kkt(
     mu_ko = mu_full[T + kkt.ko]
     steps = 0
     lam_out = np.asarray(lam, dtype=float)
+    tol = max(tol, _roundoff_floor(nlp, z))
     for steps in range(1, max_steps + 1):
         R, C, V, Gz, Gv = kkt.assemble(nlp, z, mu_spd, mu_ko, ev)
         mu_a = np.concatenate([mu_spd, mu_ko])
@@ -342,6 +354,7 @@ def _newton_generic(
         ev, vidx = nlp, active
     mu_ev = np.zeros(ev.m)
     steps = 0
+    tol = max(tol, _roundoff_floor(nlp, z))
     for steps in range(1, max_steps + 1):
         mu_ev[vidx] = mu_full[active]
         G = ev.ineq_jac(z)[vidx] if na else sp.csr_matrix((0, n))

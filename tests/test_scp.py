@@ -164,3 +164,20 @@ def test_verbose_prints_the_history_table_and_the_message(capsys):
     out = capsys.readouterr().out
     assert format_history(res.history) in out and res.message in out
     assert len(res.history) >= 1
+
+
+@pytest.mark.parametrize("index", [815, 798])
+def test_large_beta_is_polished_to_the_relative_kkt_tolerance(index):
+    # beta = 1000 gives cost-Hessian entries ~1e4, so rounding leaves KKT residuals ~1e-11: the Newton
+    # polish must not demand 1e-12 absolute (it used to report "did not converge" and SCP ended
+    # not_converged with stationarity 1e-7..1e-5 on these soak scenes)
+    from scp_planner.slsqp import solve_slsqp
+    from scp_planner.soak import case_seed, random_problem
+
+    pb, _ = random_problem(np.random.default_rng(case_seed(0, index)))
+    assert pb.beta == 1000.0
+    res = solve(pb, method="scp", fallback=False)
+    assert res.status.value == "converged", res.message
+    assert res.kkt.stationarity <= 1e-8 * res.kkt.grad_scale and res.kkt.primal_feasibility <= 1e-9
+    ref = solve_slsqp(pb, guess=res.trajectory)
+    assert ref.objective >= res.objective - 1e-6 * (1 + abs(res.objective))
