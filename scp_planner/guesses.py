@@ -40,6 +40,16 @@ def shortest_path_guess(problem: Problem) -> np.ndarray | None:
     return None if cls is None else guess_from_class(problem, cls, unwedge=True)
 
 
+def check_guess(problem: Problem, guess: str | np.ndarray | list | None) -> None:
+    """Validate ``guess`` as :func:`initial_guess` would, without building a named guess (the
+    shortest path costs a tangent-graph search: validation must not run it twice)."""
+    if guess is None or isinstance(guess, str):
+        if guess is not None and guess not in GUESSES:
+            raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(GUESSES)} or pass an array)")
+        return
+    initial_guess(problem, guess)
+
+
 def initial_guess(problem: Problem, guess: str | np.ndarray | list | None = "sine") -> np.ndarray:
     """Resolve ``guess`` (``'sine'``, ``'straight'``, ``'shortest'`` or a ``(T+1, 2)`` array) to waypoints.
 

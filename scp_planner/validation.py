@@ -115,7 +115,7 @@ def check_solver_options(solver: str, options: Any) -> None:
 
 def check_scp_options(problem: Any, options: dict) -> None:
     """Validate the keyword options of :func:`scp_planner.scp.solve_scp`."""
-    from .guesses import initial_guess
+    from .guesses import check_guess
     from .scp import SCPSettings
 
     solver = check_solver(options.get("solver", "CLARABEL"))
@@ -140,12 +140,12 @@ def check_scp_options(problem: Any, options: dict) -> None:
         integer_in("settings.max_iterations", s.max_iterations, 1, MAX_ITERATIONS)
         integer_in("settings.polygon_sides", s.polygon_sides, 3, 1000)
         boolean("settings.polish", s.polish)
-    initial_guess(problem, options.get("guess", "sine"))
+    check_guess(problem, options.get("guess", "sine"))
 
 
 def check_slsqp_options(problem: Any, options: dict) -> None:
     """Validate the keyword options of :func:`scp_planner.slsqp.solve_slsqp`."""
-    from .guesses import initial_guess
+    from .guesses import check_guess
 
     if "maxiter" in options:
         integer_in("maxiter", options["maxiter"], 1, MAX_ITERATIONS)
@@ -154,4 +154,4 @@ def check_slsqp_options(problem: Any, options: dict) -> None:
             positive_number(name, options[name])
     if "verbose" in options:
         boolean("verbose", options["verbose"])
-    initial_guess(problem, options.get("guess", "sine"))
+    check_guess(problem, options.get("guess", "sine"))
