@@ -147,8 +147,9 @@ def run_case(case: Case, timeout: float) -> dict:
     p.join()
     base = {"steps": case.steps, "obstacles": case.obstacles, "method": case.method, "check_pass": False}
     if row is None:
-        return {**base, "status": "timeout" if p.exitcode in (None, -9) else f"crashed (exit {p.exitcode})",
-                "note": f"no answer within {timeout:.0f} s" if p.exitcode in (None, -9) else "child died"}
+        if p.exitcode in (None, -9):
+            return {**base, "status": "timeout", "timeout_s": float(timeout), "note": f"no answer within {timeout:.0f} s"}
+        return {**base, "status": f"crashed (exit {p.exitcode})", "note": "child died"}
     if "error" in row:
         return {**base, "status": "error", "note": row["error"]}
     return row
@@ -376,23 +377,43 @@ def figure(rows: list[dict], png: str, svg: str | None = None) -> None:
 
     obst = sorted({r["obstacles"] for r in rows})
     fig, axes = plt.subplots(1, len(obst), figsize=(4.2 * len(obst), 3.6), squeeze=False, sharey=True)
+    from matplotlib.lines import Line2D
+
     marks = {"scp-clarabel": "o-", "scp-osqp": "s--", "slsqp": "^-", "ipopt": "d-."}
+    # one colour per method in every panel (a method missing from a panel must not shift the others)
+    colors = {m: f"C{k}" for k, m in enumerate(METHODS)}
+    shown = set()
     for ax, n in zip(axes[0], obst):
         for meth in METHODS:
+            style, color = marks.get(meth, "o-"), colors[meth]
             pts = sorted((r["steps"], r["wall_s"], r["check_pass"]) for r in rows
                          if r["obstacles"] == n and r["method"] == meth and "wall_s" in r)
-            if not pts:
-                continue
-            T, t, ok = zip(*pts)
-            line, = ax.loglog(T, t, marks.get(meth, "o-"), label=meth)
-            bad = [(a, b) for a, b, c in pts if not c]
-            if bad:
-                ax.loglog(*zip(*bad), "x", color=line.get_color(), ms=10)
+            # a time-out has no wall time: an open marker at the time-out, so the case is not silently missing
+            outs = sorted((r["steps"], r["timeout_s"]) for r in rows
+                          if r["obstacles"] == n and r["method"] == meth and r.get("status") == "timeout" and r.get("timeout_s"))
+            if pts:
+                T, t, ok = zip(*pts)
+                ax.loglog(T, t, style, color=color)
+                bad = [(a, b) for a, b, c in pts if not c]
+                if bad:
+                    ax.loglog(*zip(*bad), "x", color=color, ms=10)
+            if outs:
+                ax.loglog(*zip(*outs), style[0], mfc="none", color=color, ms=9)
+                for T_, t_ in outs:
+                    ax.annotate("time-out", (T_, t_), textcoords="offset points", xytext=(4, 4), fontsize=7, color=color)
+            if pts or outs:
+                shown.add(meth)
         ax.set_title(f"{n} obstacle{'s' if n > 1 else ''}")
         ax.set_xlabel("steps T")
         ax.grid(True, which="both", alpha=0.3)
-    axes[0][0].set_ylabel("wall time [s] (x: failed KKT check)")
-    axes[0][-1].legend(fontsize=8)
+    axes[0][0].set_ylabel("wall time [s]")
+    handles = [Line2D([], [], ls=marks[m][1:], marker=marks[m][0], color=colors[m], label=m) for m in METHODS if m in shown]
+    handles += [Line2D([], [], ls="none", marker="x", color="k", ms=8, label="failed KKT check"),
+                Line2D([], [], ls="none", marker="o", mfc="none", color="k", ms=8, label="time-out (at the limit)")]
+    axes[0][-1].legend(handles=handles, fontsize=7)
+    for ax in axes[0]:
+        lo, hi = ax.get_ylim()
+        ax.set_ylim(lo, hi * 3.0)  # room for the time-out labels
     fig.tight_layout()
     fig.savefig(png, dpi=130)
     if svg:

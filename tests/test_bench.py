@@ -93,3 +93,35 @@ def test_bench_quick_structure_and_correctness(tmp_path, capsys):
         assert np.isfinite(float(r["obj_rel_vs_best"]))
     assert "| T | obst | method |" in printed and "T=6 SCP wall <= SLSQP" in printed
     assert os.path.exists(out / "scaling.json")
+
+
+def test_figure_marks_time_outs(tmp_path, monkeypatch):
+    import matplotlib.pyplot as plt
+
+    rows = [
+        {"steps": 6, "obstacles": 10, "method": "scp-clarabel", "status": "converged", "wall_s": 0.04, "check_pass": True},
+        {"steps": 100, "obstacles": 10, "method": "scp-clarabel", "status": "converged", "wall_s": 0.1, "check_pass": True},
+        {"steps": 6, "obstacles": 10, "method": "ipopt", "status": "converged", "wall_s": 0.05, "check_pass": True},
+        {"steps": 100, "obstacles": 10, "method": "ipopt", "status": "timeout", "timeout_s": 300.0, "check_pass": False},
+        {"steps": 100, "obstacles": 10, "method": "slsqp", "status": "timeout", "timeout_s": 300.0, "check_pass": False},
+    ]
+    seen = {}
+    real_close = plt.close
+
+    def keep(fig=None):
+        seen["fig"] = fig
+        real_close(fig)
+
+    monkeypatch.setattr(plt, "close", keep)
+    bench.figure(rows, str(tmp_path / "f.png"))
+    assert (tmp_path / "f.png").stat().st_size > 0
+    ax = seen["fig"].axes[0]
+    # both time-outs are drawn at (100, 300 s) and labelled, also slsqp's (it has no finished case), each in
+    # its method's fixed colour, and every method is in the legend
+    outs = [line for line in ax.get_lines() if len(line.get_xydata()) == 1
+            and tuple(np.round(line.get_xydata()[0], 6)) == (100.0, 300.0)]
+    assert sorted(line.get_color() for line in outs) == ["C2", "C3"]  # slsqp, ipopt
+    assert [t.get_text() for t in ax.texts] == ["time-out", "time-out"]
+    assert ax.get_ylim()[1] > 300.0
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert labels[:3] == ["scp-clarabel", "slsqp", "ipopt"] and "time-out (at the limit)" in labels
