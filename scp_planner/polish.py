@@ -42,6 +42,11 @@ class PolishOutcome:
 
 #: budget of one polish call over all its active-set corrections (each restart costs a Newton solve)
 MAX_TOTAL_NEWTON_STEPS = 40
+#: a restart drops every row whose multiplier is <= this x the most negative one.  Measured against
+#: dropping the single worst row: T=1000 x 10 obstacles 30 -> 18 SCP rounds, every other benchmark case,
+#: the 29-scene sweep and 160 random scenes unchanged; 0.25 cost rounds (T=400 x 10: 16 -> 17, a T=100
+#: scene 5 -> 11), and dropping all negatives (0) T=400 x 1: 4 -> 10.
+DROP_FRACTION = 0.5
 
 
 def _dedupe_active(nlp: NLP, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -458,10 +463,12 @@ def _polish(nlp: NLP, z: np.ndarray, lam: np.ndarray, mu: np.ndarray, *, active:
         if neg.size == 0 and viol.size == 0:
             out.mu = np.where(out.mu < 0, 0.0, out.mu)
             return out
-        # drop the most negative multiplier, add violated rows, restart from the input point
+        # drop the most negative multipliers, add violated rows, restart from the input point
         if neg.size:
-            worst = neg[np.argmin(out.mu[neg])]
-            active = active[active != worst]
+            # the rows at least DROP_FRACTION as negative as the worst one leave together (the milder ones
+            # may turn positive once those are gone, so they stay for the next restart)
+            drop = neg[out.mu[neg] <= DROP_FRACTION * float(np.min(out.mu[neg]))]
+            active = np.setdiff1d(active, drop)
         active = _dedupe_active(nlp, z, np.union1d(active, viol))
     out.ok = False
     out.reason = "active set did not settle"

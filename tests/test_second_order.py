@@ -163,3 +163,26 @@ def test_obstacle_free_box_round_is_exact_and_stays_outside_the_disks():
     assert abs(h0["ratio"] - 1.0) <= 1e-6  # the model is the problem inside that box
     z1 = pb.pack(np.asarray(h0["iterate"]))
     assert np.max(nlp.ineq(z1)[nlp.T:]) < 0  # every checked point still outside the disk
+
+
+def test_polish_drops_the_strongly_negative_rows_together(monkeypatch):
+    # from a perturbed solution with extra near-boundary rows in the working set, the polish must drop
+    # several rows; dropping all those at least half as negative as the worst reaches the same certified
+    # point as dropping one per restart, in fewer Newton steps
+    from scp_planner import polish as P
+
+    pb, _ = make_scene(100, 1, seed=0)
+    res = solve_scp(pb)
+    nlp = NLP(pb)
+    z = pb.pack(res.trajectory)
+    act = np.flatnonzero(nlp.ineq(z) >= -1e-4)
+    z0 = z + 1e-3 * np.random.default_rng(0).standard_normal(z.size)
+    steps = {}
+    for rule, frac in (("together", P.DROP_FRACTION), ("one per restart", 1.0)):
+        monkeypatch.setattr(P, "DROP_FRACTION", frac)
+        out = P.polish(nlp, z0, np.zeros(4), np.zeros(nlp.m), active=act, feas_tol=1e-9, max_move=1.0, rounds=30)
+        assert out.ok, out.reason
+        assert certify(nlp, out.z, out.lam, out.mu).satisfied(1e-8, 1e-9)
+        assert np.max(np.abs(out.z - z)) <= 1e-9
+        steps[rule] = out.newton_steps
+    assert steps["together"] < steps["one per restart"]
