@@ -43,10 +43,11 @@ class PolishOutcome:
 #: budget of one polish call over all its active-set corrections (each restart costs a Newton solve)
 MAX_TOTAL_NEWTON_STEPS = 40
 #: a restart drops every row whose multiplier is <= this x the most negative one.  Measured against
-#: dropping the single worst row: T=1000 x 10 obstacles 30 -> 18 SCP rounds, every other benchmark case,
-#: the 29-scene sweep and 160 random scenes unchanged; 0.25 cost rounds (T=400 x 10: 16 -> 17, a T=100
-#: scene 5 -> 11), and dropping all negatives (0) T=400 x 1: 4 -> 10.
-DROP_FRACTION = 0.5
+#: dropping the single worst row: T=1000 x 10 obstacles 30 -> 18 SCP rounds and T=1000 x 1 9 -> 7, every
+#: other benchmark case, the 29-scene sweep and 160 random scenes unchanged (0.5: the same but 9 rounds at
+#: T=1000 x 1); 0.25 cost rounds (T=400 x 10: 16 -> 17, a T=100 scene 5 -> 11), and dropping every
+#: negative one T=400 x 1: 4 -> 10.
+DROP_FRACTION = 0.7
 
 
 def _dedupe_active(nlp: NLP, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
