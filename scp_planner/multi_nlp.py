@@ -97,6 +97,7 @@ class MultiNLP:
         self.n = R * self.nr
         self.offsets = np.arange(R) * self.nr
         self.H_f = sp.block_diag([q.H_f for q in self.robot_nlps], format="csr")
+        self.hf_absmax = max((q.hf_absmax for q in self.robot_nlps), default=0.0)
         self.A_eq = sp.block_diag([q.A_eq for q in self.robot_nlps], format="csr")
         self.b_eq = np.concatenate([q.b_eq for q in self.robot_nlps])
         self.v_rows = np.repeat([q.problem.v_max for q in self.robot_nlps], T)

@@ -135,6 +135,8 @@ class NLP:
         self.n = 2 * self.N
         # shared by every NLP of the same (T, beta): treat as read-only
         self.D1, self.D2, self.Q, self.H_f = _cost_matrices(T, float(problem.beta))
+        #: largest |entry| of H_f (the polish's rounding floor scales with it)
+        self.hf_absmax = float(abs(self.H_f).max()) if self.H_f.nnz else 0.0
         self.checks = build_checks(problem)
         obs = problem.obstacles
         self._c0 = np.array([o.center for o in obs]).reshape(-1, 2)

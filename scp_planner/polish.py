@@ -237,11 +237,7 @@ def _roundoff_floor(nlp: NLP, z: np.ndarray) -> float:
     A fixed absolute tolerance (1e-12) is out of reach when the cost Hessian is large (beta = 1000 gives
     entries ~1e4: measured floor ~1e-11), and Newton then reported "did not converge" at a point the
     relative KKT test accepts."""
-    hmax = nlp.__dict__.get("_hf_absmax")
-    if hmax is None:  # H_f is constant: computed once per NLP (a restricted view shares it)
-        hmax = float(abs(nlp.H_f).max()) if nlp.H_f.nnz else 0.0
-        nlp.__dict__["_hf_absmax"] = hmax
-    return 16.0 * np.finfo(float).eps * (hmax * float(np.max(np.abs(z), initial=0.0))
+    return 16.0 * np.finfo(float).eps * (nlp.hf_absmax * float(np.max(np.abs(z), initial=0.0))
                                           + float(np.max(np.abs(nlp.gradient(z)), initial=0.0)) + 1.0)
 
 
