@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.optimize import lsq_linear
 
 from .nlp import NLP
@@ -75,8 +76,13 @@ def estimate_multipliers(nlp: NLP, z: np.ndarray, active_tol: float = 1e-6) -> t
     active = np.flatnonzero(g >= -active_tol)
     A = nlp.eq_jac()
     G = nlp.ineq_jac(z)[active]
-    M = np.hstack([A.T.toarray(), G.T.toarray()])
-    rhs = -nlp.gradient(z)
+    # only the coordinates some multiplier's column touches: on the others the residual is -grad whatever
+    # the multipliers, so the least-squares solution is the same (each row touches <= 4 coordinates, so
+    # this is a few hundred rows instead of 2(T+1): 8x less work at T=1000)
+    Mt = sp.vstack([sp.csr_matrix(A), G], format="csr")
+    used = np.unique(Mt.indices)
+    M = Mt[:, used].T.toarray()
+    rhs = -nlp.gradient(z)[used]
     n_eq = A.shape[0]
     lb = np.concatenate([np.full(n_eq, -np.inf), np.zeros(active.size)])
     ub = np.full(n_eq + active.size, np.inf)

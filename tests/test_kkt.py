@@ -73,3 +73,31 @@ def test_solvers_find_the_known_optimum(method):
     assert res.status.value == "converged"
     assert np.allclose(res.trajectory[1], [1, 0.5], atol=1e-6)
     assert res.kkt_estimate.mu[-1] == pytest.approx(2 + 4 * BETA, rel=1e-5)
+
+
+def test_estimate_on_touched_coordinates_equals_full_least_squares():
+    """The estimate solves its least squares on the coordinates the active columns touch only; that must
+    give the multipliers (and residual) of the least squares over all 2(T+1) coordinates, computed here
+    independently with a dense solve, at a converged point and at a perturbed one."""
+    from scipy.optimize import lsq_linear
+
+    from scp_planner.bench import make_scene
+    from scp_planner.kkt import estimate_multipliers
+
+    rng = np.random.default_rng(3)
+    for seed in range(4):
+        p, _ = make_scene(40, 4, seed)
+        res = solve(p, method="scp")
+        nlp = NLP(p)
+        z0 = p.pack(res.trajectory)
+        for z in (z0, z0 + 1e-5 * rng.standard_normal(z0.size)):
+            act = np.flatnonzero(nlp.ineq(z) >= -1e-6)
+            M = np.hstack([nlp.eq_jac().T.toarray(), nlp.ineq_jac(z)[act].T.toarray()])
+            lb = np.r_[np.full(4, -np.inf), np.zeros(act.size)]
+            x = lsq_linear(M, -nlp.gradient(z), bounds=(lb, np.inf), method="bvls", tol=1e-14, lsmr_tol=None).x
+            lam, mu = estimate_multipliers(nlp, z)
+            r_ref = np.abs(nlp.gradient(z) + M @ x).max()
+            r_new = np.abs(nlp.lagrangian_gradient(z, lam, mu)).max()
+            assert r_new <= r_ref + 1e-12 * (1 + r_ref)
+            assert np.max(np.abs(mu[act] - x[4:]), initial=0.0) <= 1e-9 * (1 + np.max(np.abs(x)))
+            assert np.max(np.abs(lam - x[:4])) <= 1e-9 * (1 + np.max(np.abs(x)))
