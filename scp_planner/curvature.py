@@ -32,6 +32,7 @@ poor multiplier estimate only costs a rejected step.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -103,6 +104,19 @@ class _Band:
         return np.bincount((U + i - j) * n + j, weights=v, minlength=(U + 1) * n).reshape(U + 1, n)
 
 
+@functools.lru_cache(maxsize=32)
+def _band(N: int, free: bool) -> _Band:
+    return _Band(N, free)
+
+
+@functools.lru_cache(maxsize=32)
+def _cost_band(T: int, beta: float, free: bool) -> np.ndarray:
+    """``H_f`` in band storage (cached per ``(T, beta)``; read-only: callers add to a copy)."""
+    ab = _band(T + 1, free).upper(*cost_hessian_triplets(T, beta))
+    ab.flags.writeable = False
+    return ab
+
+
 def _is_pd(ab: np.ndarray) -> bool:
     """Cholesky test of a symmetric matrix in upper band storage."""
     try:
@@ -141,9 +155,9 @@ def keepout_curvature(nlp: NLP, z: np.ndarray, mu_obs: np.ndarray, *, min_theta:
     # row about to leave the active set (mu_k -> 0) is not held in place by the term
     wk = mk / np.maximum(dist, 1e-12)
     gv = (wk[:, None, None] * g[:, :, None] * g[:, None, :]).ravel()
-    hr, hc, hv = cost_hessian_triplets(T, float(nlp.problem.beta))
-    bf = _Band(N, free=True)
-    abH, abM, abG = bf.upper(hr, hc, hv), bf.upper(rr, cc, mv), bf.upper(rr, cc, gv)
+    beta = float(nlp.problem.beta)
+    bf = _band(N, True)
+    abH, abM, abG = _cost_band(T, beta, True).copy(), bf.upper(rr, cc, mv), bf.upper(rr, cc, gv)
     hscale = float(np.max(np.abs(abH[_Band.U]), initial=1.0))
     shift = margin * hscale
     abH[_Band.U] -= shift
@@ -160,11 +174,12 @@ def keepout_curvature(nlp: NLP, z: np.ndarray, mu_obs: np.ndarray, *, min_theta:
     qr, qc, qv = np.concatenate([rr, rr]), np.concatenate([cc, cc]), np.concatenate([theta * mv, rho * gv])
     # endpoint term: zero on the feasible set, large enough that the full matrix is PSD
     ends = np.array([0, T, N, N + T])
-    ba = _Band(N, free=False)
+    ba = _band(N, False)
     abQ = ba.upper(qr, qc, qv)
-    abF = ba.upper(hr, hc, hv) + abQ
+    abF = _cost_band(T, beta, False) + abQ
     abF[_Band.U] += shift
-    base = float(np.max(np.abs(nlp.H_f.diagonal()), initial=1.0) + np.max(np.abs(abQ[_Band.U]), initial=0.0))
+    # H_f is PSD, so its largest |entry| (nlp.hf_absmax) is on its diagonal
+    base = float(max(nlp.hf_absmax, 1.0) + np.max(np.abs(abQ[_Band.U]), initial=0.0))
     diag_end = ba.pos[ends]
     for cap in (10.0 * base, 1e3 * base, 1e5 * base):
         trial = abF.copy()

@@ -74,16 +74,22 @@ def estimate_multipliers(nlp: NLP, z: np.ndarray, active_tol: float = 1e-6) -> t
     """Least-squares multipliers: ``lam`` free, ``mu >= 0`` on rows with ``g >= -active_tol``."""
     g = nlp.ineq(z)
     active = np.flatnonzero(g >= -active_tol)
-    A = nlp.eq_jac()
-    G = nlp.ineq_jac(z)[active]
+    A = sp.coo_matrix(nlp.eq_jac())
+    n_eq = A.shape[0]
     # only the coordinates some multiplier's column touches: on the others the residual is -grad whatever
     # the multipliers, so the least-squares solution is the same (each row touches <= 4 coordinates, so
     # this is a few hundred rows instead of 2(T+1): 8x less work at T=1000)
-    Mt = sp.vstack([sp.csr_matrix(A), G], format="csr")
-    used = np.unique(Mt.indices)
-    M = Mt[:, used].T.toarray()
+    if hasattr(nlp, "ineq_jac_triplets"):
+        gi, gc, gv = nlp.ineq_jac_triplets(z, active)
+    else:  # any NLP with a sparse Jacobian (the stacked multi-robot one)
+        G = sp.coo_matrix(nlp.ineq_jac(z)[active])
+        gi, gc, gv = G.row, G.col, G.data
+    col = np.concatenate([A.row, n_eq + np.asarray(gi, dtype=np.int64)])  # M's columns: lam, then mu_active
+    coord = np.concatenate([A.col, np.asarray(gc, dtype=np.int64)])
+    used, where = np.unique(coord, return_inverse=True)
+    M = np.zeros((used.size, n_eq + active.size))
+    np.add.at(M, (where, col), np.concatenate([A.data, gv]))
     rhs = -nlp.gradient(z)[used]
-    n_eq = A.shape[0]
     lb = np.concatenate([np.full(n_eq, -np.inf), np.zeros(active.size)])
     ub = np.full(n_eq + active.size, np.inf)
     if M.shape[1] == 0:

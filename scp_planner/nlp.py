@@ -276,6 +276,29 @@ class NLP:
         )
         return J
 
+    def ineq_jac_triplets(self, z: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(i, col, val)`` of the Jacobian rows ``rows`` (``i`` indexes into ``rows``; duplicates are to be
+        summed): the same entries as ``ineq_jac(z)[rows]`` without building the full matrix."""
+        T, N = self.T, self.N
+        rows = np.asarray(rows, dtype=np.int64)
+        sp_i = np.flatnonzero(rows < T)
+        ko_i = np.flatnonzero(rows >= T)
+        t = rows[sp_i]
+        v = self.problem.v_max
+        dx, dy = (z[t + 1] - z[t]) / v, (z[N + t + 1] - z[N + t]) / v
+        ii = [np.tile(sp_i, 4)]
+        cc = [np.concatenate([t + 1, t, N + t + 1, N + t])]
+        vv = [np.concatenate([dx, -dx, dy, -dy])]
+        if ko_i.size:
+            k = rows[ko_i] - T
+            geo = self.check_points(z)
+            a, n = geo["alpha"][k], geo["n"][k]
+            i0, i1 = geo["i0"][k], geo["i1"][k]
+            ii.append(np.tile(ko_i, 4))
+            cc.append(np.concatenate([i0, i1, N + i0, N + i1]))
+            vv.append(np.concatenate([-(1 - a) * n[:, 0], -a * n[:, 0], -(1 - a) * n[:, 1], -a * n[:, 1]]))
+        return np.concatenate(ii), np.concatenate(cc), np.concatenate(vv)
+
     def constraint_labels(self, rows: np.ndarray | None = None) -> list[str]:
         """Human-readable name of every inequality row (or of the given row indices)."""
         T, ch = self.T, self.checks
@@ -368,12 +391,9 @@ class NLP:
             # Hessian in p of R - ||p - c|| is -(I - n n^T)/d
             Hp = -(np.eye(2)[None] - n[:, :, None] * n[:, None, :]) / d[:, None, None]
             w = np.stack([1 - a, a], axis=1)  # weights on (i0, i1)
-            H = np.zeros((m, 4, 4))
-            for ci in range(2):
-                for cj in range(2):
-                    H[:, 2 * ci : 2 * ci + 2, 2 * cj : 2 * cj + 2] = (
-                        w[:, :, None] * w[:, None, :] * Hp[:, ci, cj][:, None, None]
-                    )
+            ww = w[:, :, None] * w[:, None, :]
+            # H[(ci, a), (cj, b)] = Hp[ci, cj] * w_a * w_b  (local order x_i0, x_i1, y_i0, y_i1)
+            H = (Hp[:, :, None, :, None] * ww[:, None, :, None, :]).reshape(m, 4, 4)
             return idx, H
         # continuous: differentiate the local gradient numerically
         zz = np.asarray(z, dtype=float)

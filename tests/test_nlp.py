@@ -40,6 +40,12 @@ def test_gradient_and_jacobian(mode, moving):
     assert np.max(np.abs(fd_J - J)) < 1e-6
     fd_A = np.array([(nlp.eq(z + h * e) - nlp.eq(z - h * e)) / (2 * h) for e in E]).T
     assert np.max(np.abs(fd_A - nlp.eq_jac().toarray())) < 1e-8
+    # the row-subset triplets (used by the multiplier estimate) against the finite-difference rows
+    rows = np.random.default_rng(2).choice(nlp.m, size=min(nlp.m, 9), replace=False)
+    i, c, v = nlp.ineq_jac_triplets(z, rows)
+    Jr = np.zeros((rows.size, nlp.n))
+    np.add.at(Jr, (i, c), v)
+    assert np.max(np.abs(fd_J[rows] - Jr)) < 1e-6
 
 
 @pytest.mark.parametrize("mode, moving", CASES)
