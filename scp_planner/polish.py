@@ -163,6 +163,7 @@ class _BandedKKT:
         # speed rows: gradient entries on (x_t, x_t+1, y_t, y_t+1) and Hessian (1/v)[[1,-1],[-1,1]] per axis
         t = self.spd
         self.spd_z = np.stack([t, t + 1, N + t, N + t + 1], axis=1)
+        self._rc: tuple | None = None  # (rows, cols, kept-entry mask) of K, set by the first assemble
 
     def assemble(self, nlp: NLP, z: np.ndarray, mu_spd: np.ndarray, mu_ko: np.ndarray, ev: NLP):
         """Triplets of K (values at ``z``) and the gradient blocks of the active rows."""
@@ -187,27 +188,29 @@ class _BandedKKT:
             idx_h, Hloc = ko_z, np.zeros((0, 4, 4))
         Gz = np.vstack([self.spd_z, ko_z])
         Gv = np.vstack([g_spd, g_ko])
-        R, C, V = [self.c_rows], [self.c_cols], [self.c_vals]
-        # speed Hessians (only same-axis pairs)
+        if self._rc is None:
+            # the positions depend on the active set only (a row's waypoints are fixed): built once
+            R, C = [self.c_rows], [self.c_cols]
+            for a_, b_ in ((0, 0), (1, 1), (0, 1), (1, 0)):  # speed Hessians (only same-axis pairs)
+                for o in (0, 2):
+                    R.append(zp[self.spd_z[:, o + a_]])
+                    C.append(zp[self.spd_z[:, o + b_]])
+            if self.ko.size:
+                R.append(zp[np.repeat(idx_h, 4, axis=1)].ravel())
+                C.append(zp[np.tile(idx_h, (1, 4))].ravel())
+            mrow = np.repeat(self.mpos, 4)
+            gcol = zp[Gz.ravel()]
+            R, C = np.concatenate(R + [mrow, gcol]), np.concatenate(C + [gcol, mrow])
+            ok = (R >= 0) & (C >= 0)
+            self._rc = (R[ok], C[ok], ok)
+        R, C, ok = self._rc
         ms = mu_spd / v
-        for a_, b_, sgn in ((0, 0, 1.0), (1, 1, 1.0), (0, 1, -1.0), (1, 0, -1.0)):
-            for o in (0, 2):
-                R.append(zp[self.spd_z[:, o + a_]])
-                C.append(zp[self.spd_z[:, o + b_]])
-                V.append(sgn * ms)
+        V = [self.c_vals, ms, ms, ms, ms, -ms, -ms, -ms, -ms]
         if self.ko.size:
-            w = mu_ko[:, None, None] * Hloc
-            R.append(zp[np.repeat(idx_h, 4, axis=1)].ravel())
-            C.append(zp[np.tile(idx_h, (1, 4))].ravel())
-            V.append(w.reshape(-1))
-        mrow = np.repeat(self.mpos, 4)
-        gcol = zp[Gz.ravel()]
-        R += [mrow, gcol]
-        C += [gcol, mrow]
-        V += [Gv.ravel(), Gv.ravel()]
-        R, C, V = np.concatenate(R), np.concatenate(C), np.concatenate(V)
-        ok = (R >= 0) & (C >= 0)
-        return R[ok], C[ok], V[ok], Gz, Gv
+            V.append((mu_ko[:, None, None] * Hloc).reshape(-1))
+        gv = Gv.ravel()
+        V = np.concatenate(V + [gv, gv])[ok]
+        return R, C, V, Gz, Gv
 
     def solve(self, R: np.ndarray, C: np.ndarray, V: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         n = self.size
