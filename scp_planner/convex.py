@@ -386,7 +386,7 @@ class _Layout:
         v = nlp.problem.v_max * (np.cos(np.pi / self.sides) if self.qp_form else 1.0)
         b[self.b_v_pos] = self.b_v_sign * v
         out.b = b
-        out.A = sp.csr_matrix((self.A.data.copy(), self.A.indices, self.A.indptr), shape=self.A.shape)
+        out.A_data = self.A.data.copy()  # A's values in CSR order (A itself, the pattern, stays shared)
         return out
 
 
@@ -497,6 +497,8 @@ class ConvexSubproblem:
         self.compiled = self.layout is not None
         self.data: RoundData | None = None
         self.last_overhead = 0.0
+        self._soc_cones: list | None = None  # Clarabel's speed cone objects (the same every round)
+        self._settings: dict[str, object] = {}
 
     # ------------------------------------------------------------------ update
     @property
@@ -560,7 +562,7 @@ class ConvexSubproblem:
 
     def _assemble(self) -> tuple:
         L, d = self.layout, self.data
-        A = L.A
+        A_data = L.A_data
         b = L.b.copy()
         c = L.c.copy()
         b[L.b_ub_pos] = L.b_ub_sign * d.ub
@@ -571,11 +573,11 @@ class ConvexSubproblem:
         if "q_add" in d.extra:
             c[d.extra["q_add"]] += d.extra["q_val"]
         if L.m:
-            A.data[L.a_pos] = L.a_sign * d.coef.T.ravel()
+            A_data[L.a_pos] = L.a_sign * d.coef.T.ravel()
             b[L.b_rhs_pos] = L.b_rhs_sign * d.rhs
             b[L.b_lobs_pos] = 0.0
             c[L.c_obs_pos] = d.weight
-        csc_data = A.data[L.csc_perm]
+        csc_data = A_data[L.csc_perm]
         if L.m and not np.all(d.keep):
             # drop the screened rows (keep-out row + slack bound row) and their slack columns on the CSC
             # arrays directly: a slack column has entries only in its own two rows, and the cost none
@@ -595,12 +597,11 @@ class ConvexSubproblem:
                                shape=(rows.size, cols.size))
             colmap = np.full(L.ncol, -1, dtype=np.int64)
             colmap[cols] = np.arange(cols.size)
-            P = sp.csc_matrix(P)
             Ps = sp.csc_matrix((P.data, colmap[P.indices], np.concatenate([P.indptr[cols], [P.nnz]])),
                                shape=(cols.size, cols.size))
             n_nonneg = L.n_nonneg - 2 * int(drop.sum())
             return Ps, c[cols], As, b[rows], n_nonneg, rows, cols
-        Af = sp.csc_matrix((csc_data, L.csc_indices, L.csc_indptr), shape=A.shape)
+        Af = sp.csc_matrix((csc_data, L.csc_indices, L.csc_indptr), shape=L.A.shape)
         return P, c, Af, b, L.n_nonneg, None, None
 
     def _solve_direct(self, name: str, opts: dict) -> SubproblemSolution:
@@ -617,12 +618,17 @@ class ConvexSubproblem:
                     cones.append(clarabel.ZeroConeT(L.n_zero))
                 if n_nonneg:
                     cones.append(clarabel.NonnegativeConeT(n_nonneg))
-                cones += [clarabel.SecondOrderConeT(k) for k in L.soc]
-                st = clarabel.DefaultSettings()
-                st.verbose = False
-                for k, v in opts.items():
-                    if k != "verbose":
-                        setattr(st, k, v)
+                if self._soc_cones is None:
+                    self._soc_cones = [clarabel.SecondOrderConeT(k) for k in L.soc]
+                cones += self._soc_cones
+                st = self._settings.get(name_opts := repr(sorted(opts.items())))
+                if st is None:  # one settings object per option set (the solver only reads it)
+                    st = clarabel.DefaultSettings()
+                    st.verbose = False
+                    for k, v in opts.items():
+                        if k != "verbose":
+                            setattr(st, k, v)
+                    self._settings[name_opts] = st
                 ts = time.perf_counter()
                 res = clarabel.DefaultSolver(P, q, A, b, cones, st).solve()
                 # the solver library's own time: setup (copy, equilibration, symbolic factorization) + solve

@@ -54,6 +54,13 @@ def _cost_matrices(T: int, beta: float) -> tuple[sp.csr_matrix, sp.csr_matrix, s
     return D1, D2, Q, sp.block_diag([2 * Q, 2 * Q], format="csr")
 
 
+@functools.lru_cache(maxsize=32)
+def _hf_absmax(T: int, beta: float) -> float:
+    """Largest |entry| of ``H_f`` (cached with it)."""
+    H = _cost_matrices(T, beta)[3]
+    return float(np.max(np.abs(H.data))) if H.nnz else 0.0
+
+
 #: how many points' keep-out geometry an NLP remembers (see :meth:`NLP.check_points`)
 _GEO_MEMO_SIZE = 4
 
@@ -136,7 +143,7 @@ class NLP:
         # shared by every NLP of the same (T, beta): treat as read-only
         self.D1, self.D2, self.Q, self.H_f = _cost_matrices(T, float(problem.beta))
         #: largest |entry| of H_f (the polish's rounding floor scales with it)
-        self.hf_absmax = float(abs(self.H_f).max()) if self.H_f.nnz else 0.0
+        self.hf_absmax = _hf_absmax(T, float(problem.beta))
         self.checks = build_checks(problem)
         obs = problem.obstacles
         self._c0 = np.array([o.center for o in obs]).reshape(-1, 2)
@@ -165,22 +172,25 @@ class NLP:
     def objective(self, z: np.ndarray) -> float:
         """``sum ||d_t||^2 + beta sum ||a_t||^2`` (= ``x^T Q x + y^T Q y``), by differences."""
         P = np.asarray(z, dtype=float).reshape(2, self.N)
-        d1 = np.diff(P, axis=1)
+        d1 = P[:, 1:] - P[:, :-1]  # np.diff's arithmetic without its per-call overhead (hot at small T)
         J = float(np.einsum("ij,ij->", d1, d1))
         if self.T >= 2 and self.problem.beta:
-            d2 = np.diff(d1, axis=1)
+            d2 = d1[:, 1:] - d1[:, :-1]
             J += float(self.problem.beta) * float(np.einsum("ij,ij->", d2, d2))
         return J
 
     def gradient(self, z: np.ndarray) -> np.ndarray:
         """``2 Q x, 2 Q y`` by differences: ``D^T v`` is minus the difference of ``v`` padded with zeros."""
         P = np.asarray(z, dtype=float).reshape(2, self.N)
-        d1 = np.diff(P, axis=1)
-        pad = np.zeros((2, 1))
-        g = -np.diff(np.hstack([pad, d1, pad]), axis=1)
+        d1 = P[:, 1:] - P[:, :-1]
+        e = np.zeros((2, self.N + 1))
+        e[:, 1:-1] = d1
+        g = e[:, :-1] - e[:, 1:]
         if self.T >= 2 and self.problem.beta:
-            d2 = np.diff(d1, axis=1)
-            g += float(self.problem.beta) * np.diff(np.hstack([pad, pad, d2, pad, pad]), n=2, axis=1)
+            e2 = np.zeros((2, self.N + 2))
+            e2[:, 2:-2] = d1[:, 1:] - d1[:, :-1]
+            a = e2[:, 1:] - e2[:, :-1]
+            g += float(self.problem.beta) * (a[:, 1:] - a[:, :-1])
         return 2.0 * g.ravel()
 
     def hessian(self) -> sp.csr_matrix:
@@ -245,7 +255,7 @@ class NLP:
     def ineq(self, z: np.ndarray) -> np.ndarray:
         """All inequality rows ``g(z)`` (speed first, then keep-out)."""
         x, y = z[: self.N], z[self.N :]
-        dx, dy = np.diff(x), np.diff(y)
+        dx, dy = x[1:] - x[:-1], y[1:] - y[:-1]
         v = self.problem.v_max
         g_speed = (dx * dx + dy * dy - v * v) / (2 * v)
         if self.checks.size == 0:
@@ -258,7 +268,7 @@ class NLP:
         T, N = self.T, self.N
         x, y = z[:N], z[N:]
         v = self.problem.v_max
-        dx, dy = np.diff(x) / v, np.diff(y) / v
+        dx, dy = (x[1:] - x[:-1]) / v, (y[1:] - y[:-1]) / v
         t = np.arange(T)
         rows = [t, t, t, t]
         cols = [t + 1, t, N + t + 1, N + t]
@@ -324,7 +334,7 @@ class NLP:
         x, y = z[:N], z[N:]
         v = self.problem.v_max
         ms = mu[:T] / v
-        dx, dy = np.diff(x) * ms, np.diff(y) * ms
+        dx, dy = (x[1:] - x[:-1]) * ms, (y[1:] - y[:-1]) * ms
         out = np.zeros(self.n)
         out[1:N] += dx
         out[: N - 1] -= dx

@@ -120,7 +120,7 @@ class _Merit:
     def violation_terms(self, z: np.ndarray) -> tuple[float, float]:
         nlp = self.nlp
         N = nlp.N
-        d = np.stack([np.diff(z[:N]), np.diff(z[N:])], axis=1)
+        d = np.stack([z[1:N] - z[: N - 1], z[N + 1 :] - z[N:-1]], axis=1)
         if self.qp_form:
             spd = np.maximum(0.0, (d @ self.faces.T).max(axis=1) - self.v_face)
         else:

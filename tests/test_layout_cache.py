@@ -114,7 +114,7 @@ def test_subproblem_through_cache_equals_uncached_and_the_shared_layout_is_read_
     assert speed_active >= 1  # the bound v_max matters in at least one of these subproblems
     # rounds write only the subproblem's own copies; the cached arrays refuse writes
     shared = next(iter(convex._LAYOUT_CACHE.values()))
-    assert shared.A.data is not first.layout.A.data and shared.b is not first.layout.b
+    assert shared.A.data is not first.layout.A_data and shared.b is not first.layout.b
     with pytest.raises(ValueError):
         shared.A.data[0] = 1.0
     with pytest.raises(ValueError):
