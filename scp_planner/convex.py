@@ -276,6 +276,16 @@ def _locate(values: np.ndarray, magic: np.ndarray, step: float, what: str) -> tu
     return pos, sign
 
 
+def _ragged_range(start: np.ndarray, count: np.ndarray) -> np.ndarray:
+    """``concatenate([arange(s, s + c) for s, c in zip(start, count)])`` without the Python loop."""
+    count = np.asarray(count, dtype=np.int64)
+    total = int(count.sum())
+    if total == 0:
+        return np.zeros(0, dtype=np.int64)
+    first = np.repeat(np.cumsum(count) - count, count)
+    return np.repeat(np.asarray(start, dtype=np.int64), count) + (np.arange(total) - first)
+
+
 class _Layout:
     """Where CVXPY's canonicalization put every round-dependent number."""
 
@@ -373,6 +383,21 @@ class _Layout:
         self.csc_perm = probe.data.astype(np.int64)
         self.csc_indices, self.csc_indptr = probe.indices.astype(np.int64), probe.indptr.astype(np.int64)
         self.csc_col_of_entry = np.repeat(np.arange(ncol), np.diff(self.csc_indptr))
+        # for rounds that screen rows out: A's entries outside the keep-out rows (fixed), and per keep-out
+        # row k the CSR positions of its row's and its slack-bound row's entries (a ragged list), so that a
+        # round's matrix is gathered from the fixed entries and the kept rows' only -- its cost scales with
+        # the kept rows, not with all T x obstacles x samples rows
+        self.entry_row = np.repeat(np.arange(nrow), np.diff(A.indptr))
+        if m:
+            is_ko = np.zeros(nrow, dtype=bool)
+            is_ko[self.obs_row] = True
+            is_ko[self.lobs_row] = True
+            self.fixed_pos = np.flatnonzero(~is_ko[self.entry_row])
+            lo = np.stack([A.indptr[self.obs_row], A.indptr[self.lobs_row]], axis=1).ravel()
+            hi = np.stack([A.indptr[self.obs_row + 1], A.indptr[self.lobs_row + 1]], axis=1).ravel()
+            cnt = (hi - lo).reshape(m, 2).sum(axis=1)
+            self.ko_ptr = np.concatenate([[0], np.cumsum(cnt)])
+            self.ko_pos = _ragged_range(lo, hi - lo)
         if m and np.any(np.diff(P.indptr)[self.obs_col]):
             raise _LayoutError("the cost touches keep-out slack columns")
 
@@ -572,15 +597,21 @@ class ConvexSubproblem:
         P = d.extra.get("P", L.P)
         if "q_add" in d.extra:
             c[d.extra["q_add"]] += d.extra["q_val"]
+        dropping = bool(L.m) and not np.all(d.keep)
         if L.m:
-            A_data[L.a_pos] = L.a_sign * d.coef.T.ravel()
+            if dropping:  # only the kept rows' coefficients are read below
+                kept = np.flatnonzero(d.keep)
+                a_pos = L.a_pos.reshape(4, L.m)[:, kept].ravel()
+                A_data[a_pos] = L.a_sign.reshape(4, L.m)[:, kept].ravel() * d.coef[kept].T.ravel()
+            else:
+                A_data[L.a_pos] = L.a_sign * d.coef.T.ravel()
             b[L.b_rhs_pos] = L.b_rhs_sign * d.rhs
             b[L.b_lobs_pos] = 0.0
             c[L.c_obs_pos] = d.weight
-        csc_data = A_data[L.csc_perm]
-        if L.m and not np.all(d.keep):
-            # drop the screened rows (keep-out row + slack bound row) and their slack columns on the CSC
-            # arrays directly: a slack column has entries only in its own two rows, and the cost none
+        if dropping:
+            # drop the screened rows (keep-out row + slack bound row) and their slack columns: the matrix is
+            # gathered from the fixed entries and the kept rows' entries (a slack column has entries only in
+            # its own two rows, and the cost none), then compressed by column
             drop = ~d.keep
             row_keep = np.ones(L.nrow, dtype=bool)
             row_keep[L.obs_row[drop]] = False
@@ -591,17 +622,17 @@ class ConvexSubproblem:
             cols = np.flatnonzero(col_keep)
             rowmap = np.full(L.nrow, -1, dtype=np.int64)
             rowmap[rows] = np.arange(rows.size)
-            ent = row_keep[L.csc_indices]
-            counts = np.bincount(L.csc_col_of_entry[ent], minlength=L.ncol)[cols]
-            As = sp.csc_matrix((csc_data[ent], rowmap[L.csc_indices[ent]], np.concatenate([[0], np.cumsum(counts)])),
-                               shape=(rows.size, cols.size))
             colmap = np.full(L.ncol, -1, dtype=np.int64)
             colmap[cols] = np.arange(cols.size)
+            sel = np.concatenate([L.fixed_pos, L.ko_pos[_ragged_range(L.ko_ptr[kept], np.diff(L.ko_ptr)[kept])]])
+            As = sp.coo_matrix((A_data[sel], (rowmap[L.entry_row[sel]], colmap[L.A.indices[sel]])),
+                               shape=(rows.size, cols.size)).tocsc()
+            As.sort_indices()
             Ps = sp.csc_matrix((P.data, colmap[P.indices], np.concatenate([P.indptr[cols], [P.nnz]])),
                                shape=(cols.size, cols.size))
             n_nonneg = L.n_nonneg - 2 * int(drop.sum())
             return Ps, c[cols], As, b[rows], n_nonneg, rows, cols
-        Af = sp.csc_matrix((csc_data, L.csc_indices, L.csc_indptr), shape=L.A.shape)
+        Af = sp.csc_matrix((A_data[L.csc_perm], L.csc_indices, L.csc_indptr), shape=L.A.shape)
         return P, c, Af, b, L.n_nonneg, None, None
 
     def _solve_direct(self, name: str, opts: dict) -> SubproblemSolution:
