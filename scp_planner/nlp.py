@@ -165,6 +165,7 @@ class NLP:
         view.__dict__.update(self.__dict__)
         view.checks = CheckSet(ch.seg[rows], ch.alpha[rows], ch.obs[rows], ch.R[rows], ch.continuous)
         view._geo_memo = None
+        view._rowc = None
         view.m = self.T + rows.size
         return view
 
@@ -226,24 +227,49 @@ class NLP:
         del memo[_GEO_MEMO_SIZE:]  # the last few points: a round alternates between iterate and candidate
         return geo
 
+    def _row_constants(self) -> dict[str, np.ndarray]:
+        """What the keep-out geometry needs that does not depend on z (per check set, computed once):
+        each row's second waypoint, its obstacle's centre and velocity at the segment start and, with
+        fixed fractions, the centre at the checked instant (at T=1000 x 50 obstacles these were a third
+        of every geometry evaluation)."""
+        rc = self.__dict__.get("_rowc")
+        if rc is None:
+            ch = self.checks
+            i0 = ch.seg
+            vel = self._vel[ch.obs]
+            c0 = self._c0[ch.obs] + i0[:, None] * vel
+            rc = {"i1": np.minimum(i0 + 1, self.T), "vel": vel, "c0": c0}
+            if not ch.continuous:
+                rc["c"] = c0 + ch.alpha[:, None] * vel
+                rc["a1"] = 1 - ch.alpha
+            for v in rc.values():
+                v.flags.writeable = False
+            self._rowc = rc
+        return rc
+
     def _check_points(self, z: np.ndarray) -> dict[str, np.ndarray]:
         ch = self.checks
-        P = np.stack([z[: self.N], z[self.N :]], axis=1)
-        i0 = ch.seg
-        i1 = np.minimum(i0 + 1, self.T)
-        p0, p1 = P[i0], P[i1]
-        c0 = self._c0[ch.obs] + i0[:, None] * self._vel[ch.obs]
+        N = self.N
+        rc = self._row_constants()
+        i0, i1 = ch.seg, rc["i1"]
+        x, y = z[:N], z[N:]
         if ch.continuous:
+            P = np.stack([x, y], axis=1)
+            p0, p1 = P[i0], P[i1]
+            c0 = rc["c0"]
             w = p0 - c0
-            e = (p1 - p0) - self._vel[ch.obs]
+            e = (p1 - p0) - rc["vel"]
             ee = np.einsum("ij,ij->i", e, e)
             with np.errstate(divide="ignore", invalid="ignore"):
                 s = np.where(ee > 1e-300, -np.einsum("ij,ij->i", w, e) / ee, 0.0)
             alpha = np.clip(s, 0.0, 1.0)
+            p = (1 - alpha)[:, None] * p0 + alpha[:, None] * p1
+            c = c0 + alpha[:, None] * rc["vel"]
         else:
-            alpha = ch.alpha
-        p = (1 - alpha)[:, None] * p0 + alpha[:, None] * p1
-        c = c0 + alpha[:, None] * self._vel[ch.obs]
+            # per coordinate on 1-D arrays (the same arithmetic as on the (m, 2) point arrays, less copying)
+            alpha, a1 = ch.alpha, rc["a1"]
+            p = np.stack([a1 * x[i0] + alpha * x[i1], a1 * y[i0] + alpha * y[i1]], axis=1)
+            c = rc["c"]
         diff = p - c
         dist = np.hypot(diff[:, 0], diff[:, 1])
         safe = np.where(dist > 1e-300, dist, 1.0)
