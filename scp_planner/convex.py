@@ -131,17 +131,50 @@ class SubproblemSolution:
     path: str = "direct"  # "direct" (compiled data) or "cvxpy" (problem.solve)
 
 
+def _row_coefficients(geo: dict, R: np.ndarray, rows=slice(None)) -> tuple[np.ndarray, np.ndarray]:
+    """The linearized keep-out rows ``coef . (x_i0, x_i1, y_i0, y_i1) >= rhs`` (of ``rows``) at a geometry."""
+    a, n, c = geo["alpha"][rows], geo["n"][rows], geo["c"][rows]
+    coef = np.stack([(1 - a) * n[:, 0], a * n[:, 0], (1 - a) * n[:, 1], a * n[:, 1]], axis=1)
+    # n.(p - c) >= R  <=>  n.p >= R + n.c
+    return coef, R[rows] + np.einsum("ij,ij->i", n, c)
+
+
 @dataclass
 class RoundData:
-    """The numbers that change between rounds (what ``update`` computes)."""
+    """The numbers that change between rounds (what ``update`` computes).
 
-    coef: np.ndarray  # (m, 4): coefficients on x_i0, x_i1, y_i0, y_i1
-    rhs: np.ndarray  # (m,)
+    The keep-out rows' ``coef`` (m, 4: on x_i0, x_i1, y_i0, y_i1) and ``rhs`` (m,) are computed when first
+    asked for; :meth:`kept_rows` gives the kept rows' only (a screened round needs no more: at T=1000
+    with 50 obstacles the full arrays cost 7 ms a round for ~2% of the rows)."""
+
+    geo: dict | None  # the keep-out geometry at the round's reference point (None without rows)
+    R: np.ndarray  # (m,) keep-out radii (obstacle radius + margin)
     lb: np.ndarray  # (2N,) trust-box lower bounds on z
     ub: np.ndarray  # (2N,)
     weight: float
     keep: np.ndarray  # (m,) bool: keep-out rows not screened out
     extra: dict = field(default_factory=dict)
+
+    @functools.cached_property
+    def _full(self) -> tuple[np.ndarray, np.ndarray]:
+        if self.geo is None:
+            return np.zeros((0, 4)), np.zeros(0)
+        return _row_coefficients(self.geo, self.R)
+
+    @property
+    def coef(self) -> np.ndarray:
+        return self._full[0]
+
+    @property
+    def rhs(self) -> np.ndarray:
+        return self._full[1]
+
+    def kept_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(indices, coef, rhs)`` of the kept rows."""
+        kept = np.flatnonzero(self.keep)
+        if "_full" in self.__dict__ or self.geo is None:
+            return kept, self.coef[kept], self.rhs[kept]
+        return (kept, *_row_coefficients(self.geo, self.R, kept))
 
 
 # ---------------------------------------------------------------------- the model
@@ -545,20 +578,17 @@ class ConvexSubproblem:
         m = nlp.checks.size
         delta = float(delta)
         z_ref = np.asarray(z_ref, dtype=float)
+        geo = None
         if m:
             geo = nlp.check_points(z_ref)
-            a, n, c = geo["alpha"], geo["n"], geo["c"]
-            coef = np.stack([(1 - a) * n[:, 0], a * n[:, 0], (1 - a) * n[:, 1], a * n[:, 1]], axis=1)
-            # n.(p - c) >= R  <=>  n.p >= R + n.c
-            rhs = nlp.checks.R + np.einsum("ij,ij->i", n, c)
             if self.screening:
                 # every point of the box moves <= sqrt(2) delta, so n.(p - c) >= dist - sqrt(2) delta
                 keep = geo["dist"] - np.sqrt(2.0) * delta * (1 + 1e-9) - 1e-12 < nlp.checks.R
             else:
                 keep = np.ones(m, dtype=bool)
         else:
-            coef, rhs, keep = np.zeros((0, 4)), np.zeros(0), np.zeros(0, dtype=bool)
-        self.data = RoundData(coef, rhs, z_ref - delta, z_ref + delta, float(weight), keep)
+            keep = np.zeros(0, dtype=bool)
+        self.data = RoundData(geo, nlp.checks.R, z_ref - delta, z_ref + delta, float(weight), keep)
         if curvature is not None:
             L = self.layout
             zc = np.concatenate([L.xcol, L.ycol])
@@ -599,13 +629,14 @@ class ConvexSubproblem:
             c[d.extra["q_add"]] += d.extra["q_val"]
         dropping = bool(L.m) and not np.all(d.keep)
         if L.m:
-            if dropping:  # only the kept rows' coefficients are read below
-                kept = np.flatnonzero(d.keep)
+            if dropping:  # only the kept rows' numbers are read below (the others' rows are dropped)
+                kept, coef, rhs = d.kept_rows()
                 a_pos = L.a_pos.reshape(4, L.m)[:, kept].ravel()
-                A_data[a_pos] = L.a_sign.reshape(4, L.m)[:, kept].ravel() * d.coef[kept].T.ravel()
+                A_data[a_pos] = L.a_sign.reshape(4, L.m)[:, kept].ravel() * coef.T.ravel()
+                b[L.b_rhs_pos[kept]] = L.b_rhs_sign[kept] * rhs
             else:
                 A_data[L.a_pos] = L.a_sign * d.coef.T.ravel()
-            b[L.b_rhs_pos] = L.b_rhs_sign * d.rhs
+                b[L.b_rhs_pos] = L.b_rhs_sign * d.rhs
             b[L.b_lobs_pos] = 0.0
             c[L.c_obs_pos] = d.weight
         if dropping:
