@@ -48,6 +48,8 @@ MAX_TOTAL_NEWTON_STEPS = 40
 #: T=1000 x 1); 0.25 cost rounds (T=400 x 10: 16 -> 17, a T=100 scene 5 -> 11), and dropping every
 #: negative one T=400 x 1: 4 -> 10.
 DROP_FRACTION = 0.7
+#: a singular KKT system is solved by dense least squares only up to this size (cost is cubic: ~5 ms at 160)
+DENSE_LSTSQ_MAX = 160
 
 
 def _dedupe_active(nlp: NLP, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -142,6 +144,7 @@ class _BandedKKT:
         interior = np.zeros(T, dtype=int)
         interior[1:] = 2  # block t holds (x_t, y_t) for 1 <= t <= T-1, then its rows' multipliers
         rows_per = np.bincount(anchor, minlength=T)
+        self.max_rows_per_segment = int(rows_per.max(initial=0))
         size = interior + rows_per
         off = np.concatenate([[0], np.cumsum(size)[:-1]])
         self.size = int(size.sum())
@@ -282,6 +285,12 @@ def newton_kkt(
     ends = np.array([0, N, T, N + T])  # A_eq's columns, in its row order
     z[ends] = nlp.b_eq
     kkt = _BandedKKT(nlp, active)
+    if kkt.size > DENSE_LSTSQ_MAX and kkt.max_rows_per_segment > 4:
+        # every active row anchored on segment t (its speed row, its keep-out rows for any obstacle) touches
+        # only x_t, x_t+1, y_t, y_t+1: five or more have dependent gradients, so the KKT matrix is singular
+        # whatever z -- known before assembling it (measured: ~10 such tries per run in the 10-obstacle tail,
+        # each a wasted assembly and factorization, 5-8 ms at T=400-1000)
+        return PolishOutcome(False, z_start, lam, mu_full, 0, "singular KKT matrix", active)
     # evaluate only the active keep-out rows (a restricted view; speed rows are computed inline)
     ev = nlp.restricted(kkt.ko) if kkt.ko.size else nlp
     free = np.flatnonzero(kkt.zpos >= 0)
@@ -314,7 +323,7 @@ def newton_kkt(
             if np.max(np.abs(Kd + r)) > 1e-6 * (1 + np.max(np.abs(r))):
                 raise np.linalg.LinAlgError("singular KKT matrix")
         except (RuntimeError, np.linalg.LinAlgError, ValueError):
-            if kkt.size > 160:  # dense least squares only for small systems (cost is cubic: ~5 ms at 160)
+            if kkt.size > DENSE_LSTSQ_MAX:
                 return PolishOutcome(False, z_start, lam_out, mu_full, steps, "singular KKT matrix", active)
             d = np.linalg.lstsq(kkt.dense(R, C, V), -r, rcond=None)[0]
         z[free] += d[kkt.zpos[free]]
@@ -382,7 +391,7 @@ def _newton_generic(
             if not np.all(np.isfinite(d)) or np.max(np.abs(K @ d + r)) > 1e-6 * (1 + np.max(np.abs(r))):
                 raise np.linalg.LinAlgError("singular KKT matrix")
         except (RuntimeError, np.linalg.LinAlgError):
-            if K.shape[0] > 160:  # dense least squares only for small systems (cost is cubic: ~5 ms at 160)
+            if K.shape[0] > DENSE_LSTSQ_MAX:
                 return PolishOutcome(False, z_start, lam, mu_full, steps, "singular KKT matrix", active)
             d = np.linalg.lstsq(K.toarray(), -r, rcond=None)[0]
         z = z + d[:n]

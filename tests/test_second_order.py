@@ -186,3 +186,27 @@ def test_polish_drops_the_strongly_negative_rows_together(monkeypatch):
         assert np.max(np.abs(out.z - z)) <= 1e-9
         steps[rule] = out.newton_steps
     assert steps["together"] < steps["one per restart"]
+
+
+def test_five_rows_on_one_segment_are_rejected_as_singular_before_assembly():
+    # every row on segment t touches only x_t, x_t+1, y_t, y_t+1, so five of them are dependent and the KKT
+    # matrix is singular whatever z: newton_kkt says so without a Newton step, and the matrix it would have
+    # factorized is indeed rank-deficient
+    from scp_planner.polish import DENSE_LSTSQ_MAX, _BandedKKT, newton_kkt
+
+    pb = make_scene(100, 1, 0)[0]
+    nlp = NLP(pb)
+    z = pb.pack(solve_scp(pb).trajectory)
+    ch = nlp.checks
+    seg = int(ch.seg[np.argmin(nlp.check_points(z)["dist"] - ch.R)])  # a segment touching the disk
+    rows = nlp.T + np.flatnonzero(ch.seg == seg)
+    assert rows.size >= 5
+    act = np.sort(np.concatenate([rows[:5], nlp.T + np.flatnonzero(np.abs(ch.seg - seg) == 3)]))
+    kkt = _BandedKKT(nlp, act)
+    assert kkt.size > DENSE_LSTSQ_MAX and kkt.max_rows_per_segment == 5
+    out = newton_kkt(nlp, z, act, np.zeros(4), np.full(nlp.m, 0.1))
+    assert not out.ok and out.reason == "singular KKT matrix" and out.newton_steps == 0
+    ev = nlp.restricted(kkt.ko)
+    R, C, V, _, _ = kkt.assemble(nlp, z, np.zeros(kkt.spd.size), np.full(kkt.ko.size, 0.1), ev)
+    s = np.linalg.svd(kkt.dense(R, C, V), compute_uv=False)
+    assert s[-1] <= 1e-12 * s[0]
