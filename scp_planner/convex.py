@@ -401,13 +401,6 @@ class _Layout:
         self.spd_which = which[keep]
         self.A, self.b, self.c, self.P = A, b, c, P
         self.nrow, self.ncol = nrow, ncol
-        self.obs_row_mask = np.zeros(nrow, dtype=bool)
-        self.obs_col_mask = np.zeros(ncol, dtype=bool)
-        if m:
-            self.obs_row_mask[self.obs_row] = True
-            self.obs_row_mask[self.lobs_row] = True
-            self.obs_col_mask[self.obs_col] = True
-        self.n_nonneg_fixed = self.n_nonneg - 2 * m
         # CSC view of A's pattern for the solver: csc data = csr data[csc_perm] (Clarabel and OSQP take CSC)
         Pc = P.tocoo()
         self.P_triplets = (Pc.row.astype(np.int64), Pc.col.astype(np.int64), Pc.data.copy())
@@ -415,22 +408,23 @@ class _Layout:
         probe.sort_indices()
         self.csc_perm = probe.data.astype(np.int64)
         self.csc_indices, self.csc_indptr = probe.indices.astype(np.int64), probe.indptr.astype(np.int64)
-        self.csc_col_of_entry = np.repeat(np.arange(ncol), np.diff(self.csc_indptr))
         # for rounds that screen rows out: A's entries outside the keep-out rows (fixed), and per keep-out
         # row k the CSR positions of its row's and its slack-bound row's entries (a ragged list), so that a
         # round's matrix is gathered from the fixed entries and the kept rows' only -- its cost scales with
         # the kept rows, not with all T x obstacles x samples rows
-        self.entry_row = np.repeat(np.arange(nrow), np.diff(A.indptr))
+        # (int32 where the sizes allow: these are per-entry arrays, ~1.6 M entries at T=1000 x 50 obstacles)
+        itype = np.int32 if max(A.nnz, nrow, ncol) < 2**31 - 1 else np.int64
+        self.entry_row = np.repeat(np.arange(nrow, dtype=itype), np.diff(A.indptr))
         if m:
             is_ko = np.zeros(nrow, dtype=bool)
             is_ko[self.obs_row] = True
             is_ko[self.lobs_row] = True
-            self.fixed_pos = np.flatnonzero(~is_ko[self.entry_row])
+            self.fixed_pos = np.flatnonzero(~is_ko[self.entry_row]).astype(itype)
             lo = np.stack([A.indptr[self.obs_row], A.indptr[self.lobs_row]], axis=1).ravel()
             hi = np.stack([A.indptr[self.obs_row + 1], A.indptr[self.lobs_row + 1]], axis=1).ravel()
             cnt = (hi - lo).reshape(m, 2).sum(axis=1)
             self.ko_ptr = np.concatenate([[0], np.cumsum(cnt)])
-            self.ko_pos = _ragged_range(lo, hi - lo)
+            self.ko_pos = _ragged_range(lo, hi - lo).astype(itype)
         if m and np.any(np.diff(P.indptr)[self.obs_col]):
             raise _LayoutError("the cost touches keep-out slack columns")
 
