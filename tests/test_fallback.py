@@ -69,3 +69,39 @@ def test_fallback_option_is_validated_and_has_a_cli_switch(tmp_path, capsys):
     assert code == 0
     assert main(["solve", str(path), "--method", "slsqp", "--no-fallback"]) == 2
     assert "--no-fallback: only applies" in capsys.readouterr().err
+
+
+def test_continuous_mode_restarts_from_the_sampled_relaxation():
+    # soak scene 779: continuous checks, a large moving disk; from the sine (and from the shortest path) SCP
+    # ends uncertified at violation ~0.17.  The sampled relaxation's solution restarts it to a certified point.
+    from scp_planner.soak import case_seed, random_problem
+
+    pb, _ = random_problem(np.random.default_rng(case_seed(0, 779)))
+    assert pb.collision.mode == "continuous" and any(o.moving for o in pb.obstacles)
+    first = solve_scp(pb, fallback=False)
+    assert first.status.value != "converged"
+    res = solve_scp(pb)
+    assert res.status.value == "converged"
+    note = res.info["sampled_start"]
+    assert note["relaxation_status"] == "converged" and note["status"] == "converged"
+    a = audit(res)
+    assert a["feasible"] and a["kkt_ok"] and not a["false_success"]
+    # independent check of the continuous constraint: every segment's closest approach to every moving disk
+    P, T = res.trajectory, pb.steps
+    for o in pb.obstacles:
+        c0, v = np.asarray(o.center), np.asarray(o.velocity)
+        for t in range(T):
+            s = np.linspace(0.0, 1.0, 401)
+            p = (1 - s)[:, None] * P[t] + s[:, None] * P[t + 1]
+            c = c0 + (t + s)[:, None] * v
+            assert np.min(np.hypot(*(p - c).T)) >= o.radius + pb.collision.margin - 1e-7
+
+
+def test_no_sampled_restart_outside_continuous_mode_or_when_off():
+    pb = random_scene(np.random.default_rng([0, 3]))
+    assert pb.collision.mode != "continuous"
+    assert "sampled_start" not in solve_scp(pb).info
+    from scp_planner.soak import case_seed, random_problem
+
+    pc, _ = random_problem(np.random.default_rng(case_seed(0, 779)))
+    assert "sampled_start" not in solve_scp(pc, fallback=False).info
