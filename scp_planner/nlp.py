@@ -291,26 +291,8 @@ class NLP:
 
     def ineq_jac(self, z: np.ndarray) -> sp.csr_matrix:
         """Sparse Jacobian of ``g`` (m x n)."""
-        T, N = self.T, self.N
-        x, y = z[:N], z[N:]
-        v = self.problem.v_max
-        dx, dy = (x[1:] - x[:-1]) / v, (y[1:] - y[:-1]) / v
-        t = np.arange(T)
-        rows = [t, t, t, t]
-        cols = [t + 1, t, N + t + 1, N + t]
-        vals = [dx, -dx, dy, -dy]
-        if self.checks.size:
-            geo = self.check_points(z)
-            k = T + np.arange(self.checks.size)
-            a, n = geo["alpha"], geo["n"]
-            i0, i1 = geo["i0"], geo["i1"]
-            rows += [k, k, k, k]
-            cols += [i0, i1, N + i0, N + i1]
-            vals += [-(1 - a) * n[:, 0], -a * n[:, 0], -(1 - a) * n[:, 1], -a * n[:, 1]]
-        J = sp.csr_matrix(
-            (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(self.m, self.n)
-        )
-        return J
+        i, c, v = self.ineq_jac_triplets(z, np.arange(self.m))
+        return sp.csr_matrix((v, (i, c)), shape=(self.m, self.n))
 
     def ineq_jac_triplets(self, z: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(i, col, val)`` of the Jacobian rows ``rows`` (``i`` indexes into ``rows``; duplicates are to be
