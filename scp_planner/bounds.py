@@ -490,11 +490,58 @@ def straight_line_certificate(problem: Problem) -> dict | None:
     return None
 
 
+def fixed_path_certificate(problem: Problem) -> dict | None:
+    """With ``T = 1`` both waypoints are fixed, so the only path is the segment from start to goal: if
+    it violates a keep-out row, no feasible path exists.  Returns that certificate or None.
+
+    The violation must exceed the rounding of the distance computation (``1e-12`` x the scene scale)
+    to count; a violation below ``feas_tol`` but above that is still an infeasible problem, exactly."""
+    if problem.steps != 1 or not problem.obstacles:
+        return None
+    from .nlp import NLP
+
+    nlp = NLP(problem)
+    z = problem.pack(np.array([problem.start, problem.goal], dtype=float))
+    g = nlp.ineq(z)[nlp.T:]
+    if g.size == 0:
+        return None
+    k = int(np.argmax(g))
+    scale = max(1.0, float(np.max(np.abs(z))))
+    if not g[k] > 1e-12 * scale:
+        return None
+    obs = int(nlp.checks.obs[k])
+    return {
+        "kind": "fixed path",
+        "statement": ("with T = 1 both waypoints are the fixed start and goal, so the only path is the segment "
+                      "between them, and it enters a keep-out disk"),
+        "collision_mode": problem.collision.mode,
+        "obstacle": obs,
+        "max_violation": float(g[k]),
+        "steps": 1,
+    }
+
+
+def solver_certificate(problem: Problem) -> dict | None:
+    """What the local solvers check before iterating: the straight-line reach, the shortest-path
+    reach (:func:`length_certificate`), then the fixed path of ``T = 1``; the first that applies."""
+    return straight_line_certificate(problem) or length_certificate(problem) or fixed_path_certificate(problem)
+
+
+def certificate_message(cert: dict) -> str:
+    """The one-line ``infeasible (certified): ...`` message of a certificate."""
+    if cert.get("kind") == "fixed path":
+        return (f"infeasible (certified): with T = 1 the only path is the fixed segment from start to goal, and it "
+                f"enters obstacle {cert['obstacle']} by {cert['max_violation']:.6g}")
+    return (f"infeasible (certified): T*v_max = {cert['reach']:.6g} < {cert.get('distance_name', '|goal - start|')} = "
+            f"{cert['distance']:.6g}; needs v_max >= {cert['v_max_needed']:.6g}")
+
+
 def infeasibility_certificate(problem: Problem) -> dict | None:
-    """The straight-line certificate (``T v_max < |goal - start|``) or the shortest-path one."""
+    """The straight-line certificate (``T v_max < |goal - start|``), the shortest-path one, or the
+    fixed path of ``T = 1``."""
     cert = straight_line_certificate(problem)
     if cert is None:
-        return length_certificate(problem)
+        return length_certificate(problem) or fixed_path_certificate(problem)
     if problem.obstacles:
         cert["v_max_needed"] = max(cert["v_max_needed"], min_speed_lower_bound(problem))
     return cert
@@ -503,5 +550,6 @@ def infeasibility_certificate(problem: Problem) -> dict | None:
 __all__ = [
     "Disk", "bound_disks", "TangentGraph", "build_tangent_graph", "shortest_path", "shortest_length",
     "lower_bound", "min_speed_lower_bound", "length_certificate", "infeasibility_certificate",
+    "fixed_path_certificate", "solver_certificate", "certificate_message",
     "straight_line_certificate",
 ]

@@ -101,7 +101,8 @@ class _Band:
         if np.any(j - i > self.U):  # pragma: no cover - the row structure guarantees the band
             raise ValueError("curvature: entry outside the band")
         n, U = self.n, self.U
-        return np.bincount((U + i - j) * n + j, weights=v, minlength=(U + 1) * n).reshape(U + 1, n)
+        # float even when empty (np.bincount of no entries is an integer array)
+        return np.bincount((U + i - j) * n + j, weights=v, minlength=(U + 1) * n).astype(float).reshape(U + 1, n)
 
 
 @functools.lru_cache(maxsize=32)
@@ -135,7 +136,7 @@ def keepout_curvature(nlp: NLP, z: np.ndarray, mu_obs: np.ndarray, *, min_theta:
     for ``theta = min_theta`` (``margin`` is a relative shift of the test).
     """
     mu_obs = np.maximum(np.asarray(mu_obs, dtype=float), 0.0)
-    if mu_obs.size == 0 or not np.any(mu_obs > 0):
+    if mu_obs.size == 0 or not np.any(mu_obs > 0) or nlp.T < 2:  # T = 1: no free waypoint to curve
         return None
     T, N, n = nlp.T, nlp.N, nlp.n
     k = np.flatnonzero(mu_obs > 0)

@@ -84,6 +84,32 @@ class _Merit:
         return self.nlp.objective(z) + w * self.violation(z)
 
 
+def _multi_certificate(problem: MultiProblem, nlp: MultiNLP) -> tuple[dict, str] | None:
+    """A proof of infeasibility checked before iterating, with its message, or None: some robot's
+    ``T v_max < |goal - start|``, or, with ``T = 1`` (every path is the fixed segment from start to goal),
+    a violated keep-out or separation row of those fixed segments."""
+    for r, p in enumerate(problem.robot_problems()):
+        cert = straight_line_certificate(p)
+        if cert is not None:
+            return dict(cert, robot=r), (f"infeasible (certified): robot {r} needs v_max >= {cert['v_max_needed']:.6g} "
+                                         f"to reach its goal in {p.steps} steps")
+    if problem.steps != 1:
+        return None
+    z = problem.pack(np.array([[rb.start, rb.goal] for rb in problem.robots], dtype=float))
+    g = nlp.ineq(z)
+    if g.size == 0:
+        return None
+    k = int(np.argmax(g))
+    if not g[k] > 1e-12 * max(1.0, float(np.max(np.abs(z)))):
+        return None
+    kind = "speed" if k < nlp.n_speed else ("keep-out" if k < nlp.n_speed + nlp.n_keepout else "separation")
+    cert = {"kind": "fixed path", "statement": ("with T = 1 every robot's path is the fixed segment from its start to "
+                                                 "its goal, and these segments violate a constraint"),
+            "row_kind": kind, "max_violation": float(g[k]), "steps": 1}
+    return cert, (f"infeasible (certified): with T = 1 every path is the fixed segment from start to goal, and a "
+                  f"{kind} row of those segments is violated by {float(g[k]):.6g}")
+
+
 def solve_multi_scp(
     problem: MultiProblem,
     *,
@@ -114,16 +140,13 @@ def solve_multi_scp(
                             "rows": {"speed": nlp.n_speed, "keepout": nlp.n_keepout, "separation": nlp.n_sep}}
     P0 = multi_guess(problem, guess)
     z = problem.pack(P0)
-    for r, p in enumerate(problem.robot_problems()):
-        cert = straight_line_certificate(p)
-        if cert is not None:
-            info["certificate"] = dict(cert, robot=r)
-            return finalize_multi(
-                problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE,
-                message=(f"infeasible (certified): robot {r} needs v_max >= {cert['v_max_needed']:.6g} to reach its "
-                         f"goal in {p.steps} steps"),
-                iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol,
-                kkt_tol=S.kkt_tol, info=info)
+    found = _multi_certificate(problem, nlp)
+    if found is not None:
+        info["certificate"], message = found
+        return finalize_multi(
+            problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE, message=message,
+            iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol,
+            kkt_tol=S.kkt_tol, info=info)
     sub = MultiSubproblem(nlp, solver=solver, solver_options=solver_options)
     info.update({"solver": sub.solver, "form": "SOCP (exact speed cones), one program for all robots",
                  "model_build_time_s": sub.build_time})
@@ -285,6 +308,11 @@ def solve_multi_slsqp(
     nlp = MultiNLP(problem)
     z0 = problem.pack(multi_guess(problem, guess))
     t0 = time.perf_counter()
+    found = _multi_certificate(problem, nlp)
+    if found is not None:  # the same proofs the SCP checks
+        return finalize_multi(problem, nlp, z0, method="slsqp", raw_status=Status.INFEASIBLE, message=found[1],
+                              iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=feas_tol,
+                              kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP", "certificate": found[0]})
     A = nlp.eq_jac().toarray()
     cons = [{"type": "eq", "fun": nlp.eq, "jac": lambda z: A},
             {"type": "ineq", "fun": lambda z: -nlp.ineq(z), "jac": lambda z: -nlp.ineq_jac(z).toarray()}]

@@ -52,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from .bounds import straight_line_certificate
+from .bounds import certificate_message, solver_certificate, straight_line_certificate
 from .convex import QP_ONLY_SOLVERS, ConvexSubproblem, SubproblemSolution, installed_solvers
 from .curvature import keepout_curvature
 from .finalize import finalize
@@ -309,18 +309,13 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
     t0 = time.perf_counter()
     base_info: dict[str, Any] = {"settings": asdict(S)}
 
-    cert = straight_line_certificate(problem)
-    if cert is None:  # shortest collision-free path certificate T*v_max < L (issue 5)
-        from .bounds import length_certificate
-
-        cert = length_certificate(problem)
+    # straight-line reach, shortest collision-free path reach T*v_max < L (issue 5), the fixed path of T = 1
+    cert = solver_certificate(problem)
     if cert is not None:
         z = problem.pack(initial_guess(problem, guess))
         base_info["certificate"] = cert
         return finalize(
-            problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE,
-            message=(f"infeasible (certified): T*v_max = {cert['reach']:.6g} < {cert.get('distance_name', '|goal - start|')} = "
-                     f"{cert['distance']:.6g}; needs v_max >= {cert['v_max_needed']:.6g}"),
+            problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE, message=certificate_message(cert),
             iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol,
             kkt_tol=S.kkt_tol, info=base_info,
         )

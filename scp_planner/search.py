@@ -47,7 +47,7 @@ from typing import Any
 
 import numpy as np
 
-from .bounds import bound_disks, infeasibility_certificate, lower_bound
+from .bounds import bound_disks, certificate_message, infeasibility_certificate, lower_bound
 from .guesses import shortest_path_guess, sine_guess, straight_guess
 from .homotopy import guess_from_class, k_shortest_classes, obstacle_disks, trajectory_label
 from .problem import Problem
@@ -70,8 +70,7 @@ def _certificate_result(problem: Problem, method: str, cert: dict, elapsed: floa
     from .nlp import NLP
 
     z = problem.pack(straight_guess(problem))
-    msg = (f"infeasible (certified, {cert['kind']}): T*v_max = {cert['reach']:.6g} < {cert['distance_name']} = "
-           f"{cert['distance']:.6g}; needs v_max >= {cert['v_max_needed']:.6g}")
+    msg = certificate_message(cert).replace("infeasible (certified)", f"infeasible (certified, {cert['kind']})", 1)
     res = finalize(problem, NLP(problem), z, method=method, raw_status=Status.INFEASIBLE, message=msg,
                    iterations=0, elapsed=elapsed, history=[], feas_tol=1e-9, kkt_tol=1e-8,
                    info={"global_search": True, "certificate": cert, "classes": [], "homotopy_class": None,

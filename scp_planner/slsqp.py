@@ -60,14 +60,12 @@ def solve_slsqp(
     z0 = problem.pack(initial_guess(problem, guess))
     history: list[dict] = []
     t0 = time.perf_counter()
-    from .scp import straight_line_certificate
+    from .bounds import certificate_message, solver_certificate
 
-    cert = straight_line_certificate(problem)
-    if cert is not None:  # proven infeasible before any iteration (the same certificate SCP uses)
+    cert = solver_certificate(problem)
+    if cert is not None:  # proven infeasible before any iteration (the same certificates SCP uses)
         return finalize(
-            problem, nlp, z0, method="slsqp", raw_status=Status.INFEASIBLE,
-            message=(f"infeasible (certified): T*v_max = {cert['reach']:.6g} < |goal - start| = "
-                     f"{cert['distance']:.6g}; needs v_max >= {cert['v_max_needed']:.6g}"),
+            problem, nlp, z0, method="slsqp", raw_status=Status.INFEASIBLE, message=certificate_message(cert),
             iterations=0, elapsed=time.perf_counter() - t0, history=history, feas_tol=feas_tol, kkt_tol=kkt_tol,
             info={"solver": "scipy-SLSQP", "certificate": cert},
         )
