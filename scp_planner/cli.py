@@ -137,7 +137,8 @@ def solver_options_from_args(args: argparse.Namespace, method: str, problem: Pro
                 with open(g, encoding="utf-8") as fh:
                     opts["guess"] = json.load(fh)
             except OSError as exc:
-                raise ValueError(f"--guess: cannot read {g!r} ({exc.strerror or exc})") from None
+                raise ValueError(f"--guess: {g!r} is neither a guess name ({', '.join(GUESSES)}) nor a readable "
+                                 f"JSON file ({exc.strerror or exc})") from None
             except RecursionError:
                 raise ValueError(f"--guess: {g!r} is not a trajectory (JSON nested too deeply)") from None
             except ValueError as exc:  # malformed JSON, not UTF-8, too many digits

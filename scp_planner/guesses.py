@@ -74,6 +74,12 @@ def initial_guess(problem: Problem, guess: str | np.ndarray | list | None = "sin
             return straight_guess(problem) if not any(not o.moving for o in problem.obstacles) else sine_guess(problem)
         raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(GUESSES)} or pass an array)")
     try:
+        complex_ = np.iscomplexobj(guess)
+    except (TypeError, ValueError, OverflowError):  # ragged or not array-like: reported below
+        complex_ = False
+    if complex_:  # np.array(..., dtype=float) would drop the imaginary parts with only a warning
+        raise ValueError("guess: expected real numbers, got a complex array")
+    try:
         P = np.array(guess, dtype=float)
     except (TypeError, ValueError, OverflowError):
         raise ValueError("guess: expected a (T+1, 2) array of numbers") from None

@@ -31,8 +31,15 @@ _OBSTACLE_KEYS = {"center", "radius", "velocity"}
 _COLLISION_KEYS = {"mode", "points_per_segment", "margin"}
 
 
+#: largest magnitude of any number in a problem (coordinates, radii, margin, velocities, v_max, beta): squares
+#: and beta-weighted squared differences of such numbers, summed over 10^5 steps, stay far from overflow
+#: (measured before this limit: v_max = 1e155 overflowed v_max^2 and SCP reported a collapsed path that
+#: misses the goal as "feasible"; beta = 1e308 gave an infinite objective)
+MAX_MAGNITUDE = 1e100
+
+
 def _number(value: Any, name: str, *, allow_inf: bool = False) -> float:
-    """Return ``value`` as a finite float or raise ``ValueError`` naming ``name``."""
+    """Return ``value`` as a finite float of magnitude <= :data:`MAX_MAGNITUDE` or raise ``ValueError`` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f"{name}: expected a number, got {type(value).__name__} {_short(value)}")
     try:
@@ -41,6 +48,8 @@ def _number(value: Any, name: str, *, allow_inf: bool = False) -> float:
         raise ValueError(f"{name}: must be finite, got an integer with {len(str(abs(int(value))))} digits") from None
     if math.isnan(v) or (math.isinf(v) and not allow_inf):
         raise ValueError(f"{name}: must be finite, got {v}")
+    if math.isfinite(v) and abs(v) > MAX_MAGNITUDE:
+        raise ValueError(f"{name}: magnitude must be <= {MAX_MAGNITUDE:.0e} (squares of it must not overflow), got {v:.6g}")
     return v
 
 
@@ -232,9 +241,11 @@ class Problem:
                 d = math.hypot(p[0] - c[0], p[1] - c[1])
                 R = o.radius + col.margin
                 if d < R:
+                    # enough digits that the two printed numbers differ (a point on the circle up to rounding)
+                    digits = next((k for k in range(6, 18) if f"{d:.{k}g}" != f"{R:.{k}g}"), 17)
                     raise ValueError(
-                        f"{name}: {list(p)} lies inside obstacles[{i}] (distance {d:.6g} to the centre "
-                        f"at t={t:g} < radius + margin = {R:.6g})"
+                        f"{name}: {list(p)} lies inside obstacles[{i}] (distance {d:.{digits}g} to the centre "
+                        f"at t={t:g} < radius + margin = {R:.{digits}g})"
                     )
 
     # ------------------------------------------------------------------ helpers

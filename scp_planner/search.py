@@ -125,6 +125,11 @@ def global_solve(
         raise ValueError(f"max_classes: must be a non-negative integer, got {max_classes!r}")
     if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
         raise ValueError(f"workers: must be a positive integer, got {workers!r}")
+    from .validation import boolean, integer_in
+
+    integer_in("max_pops", max_pops, 1, 10**9)
+    boolean("extra_guesses", extra_guesses)
+    boolean("refine", refine)
     t0 = time.perf_counter()
     cert = infeasibility_certificate(problem)
     if cert is not None:

@@ -69,6 +69,13 @@ PROBLEM_CASES = [
                    collision=Collision(margin=0.1))),
     ("start", dict(start=(0, 0), goal=(10, 10), steps=5, obstacles=[Obstacle((0.2, 0.2), 0.5, velocity=(1, 1))])),
     ("goal", dict(start=(0, 0), goal=(10, 10), steps=5, obstacles=[Obstacle((-2.5, -2.5), 1.0, velocity=(2.5, 2.5))])),
+    # magnitudes whose squares overflow (found by an adversarial sweep: v_max = 1e155 made SCP call a path that
+    # misses the goal "feasible"; beta = 1e308 gave an infinite objective)
+    ("v_max", dict(start=(0, 0), goal=(1, 1), v_max=1e155)),
+    ("beta", dict(start=(0, 0), goal=(1, 1), beta=1e308)),
+    ("goal[0]", dict(start=(0, 0), goal=(1e101, 1))),
+    ("obstacles[0].radius", dict(start=(0, 0), goal=(1, 1), obstacles=[{"center": [5, 5], "radius": 1e200}])),
+    ("collision.margin", dict(start=(0, 0), goal=(1, 1), collision={"margin": 1e120})),
     # too many keep-out rows: a clear limit, not an out-of-memory crash
     ("steps", dict(start=(0, 0), goal=(1e5, 0), steps=100_000, obstacles=[Obstacle((5e4, 50), 1.0)] * 30)),
 ]
@@ -260,6 +267,13 @@ SOLVE_CASES = [
     ("guess", {}, {"guess": [[np.nan, 0]] * 7}),
     ("guess", {}, {"guess": {"a": 1}}),
     ("guess", {}, {"guess": [[10**400, 0]] * 7}),
+    ("guess", {}, {"guess": np.zeros((7, 2), dtype=complex)}),
+    ("guess", {}, {"guess": [[1j, 0]] * 7}),
+    ("max_pops", {"global_search": True}, {"max_pops": "a"}),
+    ("max_pops", {"global_search": True}, {"max_pops": -1}),
+    ("max_pops", {"global_search": True}, {"max_pops": 1.5}),
+    ("refine", {"global_search": True}, {"refine": "x"}),
+    ("extra_guesses", {"global_search": True}, {"extra_guesses": None}),
     ("maxiter", {"method": "slsqp"}, {"maxiter": 0}),
     ("maxiter", {"method": "slsqp"}, {"maxiter": True}),
     ("ftol", {"method": "slsqp"}, {"ftol": float("nan")}),
@@ -284,6 +298,18 @@ def test_bad_solver_name_rejected_even_when_infeasibility_is_certified():
     # the straight-line certificate would return before building a subproblem: options are still checked first
     with pytest.raises(ValueError, match="^solver: "):
         api.solve(scenarios.scenario(steps=1), solver="NOPE")
+
+
+def test_start_on_the_circle_up_to_rounding_prints_distinct_numbers():
+    # the message shows enough digits that "distance < radius + margin" is visibly true
+    r = 54.6194
+    c = (r * (1 - 1e-13), 0.0)  # the start is 5e-12 inside the circle
+    with pytest.raises(ValueError) as e:
+        Problem(start=(0, 0), goal=(200, 0), obstacles=[Obstacle(c, r)])
+    msg = str(e.value)
+    d_txt = msg.split("distance ")[1].split(" ")[0]
+    r_txt = msg.split("radius + margin = ")[1].rstrip(")")
+    assert d_txt != r_txt and float(d_txt) < float(r_txt)
 
 
 def test_valid_numpy_scalars_accepted():
@@ -347,6 +373,11 @@ CLI_CASES = [
     ("--foo", ["solve", "--foo"]),
     ("command", ["nope"]),
     ("command", []),
+    ("--timeout", ["bench", "--quick", "--timeout", "-1"]),
+    ("--seed", ["bench", "--quick", "--seed", "-3"]),
+    ("--slsqp-every", ["soak", "--n", "2", "--slsqp-every", "0"]),
+    ("--guess", ["solve", "--guess", "zigzag"]),
+    ("v_max", ["solve", "--v-max", "1e155"]),
 ]
 
 FILES = {

@@ -36,6 +36,10 @@ def cmd_bench(args: argparse.Namespace) -> int:
     for n in obst:
         if n < 1:
             raise ValueError("--obstacles: counts must be >= 1")
+    if args.timeout is not None and args.timeout <= 0:
+        raise ValueError(f"--timeout: must be > 0 seconds, got {args.timeout:g}")
+    if args.seed < 0:
+        raise ValueError(f"--seed: must be >= 0, got {args.seed}")
     timeout = args.timeout if args.timeout is not None else (60.0 if args.quick else 300.0)
     t0 = time.perf_counter()
     rows = bench.run(steps, obst, methods, quick=args.quick, timeout=timeout, seed=args.seed, guess=args.guess)
@@ -59,8 +63,9 @@ def register(subparsers, cli) -> None:
     p.add_argument("--steps", type=_int_list, default=None, help="comma-separated T values")
     p.add_argument("--obstacles", type=_int_list_min(1), default=None, help="comma-separated obstacle counts")
     p.add_argument("--methods", default=None, help="comma-separated subset of scp-clarabel,scp-osqp,slsqp,ipopt")
-    p.add_argument("--timeout", type=float, default=None, help="seconds per case (default 60 quick, 300 full)")
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--timeout", type=cli._float_arg("--timeout"), default=None,
+                   help="seconds per case, > 0 (default 60 quick, 300 full)")
+    p.add_argument("--seed", type=cli._int_arg("--seed"), default=0)
     p.add_argument("--guess", choices=GUESSES, default="sine",
                    help="the start of every method (default: the paper's sine; shortest: the shortest collision-free path)")
     p.add_argument("--out", default="results", help="output directory (default results)")

@@ -33,7 +33,9 @@ def run(args: argparse.Namespace) -> int:
     except ValueError as exc:
         msg = str(exc)
         field = msg.split(":", 1)[0]
-        raise ValueError(msg if field.startswith("--") else f"--{msg}") from None
+        # the library names its argument (slsqp_every); the message names the flag (--slsqp-every)
+        raise ValueError(msg if field.startswith("--") else f"--{field.replace('_', '-')}:{msg.split(':', 1)[1]}"
+                         if ":" in msg else f"--{msg}") from None
     print(summary.table())
     for r in summary.failures()[:20]:
         print(f"FAILURE scene {r['index']} (seed {r['seed']}) {r['method']}: {r['status']} {r.get('message', '')}")
