@@ -25,7 +25,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.optimize import lsq_linear
+from scipy.optimize import lsq_linear, nnls
 
 from .nlp import NLP
 
@@ -70,6 +70,23 @@ class KKTReport:
         return d
 
 
+def _bounded_lstsq(M: np.ndarray, rhs: np.ndarray, n_free: int, lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
+    """``min ||M x - rhs||`` with the first ``n_free`` entries free and the rest ``>= 0``.
+
+    Lawson-Hanson NNLS (``scipy.optimize.nnls``) on ``[M_free, -M_free, M_rest]`` (a free entry is the
+    difference of two nonnegative ones); BVLS if NNLS stops at its iteration cap.  The optimal residual
+    ``M x - rhs`` of this convex problem is unique, so both give the same stationarity.  Measured (an
+    adversarial sweep's scene: 150 speed rows all at the limit, 302 x 154): BVLS 0.32 s (152 dense
+    least-squares solves; 22-88 s with BLAS threads fighting over busy cores), NNLS 4 ms, the same
+    residual 1.4e-13."""
+    F = M[:, :n_free]
+    try:
+        y, _ = nnls(np.hstack([F, -F, M[:, n_free:]]), rhs, maxiter=50 * M.shape[1] + 100)
+    except RuntimeError:  # iteration cap: the slower, always-finishing BVLS
+        return lsq_linear(M, rhs, bounds=(lb, ub), method="bvls", tol=1e-14, lsmr_tol=None, max_iter=None).x
+    return np.concatenate([y[:n_free] - y[n_free:2 * n_free], y[2 * n_free:]])
+
+
 def estimate_multipliers(nlp: NLP, z: np.ndarray, active_tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares multipliers: ``lam`` free, ``mu >= 0`` on rows with ``g >= -active_tol``."""
     g = nlp.ineq(z)
@@ -98,7 +115,7 @@ def estimate_multipliers(nlp: NLP, z: np.ndarray, active_tol: float = 1e-6) -> t
     # (one dense solve instead of BVLS's many; BVLS took seconds at T=400 with ~60 near-active rows)
     x = np.linalg.lstsq(M, rhs, rcond=None)[0] if np.all(np.isfinite(M)) and np.all(np.isfinite(rhs)) else None
     if x is None or np.any(x[n_eq:] < 0):
-        x = lsq_linear(M, rhs, bounds=(lb, ub), method="bvls", tol=1e-14, lsmr_tol=None, max_iter=None).x
+        x = _bounded_lstsq(M, rhs, n_eq, lb, ub)
     sol_x = x
     lam = sol_x[:n_eq]
     mu = np.zeros(nlp.m)

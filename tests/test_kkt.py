@@ -101,3 +101,33 @@ def test_estimate_on_touched_coordinates_equals_full_least_squares():
             assert r_new <= r_ref + 1e-12 * (1 + r_ref)
             assert np.max(np.abs(mu[act] - x[4:]), initial=0.0) <= 1e-9 * (1 + np.max(np.abs(x)))
             assert np.max(np.abs(lam - x[:4])) <= 1e-9 * (1 + np.max(np.abs(x)))
+
+
+def test_estimate_with_every_speed_row_at_the_limit_matches_bvls():
+    """An adversarial sweep's scene: T = 150, no obstacle, v_max just above |goal - start| / T, so all 150
+    speed rows are active and the unconstrained least squares has negative multipliers.  The bounded least
+    squares (NNLS on the split problem; BVLS needed 152 dense solves, 0.3 s, 22-88 s on busy cores) must
+    reach the residual of an independent dense BVLS over all coordinates, with every mu >= 0."""
+    from scipy.optimize import lsq_linear
+
+    from scp_planner.kkt import estimate_multipliers
+
+    p = Problem.from_dict({"start": [0.0, 0.0], "goal": [0.02512787172891161, 0.13434878289672336], "steps": 150,
+                           "beta": 100.0, "v_max": 0.0009112809492710136, "obstacles": [],
+                           "collision": {"mode": "continuous", "margin": 1.0}})
+    res = solve(p, method="scp")
+    assert res.status.value == "converged"
+    nlp = NLP(p)
+    z = p.pack(res.trajectory)
+    act = np.flatnonzero(nlp.ineq(z) >= -1e-6)
+    assert act.size == 150
+    M = np.hstack([nlp.eq_jac().T.toarray(), nlp.ineq_jac(z)[act].T.toarray()])
+    x_ls = np.linalg.lstsq(M, -nlp.gradient(z), rcond=None)[0]
+    assert np.any(x_ls[4:] < 0)  # the bounded solve is really exercised
+    lb = np.r_[np.full(4, -np.inf), np.zeros(act.size)]
+    x = lsq_linear(M, -nlp.gradient(z), bounds=(lb, np.inf), method="bvls", tol=1e-14, lsmr_tol=None).x
+    lam, mu = estimate_multipliers(nlp, z)
+    assert np.all(mu >= 0)
+    r_ref = np.abs(nlp.gradient(z) + M @ x).max()
+    r_new = np.abs(nlp.lagrangian_gradient(z, lam, mu)).max()
+    assert r_new <= r_ref + 1e-12 * (1 + np.abs(nlp.gradient(z)).max())
