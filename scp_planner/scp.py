@@ -583,7 +583,13 @@ def _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events, rounds=6):
     """Active-set Newton from ``z``; returns (z, phi, lam, mu, report) when it yields a
     certified KKT point that does not raise the merit, else None (reason in ``events``)."""
     lam0 = equality_multipliers(nlp, z, mu_sub)
-    out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=0.1 * scale, rounds=rounds)
+    # the move limit keeps Newton in the basin of the iterate's local minimum; without keep-out rows the
+    # problem is convex (quadratic cost, speed cones): every KKT point is the global minimum, and Newton
+    # may go as far as it needs (measured: T=20000 without obstacles, Clarabel 'optimal_inaccurate' on the
+    # ill-conditioned cost halved the gap per round, Newton "moved too far" from the sine: iteration limit)
+    # (the single-robot NLP only: the multi-robot one always has separation rows)
+    max_move = np.inf if type(nlp) is NLP and nlp.checks.size == 0 else 0.1 * scale
+    out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=max_move, rounds=rounds)
     if not out.ok:
         events.append(f"polish failed: {out.reason}")
         return None

@@ -181,3 +181,18 @@ def test_large_beta_is_polished_to_the_relative_kkt_tolerance(index):
     assert res.kkt.stationarity <= 1e-8 * res.kkt.grad_scale and res.kkt.primal_feasibility <= 1e-9
     ref = solve_slsqp(pb, guess=res.trajectory)
     assert ref.objective >= res.objective - 1e-6 * (1 + abs(res.objective))
+
+
+@pytest.mark.slow
+def test_obstacle_free_long_horizon_converges_to_the_analytic_optimum():
+    """Found by an adversarial sweep: without obstacles at T = 20000 Clarabel reports 'optimal_inaccurate'
+    on the ill-conditioned cost (each round only halved the gap) and the Newton polish was refused as
+    "moved too far" from the sine, so SCP ended at the iteration limit.  Without keep-out rows the problem
+    is convex, so the polish may move as far as it needs: the optimum is the straight line at uniform
+    speed, J = |goal - start|^2 / T."""
+    T = 20000
+    res = solve(Problem(start=(0, 0), goal=(10, 10), steps=T, v_max=3), method="scp")
+    assert res.status.value == "converged"
+    assert res.objective == pytest.approx(200.0 / T, rel=1e-9)
+    assert res.iterations <= 3
+    assert any("Newton polish" in (h.get("event") or "") for h in res.history)
