@@ -206,6 +206,10 @@ def solve_scp(
         says what the first run ended with.  Each run has its own ``max_iterations``.
         Measured on 160 seeded random scenes (``experiments/fallback_check.py``): the sine
         guess ended uncertified on 37, the fallback converged on all 37 (median 18 ms).
+        A run still uncertified after that (and not started from the straight line) runs once
+        more from the straight line (``info['straight_start']``): the shortest path goes round
+        every static disk, which a short ``T v_max`` cannot afford where the checked points could
+        step over an overlap, and there is none among moving disks only.
         In ``'continuous'`` mode a run still uncertified after that restarts once more from the
         solution of the sampled relaxation (:data:`SAMPLED_START_POINTS` points per segment;
         ``info['sampled_start']``).  Arrays given as ``guess`` are used as they are.
@@ -219,8 +223,11 @@ def solve_scp(
     kwargs = dict(solver=solver, solver_options=solver_options, store_iterates=store_iterates)
     res = _solve_scp(problem, guess, settings, **kwargs)
     named = guess is None or (isinstance(guess, str) and guess != "shortest")  # 'shortest' is the fallback's own start
+    first_guess = "sine" if guess is None else guess
     if fallback and named and _worth_a_fallback(res):
-        res = _with_fallback(problem, res, "sine" if guess is None else guess, settings, kwargs)
+        res = _with_fallback(problem, res, first_guess, settings, kwargs)
+    if fallback and named and first_guess != "straight" and _worth_a_fallback(res):
+        res = _with_straight_start(problem, res, settings, kwargs)
     if fallback and named and problem.collision.mode == "continuous" and _worth_a_fallback(res):
         res = _with_sampled_start(problem, res, settings, kwargs)
     if verbose:
@@ -246,6 +253,30 @@ def _with_fallback(problem: Problem, first: Result, first_guess: str, settings: 
         better.message = (f"{second.message} (from the shortest-path guess: the {first_guess} guess ended "
                           f"{first.status.value} after {first.iterations} rounds)")
         better.solve_time += first.solve_time
+    return better
+
+
+def _with_straight_start(problem: Problem, first: Result, settings: SCPSettings, kwargs: dict) -> Result:
+    """Still uncertified after the shortest-path fallback: run once more from the straight line; the
+    better of the two results, with ``info['straight_start']``.
+
+    The shortest collision-free path goes around every static disk, and without static disks there is
+    none (only moving ones): measured by an adversarial sweep, two overlapping disks whose overlap the
+    checked points can step over (T v_max too short for the way round) and three disks crossing the line
+    ended locally infeasible from the sine and from the shortest path, and converged from the straight line."""
+    from .guesses import straight_guess
+
+    t0 = time.perf_counter()
+    second = _solve_scp(problem, straight_guess(problem), settings, **kwargs)
+    note = {"guess": "straight line", "first_status": first.status.value, "first_message": first.message,
+            "status": second.status.value, "time_s": time.perf_counter() - t0}
+    better = second if _rank(second) < _rank(first) else first
+    better.info["straight_start"] = note
+    if better is second:
+        better.message = f"{second.message} (from the straight line: the earlier starts ended {first.status.value})"
+        better.solve_time += first.solve_time
+        if "fallback" in first.info:
+            better.info["fallback"] = first.info["fallback"]
     return better
 
 

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from scp_planner import api
+from scp_planner import Problem, api
 from scp_planner.audit import audit, gradient_scale
 from scp_planner.global_bench import random_scene
 from scp_planner.nlp import NLP
@@ -105,3 +105,33 @@ def test_no_sampled_restart_outside_continuous_mode_or_when_off():
 
     pc, _ = random_problem(np.random.default_rng(case_seed(0, 779)))
     assert "sampled_start" not in solve_scp(pc, fallback=False).info
+
+
+S349 = {"start": [0.0, 0.0], "goal": [10.0, 0.0], "steps": 4, "beta": 0.0, "v_max": 2.625,
+        "obstacles": [{"center": [2.508547368402264, 0.2795864395930998], "radius": 0.9753502447954472,
+                       "velocity": [0.0, -3.6878881697009094]},
+                      {"center": [2.237633468531791, 0.6973043141950512], "radius": 0.8433835716676892,
+                       "velocity": [0.0, -4.669055222080498]},
+                      {"center": [2.444966586904442, 1.5728749459203923], "radius": 1.0118740718227746,
+                       "velocity": [0.0, -2.8098913874327263]}],
+        "collision": {"mode": "sampled", "points_per_segment": 2, "margin": 0.0}}
+OVERLAP = {"start": [0, 0], "goal": [10, 0], "steps": 6, "beta": 0.1, "v_max": 1.6833333333333333,
+           "obstacles": [{"center": [5, 0.9995], "radius": 1}, {"center": [5, -0.9995], "radius": 1}],
+           "collision": {"mode": "waypoints"}}
+
+
+@pytest.mark.parametrize("d", [S349, OVERLAP], ids=["moving-disks", "overlap-stepped-over"])
+def test_straight_line_start_after_the_shortest_path_fallback(d):
+    """Found by an adversarial sweep: feasible scenes that SCP called (locally) infeasible from the sine and
+    from the shortest path (three moving disks crossing the line: no static disk, so no shortest path; two
+    overlapping disks whose overlap the waypoints can step over, while T v_max is too short to go round)."""
+    pb = Problem.from_dict(d)
+    first = solve_scp(pb, fallback=False)
+    assert first.status.value == "infeasible" and "certificate" not in first.info
+    res = api.solve(pb)
+    assert res.status.value == "converged"
+    assert res.info["straight_start"]["status"] == "converged"
+    a = audit(res)  # independent feasibility and KKT check of the returned point
+    assert a["feasible"] and a["kkt_ok"] and not a["false_success"]
+    ref = solve_slsqp(pb, guess=res.trajectory)
+    assert ref.objective >= res.objective - 1e-6 * (1 + abs(res.objective))
