@@ -391,7 +391,7 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
             return sol, events
         events.append(f"{sol.solver} returned {sol.status}; retrying with relaxed settings")
         relaxed = {"CLARABEL": {"max_iter": 1000, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8},
-                   "OSQP": {"max_iter": 200000, "eps_abs": 1e-6, "eps_rel": 1e-6}}.get(sub.solver, {})
+                   "OSQP": {"max_iter": 50000, "eps_abs": 1e-6, "eps_rel": 1e-6}}.get(sub.solver, {})
         sol = sub.solve(options=relaxed)
         if sol.ok:
             return sol, events
