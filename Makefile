@@ -18,7 +18,8 @@ $(STAMP): $(BIN)/python pyproject.toml
 venv: $(STAMP)
 
 # BLAS on one thread: SLSQP's iterates depend on the summation order of a threaded BLAS (measured: the
-# v_max = 2.4 row takes 83 SLSQP iterations on one thread, 126 on two), so the report is the same every run
+# v_max = 2.4 row took 83 SLSQP iterations on one thread, 126 on two, before SLSQP checked the shortest-path
+# certificate first), so the report is the same every run
 run: $(STAMP)
 	OPENBLAS_NUM_THREADS=1 OMP_NUM_THREADS=1 MKL_NUM_THREADS=1 $(BIN)/scp-planner reproduce --out results
 
