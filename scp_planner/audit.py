@@ -165,6 +165,15 @@ def certificate_holds(result: Any) -> bool | None:
     cert = result.info.get("certificate")
     if cert is None:
         return None
+    if cert.get("kind") == "fixed path":
+        # T = 1: the only path is the fixed segment; recompute its keep-out violation here (own code), with
+        # the certificate's rounding allowance (bounds.fixed_path_scale)
+        from .bounds import fixed_path_scale
+
+        if pb.steps != 1:
+            return False
+        v = violations(pb, np.array([pb.start, pb.goal], dtype=float))
+        return bool(v["keepout"] > 1e-10 * fixed_path_scale(pb))
     reach = pb.steps * pb.v_max
     if reach < math.hypot(pb.goal[0] - pb.start[0], pb.goal[1] - pb.start[1]):
         return True

@@ -494,8 +494,10 @@ def fixed_path_certificate(problem: Problem) -> dict | None:
     """With ``T = 1`` both waypoints are fixed, so the only path is the segment from start to goal: if
     it violates a keep-out row, no feasible path exists.  Returns that certificate or None.
 
-    The violation must exceed the rounding of the distance computation (``1e-12`` x the scene scale)
-    to count; a violation below ``feas_tol`` but above that is still an infeasible problem, exactly."""
+    The violation must exceed the rounding of the distance computation to count: ``1e-10`` x the
+    largest magnitude involved (waypoint coordinates, and centre plus radius of every disk -- a huge
+    disk standing in for a wall rounds ``R - ||p - c||`` at ``1e-16 R``); a violation above that but
+    below ``feas_tol`` is still an infeasible problem, exactly."""
     if problem.steps != 1 or not problem.obstacles:
         return None
     from .nlp import NLP
@@ -506,8 +508,7 @@ def fixed_path_certificate(problem: Problem) -> dict | None:
     if g.size == 0:
         return None
     k = int(np.argmax(g))
-    scale = max(1.0, float(np.max(np.abs(z))))
-    if not g[k] > 1e-12 * scale:
+    if not g[k] > 1e-10 * fixed_path_scale(problem):
         return None
     obs = int(nlp.checks.obs[k])
     return {
@@ -519,6 +520,16 @@ def fixed_path_certificate(problem: Problem) -> dict | None:
         "max_violation": float(g[k]),
         "steps": 1,
     }
+
+
+def fixed_path_scale(problem: Problem) -> float:
+    """The magnitude that bounds the rounding of a keep-out row of the fixed segment (see
+    :func:`fixed_path_certificate`): waypoints, and each disk's centre (over the step) plus radius."""
+    m = max(1.0, *(abs(v) for v in (*problem.start, *problem.goal)))
+    for o in problem.obstacles:
+        c = np.abs(np.asarray(o.center, dtype=float)) + np.abs(np.asarray(o.velocity, dtype=float)) * problem.steps
+        m = max(m, float(np.max(c)) + o.radius + problem.collision.margin)
+    return m
 
 
 def solver_certificate(problem: Problem) -> dict | None:
@@ -550,6 +561,6 @@ def infeasibility_certificate(problem: Problem) -> dict | None:
 __all__ = [
     "Disk", "bound_disks", "TangentGraph", "build_tangent_graph", "shortest_path", "shortest_length",
     "lower_bound", "min_speed_lower_bound", "length_certificate", "infeasibility_certificate",
-    "fixed_path_certificate", "solver_certificate", "certificate_message",
+    "fixed_path_certificate", "fixed_path_scale", "solver_certificate", "certificate_message",
     "straight_line_certificate",
 ]

@@ -82,7 +82,7 @@ def _bounded_lstsq(M: np.ndarray, rhs: np.ndarray, n_free: int, lb: np.ndarray, 
     F = M[:, :n_free]
     try:
         y, _ = nnls(np.hstack([F, -F, M[:, n_free:]]), rhs, maxiter=50 * M.shape[1] + 100)
-    except RuntimeError:  # iteration cap: the slower, always-finishing BVLS
+    except (RuntimeError, ValueError):  # iteration cap, or non-finite data: the slower BVLS decides
         return lsq_linear(M, rhs, bounds=(lb, ub), method="bvls", tol=1e-14, lsmr_tol=None, max_iter=None).x
     return np.concatenate([y[:n_free] - y[n_free:2 * n_free], y[2 * n_free:]])
 

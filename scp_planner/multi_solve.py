@@ -53,6 +53,12 @@ def multi_guess(problem: MultiProblem, guess: Any = "sine") -> np.ndarray:
             return solve_independent(problem).trajectories
         raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(MULTI_GUESSES)} or pass an array)")
     try:
+        complex_ = np.iscomplexobj(guess)
+    except (TypeError, ValueError, OverflowError):
+        complex_ = False
+    if complex_:  # np.array(..., dtype=float) would drop the imaginary parts with only a warning
+        raise ValueError("guess: expected real numbers, got a complex array")
+    try:
         P = np.array(guess, dtype=float)
     except (TypeError, ValueError):
         raise ValueError("guess: expected an (R, T+1, 2) array of numbers") from None
@@ -95,14 +101,17 @@ def _multi_certificate(problem: MultiProblem, nlp: MultiNLP) -> tuple[dict, str]
                                          f"to reach its goal in {p.steps} steps")
     if problem.steps != 1:
         return None
+    from .bounds import fixed_path_scale
+
     z = problem.pack(np.array([[rb.start, rb.goal] for rb in problem.robots], dtype=float))
-    g = nlp.ineq(z)
+    g = nlp.ineq(z)[nlp.n_speed:]  # the speed rows are the straight-line certificate's (with its slack)
     if g.size == 0:
         return None
     k = int(np.argmax(g))
-    if not g[k] > 1e-12 * max(1.0, float(np.max(np.abs(z)))):
+    scale = max(fixed_path_scale(p) for p in problem.robot_problems())
+    if not g[k] > 1e-10 * scale:
         return None
-    kind = "speed" if k < nlp.n_speed else ("keep-out" if k < nlp.n_speed + nlp.n_keepout else "separation")
+    kind = "keep-out" if k < nlp.n_keepout else "separation"
     cert = {"kind": "fixed path", "statement": ("with T = 1 every robot's path is the fixed segment from its start to "
                                                  "its goal, and these segments violate a constraint"),
             "row_kind": kind, "max_violation": float(g[k]), "steps": 1}
@@ -390,4 +399,8 @@ def solve_multi(problem: MultiProblem, method: str = "scp", **options: Any) -> M
         if unknown:
             raise ValueError(f"{sorted(unknown)[0]}: unknown option for method {method!r} "
                              f"(allowed: {', '.join(sorted(allowed))})")
+    if method == "scp" and "solver" in options:  # a bad name is an error even when a certificate ends the solve early
+        from .validation import check_solver
+
+        check_solver(options["solver"])
     return fn(problem, **options)

@@ -248,12 +248,24 @@ def _with_fallback(problem: Problem, first: Result, first_guess: str, settings: 
             "first_objective": first.objective, "guess": "shortest collision-free path",
             "status": second.status.value, "time_s": time.perf_counter() - t0}
     better = second if _rank(second) < _rank(first) else first
+    total = first.solve_time + second.solve_time
     better.info["fallback"] = note
     if better is second:
         better.message = (f"{second.message} (from the shortest-path guess: the {first_guess} guess ended "
                           f"{first.status.value} after {first.iterations} rounds)")
-        better.solve_time += first.solve_time
+    better.solve_time = total  # every run counts, whichever is returned
     return better
+
+
+#: the notes of earlier restarts, carried to a later restart's result when that one is returned
+_RESTART_NOTES = ("fallback", "straight_start")
+
+
+def _carry_notes(better: Result, first: Result) -> None:
+    if better is not first:
+        for k in _RESTART_NOTES:
+            if k in first.info and k not in better.info:
+                better.info[k] = first.info[k]
 
 
 def _with_straight_start(problem: Problem, first: Result, settings: SCPSettings, kwargs: dict) -> Result:
@@ -271,12 +283,13 @@ def _with_straight_start(problem: Problem, first: Result, settings: SCPSettings,
     note = {"guess": "straight line", "first_status": first.status.value, "first_message": first.message,
             "status": second.status.value, "time_s": time.perf_counter() - t0}
     better = second if _rank(second) < _rank(first) else first
+    total = first.solve_time + second.solve_time
     better.info["straight_start"] = note
     if better is second:
-        better.message = f"{second.message} (from the straight line: the earlier starts ended {first.status.value})"
-        better.solve_time += first.solve_time
-        if "fallback" in first.info:
-            better.info["fallback"] = first.info["fallback"]
+        before = "the earlier starts" if "fallback" in first.info else "the first start"
+        better.message = f"{second.message} (from the straight line: {before} ended {first.status.value})"
+        _carry_notes(better, first)
+    better.solve_time = total
     return better
 
 
@@ -306,17 +319,19 @@ def _with_sampled_start(problem: Problem, first: Result, settings: SCPSettings, 
     if start.status != Status.CONVERGED:
         first.info["sampled_start"] = dict(note, status="not run (the relaxation did not converge)",
                                            time_s=time.perf_counter() - t0)
+        first.solve_time += start.solve_time
         return first
     second = _solve_scp(problem, start.trajectory, settings, **kwargs)
     note.update(status=second.status.value, time_s=time.perf_counter() - t0)
     better = second if _rank(second) < _rank(first) else first
+    total = first.solve_time + start.solve_time + second.solve_time
     better.info["sampled_start"] = note
     if better is second:
-        better.message = (f"{second.message} (from the solution of the sampled relaxation: the first run ended "
+        before = "the earlier starts" if any(k in first.info for k in _RESTART_NOTES) else "the first run"
+        better.message = (f"{second.message} (from the solution of the sampled relaxation: {before} ended "
                           f"{first.status.value})")
-        better.solve_time += first.solve_time + start.solve_time
-        if "fallback" in first.info:
-            better.info["fallback"] = first.info["fallback"]
+        _carry_notes(better, first)
+    better.solve_time = total
     return better
 
 
@@ -391,7 +406,8 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
             return sol, events
         events.append(f"{sol.solver} returned {sol.status}; retrying with relaxed settings")
         relaxed = {"CLARABEL": {"max_iter": 1000, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8},
-                   "OSQP": {"max_iter": 50000, "eps_abs": 1e-6, "eps_rel": 1e-6}}.get(sub.solver, {})
+                   "OSQP": {"max_iter": max(50000, int((solver_options or {}).get("max_iter", 0) or 0)),
+                            "eps_abs": 1e-6, "eps_rel": 1e-6}}.get(sub.solver, {})
         sol = sub.solve(options=relaxed)
         if sol.ok:
             return sol, events

@@ -84,6 +84,9 @@ def test_continuous_mode_restarts_from_the_sampled_relaxation():
     assert res.status.value == "converged"
     note = res.info["sampled_start"]
     assert note["relaxation_status"] == "converged" and note["status"] == "converged"
+    # every earlier restart is still reported, and the time of every run is counted
+    assert res.info["fallback"]["status"] != "converged" and res.info["straight_start"]["status"] != "converged"
+    assert res.solve_time >= note["time_s"] + res.info["straight_start"]["time_s"]
     a = audit(res)
     assert a["feasible"] and a["kkt_ok"] and not a["false_success"]
     # independent check of the continuous constraint: every segment's closest approach to every moving disk

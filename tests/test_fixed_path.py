@@ -5,10 +5,13 @@ waypoints was an integer array) on every T=1 scene whose segment crosses a disk.
 proves infeasibility from the fixed segment, or solves the problem when the segment is clear.
 """
 
+from fractions import Fraction
+
 import numpy as np
 import pytest
 
 from scp_planner import Collision, Obstacle, Problem, solve
+from scp_planner.audit import audit, certificate_holds
 from scp_planner.bounds import fixed_path_certificate
 from scp_planner.curvature import keepout_curvature
 from scp_planner.multi import MultiProblem, Robot
@@ -83,3 +86,37 @@ def test_multi_robot_fixed_segments():
     swap = MultiProblem(robots=(Robot((0, 0), (6, 0)), Robot((0, 3), (6, -3))), steps=1, v_max=10, obstacles=())
     res = solve_multi(swap, method="scp")
     assert res.status.value == "infeasible" and res.info["certificate"]["row_kind"] == "separation"
+
+
+def test_audit_confirms_fixed_path_certificates():
+    pb = Problem(start=(0, 0), goal=(6, 0), steps=1, v_max=8, obstacles=[Obstacle((3.0, 0.5), 1.0)],
+                 collision=Collision("sampled", 4))
+    for method, opts in (("scp", {}), ("slsqp", {}), ("scp", {"global_search": True})):
+        res = solve(pb, method=method, **opts)
+        assert certificate_holds(res) is True
+        assert audit(res)["false_certificate"] is False
+
+
+def test_huge_disk_tangent_to_the_fixed_segment_is_not_certified():
+    """Found in review: a disk of radius 7.6e6 (a wall) whose circle passes within rounding of the segment's
+    midpoint.  In exact arithmetic the midpoint is outside (clearance^2 - R^2 = +1.6e-3), but R - ||p - c|| is
+    rounded at ~1e-16 R: the allowance must scale with the disk, not only with the waypoints."""
+    s, g = (-0.5985152948972288, 1.7719508472953165), (-1.712881496691931, 0.2071936522211253)
+    c, R = (6228181.879106915, -4435496.53964609), 7646169.122295078
+    px, py = (Fraction(s[0]) + Fraction(g[0])) / 2, (Fraction(s[1]) + Fraction(g[1])) / 2
+    assert (px - Fraction(c[0])) ** 2 + (py - Fraction(c[1])) ** 2 > Fraction(R) ** 2  # clear, exactly
+    pb = Problem(start=s, goal=g, steps=1, v_max=10.0, obstacles=[Obstacle(c, R)],
+                 collision=Collision("sampled", 1))
+    assert fixed_path_certificate(pb) is None
+    for method in ("scp", "slsqp"):
+        res = solve(pb, method=method)
+        assert res.status.value != "infeasible" and "certificate" not in res.info
+
+
+def test_multi_robot_speed_rows_use_the_straight_line_slack():
+    """A one-robot MultiProblem must agree with the single-robot problem on a speed limit that the straight line
+    meets up to its relative slack (the fixed-path check covers keep-out and separation rows only)."""
+    v = 10.0 * (1 - 8e-13)
+    single = solve(Problem(start=(-5, 0), goal=(5, 0), steps=1, v_max=v), method="scp")
+    multi = solve_multi(MultiProblem(robots=(Robot((-5, 0), (5, 0)),), steps=1, v_max=v, obstacles=()), method="scp")
+    assert single.status.value == multi.status.value == "converged"

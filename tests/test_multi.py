@@ -328,3 +328,26 @@ def test_head_on_on_one_line_from_the_straight_guess_steps_aside():
         assert res.success, (method, res.message)
         assert_multi_feasible(mp, res.trajectories)
         assert res.metrics["min_pair_distance_continuous"] == pytest.approx(1.0, abs=1e-7)
+
+
+def test_complex_guess_is_rejected():
+    # found in review: np.array(guess, dtype=float) dropped the imaginary parts with only a ComplexWarning
+    from scp_planner.multi import multi_scenario
+    from scp_planner.multi_solve import solve_multi as _solve
+
+    p = multi_scenario("swap", steps=4)
+    g = np.zeros((p.n_robots, p.n_waypoints, 2), dtype=complex)
+    with pytest.raises(ValueError, match="guess: expected real numbers"):
+        _solve(p, guess=g)
+
+
+def test_bad_solver_name_is_rejected_even_when_a_certificate_applies():
+    from scp_planner.multi import MultiProblem, Robot
+    from scp_planner.multi_solve import solve_multi as _solve
+    from scp_planner.problem import Obstacle
+
+    p = MultiProblem(robots=(Robot((0, 0), (6, 0)), Robot((0, 5), (6, 5))), steps=1, v_max=8,
+                     obstacles=(Obstacle((3, 0.5), 1),))
+    assert _solve(p).status.value == "infeasible"  # the fixed-path certificate
+    with pytest.raises(ValueError, match="solver"):
+        _solve(p, solver="NOPE")

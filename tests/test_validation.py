@@ -374,6 +374,7 @@ CLI_CASES = [
     ("command", ["nope"]),
     ("command", []),
     ("--timeout", ["bench", "--quick", "--timeout", "-1"]),
+    ("--timeout", ["bench", "--quick", "--timeout", "1e300"]),
     ("--seed", ["bench", "--quick", "--seed", "-3"]),
     ("--slsqp-every", ["soak", "--n", "2", "--slsqp-every", "0"]),
     ("--guess", ["solve", "--guess", "zigzag"]),

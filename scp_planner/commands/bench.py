@@ -36,8 +36,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
     for n in obst:
         if n < 1:
             raise ValueError("--obstacles: counts must be >= 1")
-    if args.timeout is not None and args.timeout <= 0:
-        raise ValueError(f"--timeout: must be > 0 seconds, got {args.timeout:g}")
+    if args.timeout is not None and not 0 < args.timeout <= 1e6:
+        raise ValueError(f"--timeout: must be in (0, 1e6] seconds, got {args.timeout:g}")
     if args.seed < 0:
         raise ValueError(f"--seed: must be >= 0, got {args.seed}")
     timeout = args.timeout if args.timeout is not None else (60.0 if args.quick else 300.0)
