@@ -247,25 +247,27 @@ def _with_fallback(problem: Problem, first: Result, first_guess: str, settings: 
             "first_message": first.message, "first_iterations": first.iterations,
             "first_objective": first.objective, "guess": "shortest collision-free path",
             "status": second.status.value, "time_s": time.perf_counter() - t0}
+    return _better_of(first, second, "fallback", note, (f"from the shortest-path guess: the {first_guess} guess "
+                                                        f"ended {first.status.value} after {first.iterations} rounds"))
+
+
+#: the notes of the restarts (in the order they run), carried to a later restart's result when it is returned
+_RESTART_NOTES = ("fallback", "straight_start", "sampled_start")
+
+
+def _better_of(first: Result, second: Result, key: str, note: dict, why: str, extra_time: float = 0.0) -> Result:
+    """The better of an earlier result and a restart's (:func:`_rank`), with the restart's ``note`` under
+    ``info[key]``, the earlier restarts' notes kept, ``why`` appended to the message when the restart wins,
+    and the time of every run counted (``extra_time``: runs that produced neither result)."""
     better = second if _rank(second) < _rank(first) else first
-    total = first.solve_time + second.solve_time
-    better.info["fallback"] = note
+    better.info[key] = note
     if better is second:
-        better.message = (f"{second.message} (from the shortest-path guess: the {first_guess} guess ended "
-                          f"{first.status.value} after {first.iterations} rounds)")
-    better.solve_time = total  # every run counts, whichever is returned
-    return better
-
-
-#: the notes of earlier restarts, carried to a later restart's result when that one is returned
-_RESTART_NOTES = ("fallback", "straight_start")
-
-
-def _carry_notes(better: Result, first: Result) -> None:
-    if better is not first:
+        better.message = f"{second.message} ({why})"
         for k in _RESTART_NOTES:
             if k in first.info and k not in better.info:
                 better.info[k] = first.info[k]
+    better.solve_time = first.solve_time + second.solve_time + extra_time
+    return better
 
 
 def _with_straight_start(problem: Problem, first: Result, settings: SCPSettings, kwargs: dict) -> Result:
@@ -282,15 +284,8 @@ def _with_straight_start(problem: Problem, first: Result, settings: SCPSettings,
     second = _solve_scp(problem, straight_guess(problem), settings, **kwargs)
     note = {"guess": "straight line", "first_status": first.status.value, "first_message": first.message,
             "status": second.status.value, "time_s": time.perf_counter() - t0}
-    better = second if _rank(second) < _rank(first) else first
-    total = first.solve_time + second.solve_time
-    better.info["straight_start"] = note
-    if better is second:
-        before = "the earlier starts" if "fallback" in first.info else "the first start"
-        better.message = f"{second.message} (from the straight line: {before} ended {first.status.value})"
-        _carry_notes(better, first)
-    better.solve_time = total
-    return better
+    before = "the earlier starts" if "fallback" in first.info else "the first start"
+    return _better_of(first, second, "straight_start", note, f"from the straight line: {before} ended {first.status.value}")
 
 
 #: points per segment of the sampled relaxation whose solution restarts an uncertified continuous-mode run
@@ -323,16 +318,10 @@ def _with_sampled_start(problem: Problem, first: Result, settings: SCPSettings, 
         return first
     second = _solve_scp(problem, start.trajectory, settings, **kwargs)
     note.update(status=second.status.value, time_s=time.perf_counter() - t0)
-    better = second if _rank(second) < _rank(first) else first
-    total = first.solve_time + start.solve_time + second.solve_time
-    better.info["sampled_start"] = note
-    if better is second:
-        before = "the earlier starts" if any(k in first.info for k in _RESTART_NOTES) else "the first run"
-        better.message = (f"{second.message} (from the solution of the sampled relaxation: {before} ended "
-                          f"{first.status.value})")
-        _carry_notes(better, first)
-    better.solve_time = total
-    return better
+    before = "the earlier starts" if any(k in first.info for k in _RESTART_NOTES) else "the first run"
+    return _better_of(first, second, "sampled_start", note,
+                      f"from the solution of the sampled relaxation: {before} ended {first.status.value}",
+                      extra_time=start.solve_time)
 
 
 def _worth_a_fallback(res: Result) -> bool:
