@@ -40,6 +40,17 @@ def shortest_path_guess(problem: Problem) -> np.ndarray | None:
     return None if cls is None else guess_from_class(problem, cls, unwedge=True)
 
 
+def reject_complex(guess) -> None:
+    """``ValueError`` for a complex array (``np.array(..., dtype=float)`` would drop the imaginary parts
+    with only a warning); ragged or non-array input is left to the caller's own shape check."""
+    try:
+        complex_ = np.iscomplexobj(guess)
+    except (TypeError, ValueError, OverflowError):
+        return
+    if complex_:
+        raise ValueError("guess: expected real numbers, got a complex array")
+
+
 def check_guess(problem: Problem, guess: str | np.ndarray | list | None) -> None:
     """Validate ``guess`` as :func:`initial_guess` would, without building a named guess (the
     shortest path costs a tangent-graph search: validation must not run it twice)."""
@@ -73,12 +84,7 @@ def initial_guess(problem: Problem, guess: str | np.ndarray | list | None = "sin
                 return P
             return straight_guess(problem) if not any(not o.moving for o in problem.obstacles) else sine_guess(problem)
         raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(GUESSES)} or pass an array)")
-    try:
-        complex_ = np.iscomplexobj(guess)
-    except (TypeError, ValueError, OverflowError):  # ragged or not array-like: reported below
-        complex_ = False
-    if complex_:  # np.array(..., dtype=float) would drop the imaginary parts with only a warning
-        raise ValueError("guess: expected real numbers, got a complex array")
+    reject_complex(guess)
     try:
         P = np.array(guess, dtype=float)
     except (TypeError, ValueError, OverflowError):

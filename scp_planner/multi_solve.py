@@ -21,7 +21,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from .convex import installed_solvers
-from .guesses import sine_guess, straight_guess
+from .guesses import reject_complex, sine_guess, straight_guess
 from .kkt import certify, estimate_multipliers
 from .multi import MultiProblem
 from .multi_convex import MultiSubproblem
@@ -52,12 +52,7 @@ def multi_guess(problem: MultiProblem, guess: Any = "sine") -> np.ndarray:
         if guess == "independent":
             return solve_independent(problem).trajectories
         raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(MULTI_GUESSES)} or pass an array)")
-    try:
-        complex_ = np.iscomplexobj(guess)
-    except (TypeError, ValueError, OverflowError):
-        complex_ = False
-    if complex_:  # np.array(..., dtype=float) would drop the imaginary parts with only a warning
-        raise ValueError("guess: expected real numbers, got a complex array")
+    reject_complex(guess)
     try:
         P = np.array(guess, dtype=float)
     except (TypeError, ValueError):
