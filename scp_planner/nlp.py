@@ -350,9 +350,12 @@ class NLP:
         out[N : 2 * N - 1] -= dy
         if self.checks.size:
             geo = self.check_points(z)
-            a, n = geo["alpha"], geo["n"]
-            mk = mu[T:]
-            idx = np.concatenate([geo["i0"], geo["i1"], N + geo["i0"], N + geo["i1"]])
+            # only the rows with a multiplier contribute (a zero weight adds an exact 0): at T=1000 with 50
+            # obstacles ~1% of the 200000 rows, and the full sum cost 13 ms a call
+            k = np.flatnonzero(mu[T:])
+            a, n, i0, i1 = geo["alpha"][k], geo["n"][k], geo["i0"][k], geo["i1"][k]
+            mk = mu[T:][k]
+            idx = np.concatenate([i0, i1, N + i0, N + i1])
             vals = np.concatenate([-(1 - a) * n[:, 0] * mk, -a * n[:, 0] * mk, -(1 - a) * n[:, 1] * mk, -a * n[:, 1] * mk])
             out += np.bincount(idx, weights=vals, minlength=self.n)
         return out
