@@ -92,6 +92,17 @@ DEFAULT_SOLVER_OPTIONS: dict[str, dict] = {
 }
 
 
+#: CVXPY's canonicalization backend for our compiles: the SciPy backend builds the same data (entry by
+#: entry identical on the benchmark's structures, CVXPY 1.9) in less time than the default C++ one -- layout
+#: build in a fresh process at T=6: 13 -> 11 ms, T=400 x 10 obstacles: 118 -> 70 ms, T=1000 x 50: 1.80 -> 1.17 s,
+#: the same peak memory.  None (CVXPY's default) where this CVXPY has no such backend.
+CANON_BACKEND: str | None = getattr(cp, "SCIPY_CANON_BACKEND", None)
+
+
+def _canon_options() -> dict:
+    return {"canon_backend": CANON_BACKEND} if CANON_BACKEND else {}
+
+
 @functools.lru_cache(maxsize=1)
 def _installed() -> tuple[str, ...]:
     return tuple(cp.installed_solvers())  # ~4 ms per call in CVXPY: it probes every interface
@@ -352,7 +363,7 @@ class _Layout:
         model = pose(nlp, qp_form, sides, coef.reshape(4, m).T, rhs, lb, ub, w_spd, w_obs, l_spd, l_obs,
                      ends=ends, v_rhs=v_rhs)
         t0 = time.perf_counter()
-        data, _chain, _inv = model.prob.get_problem_data(cp.CLARABEL)
+        data, _chain, _inv = model.prob.get_problem_data(cp.CLARABEL, **_canon_options())
         self.compile_time = time.perf_counter() - t0
         pp = data["param_prob"]
         cols = pp.var_id_to_col
@@ -766,7 +777,7 @@ class ConvexSubproblem:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # inaccuracy is reported through the status
-                model.prob.solve(solver=name, **opts)
+                model.prob.solve(solver=name, **{**_canon_options(), **opts})
             status = model.prob.status
         except Exception as exc:  # any solver fault is a failed round, never a crash
             status = f"error: {type(exc).__name__}: {exc}"

@@ -143,3 +143,29 @@ def test_structure_changes_miss_and_the_cache_is_bounded(monkeypatch):
     assert ConvexSubproblem(NLP(scenario("baseline", "table1", steps=9))).cache_hit
     assert ConvexSubproblem(NLP(base)).cache_hit
     assert not ConvexSubproblem(NLP(others[0])).cache_hit
+
+
+@pytest.mark.parametrize("solver", ["CLARABEL", "OSQP"])
+def test_canonicalization_backend_changes_no_answer(monkeypatch, solver):
+    """The compile uses CVXPY's SciPy canonicalization backend (faster); CVXPY's default backend must
+    give the same subproblem solution, to solver precision, on a scene with keep-out rows, screening
+    and several obstacles."""
+    from scp_planner.benchscenes import make_scene
+
+    assert convex.CANON_BACKEND == "SCIPY"  # every supported CVXPY (>= 1.5) has it
+    pb, _ = make_scene(25, 10, seed=3)
+    nlp = NLP(pb)
+    z = pb.pack(initial_guess(pb, "sine"))
+    sols = []
+    for backend in (convex.CANON_BACKEND, None):
+        monkeypatch.setattr(convex, "CANON_BACKEND", backend)
+        sub = ConvexSubproblem(nlp, solver=solver, cache=False)
+        assert sub.layout is not None
+        sub.update(z, 0.3, 100.0)
+        sol = sub.solve()
+        assert sol.ok, sol.status
+        sols.append(sol)
+    a, b = sols
+    tol = 1e-7 if solver == "CLARABEL" else 1e-5
+    assert np.max(np.abs(a.z - b.z)) <= tol
+    assert abs(a.model_value - b.model_value) <= tol * (1 + abs(a.model_value))
