@@ -18,7 +18,14 @@ from scp_planner.api import solve
 from scp_planner.cli import main
 from scp_planner.problem import Problem
 from scp_planner.reproduce import paper, reproduce
-from scp_planner.reproduce.analysis import equal_cost_family, speed_lower_bound, tangent_arc_length
+from scp_planner.bounds import min_speed_lower_bound
+from scp_planner.reproduce.analysis import (
+    certified_speed_bound,
+    equal_cost_family,
+    published_style_slsqp,
+    speed_lower_bound,
+    tangent_arc_length,
+)
 from scp_planner.reproduce.report import agrees
 from scp_planner.reproduce.tables import result_row
 from scp_planner.scenarios import scenario
@@ -63,6 +70,36 @@ def test_speed_lower_bound_closed_forms():
     # no obstacle on the way: the reach bound |goal - start| / T
     p = Problem(start=(0, 0), goal=(10, 10), steps=4, obstacles=())
     assert speed_lower_bound(p)["bound"] == pytest.approx(REF["straight_line"] / 4)
+
+
+def test_certified_speed_bound_takes_the_tighter_argument():
+    # waypoint checks: the waypoint-reach argument is the tighter one (sqrt(54)/3 = 2.4495 vs 2.4171)
+    t1 = scenario("baseline", "table1")
+    assert certified_speed_bound(t1)["bound"] == pytest.approx(math.sqrt(54) / 3, abs=1e-9)
+    assert min_speed_lower_bound(t1) < certified_speed_bound(t1)["bound"]
+    # interpolation points + margin: the shortest collision-free path is tighter (2.4603 > sqrt(54.41)/3 = 2.4588)
+    t2 = scenario("baseline", "tables2-5")
+    b = certified_speed_bound(t2)
+    assert b["bound"] == pytest.approx(min_speed_lower_bound(t2), abs=1e-12)
+    assert b["bound"] > math.sqrt(50 + 2.1**2) / 3 + 1e-3
+    assert "shortest" in b["reason"]
+    # a bound, not a guess: SCP proves v_max = 2.467 feasible (the report's bisection found 2.4666)
+    res = solve(t2.with_(v_max=2.467), method="scp")
+    assert res.success and res.metrics["max_speed"] >= b["bound"] - 1e-9
+
+
+def test_published_style_slsqp_is_close_to_the_papers_iteration_counts():
+    # the paper's script: finite differences, squared rows, ftol 1e-7 -> within 2 of its printed 7 / 8 / 15,
+    # and the same minimum as our analytic-Jacobian SLSQP
+    for beta, printed in ((0.01, 7), (0.1, 8), (1.0, 15)):
+        pb = scenario("baseline", "table1", beta=beta)
+        out = published_style_slsqp(pb)
+        assert out["success"]
+        assert abs(out["iterations"] - printed) <= 2, (beta, out["iterations"])
+        ours = solve(pb, method="slsqp")
+        assert out["objective"] == pytest.approx(ours.objective, rel=1e-6)
+    with pytest.raises(ValueError, match="collision.mode"):
+        published_style_slsqp(scenario("baseline", "tables2-5"))
 
 
 def test_speed_lower_bound_is_respected_by_a_solution():
@@ -214,7 +251,9 @@ def test_min_feasible_vmax_bracket(run):
         assert B["lower"] <= B["upper"] < 2.5, preset  # the paper's "2.5 is the minimum" is refuted
         assert B["upper"] - B["lower"] < 0.02
     tb = A["tables2-5"]
-    assert tb["lower"] == pytest.approx(REF["speed_lower_bound_tables2_5"], abs=1e-9)
+    # the tighter of the two certificates: the shortest collision-free path, above the waypoint-reach closed form
+    assert tb["lower"] == pytest.approx(min_speed_lower_bound(scenario("baseline", "tables2-5")), abs=1e-12)
+    assert tb["lower"] > REF["speed_lower_bound_tables2_5"]
     assert abs(tb["upper"] - REF["tables2_5_min_v_max_upper"]) <= REF["tables2_5_min_v_max_upper_tol"]
     # the upper end is backed by a converged SCP solve at that speed limit
     assert any(t["v_max"] == tb["upper"] and t["status"] == "converged" for t in tb["trials"])

@@ -10,8 +10,10 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize_scalar
+from scipy.optimize import LinearConstraint, NonlinearConstraint, minimize, minimize_scalar
 
+from ..bounds import min_speed_lower_bound
+from ..guesses import initial_guess
 from ..metrics import compute_metrics
 from ..nlp import NLP
 from ..problem import Problem
@@ -112,6 +114,58 @@ def speed_lower_bound(problem: Problem, samples: int = 7200) -> dict:
     return best
 
 
+def certified_speed_bound(problem: Problem) -> dict:
+    """The larger of two certified lower bounds on the speed limit: :func:`speed_lower_bound` (one waypoint
+    must clear the disks and stay within reach of both ends) and :func:`~scp_planner.bounds.min_speed_lower_bound`
+    (the shortest collision-free path must fit in ``T`` steps: ``T v >= L(v)``).  Neither dominates: on the
+    paper's baseline the first is tighter for waypoint checks (``table1``: 2.4495 vs 2.4171), the second with
+    interpolation points (``tables2-5``: 2.4603 vs 2.4588)."""
+    best = speed_lower_bound(problem)
+    sp = float(min_speed_lower_bound(problem))
+    if sp > best["bound"]:
+        best = {"bound": sp, "reason": "the shortest collision-free path must fit in T steps (T v >= L(v))",
+                "waypoint": None}
+    return best
+
+
+# ------------------------------------------------------------------ the paper's own SLSQP setup
+def published_style_slsqp(problem: Problem, *, ftol: float = 1e-7, maxiter: int = 800) -> dict:
+    """SLSQP set up as the paper's published Table 1 script does, for comparing iteration counts only.
+
+    That script passes no derivatives (scipy differentiates the objective and constraints by finite
+    differences), writes the rows squared (``||d_t||^2 <= v_max^2``, ``||x_t - c||^2 >= r^2`` at every
+    waypoint) and stops at ``ftol = 1e-7``, ``maxiter = 800``, from the sine guess.  Our
+    :func:`~scp_planner.slsqp.solve_slsqp` uses analytic Jacobians of the unsquared rows, which changes
+    the iteration count but not the answer.  Waypoint checks (preset ``table1``) only."""
+    if problem.collision.mode != "waypoints":
+        raise ValueError("collision.mode: the published script checks waypoints only")
+    if any(o.velocity[0] or o.velocity[1] for o in problem.obstacles):
+        raise ValueError("obstacles: the published script has static obstacles only")
+    T, N = problem.steps, problem.steps + 1
+    nlp = NLP(problem)
+    centers = np.array([o.center for o in problem.obstacles], dtype=float).reshape(-1, 2)
+    radii = np.array([o.radius for o in problem.obstacles], dtype=float) + problem.collision.margin
+
+    def speed_sq(z: np.ndarray) -> np.ndarray:
+        d = np.diff(np.asarray(z).reshape(2, N), axis=1)
+        return np.einsum("it,it->t", d, d)
+
+    def clearance_sq(z: np.ndarray) -> np.ndarray:
+        P = np.asarray(z).reshape(2, N).T
+        return ((P[:, None, :] - centers[None]) ** 2).sum(axis=-1).ravel()  # (waypoint, obstacle)
+
+    ends = np.zeros((4, 2 * N))
+    ends[[0, 1, 2, 3], [0, N, T, N + T]] = 1.0
+    b = np.array([problem.start[0], problem.start[1], problem.goal[0], problem.goal[1]], dtype=float)
+    cons = [LinearConstraint(ends, b, b), NonlinearConstraint(speed_sq, -np.inf, problem.v_max ** 2)]
+    if radii.size:
+        cons.append(NonlinearConstraint(clearance_sq, np.tile(radii ** 2, N), np.inf))
+    z0 = problem.pack(initial_guess(problem, "sine"))
+    res = minimize(nlp.objective, z0, method="SLSQP", constraints=cons, options={"ftol": ftol, "maxiter": maxiter})
+    return {"iterations": int(res.nit), "success": bool(res.success), "objective": float(res.fun),
+            "message": str(res.message), "ftol": ftol, "maxiter": maxiter}
+
+
 # ------------------------------------------------------------------ bisection on v_max
 def min_feasible_v_max(ctx: Context, preset: str, *, steps: int = 6, beta: float = 0.1, tol: float = 1e-3,
                        hi: float = 3.0, name: str = "baseline") -> dict:
@@ -120,10 +174,10 @@ def min_feasible_v_max(ctx: Context, preset: str, *, steps: int = 6, beta: float
     ``upper``: the smallest ``v_max`` at which SCP (sine guess, then straight
     guess) returned a ``converged`` point -- a proof of feasibility there, found
     by a local method, so an upper bound on the true minimum.  ``lower``: the
-    certified :func:`speed_lower_bound`.  Bisection between them to ``tol``.
+    certified :func:`certified_speed_bound`.  Bisection between them to ``tol``.
     """
     pb0 = scenario(name, preset, steps=steps, beta=beta)
-    lb = speed_lower_bound(pb0)
+    lb = certified_speed_bound(pb0)
     lo = lb["bound"]
     n_expected = max(1, int(math.ceil(math.log2(max(hi - lo, tol) / tol)))) + 1
     ctx.expect(2 * n_expected, f"v_max bisection ({preset})")

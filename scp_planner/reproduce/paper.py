@@ -52,4 +52,5 @@ CLAIMS = {
     "path_increase_percent": 0.24,
     "min_speed_limit": 2.5,  # "2.5 m/s ... is the minimum required for clearing the obstacle"
     "scenario3_increase_m": 1.36,
+    "clearance_floor_m": 0.13,  # Section 5.2: "Obstacle clearance is above 0.13 m for any number of T"
 }

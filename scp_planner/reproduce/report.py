@@ -8,8 +8,9 @@ from typing import Any
 
 import numpy as np
 
+from ..bounds import shortest_length
 from ..result import Result, Status
-from ..scenarios import PRESETS
+from ..scenarios import PRESETS, SCENARIOS, scenario
 from . import paper
 from .context import Context
 from .stages import ensure_analysis, versions
@@ -221,9 +222,16 @@ def render(ctx: Context) -> str:
       + (f"SCP's polished points reach {sc_all.max():.1e} or better on every converged row. " if sc_all.size else ""))
     its_t1 = {str(c.value): (c.paper["iterations"], t1.result(c.value, "slsqp").iterations) for c, mm, _ in t1.results
               if mm == "scp"}
-    w("From the paper's guess on Table 1's formulation SLSQP needs "
+    w("From the paper's guess on Table 1's formulation our SLSQP needs "
       + ", ".join(f"{v[1]} (paper {v[0]})" for v in its_t1.values())
       + " iterations for beta = " + ", ".join(its_t1) + ".")
+    pub = A.get("published_slsqp") or {}
+    if pub:
+        w(" That is our setup, not a fault of the paper: ours has analytic Jacobians of the unsquared rows, while the "
+          "paper's published script passes no derivatives (scipy's finite differences), squares the speed and "
+          f"clearance rows and stops at ftol = {next(iter(pub.values()))['ftol']:g}. Set up that way SLSQP needs "
+          + ", ".join(f"{pub[b]['iterations']} (paper {its_t1[b][0]})" for b in its_t1 if b in pub)
+          + " iterations (`analysis.published_style_slsqp`), close to the paper's counts.")
     fb = fam.get("1.0") if fam else None
     if fb:
         sl1 = t1.result(1.0, "slsqp")
@@ -243,7 +251,10 @@ def render(ctx: Context) -> str:
           f"> {cert['v_max']:g}. SCP returns status `{r4s.status.value}` with that certificate, without iterating; "
           f"SLSQP returns `{r4l.status.value}` after {r4l.iterations} iterations with a last iterate whose max speed is "
           f"{r4l.metrics['max_speed']:.3f} m/step. "
-          f"The paper printed such a point as a result (max speed {paper.TABLE2[4]['max_speed']} > 3).\n")
+          f"The paper prints such a point (max speed {paper.TABLE2[4]['max_speed']} > 3) and says itself that the "
+          "speed limit \"cannot be met\" with T = 4, but it still counts that row in its conclusions: the path "
+          "length \"between 14.790 and 14.802\", the \"variance of 0.015%\" and a clearance \"above 0.13 m for "
+          "any number of T\" all include it.\n")
     clear_match = [T for T in paper.TABLE2 if ok(t2.result(T, "scp"))
                    and agrees(t2.result(T, "scp").metrics["min_clearance_waypoints"], paper.TABLE2[T]["min_clearance"])]
     conv_rows = [(T, t2.result(T, "scp")) for T in paper.TABLE2 if ok(t2.result(T, "scp"))]
@@ -258,6 +269,11 @@ def render(ctx: Context) -> str:
       f"and the exact polyline clearance (`min_clearance_continuous`) falls below the margin between checked "
       f"points at T = {below_txt or 'none'}."
       "\n")
+    floor = paper.CLAIMS["clearance_floor_m"]
+    under = [(T, v["min_clearance"]) for T, v in paper.TABLE2.items() if float(v["min_clearance"]) <= floor]
+    if under:
+        w(f"The text's \"clearance is above {floor:g} m for any number of T\" contradicts its own Table 2: "
+          + ", ".join(f"{c} at T = {T}" for T, c in under) + ".\n")
     conv = [t2.result(T, "scp").metrics["path_length"] for T in paper.TABLE2 if ok(t2.result(T, "scp"))]
     if conv:
         spread = 100 * (max(conv) - min(conv)) / np.mean(conv)
@@ -270,6 +286,15 @@ def render(ctx: Context) -> str:
 
     # ---------------------------------------------------------------- scenarios
     w("## 6. The four scenarios (Section 5.3)\n")
+    dg = SCENARIOS["diagonal"]
+    (dc, _dr), = dg["obstacles"]
+    lit = shortest_length(scenario("diagonal", "tables2-5").with_(start=(0.0, 0.0), goal=(10.0, 10.0)))
+    w("Two inputs here are not in the paper's text. beta for Tables 2 and 4 and this section is never stated: we use "
+      "0.1, the value that reproduces Table 2's T = 6 row (section 1). Scenario 4 \"uses a diagonal path between the "
+      f"start and goal points\" with the obstacle at {tuple(dc)}: we run it from {dg['start']} to {dg['goal']}, as the "
+      "paper's published code does. Read literally, from (0, 0) to (10, 10), the obstacle sits on the straight line "
+      f"and no feasible path is shorter than {lit:.4f} m (`bounds.shortest_length`, a certificate that allows for the "
+      "chords between checked points), so the paper's 14.14 m could not come out.\n\n")
     w(t3.markdown())
     s_sine, s_str = t3.result("two-obstacles", "scp", "sine"), t3.result("two-obstacles", "scp", "straight")
     l_sine, l_str = t3.result("two-obstacles", "slsqp", "sine"), t3.result("two-obstacles", "slsqp", "straight")
@@ -300,10 +325,12 @@ def render(ctx: Context) -> str:
     w(f"\n**The v_max = 2.4 row.** SCP: `{r24s.status.value}` ({r24s.iterations} iterations); SLSQP: "
       f"`{r24l.status.value}` ({r24l.iterations} iterations). The paper's point uses a max speed of {pv:.3f} m/step, "
       f"{100 * (pv / 2.4 - 1):.1f}% above the limit it claims to satisfy, so it is not a solution of that row. "
-      f"It cannot be: waypoint 3 must lie outside the (inflated) circle and within 3 v_max of both ends, which "
-      f"needs v_max >= {tb['lower']:.4f} for `tables2-5` (`speed_lower_bound`, a certificate); the smallest bound over "
+      f"It cannot be: {tb['lower_reason']}, which needs v_max >= {tb['lower']:.4f} for `tables2-5` "
+      f"(`certified_speed_bound`, a certificate); the smallest bound over "
       f"the presets is {min(B['lower'] for B in mv.values()):.4f}, so 2.4 is "
-      f"{'infeasible for every preset' if min(B['lower'] for B in mv.values()) > 2.4 else 'not excluded by the bound'}.")
+      f"{'infeasible for every preset' if min(B['lower'] for B in mv.values()) > 2.4 else 'not excluded by the bound'}. "
+      f"The paper half concedes it (\"the clearance is {float(paper.TABLE4[2.4]['min_clearance']):g} m, which "
+      "implies that the robot needs to navigate through the obstacle\").")
     r3 = t4.result(3.0, "scp")
     if ok(r3):
         w(f" Table 4 prints a clearance of {paper.TABLE4[3.0]['min_clearance']} at v_max = 3, the very problem of "
@@ -322,7 +349,9 @@ def render(ctx: Context) -> str:
       "of infeasibility. `lower` is the certificate above: no v_max below it is feasible.\n")
     w(_md(rows, ["preset", "lower (certified)", "why", "upper (SCP converged)", "last SCP failure", "gap", "solves"]))
     claim = paper.CLAIMS["min_speed_limit"]
-    w(f"\nThe paper's \"2.5 m/s is the minimum required\" is **wrong**: for its own formulation (`tables2-5`) "
+    grid = ", ".join(f"{v:g}" for v in sorted(paper.TABLE4))
+    w(f"\nThe paper's \"2.5 m/s is the minimum required\" is **wrong**, if only below the resolution of the limits it "
+      f"tried ({grid}): for its own formulation (`tables2-5`) "
       f"v_max = {tb['upper']:.4f} is feasible (SCP converged) and the true minimum lies in [{tb['lower']:.4f}, "
       f"{tb['upper']:.4f}]. Above {_speed_free(t4):.4f} m/step (the speed of the unconstrained-speed optimum) the speed "
       "limit is inactive and the solution does not change, which is the part of Section 5.4 that holds.\n"

@@ -59,6 +59,9 @@ def ensure_analysis(ctx: Context) -> dict[str, Any]:
         if m == "scp" and res.status == Status.CONVERGED:
             A["equal_cost_family"][str(case.value)] = analysis.equal_cost_family(case.problem, res.trajectory)
     A["min_v_max"] = {p: analysis.min_feasible_v_max(ctx, p) for p in PRESETS}
+    # Table 1's iteration counts with the published script's own SLSQP setup (finite differences, squared rows)
+    A["published_slsqp"] = {str(case.value): analysis.published_style_slsqp(case.problem)
+                            for case, m, _ in t1.results if m == "scp"}
     # the 36% claim under both presets that matter (beta 0.01 vs 1.0, T=6)
     drops = {}
     ctx.expect(8, "acceleration drop")
