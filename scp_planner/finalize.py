@@ -8,7 +8,7 @@ from .kkt import KKTReport, certify
 from .metrics import compute_metrics
 from .nlp import NLP
 from .problem import Problem
-from .result import Result, Status
+from .result import Result, Status, demoted_message
 
 
 def finalize(
@@ -62,25 +62,25 @@ def finalize(
         est = _failed_report(nlp)
         if status == Status.CONVERGED:
             status = Status.NOT_CONVERGED
-            message += " -- rejected: the KKT certificate could not be evaluated"
+            message = demoted_message(message, "the KKT certificate could not be evaluated")
     kkt = own if own is not None else est
     if status == Status.CONVERGED:
         cross = _cross_check(problem, metrics, feas_tol)
         if cross:
             status = Status.NOT_CONVERGED
-            message += f" -- rejected: {cross}"
+            message = demoted_message(message, cross)
     if status == Status.CONVERGED:
         # the best certificate available: the method's multipliers or the estimate
         best = min((r for r in (own, est) if r is not None), key=lambda r: r.max_residual)
         if est.primal_feasibility > feas_tol:
             status = Status.NOT_CONVERGED
-            message += f" -- rejected: max constraint violation {est.primal_feasibility:.3e} > {feas_tol:.1e}"
+            message = demoted_message(message, f"max constraint violation {est.primal_feasibility:.3e} > {feas_tol:.1e}")
         elif not best.satisfied(kkt_tol, feas_tol):
             status = Status.NOT_CONVERGED
-            message += (
-                f" -- rejected: KKT residuals (stationarity {best.stationarity:.3e}, dual "
+            message = demoted_message(message, (
+                f"KKT residuals (stationarity {best.stationarity:.3e}, dual "
                 f"{best.dual_feasibility:.3e}, complementarity {best.complementarity:.3e}) exceed {kkt_tol:.1e} x gradient scale {best.grad_scale:.3g}"
-            )
+            ))
         else:
             kkt = best
     return Result(

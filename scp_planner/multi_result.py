@@ -11,7 +11,7 @@ import numpy as np
 from .kkt import KKTReport, certify
 from .metrics import checked_points, compute_metrics
 from .multi import MultiProblem
-from .result import Status, _jsonable, exit_code
+from .result import Status, _jsonable, demoted_message, exit_code
 
 
 def pair_distances(problem: MultiProblem, trajectories: np.ndarray) -> dict[str, Any]:
@@ -173,11 +173,11 @@ def finalize_multi(
             status = Status.NOT_CONVERGED
             worst = int(np.argmax(np.concatenate([np.abs(nlp.eq(z)), nlp.ineq(z)])))
             labels = [f"endpoint[{i}]" for i in range(nlp.eq(z).size)] + nlp.constraint_labels()
-            message += f" -- rejected: max constraint violation {est.primal_feasibility:.3e} > {feas_tol:.1e} ({labels[worst]})"
+            message = demoted_message(message, f"max constraint violation {est.primal_feasibility:.3e} > {feas_tol:.1e} ({labels[worst]})")
         elif not best.satisfied(kkt_tol, feas_tol):
             status = Status.NOT_CONVERGED
-            message += (f" -- rejected: KKT residuals (stationarity {best.stationarity:.3e}, dual "
-                        f"{best.dual_feasibility:.3e}, complementarity {best.complementarity:.3e}) exceed {kkt_tol:.1e}")
+            message = demoted_message(message, (f"KKT residuals (stationarity {best.stationarity:.3e}, dual "
+                                                f"{best.dual_feasibility:.3e}, complementarity {best.complementarity:.3e}) exceed {kkt_tol:.1e}"))
         else:
             kkt = best
     P = problem.unpack(z)

@@ -34,6 +34,12 @@ def exit_code(status: Status | str) -> int:
     return 0 if Status(status) == Status.CONVERGED else 1
 
 
+def demoted_message(message: str, why: str) -> str:
+    """The message of a ``converged`` claim the independent check rejected: it starts with what the
+    result *is* (never with the method's "converged: ..."), then says why and what the method reported."""
+    return f"not converged: rejected by the independent check: {why} (the method reported: {message})"
+
+
 def _jsonable(x: Any) -> Any:
     if isinstance(x, dict):
         return {str(k): _jsonable(v) for k, v in x.items()}

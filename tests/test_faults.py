@@ -243,6 +243,9 @@ def test_slsqp_claiming_success_at_an_infeasible_point_is_demoted(monkeypatch):
     res = api.solve(BASE, method="slsqp")
     assert res.status == Status.NOT_CONVERGED
     assert "rejected" in res.message
+    # the message says what the result is first, never the method's own "converged"/"terminated successfully"
+    assert res.message.startswith("not converged: rejected by the independent check: ") and "clearance" in res.message
+    assert res.message.endswith("(the method reported: SLSQP: Optimization terminated successfully)")
 
 
 def test_slsqp_claiming_success_at_a_feasible_non_kkt_point_is_demoted(monkeypatch):

@@ -15,10 +15,10 @@ import numpy as np
 import pytest
 
 from scp_planner.api import solve
+from scp_planner.bounds import min_speed_lower_bound
 from scp_planner.cli import main
 from scp_planner.problem import Problem
 from scp_planner.reproduce import paper, reproduce
-from scp_planner.bounds import min_speed_lower_bound
 from scp_planner.reproduce.analysis import (
     certified_speed_bound,
     equal_cost_family,
