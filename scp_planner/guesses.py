@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .problem import Problem
+from .problem import MAX_MAGNITUDE, Problem
 
 GUESSES = ("sine", "straight", "shortest")
 
@@ -51,6 +51,25 @@ def reject_complex(guess) -> None:
         raise ValueError("guess: expected real numbers, got a complex array")
 
 
+def guess_values(guess, shape: tuple[int, ...], what: str) -> np.ndarray:
+    """A user guess as a float array of ``shape`` (``what`` describes it in the message), or ``ValueError``:
+    complex, not numbers, wrong shape, NaN / inf, or an entry of magnitude above
+    :data:`~scp_planner.problem.MAX_MAGNITUDE` (the problem's own limit: squares of it must not overflow;
+    measured: a guess at 1e200 ended ``solver_error`` after overflow warnings)."""
+    reject_complex(guess)
+    try:
+        P = np.array(guess, dtype=float)
+    except (TypeError, ValueError, OverflowError):
+        raise ValueError(f"guess: expected {what} of numbers") from None
+    if P.shape != shape:
+        raise ValueError(f"guess: expected shape {shape}, got {P.shape}")
+    if not np.all(np.isfinite(P)):
+        raise ValueError("guess: contains NaN or inf")
+    if P.size and float(np.max(np.abs(P))) > MAX_MAGNITUDE:
+        raise ValueError(f"guess: magnitude must be <= {MAX_MAGNITUDE:.0e}, got {float(np.max(np.abs(P))):.6g}")
+    return P
+
+
 def check_guess(problem: Problem, guess: str | np.ndarray | list | None) -> None:
     """Validate ``guess`` as :func:`initial_guess` would, without building a named guess (the
     shortest path costs a tangent-graph search: validation must not run it twice)."""
@@ -84,14 +103,6 @@ def initial_guess(problem: Problem, guess: str | np.ndarray | list | None = "sin
                 return P
             return straight_guess(problem) if not any(not o.moving for o in problem.obstacles) else sine_guess(problem)
         raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(GUESSES)} or pass an array)")
-    reject_complex(guess)
-    try:
-        P = np.array(guess, dtype=float)
-    except (TypeError, ValueError, OverflowError):
-        raise ValueError("guess: expected a (T+1, 2) array of numbers") from None
-    if P.shape != (problem.steps + 1, 2):
-        raise ValueError(f"guess: expected shape ({problem.steps + 1}, 2), got {P.shape}")
-    if not np.all(np.isfinite(P)):
-        raise ValueError("guess: contains NaN or inf")
+    P = guess_values(guess, (problem.steps + 1, 2), "a (T+1, 2) array")
     P[0], P[-1] = problem.start, problem.goal
     return P

@@ -21,7 +21,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from .convex import installed_solvers
-from .guesses import reject_complex, sine_guess, straight_guess
+from .guesses import guess_values, sine_guess, straight_guess
 from .kkt import certify, estimate_multipliers
 from .multi import MultiProblem
 from .multi_convex import MultiSubproblem
@@ -52,16 +52,7 @@ def multi_guess(problem: MultiProblem, guess: Any = "sine") -> np.ndarray:
         if guess == "independent":
             return solve_independent(problem).trajectories
         raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(MULTI_GUESSES)} or pass an array)")
-    reject_complex(guess)
-    try:
-        P = np.array(guess, dtype=float)
-    except (TypeError, ValueError):
-        raise ValueError("guess: expected an (R, T+1, 2) array of numbers") from None
-    shape = (problem.n_robots, problem.n_waypoints, 2)
-    if P.shape != shape:
-        raise ValueError(f"guess: expected shape {shape}, got {P.shape}")
-    if not np.all(np.isfinite(P)):
-        raise ValueError("guess: contains NaN or inf")
+    P = guess_values(guess, (problem.n_robots, problem.n_waypoints, 2), "an (R, T+1, 2) array")
     for r, p in enumerate(probs):
         P[r, 0], P[r, -1] = p.start, p.goal
     return P

@@ -339,6 +339,11 @@ def test_complex_guess_is_rejected():
     g = np.zeros((p.n_robots, p.n_waypoints, 2), dtype=complex)
     with pytest.raises(ValueError, match="guess: expected real numbers"):
         _solve(p, guess=g)
+    # the problem's magnitude limit holds for a guess too, and a huge integer is a clear error, not OverflowError
+    with pytest.raises(ValueError, match="guess: magnitude must be <= 1e"):
+        _solve(p, guess=np.full((p.n_robots, p.n_waypoints, 2), 1e200))
+    with pytest.raises(ValueError, match="guess: expected an"):
+        _solve(p, guess=[[[10**400, 0]] * p.n_waypoints] * p.n_robots)
 
 
 def test_bad_solver_name_is_rejected_even_when_a_certificate_applies():

@@ -269,6 +269,8 @@ SOLVE_CASES = [
     ("guess", {}, {"guess": [[10**400, 0]] * 7}),
     ("guess", {}, {"guess": np.zeros((7, 2), dtype=complex)}),
     ("guess", {}, {"guess": [[1j, 0]] * 7}),
+    ("guess", {}, {"guess": np.full((7, 2), 1e200)}),  # finite, but its squares overflow (was solver_error)
+    ("guess", {"method": "slsqp"}, {"guess": np.full((7, 2), -1e101)}),
     ("max_pops", {"global_search": True}, {"max_pops": "a"}),
     ("max_pops", {"global_search": True}, {"max_pops": -1}),
     ("max_pops", {"global_search": True}, {"max_pops": 1.5}),
