@@ -25,6 +25,7 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+import scipy.sparse.linalg as spla
 from scipy.optimize import lsq_linear, nnls
 
 from .nlp import NLP
@@ -87,6 +88,50 @@ def _bounded_lstsq(M: np.ndarray, rhs: np.ndarray, n_free: int, lb: np.ndarray, 
     return np.concatenate([y[:n_free] - y[n_free:2 * n_free], y[2 * n_free:]])
 
 
+#: the estimate's least squares is dense up to this much work (rows x columns^2 of its matrix); above it a
+#: sparse solve whose cost grows about linearly with T.  Measured on a speed limit 1e-9 above the straight
+#: line's need (every speed row active): dense 2.0 s at T=1000 (lstsq, then NNLS), 16 s at T=2000, and a
+#: 65 GiB MemoryError at T=100000
+DENSE_LSTSQ_WORK = 1e9
+#: sign corrections of the sparse path (each drops the rows whose multiplier came out negative)
+SPARSE_SIGN_ROUNDS = 30
+
+
+def _sparse_lstsq(M: sp.csc_matrix, rhs: np.ndarray) -> np.ndarray:
+    """``argmin ||M x - rhs||`` through the sparse augmented system ``[[I, M], [M^T, -d I]] [r; x] = [rhs; 0]``
+    (SuperLU; conditioned like ``M``, not like ``M^T M``).  The tiny ``d`` keeps a rank-deficient ``M``
+    (dependent rows: the result is then one of the minimisers, which is all a certificate needs)
+    solvable."""
+    m, k = M.shape
+    scale = max(1.0, float(np.max(np.abs(M.data), initial=0.0)))
+    d = 1e-14 * scale * scale
+    K = sp.bmat([[sp.identity(m, format="csc"), M], [M.T, -d * sp.identity(k, format="csc")]], format="csc")
+    sol = spla.splu(K).solve(np.concatenate([rhs, np.zeros(k)]))
+    return sol[m:]
+
+
+def _sparse_bounded_lstsq(M: sp.csc_matrix, rhs: np.ndarray, n_free: int) -> np.ndarray:
+    """A nonnegative-multiplier least-squares estimate for matrices too large for the dense path: solve
+    without bounds, drop the bounded columns whose value came out negative (they get 0), and repeat.  Not
+    always the bounded optimum, but every column kept has a value >= 0, and the certificate recomputes the
+    KKT residual from whatever it returns, so an imperfect estimate can only fail a check, never pass a
+    wrong one."""
+    k = M.shape[1]
+    keep = np.ones(k, dtype=bool)
+    x = np.zeros(k)
+    for _ in range(SPARSE_SIGN_ROUNDS):
+        idx = np.flatnonzero(keep)
+        xk = _sparse_lstsq(M[:, idx], rhs) if idx.size else np.zeros(0)
+        x = np.zeros(k)
+        x[idx] = xk
+        neg = idx[(idx >= n_free) & (xk < 0)]
+        if neg.size == 0:
+            break
+        keep[neg] = False
+    x[n_free:] = np.maximum(x[n_free:], 0.0)
+    return x
+
+
 def estimate_multipliers(nlp: NLP, z: np.ndarray, active_tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
     """Least-squares multipliers: ``lam`` free, ``mu >= 0`` on rows with ``g >= -active_tol``."""
     g = nlp.ineq(z)
@@ -104,11 +149,20 @@ def estimate_multipliers(nlp: NLP, z: np.ndarray, active_tol: float = 1e-6) -> t
     col = np.concatenate([A.row, n_eq + np.asarray(gi, dtype=np.int64)])  # M's columns: lam, then mu_active
     coord = np.concatenate([A.col, np.asarray(gc, dtype=np.int64)])
     used, where = np.unique(coord, return_inverse=True)
-    M = np.zeros((used.size, n_eq + active.size))
-    np.add.at(M, (where, col), np.concatenate([A.data, gv]))
+    vals = np.concatenate([A.data, gv])
     rhs = -nlp.gradient(z)[used]
+    k = n_eq + active.size
+    if float(used.size) * k * k > DENSE_LSTSQ_WORK:
+        Ms = sp.csc_matrix((vals, (where, col)), shape=(used.size, k))  # duplicates summed, as np.add.at does
+        ok = np.all(np.isfinite(Ms.data)) and np.all(np.isfinite(rhs))
+        x = _sparse_bounded_lstsq(Ms, rhs, n_eq) if ok else np.full(k, np.nan)
+        mu = np.zeros(nlp.m)
+        mu[active] = x[n_eq:]
+        return x[:n_eq], mu
+    M = np.zeros((used.size, k))
+    np.add.at(M, (where, col), vals)
     lb = np.concatenate([np.full(n_eq, -np.inf), np.zeros(active.size)])
-    ub = np.full(n_eq + active.size, np.inf)
+    ub = np.full(k, np.inf)
     if M.shape[1] == 0:
         return np.zeros(n_eq), np.zeros(nlp.m)
     # the unconstrained least-squares solution, when its mu is already >= 0, is the bounded one

@@ -131,3 +131,66 @@ def test_estimate_with_every_speed_row_at_the_limit_matches_bvls():
     r_ref = np.abs(nlp.gradient(z) + M @ x).max()
     r_new = np.abs(nlp.lagrangian_gradient(z, lam, mu)).max()
     assert r_new <= r_ref + 1e-12 * (1 + np.abs(nlp.gradient(z)).max())
+
+
+# ---------------------------------------------------------------------- the sparse path (large active sets)
+def test_sparse_bounded_lstsq_recovers_an_exact_nonnegative_solution():
+    import scipy.sparse as sp
+
+    from scp_planner.kkt import _sparse_bounded_lstsq
+
+    rng = np.random.default_rng(0)
+    M = rng.standard_normal((60, 12))
+    x_true = np.concatenate([rng.standard_normal(4), rng.uniform(0.1, 2.0, 8)])  # 4 free, 8 >= 0
+    x = _sparse_bounded_lstsq(sp.csc_matrix(M), M @ x_true, 4)
+    assert np.max(np.abs(x - x_true)) <= 1e-10
+
+
+def test_sparse_bounded_lstsq_drops_negative_entries_like_nnls_on_orthogonal_columns():
+    # orthogonal columns: the bounded problem separates, so dropping the negative entries is its exact optimum
+    import scipy.sparse as sp
+    from scipy.optimize import nnls
+
+    from scp_planner.kkt import _sparse_bounded_lstsq
+
+    rng = np.random.default_rng(1)
+    Q, _ = np.linalg.qr(rng.standard_normal((40, 10)))
+    rhs = Q @ np.array([1.0, -2.0, 0.5, -0.1, 3.0, 0.0, -1.0, 2.0, -4.0, 1.0]) + 0.01 * rng.standard_normal(40)
+    x = _sparse_bounded_lstsq(sp.csc_matrix(Q), rhs, 0)
+    ref, _ = nnls(Q, rhs)
+    assert np.all(x >= 0)
+    assert np.max(np.abs(x - ref)) <= 1e-10
+
+
+def test_sparse_bounded_lstsq_survives_dependent_columns():
+    import scipy.sparse as sp
+
+    from scp_planner.kkt import _sparse_bounded_lstsq
+
+    rng = np.random.default_rng(2)
+    A = rng.standard_normal((30, 5))
+    M = np.hstack([A, A[:, [2]]])  # a duplicated constraint gradient (LICQ fails)
+    rhs = A @ np.array([0.3, 1.0, 2.0, 0.5, 1.5])
+    x = _sparse_bounded_lstsq(sp.csc_matrix(M), rhs, 0)
+    assert np.all(x >= 0)
+    assert np.max(np.abs(M @ x - rhs)) <= 1e-9  # one of the minimisers: the residual is the optimum's (0)
+
+
+@pytest.mark.parametrize("T,obstacle", [(2000, False), (1000, True)])  # the obstacle: keep-out rows, none active
+def test_every_speed_row_active_at_large_T_is_certified_by_the_sparse_estimate(T, obstacle, monkeypatch):
+    # v_max 1e-9 above what the path needs: every speed row active, so the estimate's matrix is 2(T+1) x T;
+    # the dense least squares took 2 s at T=1000 and 16 s at T=2000 (65 GiB at T=100000)
+    from scp_planner import kkt
+
+    calls = []
+    real = kkt._sparse_bounded_lstsq
+    monkeypatch.setattr(kkt, "_sparse_bounded_lstsq", lambda *a: calls.append(a[0].shape) or real(*a))
+    obs = (Obstacle((5.0, 1.5), 1.0),) if obstacle else ()
+    pb = Problem(start=(0, 0), goal=(10, 0), steps=T, beta=0.1, v_max=10.0 / T * (1 + 1e-9), obstacles=obs,
+                 collision=Collision("sampled", 4, 0.1))
+    res = solve(pb)
+    assert calls, "the estimate should have taken the sparse path"
+    assert res.success
+    est = res.kkt_estimate
+    assert est.stationarity <= 1e-10 and est.dual_feasibility == 0.0
+    assert est.primal_feasibility <= 1e-9
