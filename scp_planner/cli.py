@@ -10,12 +10,14 @@ with a ``register(subparsers)`` function is picked up automatically.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import json
 import math
+import os
 import pkgutil
 import sys
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 from .guesses import GUESSES
@@ -93,6 +95,51 @@ def _float_arg(name: str):
     return parse
 
 
+def read_json_file(path: str, field: str, what: str) -> Any:
+    """The parsed JSON of ``path``, or a ``ValueError`` naming ``field`` (unreadable, not UTF-8, malformed,
+    nested too deeply); ``what`` says what the file should hold."""
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return json.load(fh)
+    except OSError as exc:
+        raise ValueError(f"{field}: cannot read {path!r} ({exc.strerror or exc})") from None
+    except RecursionError:
+        raise ValueError(f"{field}: {path!r} is not {what} (JSON nested too deeply)") from None
+    except ValueError as exc:  # malformed JSON, not UTF-8, too many digits
+        raise ValueError(f"{field}: {path!r} is not {what} ({' '.join(str(exc).split())[:100]})") from None
+
+
+def guess_from_arg(value: str, field: str, names: Sequence[str], what: str) -> Any:
+    """A ``--guess`` value: one of ``names``, or the JSON file it names."""
+    if value in names:
+        return value
+    if not os.path.exists(value):
+        raise ValueError(f"{field}: {value!r} is neither a guess name ({', '.join(names)}) nor a file")
+    return read_json_file(value, field, what)
+
+
+def check_output_path(flag: str, path: str, exts: Sequence[str], *, allow_stem: bool = False) -> None:
+    """Before solving: ``path`` must end in one of ``exts`` (or have no extension when ``allow_stem``) and
+    its directory must exist and be writable -- a plot that cannot be written must not cost a solve first."""
+    ext = os.path.splitext(path)[1].lower()
+    if ext not in exts and not (allow_stem and ext == ""):
+        raise ValueError(f"{flag}: file name must end in {' or '.join(exts)}, got {path!r}")
+    d = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(d):
+        raise ValueError(f"{flag}: directory {d!r} does not exist")
+    if not os.access(d, os.W_OK):
+        raise ValueError(f"{flag}: directory {d!r} is not writable")
+
+
+@contextlib.contextmanager
+def writing(flag: str, path: str) -> Iterator[None]:
+    """Turn an ``OSError`` while writing ``path`` into a ``ValueError`` naming ``flag``."""
+    try:
+        yield
+    except OSError as exc:
+        raise ValueError(f"{flag}: cannot write {path!r} ({exc.strerror or exc})") from None
+
+
 def problem_from_args(args: argparse.Namespace) -> Problem:
     """Build the problem from a JSON file or a scenario, then apply overrides."""
     path = getattr(args, "problem", None)
@@ -130,19 +177,7 @@ def solver_options_from_args(args: argparse.Namespace, method: str, problem: Pro
         opts["fallback"] = False
     g = getattr(args, "guess", None)
     if g:
-        if g in GUESSES:
-            opts["guess"] = g
-        else:
-            try:
-                with open(g, encoding="utf-8") as fh:
-                    opts["guess"] = json.load(fh)
-            except OSError as exc:
-                raise ValueError(f"--guess: {g!r} is neither a guess name ({', '.join(GUESSES)}) nor a readable "
-                                 f"JSON file ({exc.strerror or exc})") from None
-            except RecursionError:
-                raise ValueError(f"--guess: {g!r} is not a trajectory (JSON nested too deeply)") from None
-            except ValueError as exc:  # malformed JSON, not UTF-8, too many digits
-                raise ValueError(f"--guess: {g!r} is not a JSON trajectory ({' '.join(str(exc).split())[:100]})") from None
+        opts["guess"] = guess_from_arg(g, "--guess", GUESSES, "a JSON trajectory [[x, y], ...]")
     return opts
 
 

@@ -30,7 +30,7 @@ from .guesses import sine_guess, straight_guess
 from .homotopy import guess_from_class, k_shortest_classes, trajectory_label
 from .nlp import NLP
 from .problem import Problem
-from .search import default_max_classes
+from .search import check_max_classes, default_max_classes
 
 
 def _epigraph_slsqp(nlp: NLP, P0: np.ndarray, *, ftol: float = 1e-14, maxiter: int = 1000) -> tuple[np.ndarray, float, bool]:
@@ -91,6 +91,7 @@ def min_speed(problem: Problem, *, max_classes: int | None = None, feas_tol: flo
         (certified), ``homotopy_class``, ``trajectory``, ``max_keepout_violation``,
         ``classes`` (every start tried), ``time_s``.
     """
+    max_classes = check_max_classes(max_classes)
     t0 = time.perf_counter()
     nlp = NLP(problem)
     K = default_max_classes(len(problem.obstacles)) if max_classes is None else max_classes

@@ -295,11 +295,13 @@ def solve_multi_slsqp(
 ) -> MultiResult:
     """Reference: scipy SLSQP on the stacked NLP with analytic Jacobians (tolerances as in
     :func:`scp_planner.slsqp.solve_slsqp`)."""
-    if not (isinstance(maxiter, int) and maxiter >= 1):
-        raise ValueError(f"maxiter: must be a positive integer, got {maxiter!r}")
+    from .validation import integer_in, positive_number
+
+    integer_in("maxiter", maxiter, 1, 10**7)
+    maxiter = int(maxiter)
     for name, v in (("ftol", ftol), ("feas_tol", feas_tol), ("kkt_tol", kkt_tol)):
-        if not (isinstance(v, (int, float)) and np.isfinite(v) and v > 0):
-            raise ValueError(f"{name}: must be a positive number, got {v!r}")
+        positive_number(name, v)
+    ftol, feas_tol, kkt_tol = float(ftol), float(feas_tol), float(kkt_tol)
     nlp = MultiNLP(problem)
     z0 = problem.pack(multi_guess(problem, guess))
     t0 = time.perf_counter()

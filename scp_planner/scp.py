@@ -94,12 +94,17 @@ class SCPSettings:
     def __post_init__(self) -> None:
         if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, (int, np.integer)) or self.max_iterations < 1:
             raise ValueError(f"max_iterations: must be a positive integer, got {self.max_iterations!r}")
+        self.max_iterations = int(self.max_iterations)
         for name in ("trust_min", "eta1", "eta2", "shrink", "grow", "penalty", "penalty_max", "feas_tol", "kkt_tol", "xtol"):
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v) or v <= 0:
                 raise ValueError(f"{name}: must be a positive finite number, got {v!r}")
-        if self.trust_radius is not None and (not np.isfinite(self.trust_radius) or self.trust_radius <= 0):
-            raise ValueError(f"trust_radius: must be a positive finite number, got {self.trust_radius!r}")
+            setattr(self, name, float(v))  # numpy scalars (np.float32, ...) become plain floats
+        if self.trust_radius is not None:
+            v = self.trust_radius
+            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v) or v <= 0:
+                raise ValueError(f"trust_radius: must be a positive finite number, got {v!r}")
+            self.trust_radius = float(v)
         if not (0 <= self.eta0 < self.eta1 < self.eta2 < 1):
             raise ValueError("eta0, eta1, eta2: need 0 <= eta0 < eta1 < eta2 < 1")
         if not (self.shrink < 1 < self.grow):

@@ -53,6 +53,20 @@ from .homotopy import guess_from_class, k_shortest_classes, obstacle_disks, traj
 from .problem import Problem
 from .result import Result, Status
 
+#: the largest class cap a caller may ask for (each class costs a k-shortest-path extraction and up to two
+#: local solves; a cap of 10^6 ran for minutes without a word)
+MAX_CLASSES = 1000
+
+
+def check_max_classes(max_classes) -> int | None:
+    """``max_classes`` as an int (None stays None), or ``ValueError`` naming the field."""
+    if max_classes is None:
+        return None
+    from .validation import integer_in
+
+    integer_in("max_classes", max_classes, 0, MAX_CLASSES)
+    return int(max_classes)
+
 
 def default_max_classes(n_obstacles: int) -> int:
     """Class cap: ``min(16, 2 + 2 n)``."""
@@ -121,11 +135,11 @@ def global_solve(
     """
     if "guess" in options:
         raise ValueError("guess: not allowed with global_search (the search generates its guesses)")
-    if max_classes is not None and (isinstance(max_classes, bool) or not isinstance(max_classes, int) or max_classes < 0):
-        raise ValueError(f"max_classes: must be a non-negative integer, got {max_classes!r}")
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ValueError(f"workers: must be a positive integer, got {workers!r}")
+    max_classes = check_max_classes(max_classes)
     from .validation import boolean, integer_in
+
+    integer_in("workers", workers, 1, 1024)
+    workers = int(workers)
 
     integer_in("max_pops", max_pops, 1, 10**9)
     boolean("extra_guesses", extra_guesses)

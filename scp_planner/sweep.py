@@ -107,6 +107,17 @@ def _base_problem(base: Problem | str, preset: str | None, params: Mapping[str, 
     return scenario(params.get("scenario", base), params.get("preset", preset or DEFAULT_PRESET))
 
 
+def _case_problem(case: dict[str, Any]) -> Problem:
+    """The problem of one case (``ValueError`` naming the field for a bad grid value)."""
+    params = case["params"]
+    if case.get("problem") is not None:
+        pb = case["problem"]
+        pb = pb if isinstance(pb, Problem) else Problem.from_dict(pb)
+    else:
+        pb = _base_problem(case["base"], case["preset"], params)
+    return apply_params(pb, params)
+
+
 def run_case(case: dict[str, Any]) -> dict[str, Any]:
     """Solve one case and return its row (never raises: errors go into the row).
 
@@ -122,12 +133,7 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
     method = params.get("method", case["method"])
     row["method"] = method
     try:
-        if case.get("problem") is not None:
-            pb = case["problem"]
-            pb = pb if isinstance(pb, Problem) else Problem.from_dict(pb)
-        else:
-            pb = _base_problem(case["base"], case["preset"], params)
-        pb = apply_params(pb, params)
+        pb = _case_problem(case)
         row.update(_problem_columns(pb))
         res = solve(pb, method=method, **case["options"])
         row.update(_result_columns(res))
@@ -226,6 +232,20 @@ def build_cases(
                       "problem": problem, "base": base, "preset": preset})
     for m in sorted(methods):
         _check_options(m, options)
+    # every case's problem and the options' values, before anything is solved: a bad grid value (beta = -1,
+    # steps = 0) or option value (max_iterations = 0) is bad input, not a failed case
+    from .validation import check_scp_options, check_slsqp_options
+
+    checked: set[str] = set()
+    for c in cases:
+        try:
+            pb = _case_problem(c)
+        except ValueError as exc:
+            raise ValueError(f"{exc} (sweep case {c['index']}: {c['params'] or 'the base problem'})") from None
+        m = c["params"].get("method", c["method"])
+        if m not in checked:
+            (check_scp_options if m == "scp" else check_slsqp_options)(pb, options)
+            checked.add(m)
     return cases
 
 

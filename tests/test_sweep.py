@@ -61,11 +61,34 @@ def test_rows_match_independent_solves_and_the_paper(serial):
         assert abs(row.path_length - PAPER_PATH[int(row.steps)]) < 1e-3
 
 
-def test_a_failing_case_is_recorded_and_the_others_kept():
-    df = sweep([{"steps": 6}, {"steps": 0}, {"v_max": 1.0}, {"beta": 1.0}], workers=2, progress=False)
+def test_a_bad_grid_value_is_bad_input_before_anything_is_solved(monkeypatch):
+    # found by an adversarial sweep: beta = -1 or steps = 0 ran the grid and gave an 'error' row (exit 1)
+    import scp_planner.api as api
+
+    calls = []
+    monkeypatch.setattr(api, "solve", lambda *a, **k: calls.append(1))
+    with pytest.raises(ValueError, match=r"^steps: must be >= 1, got 0 \(sweep case 1"):
+        sweep([{"steps": 6}, {"steps": 0}], workers=1, progress=False)
+    with pytest.raises(ValueError, match="^max_iterations: must be an integer"):
+        sweep([{"steps": 6}], workers=1, progress=False, max_iterations=0)
+    assert not calls
+
+
+def test_a_failing_case_is_recorded_and_the_others_kept(monkeypatch):
+    import scp_planner.api as api
+
+    real = api.solve
+
+    def flaky(pb, **kw):
+        if pb.beta == 0.5:
+            raise RuntimeError("solver crashed")
+        return real(pb, **kw)
+
+    monkeypatch.setattr(api, "solve", flaky)
+    df = sweep([{"steps": 6}, {"beta": 0.5}, {"v_max": 1.0}, {"beta": 1.0}], workers=1, progress=False)
     assert list(df["case"]) == [0, 1, 2, 3]
     bad = df.iloc[1]
-    assert bad.status == "error" and not bad.success and "steps: must be >= 1" in bad.error
+    assert bad.status == "error" and not bad.success and "RuntimeError: solver crashed" in bad.error
     assert df.iloc[2].status == "infeasible" and not df.iloc[2].success  # 6 * 1.0 < 14.14: certified
     assert df.iloc[0].success and df.iloc[3].success
 

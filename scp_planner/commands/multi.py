@@ -63,15 +63,26 @@ def _options(args: argparse.Namespace) -> dict:
         opts["solver"] = args.solver
     g = getattr(args, "guess", None)
     if g:
-        if g in ("sine", "straight", "independent"):
-            opts["guess"] = g
-        else:
-            try:
-                with open(g, encoding="utf-8") as fh:
-                    opts["guess"] = json.load(fh)
-            except (OSError, json.JSONDecodeError) as exc:
-                raise ValueError(f"--guess: cannot read trajectories from {g!r} ({exc})") from None
+        from ..multi_solve import MULTI_GUESSES
+
+        opts["guess"] = _CLI.guess_from_arg(g, "--guess", MULTI_GUESSES, "JSON trajectories [[[x, y], ...], ...]")
     return opts
+
+
+#: what ``--plot`` may write for several robots (no extension: both .png and .svg)
+_PLOT_FORMATS = (".png", ".svg", ".pdf")
+
+
+def _check_outputs(args: argparse.Namespace) -> tuple[str | None, str | None]:
+    """``--plot`` and ``--gif`` (``--animate`` on ``solve``) checked before solving."""
+    plot_path = getattr(args, "plot", None)
+    gif_flag = "--gif" if getattr(args, "gif", None) else "--animate"
+    gif_path = getattr(args, "gif", None) or getattr(args, "animate", None)
+    if plot_path:
+        _CLI.check_output_path("--plot", plot_path, _PLOT_FORMATS, allow_stem=True)
+    if gif_path:
+        _CLI.check_output_path(gif_flag, gif_path, (".gif",))
+    return plot_path, gif_path
 
 
 def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
@@ -80,6 +91,7 @@ def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
     from ..scp import format_history
 
     mp = mp if mp is not None else _problem(args)
+    plot_path, gif_path = _check_outputs(args)
     res = solve_multi(mp, method=args.method, **_options(args))
     if getattr(args, "verbose", False) and res.history:
         print(format_history(res.history))
@@ -88,18 +100,18 @@ def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
         _CLI._write_json(args.out, res.to_dict())
     # solve-multi has --plot/--gif; on ``solve`` the plot command's --plot/--animate mean the same here
     # (for several robots the GIF shows the plan in time, not the SCP iterates)
-    plot_path = getattr(args, "plot", None)
-    gif_path = getattr(args, "gif", None) or getattr(args, "animate", None)
     if plot_path or gif_path:
         import sys
 
         from .. import plot_multi
 
         if plot_path:
-            plot_multi.save_plot(res, plot_path)
+            with _CLI.writing("--plot", plot_path):
+                plot_multi.save_plot(res, plot_path)
             print(f"wrote {plot_path}", file=sys.stderr)
         if gif_path:
-            plot_multi.animate(mp, res.trajectories, gif_path)
+            with _CLI.writing("--gif" if getattr(args, "gif", None) else "--animate", gif_path):
+                plot_multi.animate(mp, res.trajectories, gif_path)
             print(f"wrote {gif_path}", file=sys.stderr)
     return res.exit_code
 
@@ -142,6 +154,12 @@ def register(subparsers: Any, cli: Any) -> None:
             raise ValueError("problem: give either a problem file or --scenario, not both")
         if getattr(args, "preset", None):
             raise ValueError("--preset: only applies to --scenario")
+        # options of the single-robot solver that the multi-robot one does not have: an error, not ignored
+        for flag, dest, unset in (("--global", "global_search", False), ("--max-classes", "max_classes", None),
+                                  ("--workers", "workers", 1), ("--no-fallback", "no_fallback", False),
+                                  ("--first-order", "first_order", False)):
+            if getattr(args, dest, unset) != unset:
+                raise ValueError(f"{flag}: not available for a multi-robot problem (see scp-planner solve-multi --help)")
         changes = {k: getattr(args, k) for k in ("beta", "steps", "v_max") if getattr(args, k, None) is not None}
         return run(args, mp.with_(**changes) if changes else mp)
 

@@ -17,20 +17,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import os
 from collections.abc import Iterator
 from typing import Any
 
 _PLOT_FORMATS = (".png", ".svg", ".pdf")
-
-
-def _check_path(flag: str, path: str, exts: tuple[str, ...]) -> None:
-    ext = os.path.splitext(path)[1].lower()
-    if ext not in exts:
-        raise ValueError(f"{flag}: file name must end in {' or '.join(exts)}, got {path!r}")
-    d = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(d):
-        raise ValueError(f"{flag}: directory {d!r} does not exist")
 
 
 def write_plot(result: Any, path: str) -> str:
@@ -60,7 +50,8 @@ def solve_hook(args: argparse.Namespace, result: Any) -> None:
     import sys
 
     if getattr(args, "plot", None):
-        write_plot(result, args.plot)
+        with _CLI.writing("--plot", args.plot):
+            write_plot(result, args.plot)
         print(f"wrote {args.plot}", file=sys.stderr)
     if getattr(args, "animate", None) and not result.history:
         print(f"warning: --animate: no SCP iterations to show ({result.status.value}: {result.message}); "
@@ -70,7 +61,8 @@ def solve_hook(args: argparse.Namespace, result: Any) -> None:
         from ..guesses import initial_guess
 
         opts = _CLI.solver_options_from_args(args, "scp", result.problem) if _CLI else {}
-        n = animate_scp(result, args.animate, initial=initial_guess(result.problem, opts.get("guess", "sine")))
+        with _CLI.writing("--animate", args.animate):
+            n = animate_scp(result, args.animate, initial=initial_guess(result.problem, opts.get("guess", "sine")))
         print(f"wrote {args.animate} ({n} frames, one per SCP iteration)", file=sys.stderr)
 
 
@@ -108,9 +100,9 @@ def register(subparsers: Any, cli: Any) -> None:
 
     def solve_with_plots(args: argparse.Namespace) -> int:
         if args.plot:
-            _check_path("--plot", args.plot, _PLOT_FORMATS)
+            cli.check_output_path("--plot", args.plot, _PLOT_FORMATS)
         if args.animate:
-            _check_path("--animate", args.animate, (".gif",))
+            cli.check_output_path("--animate", args.animate, (".gif",))
             if args.method != "scp":
                 raise ValueError("--animate: needs --method scp (SLSQP does not expose its iterates)")
         if (args.plot or args.animate) and args.method == "scp":
