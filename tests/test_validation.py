@@ -381,11 +381,28 @@ CLI_CASES = [
     ("--slsqp-every", ["soak", "--n", "2", "--slsqp-every", "0"]),
     ("--guess", ["solve", "--guess", "zigzag"]),
     ("v_max", ["solve", "--v-max", "1e155"]),
+    # found by the second adversarial sweep (tracebacks, ignored flags, unchecked values)
+    ("--guess", ["solve-multi", "--scenario", "swap", "--guess", "@deep"]),
+    ("--guess", ["solve-multi", "--scenario", "swap", "--guess", "@binary"]),
+    ("--guess", ["solve-multi", "--scenario", "swap", "--guess", "no-such-file.json"]),
+    ("--plot", ["solve-multi", "--scenario", "swap", "--plot", "out.xyz"]),
+    ("--gif", ["solve-multi", "--scenario", "swap", "--gif", "/nonexistent-dir/x.gif"]),
+    ("--plot", ["solve", "--plot", "/nonexistent-dir/x.png"]),
+    ("--global", ["solve", "@multi", "--global"]),
+    ("--first-order", ["solve", "@multi", "--first-order"]),
+    ("--no-fallback", ["solve", "@multi", "--no-fallback"]),
+    ("max_classes", ["min-speed", "--max-classes", "-1"]),
+    ("max_classes", ["min-speed", "--max-classes", "1000000"]),
+    ("beta", ["sweep", "--grid", "beta=-1", "--workers", "1", "--no-progress"]),
+    ("steps", ["sweep", "--grid", "steps=0", "--workers", "1", "--no-progress"]),
+    ("max_iterations", ["sweep", "--grid", "beta=1", "--max-iterations", "0", "--workers", "1", "--no-progress"]),
 ]
 
 FILES = {
     "empty": "",
     "deep": "[" * 100_000,
+    "multi": json.dumps({"robots": [{"start": [0, 0], "goal": [10, 10]}, {"start": [10, 10], "goal": [0, 0]}],
+                         "separation": 1.0, "steps": 8, "obstacles": [{"center": [5, 5], "radius": 2.0}]}),
     "binary": b"\xff\xfe\x00\x01",
     "array": "[1, 2, 3]",
     "malformed": '{"start": [0, 0], ',
@@ -470,3 +487,12 @@ def test_cli_multi_dispatch_deep_json_is_clean(tmp_path, capsys):
     p.write_text("[" * 100_000)
     assert cli.main(["solve", str(p)]) == 2
     _check_one_line(capsys.readouterr().err, "problem")
+
+
+@pytest.mark.parametrize("options", [{"kkt_tol": np.float32(1e-8)}, {"feas_tol": np.float32(1e-9)},
+                                     {"penalty": np.float32(100.0)}, {"max_iterations": np.int64(50)},
+                                     {"global_search": True, "max_classes": np.int64(3)}])
+def test_numpy_scalars_are_numbers(options):
+    # found by the second adversarial sweep: np.float32 tolerances and np.int64 max_classes were "not numbers"
+    res = api.solve(scenarios.scenario(), **options)
+    assert res.success and res.kkt.stationarity <= 1e-8 * res.kkt.grad_scale
