@@ -119,6 +119,7 @@ def solve_multi_scp(
     polish_kkt: bool = True,
     solver_options: dict | None = None,
     verbose: bool = False,
+    fallback: bool = True,
 ) -> MultiResult:
     """Plan all robots together by sequential convex programming.
 
@@ -126,9 +127,63 @@ def solve_multi_scp(
     required); ``guess`` is resolved by :func:`multi_guess`.  ``converged`` means
     the independent check passed: max violation <= ``feas_tol`` over speed, keep-out
     and separation rows, and KKT residuals <= ``kkt_tol``.
+
+    ``fallback``: when the run from a named guess (``'sine'``, ``'straight'``) ends without a certified
+    point (locally infeasible, not converged, iteration limit), run once more from
+    :data:`MULTI_RESTARTS` -- each robot's own plan (``'independent'``, which goes round the obstacles),
+    then the straight lines -- until one is certified, and return the best result
+    (``info['fallback']`` lists the runs).  Measured by an adversarial sweep: 4 of 40 random scenes
+    ended "locally infeasible" from the sine while SLSQP or the independent plan found a feasible point.
     """
+    from .validation import boolean
+
+    boolean("fallback", fallback)
     S = SCPSettings(max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty,
                     penalty_max=penalty_max, feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt)
+    run = dict(solver=solver, solver_options=solver_options, verbose=verbose)
+    res = _solve_multi_scp_once(problem, guess, S, **run)
+    if not (fallback and isinstance(guess, str) and guess in ("sine", "straight") and _uncertified(res)):
+        return res
+    runs = [{"guess": guess, "status": res.status.value, "objective": res.objective, "iterations": res.iterations,
+             "message": res.message}]
+    best, chosen, total = res, guess, res.solve_time
+    for g in MULTI_RESTARTS:
+        if g == guess:
+            continue
+        t0 = time.perf_counter()
+        nxt = _solve_multi_scp_once(problem, g, S, **run)
+        total += max(nxt.solve_time, time.perf_counter() - t0)  # the independent guess's own solves included
+        runs.append({"guess": g, "status": nxt.status.value, "objective": nxt.objective,
+                     "iterations": nxt.iterations, "message": nxt.message})
+        if _multi_rank(nxt) < _multi_rank(best):
+            best, chosen = nxt, g
+        if best.status == Status.CONVERGED:
+            break
+    if best is not res:
+        best.message = (f"{best.message} (from the {chosen} guess: the {guess} guess ended {res.status.value} "
+                        f"after {res.iterations} rounds)")
+    best.info["fallback"] = {"runs": runs, "chosen": chosen}
+    best.solve_time = total
+    return best
+
+
+#: the restarts of an uncertified multi-robot SCP run, in order (see :func:`solve_multi_scp`)
+MULTI_RESTARTS = ("independent", "straight")
+
+
+def _uncertified(res: MultiResult) -> bool:
+    if res.status in (Status.NOT_CONVERGED, Status.ITERATION_LIMIT):
+        return True
+    return res.status == Status.INFEASIBLE and "certificate" not in res.info
+
+
+def _multi_rank(res: MultiResult) -> tuple:
+    return (0, res.objective) if res.status == Status.CONVERGED else (1, 0.0)
+
+
+def _solve_multi_scp_once(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: str,
+                          solver_options: dict | None, verbose: bool) -> MultiResult:
+    """One multi-robot SCP run from one guess (see :func:`solve_multi_scp`)."""
     nlp = MultiNLP(problem)
     t0 = time.perf_counter()
     info: dict[str, Any] = {"settings": asdict(S), "n_robots": problem.n_robots, "n_vars": nlp.n,

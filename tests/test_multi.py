@@ -356,3 +356,40 @@ def test_bad_solver_name_is_rejected_even_when_a_certificate_applies():
     assert _solve(p).status.value == "infeasible"  # the fixed-path certificate
     with pytest.raises(ValueError, match="solver"):
         _solve(p, solver="NOPE")
+
+
+# found by the second adversarial sweep: locally infeasible from the sine, while each robot's own plan (or the
+# joint SLSQP) is a feasible start; the restart from the independent plan certifies a KKT point
+_STUCK_FROM_SINE = [
+    '{"robots": [{"start": [0.019565026098698448, 0.07142909033759291], "goal": [0.06759095977487922, 0.03231468519624133]},'
+    ' {"start": [0.06759095977487922, 0.03231468519624133], "goal": [0.019565026098698448, 0.07142909033759291]},'
+    ' {"start": [0.055975419744528604, 0.0839273287522928], "goal": [0.055975419744528604, 0.0839273287522928]}],'
+    ' "separation": 0.027996831565988485, "steps": 20, "beta": 1.0, "v_max": 0.004026028322553722, "obstacles": [],'
+    ' "collision": {"mode": "waypoints", "points_per_segment": 0, "margin": 0.005000000000000001}}',
+    '{"robots": [{"start": [7.719884172121852, 2.590165073750945], "goal": [5.936618455333292, 2.5941063607133397]},'
+    ' {"start": [4.299670229471983, 3.8506307588527964], "goal": [7.359674812357615, 6.525746943695822]},'
+    ' {"start": [3.5146813500448735, 5.855182464874373], "goal": [8.417969695329475, 9.585066522139924]}],'
+    ' "separation": 1.7222871608390549, "steps": 8, "beta": 0.0, "v_max": 0.8085923776520375,'
+    ' "obstacles": [{"center": [3.061888674374157, 7.261844782408285], "radius": 0.9333341981344118}],'
+    ' "collision": {"mode": "sampled", "points_per_segment": 1, "margin": 0.5}}',
+]
+
+
+@pytest.mark.parametrize("text", _STUCK_FROM_SINE)
+def test_multi_scp_restarts_from_the_independent_plan(text):
+    import json as _json
+
+    from scp_planner.multi import MultiProblem
+    from scp_planner.multi_solve import solve_multi as _solve
+
+    mp = MultiProblem.from_dict(_json.loads(text))
+    first = _solve(mp, fallback=False)
+    assert first.status.value != "converged"  # the sine alone does not get there
+    res = _solve(mp)
+    assert res.success, res.message
+    assert res.info["fallback"]["chosen"] == "independent"
+    assert [r["guess"] for r in res.info["fallback"]["runs"]][0] == "sine"
+    assert res.kkt.stationarity <= 1e-8 * res.kkt.grad_scale and res.kkt.primal_feasibility <= 1e-9
+    assert res.solve_time >= first.solve_time * 0.5  # both runs are counted
+    with pytest.raises(ValueError, match="fallback"):
+        _solve(mp, fallback="yes")

@@ -390,7 +390,7 @@ CLI_CASES = [
     ("--plot", ["solve", "--plot", "/nonexistent-dir/x.png"]),
     ("--global", ["solve", "@multi", "--global"]),
     ("--first-order", ["solve", "@multi", "--first-order"]),
-    ("--no-fallback", ["solve", "@multi", "--no-fallback"]),
+    ("--no-fallback", ["solve", "@multi", "--method", "slsqp", "--no-fallback"]),
     ("max_classes", ["min-speed", "--max-classes", "-1"]),
     ("max_classes", ["min-speed", "--max-classes", "1000000"]),
     ("beta", ["sweep", "--grid", "beta=-1", "--workers", "1", "--no-progress"]),

@@ -61,6 +61,10 @@ def _options(args: argparse.Namespace) -> dict:
         if method != "scp":
             raise ValueError("--solver: only applies to --method scp")
         opts["solver"] = args.solver
+    if getattr(args, "no_fallback", False):
+        if method != "scp":
+            raise ValueError("--no-fallback: only applies to --method scp")
+        opts["fallback"] = False
     g = getattr(args, "guess", None)
     if g:
         from ..multi_solve import MULTI_GUESSES
@@ -135,6 +139,8 @@ def register(subparsers: Any, cli: Any) -> None:
     p.add_argument("--solver", default=None, help="conic CVXPY solver for the SCP subproblem (default CLARABEL)")
     p.add_argument("--max-iterations", dest="max_iterations", type=int, default=None)
     p.add_argument("--guess", default=None, help="sine (alternating sign), straight, independent, or a JSON file (R, T+1, 2)")
+    p.add_argument("--no-fallback", dest="no_fallback", action="store_true",
+                   help="do not restart from the independent plan / straight lines when the named guess ends uncertified")
     p.add_argument("--out", default=None, help="write the result JSON here")
     p.add_argument("--plot", default=None, help="write a figure (PNG/SVG by extension)")
     p.add_argument("--gif", default=None, help="write an animation (GIF)")
@@ -156,8 +162,7 @@ def register(subparsers: Any, cli: Any) -> None:
             raise ValueError("--preset: only applies to --scenario")
         # options of the single-robot solver that the multi-robot one does not have: an error, not ignored
         for flag, dest, unset in (("--global", "global_search", False), ("--max-classes", "max_classes", None),
-                                  ("--workers", "workers", 1), ("--no-fallback", "no_fallback", False),
-                                  ("--first-order", "first_order", False)):
+                                  ("--workers", "workers", 1), ("--first-order", "first_order", False)):
             if getattr(args, dest, unset) != unset:
                 raise ValueError(f"{flag}: not available for a multi-robot problem (see scp-planner solve-multi --help)")
         changes = {k: getattr(args, k) for k in ("beta", "steps", "v_max") if getattr(args, k, None) is not None}
