@@ -138,6 +138,7 @@ def solve_multi_scp(
     from .validation import boolean
 
     boolean("fallback", fallback)
+    check_multi_scp_size(problem)
     S = SCPSettings(max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty,
                     penalty_max=penalty_max, feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt)
     run = dict(solver=solver, solver_options=solver_options, verbose=verbose)
@@ -165,6 +166,23 @@ def solve_multi_scp(
     best.info["fallback"] = {"runs": runs, "chosen": chosen}
     best.solve_time = total
     return best
+
+
+#: keep-out + separation rows the multi-robot SCP accepts: its subproblem is a DPP-parametrized CVXPY problem
+#: whose one-off compile needs memory that grows with rows x parameters (measured: 2400 rows 1.2 GB, 4800 rows
+#: 3.9-4.6 GB, 5520 rows 5.2 GB; 64 robots with 40320 rows asked for a 100 GiB array)
+MAX_MULTI_SCP_ROWS = 5000
+
+
+def check_multi_scp_size(problem: MultiProblem) -> None:
+    """``ValueError`` naming the sizes when the multi-robot SCP model would be too large to compile."""
+    nlp = MultiNLP(problem)
+    if nlp.n_geo > MAX_MULTI_SCP_ROWS:
+        raise ValueError(
+            f"robots: {problem.n_robots} robots x {problem.steps} steps give {nlp.n_sep} separation and "
+            f"{nlp.n_keepout} keep-out rows; the multi-robot SCP takes at most {MAX_MULTI_SCP_ROWS} (its CVXPY "
+            "model's compile memory grows with the square of the rows): use fewer robots, steps or checked "
+            "points, or method='independent'")
 
 
 #: the restarts of an uncertified multi-robot SCP run, in order (see :func:`solve_multi_scp`)

@@ -393,3 +393,21 @@ def test_multi_scp_restarts_from_the_independent_plan(text):
     assert res.solve_time >= first.solve_time * 0.5  # both runs are counted
     with pytest.raises(ValueError, match="fallback"):
         _solve(mp, fallback="yes")
+
+
+def test_multi_scp_refuses_a_model_too_large_to_compile():
+    # found by the second adversarial sweep: 64 robots x 10 steps (38304 separation rows) died in CVXPY's DPP
+    # compile asking for a 100 GiB array; now a ValueError naming the sizes, before anything is built
+    from scp_planner import Collision
+    from scp_planner.multi import MultiProblem, Robot
+    from scp_planner.multi_solve import MAX_MULTI_SCP_ROWS
+    from scp_planner.multi_solve import solve_multi as _solve
+
+    ang = np.linspace(0, 2 * np.pi, 64, endpoint=False)
+    S = 50 * np.stack([np.cos(ang), np.sin(ang)], 1)
+    mp = MultiProblem(robots=tuple(Robot(tuple(S[i]), tuple(-S[i])) for i in range(64)), separation=1.0, steps=10,
+                      beta=0.1, v_max=20.0, collision=Collision("sampled", 1, 0.0))
+    with pytest.raises(ValueError, match=rf"^robots: 64 robots x 10 steps give \d+ separation .* at most {MAX_MULTI_SCP_ROWS}"):
+        _solve(mp)
+    # the independent plan has no such model and still runs
+    assert _solve(mp.with_(steps=2), method="independent").status.value in {"converged", "not_converged"}
