@@ -168,20 +168,23 @@ def solve_multi_scp(
     return best
 
 
-#: keep-out + separation rows the multi-robot SCP accepts: its subproblem is a DPP-parametrized CVXPY problem
-#: whose one-off compile needs memory that grows with rows x parameters (measured: 2400 rows 1.2 GB, 4800 rows
-#: 3.9-4.6 GB, 5520 rows 5.2 GB; 64 robots with 40320 rows asked for a 100 GiB array)
-MAX_MULTI_SCP_ROWS = 5000
+#: the multi-robot SCP's subproblem is a DPP-parametrized CVXPY problem whose one-off compile needs memory that
+#: grows with (keep-out + separation rows) x (variables incl. slacks): about 200 bytes per unit, measured at 1.2 GB
+#: (16 robots x 10 steps, 2400 rows), 4.6 GB (16 x 20, 4800 rows), 3.1 / 6.1 GB (2 robots, T = 1000 / 2000),
+#: and 64 robots x 10 steps asked for a 100 GiB array.  Models estimated above this many bytes are refused.
+MAX_MULTI_SCP_BYTES = 4e9
+MULTI_SCP_BYTES_PER_UNIT = 200.0
 
 
 def check_multi_scp_size(problem: MultiProblem) -> None:
     """``ValueError`` naming the sizes when the multi-robot SCP model would be too large to compile."""
     nlp = MultiNLP(problem)
-    if nlp.n_geo > MAX_MULTI_SCP_ROWS:
+    est = MULTI_SCP_BYTES_PER_UNIT * nlp.n_geo * (nlp.n + nlp.n_speed + nlp.n_geo)
+    if est > MAX_MULTI_SCP_BYTES:
         raise ValueError(
             f"robots: {problem.n_robots} robots x {problem.steps} steps give {nlp.n_sep} separation and "
-            f"{nlp.n_keepout} keep-out rows; the multi-robot SCP takes at most {MAX_MULTI_SCP_ROWS} (its CVXPY "
-            "model's compile memory grows with the square of the rows): use fewer robots, steps or checked "
+            f"{nlp.n_keepout} keep-out rows; compiling the multi-robot SCP's CVXPY model would need about "
+            f"{est / 1e9:.0f} GB (limit {MAX_MULTI_SCP_BYTES / 1e9:.0f} GB): use fewer robots, steps or checked "
             "points, or method='independent'")
 
 

@@ -400,14 +400,21 @@ def test_multi_scp_refuses_a_model_too_large_to_compile():
     # compile asking for a 100 GiB array; now a ValueError naming the sizes, before anything is built
     from scp_planner import Collision
     from scp_planner.multi import MultiProblem, Robot
-    from scp_planner.multi_solve import MAX_MULTI_SCP_ROWS
     from scp_planner.multi_solve import solve_multi as _solve
 
     ang = np.linspace(0, 2 * np.pi, 64, endpoint=False)
     S = 50 * np.stack([np.cos(ang), np.sin(ang)], 1)
     mp = MultiProblem(robots=tuple(Robot(tuple(S[i]), tuple(-S[i])) for i in range(64)), separation=1.0, steps=10,
                       beta=0.1, v_max=20.0, collision=Collision("sampled", 1, 0.0))
-    with pytest.raises(ValueError, match=rf"^robots: 64 robots x 10 steps give \d+ separation .* at most {MAX_MULTI_SCP_ROWS}"):
+    with pytest.raises(ValueError, match=r"^robots: 64 robots x 10 steps give \d+ separation .* would need about \d+ GB"):
         _solve(mp)
+    # two robots over a long horizon: 3.1 GB at T=1000 (allowed), 6.1 GB at T=2000 (refused)
+    two = MultiProblem(robots=(Robot((0, 0), (10, 0)), Robot((10, 0.5), (0, 0.5))), separation=1.0, steps=2000,
+                       beta=0.1, v_max=30.0 / 2000, collision=Collision("waypoints", 0, 0.0))
+    with pytest.raises(ValueError, match="^robots: 2 robots x 2000 steps"):
+        _solve(two)
+    from scp_planner.multi_solve import check_multi_scp_size
+
+    check_multi_scp_size(two.with_(steps=1000, v_max=0.03))
     # the independent plan has no such model and still runs
     assert _solve(mp.with_(steps=2), method="independent").status.value in {"converged", "not_converged"}
