@@ -155,6 +155,9 @@ class MultiProblem:
     def with_(self, **changes: Any) -> MultiProblem:
         """Copy with fields replaced (validated again)."""
         d = {k: getattr(self, k) for k in ("robots", "separation", "steps", "beta", "v_max", "obstacles", "collision")}
+        unknown = sorted(str(k) for k in changes if k not in d)
+        if unknown:
+            raise ValueError(f"{unknown[0]}: unknown field (allowed: {', '.join(sorted(d))})")
         d.update(changes)
         return MultiProblem(**d)
 

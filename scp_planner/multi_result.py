@@ -121,6 +121,10 @@ class MultiResult:
     def to_json(self, **kw: Any) -> str:
         return json.dumps(self.to_dict(), **kw)
 
+    def __repr__(self) -> str:
+        return (f"MultiResult(method={self.method!r}, status={self.status.value!r}, objective={self.objective:.10g}, "
+                f"robots={self.trajectories.shape[0]}, iterations={self.iterations})")
+
     def summary(self) -> str:
         """A few lines for humans."""
         m = self.metrics

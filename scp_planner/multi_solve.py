@@ -169,11 +169,12 @@ def solve_multi_scp(
 
 
 #: the multi-robot SCP's subproblem is a DPP-parametrized CVXPY problem whose one-off compile needs memory that
-#: grows with (keep-out + separation rows) x (variables incl. slacks): about 200 bytes per unit, measured at 1.2 GB
-#: (16 robots x 10 steps, 2400 rows), 4.6 GB (16 x 20, 4800 rows), 3.1 / 6.1 GB (2 robots, T = 1000 / 2000),
-#: and 64 robots x 10 steps asked for a 100 GiB array.  Models estimated above this many bytes are refused.
+#: grows with (keep-out + separation rows) x (variables incl. slacks): 150-300 bytes per unit, measured at 1.2 GB
+#: (16 robots x 10 steps, 2400 rows), 4.6 GB (16 x 20, 4800 rows), 3.1 / 6.1 GB (2 robots, waypoints, T = 1000 /
+#: 2000), 2.4 / 9.2 GB (2 robots, 4 sampled points, T = 400 / 800), and 64 robots x 10 steps asked for a 100 GiB
+#: array.  Models estimated (at the high end) above this many bytes are refused.
 MAX_MULTI_SCP_BYTES = 4e9
-MULTI_SCP_BYTES_PER_UNIT = 200.0
+MULTI_SCP_BYTES_PER_UNIT = 300.0
 
 
 def check_multi_scp_size(problem: MultiProblem) -> None:
@@ -459,10 +460,18 @@ def solve_multi(problem: MultiProblem, method: str = "scp", **options: Any) -> M
     fn = fns[method]
     if method != "independent":
         allowed = set(inspect.signature(fn).parameters) - {"problem"}
-        unknown = set(options) - allowed
-        if unknown:
-            raise ValueError(f"{sorted(unknown)[0]}: unknown option for method {method!r} "
-                             f"(allowed: {', '.join(sorted(allowed))})")
+    else:  # the options go to each robot's own solve (scp by default)
+        from .scp import solve_scp
+        from .slsqp import solve_slsqp
+
+        inner = {"scp": solve_scp, "slsqp": solve_slsqp}.get(options.get("method", "scp"))
+        if inner is None:
+            raise ValueError(f"method: unknown per-robot method {options.get('method')!r} for 'independent' (scp, slsqp)")
+        allowed = (set(inspect.signature(inner).parameters) - {"problem"}) | {"method", "guess"}
+    unknown = set(options) - allowed
+    if unknown:
+        raise ValueError(f"{sorted(unknown)[0]}: unknown option for method {method!r} "
+                         f"(allowed: {', '.join(sorted(allowed))})")
     if method == "scp" and "solver" in options:  # a bad name is an error even when a certificate ends the solve early
         from .validation import check_solver
 

@@ -215,6 +215,8 @@ def soak(n: int = 1000, seed: int = 0, *, workers: int = 1, methods: Sequence[st
     bad = [m for m in methods if m not in METHODS]
     if not methods or bad:
         raise ValueError(f"methods: choose from {', '.join(METHODS)}, got {methods!r}")
+    if len(set(methods)) != len(methods):
+        raise ValueError(f"methods: each method once, got {methods!r}")
     if isinstance(slsqp_every, bool) or not isinstance(slsqp_every, (int, np.integer)) or slsqp_every < 1:
         raise ValueError(f"slsqp_every: must be a positive integer, got {slsqp_every!r}")
     cases = [{"index": i, "seed": case_seed(seed, i),

@@ -418,3 +418,18 @@ def test_multi_scp_refuses_a_model_too_large_to_compile():
     check_multi_scp_size(two.with_(steps=1000, v_max=0.03))
     # the independent plan has no such model and still runs
     assert _solve(mp.with_(steps=2), method="independent").status.value in {"converged", "not_converged"}
+
+
+def test_multi_api_messages_name_the_field():
+    # found by the second adversarial sweep: with_(bogus=1) was a TypeError, and an unknown option of the
+    # independent plan was reported as one of method 'scp'
+    from scp_planner.multi import multi_scenario
+    from scp_planner.multi_solve import solve_multi as _solve
+
+    mp = multi_scenario("swap")
+    with pytest.raises(ValueError, match="^bogus: unknown field"):
+        mp.with_(bogus=1)
+    with pytest.raises(ValueError, match="^bogus: unknown option for method 'independent'"):
+        _solve(mp, method="independent", bogus=1)
+    r = _solve(mp)
+    assert repr(r).startswith("MultiResult(method='scp', status='converged'")

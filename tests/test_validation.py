@@ -396,6 +396,7 @@ CLI_CASES = [
     ("beta", ["sweep", "--grid", "beta=-1", "--workers", "1", "--no-progress"]),
     ("steps", ["sweep", "--grid", "steps=0", "--workers", "1", "--no-progress"]),
     ("max_iterations", ["sweep", "--grid", "beta=1", "--max-iterations", "0", "--workers", "1", "--no-progress"]),
+    ("--methods", ["soak", "--n", "2", "--methods", "scp,scp"]),
 ]
 
 FILES = {
@@ -496,3 +497,20 @@ def test_numpy_scalars_are_numbers(options):
     # found by the second adversarial sweep: np.float32 tolerances and np.int64 max_classes were "not numbers"
     res = api.solve(scenarios.scenario(), **options)
     assert res.success and res.kkt.stationarity <= 1e-8 * res.kkt.grad_scale
+
+
+def test_min_speed_json_is_strict_when_no_collision_free_path_exists(tmp_path, capsys):
+    # found by the second adversarial sweep: "lower_bound": Infinity (not JSON) for a start walled in by disks
+    import math as _m
+
+    obs = [{"center": [3 * _m.cos(a * _m.pi / 4), 3 * _m.sin(a * _m.pi / 4)], "radius": 1.6} for a in range(8)]
+    f = _write(tmp_path, "ring.json", json.dumps(_d(obstacles=obs, collision={"mode": "continuous"})))
+    out = tmp_path / "out.json"
+    assert cli.main(["min-speed", f, "--out", str(out)]) == 1
+
+    def no_constants(c):
+        raise ValueError(c)
+
+    printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1], parse_constant=no_constants)
+    assert printed["lower_bound"] is None and printed["v_max_min"] is None
+    json.loads(out.read_text(), parse_constant=no_constants)

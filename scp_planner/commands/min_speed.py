@@ -13,9 +13,12 @@ def cmd_min_speed(args: argparse.Namespace, cli: Any) -> int:
 
     pb = cli.problem_from_args(args)
     out = min_speed(pb, max_classes=args.max_classes)
+    from ..result import _jsonable
+
+    out = _jsonable(out)  # strict JSON: no collision-free path at all gives lower_bound inf -> null
     summary = {"v_max_min": out["v_max_min"], "lower_bound": out["lower_bound"],
                "homotopy_class": out.get("homotopy_class")}
-    print(json.dumps(summary))
+    print(json.dumps(summary, allow_nan=False))
     if args.out:
         cli._write_json(args.out, out)
     return 0 if out["v_max_min"] is not None else 1

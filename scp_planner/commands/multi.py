@@ -111,8 +111,8 @@ def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
 
         if plot_path:
             with _CLI.writing("--plot", plot_path):
-                plot_multi.save_plot(res, plot_path)
-            print(f"wrote {plot_path}", file=sys.stderr)
+                written = plot_multi.save_plot(res, plot_path)
+            print(f"wrote {', '.join(written)}", file=sys.stderr)
         if gif_path:
             with _CLI.writing("--gif" if getattr(args, "gif", None) else "--animate", gif_path):
                 plot_multi.animate(mp, res.trajectories, gif_path)
