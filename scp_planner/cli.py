@@ -163,6 +163,9 @@ def solver_options_from_args(args: argparse.Namespace, method: str, problem: Pro
     opts: dict[str, Any] = {}
     if getattr(args, "max_iterations", None) is not None:
         opts["max_iterations" if method == "scp" else "maxiter"] = args.max_iterations
+    for flag, dest in (("--solver", "solver"), ("--guess", "guess")):
+        if getattr(args, dest, None) == "":
+            raise ValueError(f"{flag}: empty (leave the flag out for the default)")
     if getattr(args, "solver", None):
         if method != "scp":
             raise ValueError("--solver: only applies to --method scp")

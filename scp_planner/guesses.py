@@ -57,6 +57,14 @@ def guess_values(guess, shape: tuple[int, ...], what: str) -> np.ndarray:
     :data:`~scp_planner.problem.MAX_MAGNITUDE` (the problem's own limit: squares of it must not overflow;
     measured: a guess at 1e200 ended ``solver_error`` after overflow warnings)."""
     reject_complex(guess)
+    if np.ma.isMaskedArray(guess) and np.ma.getmaskarray(guess).any():
+        raise ValueError("guess: masked entries (give every coordinate)")
+    try:
+        kind = np.asarray(guess).dtype.kind
+    except (TypeError, ValueError, OverflowError):
+        kind = "O"
+    if kind in "bUS":  # np.array(..., dtype=float) would read True as 1 and "1.5" as 1.5
+        raise ValueError(f"guess: expected numbers, got an array of {'booleans' if kind == 'b' else 'strings'}")
     try:
         P = np.array(guess, dtype=float)
     except (TypeError, ValueError, OverflowError):

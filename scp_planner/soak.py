@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import time
 import traceback
 from collections import Counter
@@ -219,6 +220,10 @@ def soak(n: int = 1000, seed: int = 0, *, workers: int = 1, methods: Sequence[st
         raise ValueError(f"methods: each method once, got {methods!r}")
     if isinstance(slsqp_every, bool) or not isinstance(slsqp_every, (int, np.integer)) or slsqp_every < 1:
         raise ValueError(f"slsqp_every: must be a positive integer, got {slsqp_every!r}")
+    if out:  # a typo in the path must not cost the whole soak first
+        d = os.path.dirname(os.path.abspath(out))
+        if not os.path.isdir(d) or not os.access(d, os.W_OK):
+            raise ValueError(f"out: directory {d!r} does not exist or is not writable")
     cases = [{"index": i, "seed": case_seed(seed, i),
               "methods": [m for m in methods if m != "slsqp" or i % slsqp_every == 0]} for i in range(int(n))]
     cases = [c for c in cases if c["methods"]]

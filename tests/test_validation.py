@@ -270,6 +270,9 @@ SOLVE_CASES = [
     ("guess", {}, {"guess": np.zeros((7, 2), dtype=complex)}),
     ("guess", {}, {"guess": [[1j, 0]] * 7}),
     ("guess", {}, {"guess": np.full((7, 2), 1e200)}),  # finite, but its squares overflow (was solver_error)
+    ("guess", {}, {"guess": np.ones((7, 2), dtype=bool)}),
+    ("guess", {}, {"guess": np.full((7, 2), "1.5")}),
+    ("guess", {}, {"guess": np.ma.masked_array(np.zeros((7, 2)), mask=np.eye(7, 2, dtype=bool))}),
     ("guess", {"method": "slsqp"}, {"guess": np.full((7, 2), -1e101)}),
     ("max_pops", {"global_search": True}, {"max_pops": "a"}),
     ("max_pops", {"global_search": True}, {"max_pops": -1}),
@@ -397,6 +400,11 @@ CLI_CASES = [
     ("steps", ["sweep", "--grid", "steps=0", "--workers", "1", "--no-progress"]),
     ("max_iterations", ["sweep", "--grid", "beta=1", "--max-iterations", "0", "--workers", "1", "--no-progress"]),
     ("--methods", ["soak", "--n", "2", "--methods", "scp,scp"]),
+    ("--out", ["soak", "--n", "2", "--out", "/nonexistent-dir/soak.csv"]),
+    ("--workers", ["sweep", "--grid", "beta=1", "--workers", "100000"]),
+    ("--guess", ["solve", "--guess", ""]),
+    ("--solver", ["solve", "--solver", ""]),
+    ("--solver", ["solve-multi", "--scenario", "swap", "--solver", ""]),
 ]
 
 FILES = {

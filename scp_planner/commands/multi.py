@@ -53,6 +53,9 @@ def _problem(args: argparse.Namespace) -> MultiProblem:
 def _options(args: argparse.Namespace) -> dict:
     method = args.method
     opts: dict[str, Any] = {}
+    for flag, dest in (("--solver", "solver"), ("--guess", "guess")):
+        if getattr(args, dest, None) == "":
+            raise ValueError(f"{flag}: empty (leave the flag out for the default)")
     if getattr(args, "max_iterations", None) is not None:
         if method == "independent":
             raise ValueError("--max-iterations: not used by --method independent")

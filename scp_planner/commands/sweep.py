@@ -74,8 +74,8 @@ def cmd_sweep(args: argparse.Namespace, cli: Any) -> int:
     grid = parse_grid(args.grid)
     if args.workers is not None and args.dask:
         raise ValueError("--workers: give either --workers or --dask, not both")
-    if args.workers is not None and args.workers < 1:
-        raise ValueError(f"--workers: must be >= 1, got {args.workers}")
+    if args.workers is not None and not 1 <= args.workers <= 256:
+        raise ValueError(f"--workers: must be in [1, 256], got {args.workers}")
     preset = None
     if "scenario" in grid or "preset" in grid:  # the base is a named scenario, varied per case
         if getattr(args, "problem", None):
