@@ -28,7 +28,7 @@ from .multi_convex import MultiSubproblem
 from .multi_nlp import MultiNLP
 from .multi_result import MultiResult, finalize_multi
 from .result import Status
-from .scp import SCPSettings, _try_polish, straight_line_certificate
+from .scp import SCPSettings, _rank, _try_polish, _worth_a_fallback, straight_line_certificate
 
 MULTI_METHODS = ("scp", "slsqp", "independent")
 MULTI_GUESSES = ("sine", "straight", "independent")
@@ -132,8 +132,9 @@ def solve_multi_scp(
     point (locally infeasible, not converged, iteration limit), run once more from
     :data:`MULTI_RESTARTS` -- each robot's own plan (``'independent'``, which goes round the obstacles),
     then the straight lines -- until one is certified, and return the best result
-    (``info['fallback']`` lists the runs).  Measured by an adversarial sweep: 4 of 40 random scenes
-    ended "locally infeasible" from the sine while SLSQP or the independent plan found a feasible point.
+    (``info['fallback']`` lists the runs; each run's time is counted).  Measured by an adversarial sweep:
+    7 of 109 and 2 of 136 random scenes ended uncertified from the sine while SLSQP or the independent
+    plan found a feasible point; with the restarts a fresh 139-scene seed leaves 1.
     """
     from .validation import boolean
 
@@ -143,7 +144,7 @@ def solve_multi_scp(
                     penalty_max=penalty_max, feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt)
     run = dict(solver=solver, solver_options=solver_options, verbose=verbose)
     res = _solve_multi_scp_once(problem, guess, S, **run)
-    if not (fallback and isinstance(guess, str) and guess in ("sine", "straight") and _uncertified(res)):
+    if not (fallback and isinstance(guess, str) and guess in ("sine", "straight") and _worth_a_fallback(res)):
         return res
     runs = [{"guess": guess, "status": res.status.value, "objective": res.objective, "iterations": res.iterations,
              "message": res.message}]
@@ -156,7 +157,7 @@ def solve_multi_scp(
         total += max(nxt.solve_time, time.perf_counter() - t0)  # the independent guess's own solves included
         runs.append({"guess": g, "status": nxt.status.value, "objective": nxt.objective,
                      "iterations": nxt.iterations, "message": nxt.message})
-        if _multi_rank(nxt) < _multi_rank(best):
+        if _rank(nxt) < _rank(best):
             best, chosen = nxt, g
         if best.status == Status.CONVERGED:
             break
@@ -191,16 +192,6 @@ def check_multi_scp_size(problem: MultiProblem) -> None:
 
 #: the restarts of an uncertified multi-robot SCP run, in order (see :func:`solve_multi_scp`)
 MULTI_RESTARTS = ("independent", "straight")
-
-
-def _uncertified(res: MultiResult) -> bool:
-    if res.status in (Status.NOT_CONVERGED, Status.ITERATION_LIMIT):
-        return True
-    return res.status == Status.INFEASIBLE and "certificate" not in res.info
-
-
-def _multi_rank(res: MultiResult) -> tuple:
-    return (0, res.objective) if res.status == Status.CONVERGED else (1, 0.0)
 
 
 def _solve_multi_scp_once(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: str,

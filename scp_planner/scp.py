@@ -95,16 +95,12 @@ class SCPSettings:
         if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, (int, np.integer)) or self.max_iterations < 1:
             raise ValueError(f"max_iterations: must be a positive integer, got {self.max_iterations!r}")
         self.max_iterations = int(self.max_iterations)
-        for name in ("trust_min", "eta1", "eta2", "shrink", "grow", "penalty", "penalty_max", "feas_tol", "kkt_tol", "xtol"):
+        names = ("trust_min", "eta1", "eta2", "shrink", "grow", "penalty", "penalty_max", "feas_tol", "kkt_tol", "xtol")
+        for name in names + (("trust_radius",) if self.trust_radius is not None else ()):
             v = getattr(self, name)
             if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v) or v <= 0:
                 raise ValueError(f"{name}: must be a positive finite number, got {v!r}")
             setattr(self, name, float(v))  # numpy scalars (np.float32, ...) become plain floats
-        if self.trust_radius is not None:
-            v = self.trust_radius
-            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v) or v <= 0:
-                raise ValueError(f"trust_radius: must be a positive finite number, got {v!r}")
-            self.trust_radius = float(v)
         if not (0 <= self.eta0 < self.eta1 < self.eta2 < 1):
             raise ValueError("eta0, eta1, eta2: need 0 <= eta0 < eta1 < eta2 < 1")
         if not (self.shrink < 1 < self.grow):
