@@ -307,7 +307,46 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+class _QuietPipe:
+    """``sys.stdout`` for the CLI: once the reader has gone (output piped into ``head``), further output is
+    dropped instead of raising ``BrokenPipeError``, so the command still finishes -- writes its ``--out`` files,
+    returns its own exit code."""
+
+    def __init__(self, stream: Any):
+        self.stream = stream
+        self.broken = False
+
+    def write(self, data: str) -> int:
+        if not self.broken:
+            try:
+                return self.stream.write(data)
+            except BrokenPipeError:
+                self._gone()
+        return len(data)
+
+    def flush(self) -> None:
+        if not self.broken:
+            try:
+                self.stream.flush()
+            except BrokenPipeError:
+                self._gone()
+
+    def _gone(self) -> None:
+        self.broken = True
+        try:  # point the descriptor at /dev/null: what is still buffered must not fail again at exit
+            fd = os.open(os.devnull, os.O_WRONLY)
+            os.dup2(fd, self.stream.fileno())
+            os.close(fd)
+        except (OSError, ValueError, AttributeError):  # no real descriptor (e.g. captured in tests)
+            pass
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self.stream, name)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
+    stdout = _QuietPipe(sys.stdout)
+    sys.stdout = stdout
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -320,12 +359,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:  # output piped into e.g. head, which has exited: not an error of ours
-        try:
-            sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - Python would flush the dead pipe again at exit
-        except OSError:
-            pass
-        return 0
+    finally:
+        stdout.flush()  # a reader that has gone is noticed here, not in Python's flush at exit
+        sys.stdout = stdout.stream
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -65,6 +65,13 @@ def guess_values(guess, shape: tuple[int, ...], what: str) -> np.ndarray:
         kind = "O"
     if kind in "bUS":  # np.array(..., dtype=float) would read True as 1 and "1.5" as 1.5
         raise ValueError(f"guess: expected numbers, got an array of {'booleans' if kind == 'b' else 'strings'}")
+    if not isinstance(guess, np.ndarray):  # a list mixing bools and numbers becomes numbers
+        try:
+            flat = np.asarray(guess, dtype=object).ravel()
+        except (TypeError, ValueError):
+            flat = np.zeros(0, dtype=object)
+        if any(isinstance(x, (bool, np.bool_)) for x in flat):
+            raise ValueError("guess: expected numbers, got booleans among them")
     try:
         P = np.array(guess, dtype=float)
     except (TypeError, ValueError, OverflowError):

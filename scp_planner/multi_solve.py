@@ -139,7 +139,6 @@ def solve_multi_scp(
     from .validation import boolean
 
     boolean("fallback", fallback)
-    check_multi_scp_size(problem)
     S = SCPSettings(max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty,
                     penalty_max=penalty_max, feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt)
     run = dict(solver=solver, solver_options=solver_options, verbose=verbose)
@@ -170,12 +169,13 @@ def solve_multi_scp(
 
 
 #: the multi-robot SCP's subproblem is a DPP-parametrized CVXPY problem whose one-off compile needs memory that
-#: grows with (keep-out + separation rows) x (variables incl. slacks): 150-300 bytes per unit, measured at 1.2 GB
+#: grows with (keep-out + separation rows) x (variables incl. slacks): 140-440 bytes per unit, measured at 1.2 GB
 #: (16 robots x 10 steps, 2400 rows), 4.6 GB (16 x 20, 4800 rows), 3.1 / 6.1 GB (2 robots, waypoints, T = 1000 /
 #: 2000), 2.4 / 9.2 GB (2 robots, 4 sampled points, T = 400 / 800), and 64 robots x 10 steps asked for a 100 GiB
-#: array.  Models estimated (at the high end) above this many bytes are refused.
+#: array.  At 450 bytes per unit the estimate is above every measured case; models estimated above
+#: MAX_MULTI_SCP_BYTES are refused.
 MAX_MULTI_SCP_BYTES = 4e9
-MULTI_SCP_BYTES_PER_UNIT = 300.0
+MULTI_SCP_BYTES_PER_UNIT = 450.0
 
 
 def check_multi_scp_size(problem: MultiProblem) -> None:
@@ -210,6 +210,7 @@ def _solve_multi_scp_once(problem: MultiProblem, guess: Any, S: SCPSettings, *, 
             problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE, message=message,
             iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol,
             kkt_tol=S.kkt_tol, info=info)
+    check_multi_scp_size(problem)  # after the certificates: a provably infeasible scene needs no model
     sub = MultiSubproblem(nlp, solver=solver, solver_options=solver_options)
     info.update({"solver": sub.solver, "form": "SOCP (exact speed cones), one program for all robots",
                  "model_build_time_s": sub.build_time})
@@ -451,14 +452,10 @@ def solve_multi(problem: MultiProblem, method: str = "scp", **options: Any) -> M
     fn = fns[method]
     if method != "independent":
         allowed = set(inspect.signature(fn).parameters) - {"problem"}
-    else:  # the options go to each robot's own solve (scp by default)
+    else:  # the options go to each robot's own SCP solve
         from .scp import solve_scp
-        from .slsqp import solve_slsqp
 
-        inner = {"scp": solve_scp, "slsqp": solve_slsqp}.get(options.get("method", "scp"))
-        if inner is None:
-            raise ValueError(f"method: unknown per-robot method {options.get('method')!r} for 'independent' (scp, slsqp)")
-        allowed = (set(inspect.signature(inner).parameters) - {"problem"}) | {"method", "guess"}
+        allowed = (set(inspect.signature(solve_scp).parameters) - {"problem"}) | {"guess"}
     unknown = set(options) - allowed
     if unknown:
         raise ValueError(f"{sorted(unknown)[0]}: unknown option for method {method!r} "

@@ -98,9 +98,13 @@ class SCPSettings:
         names = ("trust_min", "eta1", "eta2", "shrink", "grow", "penalty", "penalty_max", "feas_tol", "kkt_tol", "xtol")
         for name in names + (("trust_radius",) if self.trust_radius is not None else ()):
             v = getattr(self, name)
-            if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v) or v <= 0:
-                raise ValueError(f"{name}: must be a positive finite number, got {v!r}")
-            setattr(self, name, float(v))  # numpy scalars (np.float32, ...) become plain floats
+            try:  # an int too large for a float is not finite
+                fv = None if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, float, np.integer, np.floating)) else float(v)
+            except OverflowError:
+                fv = None
+            if fv is None or not np.isfinite(fv) or fv <= 0:
+                raise ValueError(f"{name}: must be a positive finite number, got {str(v)[:40]}")
+            setattr(self, name, fv)  # numpy scalars (np.float32, ...) become plain floats
         if not (0 <= self.eta0 < self.eta1 < self.eta2 < 1):
             raise ValueError("eta0, eta1, eta2: need 0 <= eta0 < eta1 < eta2 < 1")
         if not (self.shrink < 1 < self.grow):

@@ -236,16 +236,20 @@ def build_cases(
     # steps = 0) or option value (max_iterations = 0) is bad input, not a failed case
     from .validation import check_scp_options, check_slsqp_options
 
-    checked: set[str] = set()
+    checked: set[tuple] = set()
     for c in cases:
         try:
             pb = _case_problem(c)
         except ValueError as exc:
             raise ValueError(f"{exc} (sweep case {c['index']}: {c['params'] or 'the base problem'})") from None
         m = c["params"].get("method", c["method"])
-        if m not in checked:
-            (check_scp_options if m == "scp" else check_slsqp_options)(pb, options)
-            checked.add(m)
+        key = (m, pb.steps)  # what an option's validity can depend on (an array guess's shape)
+        if key not in checked:
+            try:
+                (check_scp_options if m == "scp" else check_slsqp_options)(pb, options)
+            except ValueError as exc:
+                raise ValueError(f"{exc} (sweep case {c['index']}: {c['params'] or 'the base problem'})") from None
+            checked.add(key)
     return cases
 
 

@@ -22,8 +22,13 @@ def _is_number(v: Any) -> bool:
 
 
 def positive_number(name: str, v: Any) -> None:
-    """Raise unless ``v`` is a finite number > 0 (bools are not numbers here)."""
-    if not _is_number(v) or not np.isfinite(float(v)) or v <= 0:
+    """Raise unless ``v`` is a finite number > 0 (bools are not numbers here; an int too large for a float
+    is not finite)."""
+    try:
+        ok = _is_number(v) and bool(np.isfinite(float(v))) and v > 0
+    except OverflowError:
+        ok = False
+    if not ok:
         raise ValueError(f"{name}: must be a positive finite number, got {_short(v)}")
 
 

@@ -416,6 +416,10 @@ def test_multi_scp_refuses_a_model_too_large_to_compile():
     from scp_planner.multi_solve import check_multi_scp_size
 
     check_multi_scp_size(two.with_(steps=1000, v_max=0.03))
+    # a certificate needs no model: a too-large scene that is provably infeasible says so (review finding)
+    slow = mp.with_(v_max=1.0)  # 100 m in 10 steps at 1 m/step
+    res = _solve(slow)
+    assert res.status.value == "infeasible" and "certificate" in res.info
     # the independent plan has no such model and still runs
     assert _solve(mp.with_(steps=2), method="independent").status.value in {"converged", "not_converged"}
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from concurrent.futures import ThreadPoolExecutor
 
+import numpy as np
 import pandas as pd
 import pytest
 
@@ -71,6 +72,9 @@ def test_a_bad_grid_value_is_bad_input_before_anything_is_solved(monkeypatch):
         sweep([{"steps": 6}, {"steps": 0}], workers=1, progress=False)
     with pytest.raises(ValueError, match="^max_iterations: must be an integer"):
         sweep([{"steps": 6}], workers=1, progress=False, max_iterations=0)
+    # an option valid for one case's problem only (an array guess fits one T): checked on every distinct T
+    with pytest.raises(ValueError, match=r"^guess: expected shape \(8, 2\).*\(sweep case 1"):
+        sweep([{"steps": 6}, {"steps": 7}], workers=1, progress=False, guess=np.zeros((7, 2)))
     assert not calls
 
 

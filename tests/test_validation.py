@@ -271,6 +271,9 @@ SOLVE_CASES = [
     ("guess", {}, {"guess": [[1j, 0]] * 7}),
     ("guess", {}, {"guess": np.full((7, 2), 1e200)}),  # finite, but its squares overflow (was solver_error)
     ("guess", {}, {"guess": np.ones((7, 2), dtype=bool)}),
+    ("guess", {}, {"guess": [[True, 0]] + [[1.0, 1.0]] * 6}),
+    ("penalty", {}, {"penalty": 10**400}),
+    ("kkt_tol", {}, {"kkt_tol": 10**400}),
     ("guess", {}, {"guess": np.full((7, 2), "1.5")}),
     ("guess", {}, {"guess": np.ma.masked_array(np.zeros((7, 2)), mask=np.eye(7, 2, dtype=bool))}),
     ("guess", {"method": "slsqp"}, {"guess": np.full((7, 2), -1e101)}),
@@ -522,3 +525,19 @@ def test_min_speed_json_is_strict_when_no_collision_free_path_exists(tmp_path, c
     printed = json.loads(capsys.readouterr().out.strip().splitlines()[-1], parse_constant=no_constants)
     assert printed["lower_bound"] is None and printed["v_max_min"] is None
     json.loads(out.read_text(), parse_constant=no_constants)
+
+
+def test_output_piped_into_a_closed_reader_keeps_the_exit_code_and_the_files(tmp_path):
+    # review: a BrokenPipeError handler returned 0 for a failed solve and skipped --out; now the CLI's stdout
+    # drops output once the reader has gone, and the command finishes as usual
+    out = tmp_path / "r.json"
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg", PYTHONUNBUFFERED="1")
+    r, w = os.pipe()
+    os.close(r)  # the reader is gone before anything is written
+    p = subprocess.run([sys.executable, "-m", "scp_planner", "solve", "--scenario", "baseline", "--max-iterations", "1",
+                        "--verbose", "--out", str(out)], stdout=w, stderr=subprocess.PIPE, text=True, env=env,
+                       timeout=120)
+    os.close(w)
+    assert p.returncode == 1, p.stderr  # iteration_limit, as without the pipe
+    assert "Traceback" not in p.stderr and "BrokenPipe" not in p.stderr
+    assert json.loads(out.read_text())["status"] == "iteration_limit"
