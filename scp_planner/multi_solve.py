@@ -178,9 +178,9 @@ MAX_MULTI_SCP_BYTES = 4e9
 MULTI_SCP_BYTES_PER_UNIT = 450.0
 
 
-def check_multi_scp_size(problem: MultiProblem) -> None:
+def check_multi_scp_size(problem: MultiProblem, nlp: MultiNLP | None = None) -> None:
     """``ValueError`` naming the sizes when the multi-robot SCP model would be too large to compile."""
-    nlp = MultiNLP(problem)
+    nlp = MultiNLP(problem) if nlp is None else nlp
     est = MULTI_SCP_BYTES_PER_UNIT * nlp.n_geo * (nlp.n + nlp.n_speed + nlp.n_geo)
     if est > MAX_MULTI_SCP_BYTES:
         raise ValueError(
@@ -210,7 +210,7 @@ def _solve_multi_scp_once(problem: MultiProblem, guess: Any, S: SCPSettings, *, 
             problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE, message=message,
             iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol,
             kkt_tol=S.kkt_tol, info=info)
-    check_multi_scp_size(problem)  # after the certificates: a provably infeasible scene needs no model
+    check_multi_scp_size(problem, nlp)  # after the certificates: a provably infeasible scene needs no model
     sub = MultiSubproblem(nlp, solver=solver, solver_options=solver_options)
     info.update({"solver": sub.solver, "form": "SOCP (exact speed cones), one program for all robots",
                  "model_build_time_s": sub.build_time})
