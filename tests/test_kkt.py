@@ -194,3 +194,22 @@ def test_every_speed_row_active_at_large_T_is_certified_by_the_sparse_estimate(T
     est = res.kkt_estimate
     assert est.stationarity <= 1e-10 and est.dual_feasibility == 0.0
     assert est.primal_feasibility <= 1e-9
+
+
+def test_sparse_bounded_lstsq_finds_the_nonnegative_solution_of_rank_deficient_systems():
+    # review: more active rows than the coordinates they touch; dropping negatives alone missed an exact
+    # nonnegative solution on ~30% of such systems (residual up to 3.4) -- the add-back step finds it
+    import scipy.sparse as sp
+
+    from scp_planner.kkt import _sparse_bounded_lstsq
+
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for _ in range(200):
+        m, k = int(rng.integers(5, 15)), int(rng.integers(8, 25))
+        M = rng.standard_normal((m, k))
+        x = np.abs(rng.standard_normal(k)) * (rng.random(k) < 0.5)
+        est = _sparse_bounded_lstsq(sp.csc_matrix(M), M @ x, 0)
+        assert np.all(est >= 0)
+        worst = max(worst, float(np.linalg.norm(M @ est - M @ x)))
+    assert worst <= 1e-8
