@@ -48,6 +48,10 @@ MAX_TOTAL_NEWTON_STEPS = 40
 #: T=1000 x 1); 0.25 cost rounds (T=400 x 10: 16 -> 17, a T=100 scene 5 -> 11), and dropping every
 #: negative one T=400 x 1: 4 -> 10.
 DROP_FRACTION = 0.7
+#: a restart adds at most one violated keep-out row per (segment, obstacle) group, and none to a group with
+#: GROUP_CAP active rows (:func:`_violated_to_add`)
+GROUPED_ADDS = True
+GROUP_CAP = 2
 #: a singular KKT system is solved by dense least squares only up to this size (cost is cubic: ~5 ms at 160)
 DENSE_LSTSQ_MAX = 160
 
@@ -415,6 +419,7 @@ def polish(
     feas_tol: float = 1e-9,
     max_move: float = 0.5,
     rounds: int = 6,
+    budget: int | None = None,
 ) -> PolishOutcome:
     """Active-set Newton with simple active-set corrections.
 
@@ -441,7 +446,8 @@ def polish(
         active = pos[act[pos[act] >= 0]]
         mu = np.concatenate([np.asarray(mu, dtype=float)[:T], np.asarray(mu, dtype=float)[T + near]])
         nlp = nlp.restricted(near)
-    out = _polish(nlp, z, lam, mu, active=active, feas_tol=feas_tol, max_move=max_move, rounds=rounds)
+    out = _polish(nlp, z, lam, mu, active=active, feas_tol=feas_tol, max_move=max_move, rounds=rounds,
+                  budget=MAX_TOTAL_NEWTON_STEPS if budget is None else int(budget))
     if restrict:
         back = np.concatenate([np.arange(T), T + near])
         mu_full = np.zeros(full.m)
@@ -451,8 +457,37 @@ def polish(
     return out
 
 
+def _violated_to_add(nlp: NLP, g: np.ndarray, viol: np.ndarray, active: np.ndarray) -> np.ndarray:
+    """The violated rows a restart adds: every speed row, and of the keep-out rows at most the most
+    violated one per (segment, obstacle) group, none to a group that already has
+    :data:`GROUP_CAP` active rows (single-robot NLP; other NLPs: all of ``viol``).
+
+    A segment's sampled points for one obstacle all touch the same four coordinates, and along an
+    arc the points next to an active one are violated together after a Newton step: adding them all
+    makes the KKT matrix singular (five rows on one segment) or Newton wander (three); the distance
+    along a segment is convex in the fraction, so one or two neighbouring points bind."""
+    if type(nlp) is not NLP or nlp.checks.continuous or viol.size == 0:
+        return viol
+    T = nlp.T
+    spd, ko = viol[viol < T], viol[viol >= T] - T
+    if ko.size == 0:
+        return viol
+    ch = nlp.checks
+    n_obs = int(ch.obs.max()) + 1
+    key = ch.seg[ko].astype(np.int64) * n_obs + ch.obs[ko]
+    order = np.lexsort((-g[T + ko], key))  # by group, most violated first
+    ko, key = ko[order], key[order]
+    first = np.r_[True, key[1:] != key[:-1]]
+    ko, key = ko[first], key[first]
+    act = active[active >= T] - T
+    akey, cnt = np.unique(ch.seg[act].astype(np.int64) * n_obs + ch.obs[act], return_counts=True)
+    full = akey[cnt >= GROUP_CAP]
+    ko = ko[~np.isin(key, full)]
+    return np.concatenate([spd, T + ko])
+
+
 def _polish(nlp: NLP, z: np.ndarray, lam: np.ndarray, mu: np.ndarray, *, active: np.ndarray, feas_tol: float,
-            max_move: float, rounds: int) -> PolishOutcome:
+            max_move: float, rounds: int, budget: int = MAX_TOTAL_NEWTON_STEPS) -> PolishOutcome:
     active = _dedupe_active(nlp, z, np.unique(np.asarray(active, dtype=int)))
     out = PolishOutcome(False, z, lam, mu, 0, "not run", active)
     total = 0
@@ -462,9 +497,9 @@ def _polish(nlp: NLP, z: np.ndarray, lam: np.ndarray, mu: np.ndarray, *, active:
         out.newton_steps = total
         if not out.ok:
             return out
-        if total > MAX_TOTAL_NEWTON_STEPS:
+        if total > budget:
             out.ok = False
-            out.reason = f"active set did not settle within {MAX_TOTAL_NEWTON_STEPS} Newton steps"
+            out.reason = f"active set did not settle within {budget} Newton steps"
             return out
         g = nlp.ineq(out.z)
         neg = active[out.mu[active] < -1e-12]
@@ -473,12 +508,17 @@ def _polish(nlp: NLP, z: np.ndarray, lam: np.ndarray, mu: np.ndarray, *, active:
             out.mu = np.where(out.mu < 0, 0.0, out.mu)
             return out
         # drop the most negative multipliers, add violated rows, restart from the input point
+        before = active
         if neg.size:
             # the rows at least DROP_FRACTION as negative as the worst one leave together (the milder ones
             # may turn positive once those are gone, so they stay for the next restart)
             drop = neg[out.mu[neg] <= DROP_FRACTION * float(np.min(out.mu[neg]))]
             active = np.setdiff1d(active, drop)
+        if GROUPED_ADDS:
+            viol = _violated_to_add(nlp, g, viol, active)
         active = _dedupe_active(nlp, z, np.union1d(active, viol))
+        if np.array_equal(active, before):  # every violated row sits in a full group: nothing left to try
+            break
     out.ok = False
     out.reason = "active set did not settle"
     return out

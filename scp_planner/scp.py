@@ -68,6 +68,11 @@ TAIL_DECREASE = 1e-4
 TAIL_NEEDS_REPEAT = False
 #: boundary tolerances (x scene scale) of the geometric active sets tried by the tail polish
 TAIL_TOLS = (1e-9, 1e-6, 1e-4, 1e-3)
+#: the tail polish also tries the rows whose multiplier is above this x the largest and that lie within
+#: TAIL_NEAR x scene scale of their boundary (0: off), with a budget of TAIL_NEWTON_BUDGET Newton steps
+TAIL_SIGNIFICANT = 1e-3
+TAIL_NEAR = 1e-2
+TAIL_NEWTON_BUDGET = 120
 
 
 @dataclass
@@ -535,6 +540,16 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
                 polished_sets.add(key)
                 done = _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events)
             tail = stalled or (accepted and actual <= TAIL_DECREASE * (1.0 + abs(phi)))
+            if done is None and tail and TAIL_SIGNIFICANT:
+                # in the tail: the rows whose subproblem multiplier is significant (the tiny ones belong to
+                # sampled points next to a binding one, and five rows on one segment make the KKT singular)
+                top = float(np.max(mu_sub, initial=0.0))
+                sig = np.flatnonzero((mu_sub > TAIL_SIGNIFICANT * top) & (g >= -TAIL_NEAR * scale)) if top > 0 else act[:0]
+                k3 = tuple(sig.tolist())
+                if sig.size and k3 not in polished_sets:
+                    polished_sets.add(k3)
+                    done = _try_polish(nlp, z, mu_sub, sig, S, merit, w, phi, scale, events, rounds=30,
+                                       budget=TAIL_NEWTON_BUDGET)
             if done is None and tail and (key == prev_active or stalled or not TAIL_NEEDS_REPEAT):
                 # second chance in the tail: geometric active sets (rows within tol of the boundary; the
                 # SCP iterates approach it from inside, and sampled rows switch one by one)
@@ -620,9 +635,18 @@ def _certified_as_is(nlp, z, last_duals, S):
     return (lam_e, mu_e, rep) if rep.satisfied(S.kkt_tol, S.feas_tol) else None
 
 
-def _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events, rounds=6):
+def _no_worse(phi: float, phi_p: float, J: float, J_p: float) -> bool:
+    """Whether a certified polish point (merit ``phi_p``, cost ``J_p``) may replace the iterate (``phi``, ``J``):
+    its merit is not higher, or its cost is lower.  A certified point may violate rows by up to ``feas_tol``,
+    and the merit charges that at the penalty weight: measured at T=1000 with 10 obstacles, every polish of the
+    tail lowered the cost by 1e-10 - 1e-8 but raised the merit by 1e-7 at the penalty cap, was rejected, and
+    the run ended ``not_converged`` after 35 rounds (now certified in 9)."""
+    return phi_p <= phi + 1e-9 * (1 + abs(phi)) or J_p < J - 1e-12 * (1 + abs(J))
+
+
+def _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events, rounds=6, budget=None):
     """Active-set Newton from ``z``; returns (z, phi, lam, mu, report) when it yields a
-    certified KKT point that does not raise the merit, else None (reason in ``events``)."""
+    certified KKT point that is no worse than ``z`` (:func:`_no_worse`), else None (reason in ``events``)."""
     lam0 = equality_multipliers(nlp, z, mu_sub)
     # the move limit keeps Newton in the basin of the iterate's local minimum; without keep-out rows the
     # problem is convex (quadratic cost, speed cones): every KKT point is the global minimum, and Newton
@@ -630,7 +654,7 @@ def _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events, rounds=6):
     # ill-conditioned cost halved the gap per round, Newton "moved too far" from the sine: iteration limit)
     # (the single-robot NLP only: the multi-robot one always has separation rows)
     max_move = np.inf if type(nlp) is NLP and nlp.checks.size == 0 else 0.1 * scale
-    out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=max_move, rounds=rounds)
+    out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=max_move, rounds=rounds, budget=budget)
     if not out.ok:
         events.append(f"polish failed: {out.reason}")
         return None
@@ -639,7 +663,7 @@ def _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events, rounds=6):
     if not rep.satisfied(S.kkt_tol, S.feas_tol):
         events.append(f"polish rejected: certificate not met (stationarity {rep.stationarity:.1e})")
         return None
-    if phi_p > phi + 1e-9 * (1 + abs(phi)):
+    if not _no_worse(phi, phi_p, nlp.objective(z), nlp.objective(out.z)):
         events.append("polish rejected: merit increased")
         return None
     events.append(f"active-set Newton polish: {out.newton_steps} steps, stationarity {rep.stationarity:.1e}")

@@ -210,3 +210,69 @@ def test_five_rows_on_one_segment_are_rejected_as_singular_before_assembly():
     R, C, V, _, _ = kkt.assemble(nlp, z, np.zeros(kkt.spd.size), np.full(kkt.ko.size, 0.1), ev)
     s = np.linalg.svd(kkt.dense(R, C, V), compute_uv=False)
     assert s[-1] <= 1e-12 * s[0]
+
+
+def test_a_restart_adds_one_violated_row_per_segment_and_obstacle():
+    # sampled points of one segment next to a binding one are violated together after a Newton step; the
+    # restart adds only the most violated of each (segment, obstacle) group, none to a group that already
+    # has GROUP_CAP active rows, and every violated speed row
+    from scp_planner import polish as P
+
+    pb = make_scene(40, 10, 0)[0]
+    nlp = NLP(pb)
+    ch, T = nlp.checks, nlp.T
+    g = np.full(nlp.m, -1.0)
+
+    def rows(seg, obs):
+        return T + np.flatnonzero((ch.seg == seg) & (ch.obs == obs))
+
+    a, b, full = rows(7, 2), rows(12, 5), rows(20, 1)
+    assert a.size == b.size == full.size == 5  # the waypoint and 4 interpolation points
+    g[a[[1, 2, 3]]] = [1e-4, 3e-4, 2e-4]  # three violated points on one segment: a[2] is the worst
+    g[b[4]] = 5e-5
+    g[full[[0, 1]]] = 1e-3
+    g[3] = 1e-6  # a speed row
+    active = np.sort(np.concatenate([full[[2, 3]], [0]]))  # two active rows on segment 20 (obstacle 1)
+    viol = np.setdiff1d(np.flatnonzero(g > 1e-9), active)
+    added = P._violated_to_add(nlp, g, viol, active)
+    assert sorted(added.tolist()) == sorted([3, int(a[2]), int(b[4])])
+    # continuous mode (one row per segment and obstacle) and other NLPs: every violated row
+    from dataclasses import replace
+
+    from scp_planner.problem import Collision
+
+    cont = NLP(replace(pb, collision=Collision("continuous", 0, pb.collision.margin)))
+    gc = np.full(cont.m, -1.0)
+    gc[[cont.T + 4, cont.T + 5, 2]] = 1e-4
+    vc = np.flatnonzero(gc > 0)
+    assert np.array_equal(P._violated_to_add(cont, gc, vc, np.zeros(0, dtype=int)), vc)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("steps, seed", [(400, 4), (1000, 1)])
+def test_tail_polish_on_significant_rows_cuts_the_linear_tail(steps, seed, monkeypatch):
+    # 10 obstacles, paper's sine start, no restarts: the subproblem's significant multipliers with the grouped
+    # restarts identify the active set rounds earlier than the SCP tail converges (measured: T=400 seed 4
+    # 22 -> 15 rounds; T=1000 seed 1 ended not_converged after 35 rounds, stationarity 3.9e-8, now certified
+    # in 9).  Same certified KKT point: the objective agrees to 1e-9 relative.
+    import scp_planner.polish as P
+    import scp_planner.scp as S
+
+    pb = make_scene(steps, 10, seed)[0]
+    new = solve_scp(pb, fallback=False)
+    monkeypatch.setattr(P, "GROUPED_ADDS", False)
+    monkeypatch.setattr(S, "TAIL_SIGNIFICANT", 0.0)
+    old = solve_scp(pb, fallback=False)
+    assert new.status.value == "converged", new.message
+    assert new.kkt.satisfied(1e-8, 1e-9)
+    assert new.iterations <= 15 < old.iterations
+    assert abs(new.objective - old.objective) <= 1e-9 * abs(old.objective)
+
+
+def test_a_certified_polish_point_with_a_lower_cost_is_no_worse():
+    from scp_planner.scp import _no_worse
+
+    assert _no_worse(1.0, 1.0, 1.0, 1.0)  # equal
+    assert not _no_worse(1.0, 1.0 + 1e-6, 1.0, 1.0)  # higher merit, same cost: rejected
+    assert _no_worse(1.0, 1.0 + 3e-7, 0.9, 0.9 - 1e-8)  # merit up by the tolerated violation's penalty, cost down
+    assert not _no_worse(1.0, 1.0 + 3e-7, 0.9, 0.9 - 1e-14)  # a cost decrease at round-off does not count
