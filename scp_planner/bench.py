@@ -52,7 +52,7 @@ SLSQP_WORK_QUICK = 1.0e7
 GROWTH_SKIP_S = {True: 20.0, False: 25.0}
 #: only the slow references are skipped that way; SCP and IPOPT always run (with the time-out)
 GROWTH_SKIP_METHODS = ("slsqp", "scp-osqp")
-#: --quick keeps to about a minute: the slow methods only on the small sizes
+#: --quick keeps to about 10 s: the slow methods only on the small sizes
 QUICK_MAX_STEPS = {"scp-osqp": 25, "slsqp": 25}
 #: the warm (second) solve runs only when the cold one took at most this many seconds
 WARM_MAX_S = 10.0

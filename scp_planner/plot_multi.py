@@ -216,11 +216,13 @@ def plot_frame(problem: Problem | MultiProblem, trajectories: Any, t: float, ax:
     ax = _axes(ax)
     problem, P = _as_multi(problem, trajectories)
     m = problem.collision.margin
-    for o in problem.obstacles:
+    for i, o in enumerate(problem.obstacles):
         c = o.center_at(t)
-        ax.add_patch(Circle(c, o.radius, facecolor="0.5", alpha=0.5, edgecolor="0.25"))
+        ax.add_patch(Circle(c, o.radius, facecolor="0.5", alpha=0.5, edgecolor="0.25",
+                            label="obstacle (at time t)" if i == 0 else None))
         if m > 0:
-            ax.add_patch(Circle(c, o.radius + m, fill=False, ls="--", edgecolor="0.25", lw=0.8))
+            ax.add_patch(Circle(c, o.radius + m, fill=False, ls="--", edgecolor="0.25", lw=0.8,
+                                label=f"margin {m:g} m" if i == 0 else None))
     d = problem.separation if isinstance(problem, MultiProblem) else 0.3
     for r, p in enumerate(P):
         col = ROBOT_COLORS[r % len(ROBOT_COLORS)]
@@ -228,11 +230,15 @@ def plot_frame(problem: Problem | MultiProblem, trajectories: Any, t: float, ax:
         trail = np.vstack([p[: k + 1], _position(p, t)[None]])
         ax.plot(p[:, 0], p[:, 1], ":", color=col, lw=0.8, alpha=0.5)
         ax.plot(trail[:, 0], trail[:, 1], "-", color=col, lw=2)
-        ax.add_patch(Circle(_position(p, t), d / 2, facecolor=col, alpha=0.8, edgecolor="k", lw=0.8))
-        ax.plot(*p[-1], marker="*", color=col, ms=12, mec="k", ls="none")
+        ax.add_patch(Circle(_position(p, t), d / 2, facecolor=col, alpha=0.8, edgecolor="k", lw=0.8,
+                            label=f"robot {r + 1}" if len(P) > 1 else "robot"))
+        ax.plot(*p[-1], marker="*", color=col, ms=12, mec="k", ls="none", label="goal" if r == 0 else None)
     ax.set_aspect("equal")
-    ax.set_title(f"t = {t:.2f}", fontsize=10)
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_title(f"t = {t:.2f} (time steps)", fontsize=10)
     ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left", framealpha=0.8)
     return ax
 
 

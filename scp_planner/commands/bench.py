@@ -59,7 +59,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
 def register(subparsers, cli) -> None:
     p = subparsers.add_parser("bench", help="scaling benchmark: SCP vs SLSQP vs IPOPT, writes results/scaling.*")
-    p.add_argument("--quick", action="store_true", help="small grid (about a minute)")
+    p.add_argument("--quick", action="store_true", help="small grid: T <= 100, 1 and 10 obstacles (about 10 s)")
     p.add_argument("--steps", type=_int_list, default=None, help="comma-separated T values")
     p.add_argument("--obstacles", type=_int_list_min(1), default=None, help="comma-separated obstacle counts")
     p.add_argument("--methods", default=None, help="comma-separated subset of scp-clarabel,scp-osqp,slsqp,ipopt")

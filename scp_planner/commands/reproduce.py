@@ -36,5 +36,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     ctx = reproduce(args.out, stages=stages, progress=not args.no_progress, options=options)
     for st in ctx.stages:
         print(f"{st['name']:<18} {st['seconds']:7.2f} s  " + ", ".join(os.path.join(args.out, o) for o in st["outputs"]))
-    print(f"record.json: {len(ctx.results)} solves, {ctx.elapsed:.1f} s -> {os.path.join(args.out, 'record.json')}")
+    hits = ctx.requests - len(ctx.results)
+    cached = f" (+{hits} answered from the run's cache)" if hits > 0 else ""
+    print(f"record.json: {len(ctx.results)} solves{cached}, {ctx.elapsed:.1f} s -> {os.path.join(args.out, 'record.json')}")
     return 0

@@ -36,6 +36,7 @@ class Context:
     labels: dict[str, dict] = field(default_factory=dict)
     stages: list[dict] = field(default_factory=list)
     analysis: dict[str, Any] = field(default_factory=dict)
+    requests: int = 0  # solve requests, cache hits included (the progress bar counts these)
     _bar: Any = None
     _t0: float = field(default_factory=time.perf_counter)
 
@@ -69,6 +70,7 @@ class Context:
     def solve(self, problem: Problem, method: str, guess: str = "sine", **label: Any) -> Result:
         """Solve once (cached) and remember the result for the run record."""
         k = self.key(problem, method, guess)
+        self.requests += 1
         if k not in self.results:
             opts = dict(self.options.get(method, {}))
             opts["guess"] = guess
