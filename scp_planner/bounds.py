@@ -351,24 +351,50 @@ def lower_bound(problem: Problem) -> dict:
     }
 
 
-def min_speed_lower_bound(problem: Problem, tol: float = 1e-10) -> float:
+def min_speed_lower_bound(problem: Problem, tol: float = 1e-10, *, max_evals: int = 200,
+                          start: tuple[float, float] | None = None) -> float:
     """Smallest ``v`` with ``T v >= L(v)`` (``L`` shrinks as ``v`` grows in sampled modes):
-    no speed limit below it is feasible."""
+    no speed limit below it is feasible.
+
+    With ``f(v) = L(v) / T`` nonincreasing, ``v - f(v)`` is increasing, so the answer ``v*`` splits the line:
+    ``v < f(v)`` exactly below it.  A point ``lo`` with ``lo < f(lo)`` is below ``v*`` and ``f(lo)`` is above
+    it; a point ``hi`` above ``v*`` maps to ``f(hi) <= v*``.  So the iteration ``lo -> f(lo) -> f(f(lo))``
+    brackets ``v*`` from both sides and every lower end is a valid bound -- a few shortest paths when ``L``
+    depends weakly on ``v`` (as the chord shrink makes it), bisection where a step makes no progress.
+    ``start = (lo, f(lo))`` with ``lo < f(lo)`` skips the first evaluation; ``max_evals`` caps the
+    shortest-path computations (the result is then the best lower end found, still a valid bound).
+    """
     T = problem.steps
     dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
     if problem.collision.mode == "continuous":
         return shortest_length(problem) / T
-    lo, hi = dist / T, max(shortest_length(problem, v_max=dist / T) / T, dist / T)
-    if T * hi >= shortest_length(problem, hi) and T * lo >= shortest_length(problem, lo):
+
+    def f(v: float) -> float:
+        return shortest_length(problem, v) / T
+
+    if start is None:
+        lo = dist / T
+        f_lo = f(lo)
+    else:
+        lo, f_lo = float(start[0]), float(start[1])
+    if lo >= f_lo:  # the reach of the straight line already suffices at the smallest possible speed
         return lo
-    for _ in range(200):
-        if hi - lo <= tol * max(1.0, hi):
-            break
-        mid = 0.5 * (lo + hi)
-        if T * mid >= shortest_length(problem, mid):
-            hi = mid
+    hi = f_lo  # above v* (lo is below it)
+    evals = 0
+    while hi - lo > tol * max(1.0, hi) and evals < max_evals:
+        c = f(hi)  # <= v*
+        evals += 1
+        fixed_point_step = c > lo
+        if not fixed_point_step:  # no progress from the fixed-point step: bisect
+            c = 0.5 * (lo + hi)
+        fc = f(c)
+        evals += 1
+        if c < fc:
+            lo, hi = c, min(hi, fc)
+        elif fixed_point_step:  # c <= v* <= c: the answer itself
+            return c
         else:
-            lo = mid
+            hi = c
     return lo
 
 
@@ -468,7 +494,9 @@ def length_certificate(problem: Problem) -> dict | None:
         "steps": T,
         "v_max": v,
         "reach": reach,
-        "v_max_needed": min_speed_lower_bound(problem),
+        # (the bracketing iteration from (v_max, L / T) is a few shortest paths; the bisection was 34 of them,
+        # 54 s on a wall of 212 disks at T = 800)
+        "v_max_needed": min_speed_lower_bound(problem, tol=1e-9, max_evals=8, start=(v, L / T)),
     }
 
 

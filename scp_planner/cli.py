@@ -121,6 +121,8 @@ def guess_from_arg(value: str, field: str, names: Sequence[str], what: str) -> A
 def check_output_path(flag: str, path: str, exts: Sequence[str], *, allow_stem: bool = False) -> None:
     """Before solving: ``path`` must end in one of ``exts`` (or have no extension when ``allow_stem``) and
     its directory must exist and be writable -- a plot that cannot be written must not cost a solve first."""
+    if not str(path).strip():
+        raise ValueError(f"{flag}: empty (leave the flag out to write nothing)")
     ext = os.path.splitext(path)[1].lower()
     if ext not in exts and not (allow_stem and ext == ""):
         raise ValueError(f"{flag}: file name must end in {' or '.join(exts)}, got {path!r}")
@@ -129,6 +131,35 @@ def check_output_path(flag: str, path: str, exts: Sequence[str], *, allow_stem: 
         raise ValueError(f"{flag}: directory {d!r} does not exist")
     if not os.access(d, os.W_OK):
         raise ValueError(f"{flag}: directory {d!r} is not writable")
+
+
+def check_out_file(flag: str, path: str | None) -> None:
+    """Before the work: an output file given as ``path`` (``None``: the flag was left out) must be a
+    non-empty name whose directory exists and is writable, and not an existing directory -- a result that
+    cannot be written must not cost a solve first."""
+    if path is None:
+        return
+    if not str(path).strip():
+        raise ValueError(f"{flag}: empty (leave the flag out to write nothing)")
+    if os.path.isdir(path):
+        raise ValueError(f"{flag}: {path!r} is a directory (give a file name)")
+    d = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(d):
+        raise ValueError(f"{flag}: directory {d!r} does not exist")
+    if not os.access(d, os.W_OK):
+        raise ValueError(f"{flag}: directory {d!r} is not writable")
+
+
+def check_out_dir(flag: str, path: str) -> None:
+    """Before the work: create the output directory ``path`` (or check the existing one is writable)."""
+    if not str(path).strip():
+        raise ValueError(f"{flag}: empty")
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"{flag}: cannot create {path!r} ({exc.strerror or exc})") from None
+    if not os.access(path, os.W_OK):
+        raise ValueError(f"{flag}: directory {path!r} is not writable")
 
 
 @contextlib.contextmanager
@@ -192,6 +223,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     pb = problem_from_args(args)
     method = args.method
     opts = solver_options_from_args(args, method, pb)
+    check_out_file("--out", args.out)
     if getattr(args, "global_search", False):  # homotopy-class global search (issue 5)
         opts.update(global_search=True, max_classes=args.max_classes, workers=args.workers)
     elif args.max_classes is not None or args.workers != 1:
@@ -200,7 +232,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     if args.verbose and res.history and method == "scp":
         print(format_history(res.history))
     print(res.summary())
-    if args.out:
+    if args.out is not None:
         _write_json(args.out, res.to_dict())
     for hook in _SOLVE_HOOKS:
         hook(args, res)
@@ -227,6 +259,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     pb = problem_from_args(args)
     opts = solver_options_from_args(args, "scp", pb)
+    check_out_file("--out", args.out)
     r_scp = solve(pb, method="scp", **opts)
     r_sl = solve(pb, method="slsqp", **({"guess": opts["guess"]} if "guess" in opts else {}))
     rows = [
@@ -252,7 +285,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
     denom = max(abs(r_sl.objective), 1e-300)
     rel = diff / denom if math.isfinite(diff) else float("nan")
     print(f"relative objective difference (scp - slsqp)/max(|slsqp|, 1e-300): {rel:.3e}")
-    if args.out:
+    if args.out is not None:
         _write_json(args.out, {"scp": r_scp.to_dict(), "slsqp": r_sl.to_dict()})
     return max(r_scp.exit_code, r_sl.exit_code)
 

@@ -621,8 +621,13 @@ class ConvexSubproblem:
                                     "q_val": -curvature.matvec(z_ref), "z_ref": z_ref.copy()})
 
     # ------------------------------------------------------------------ solve
-    def solve(self, solver: str | None = None, options: dict | None = None) -> SubproblemSolution:
-        """Solve with the current round data."""
+    def solve(self, solver: str | None = None, options: dict | None = None, *,
+              objective_scale: float = 1.0) -> SubproblemSolution:
+        """Solve with the current round data.
+
+        ``objective_scale`` (direct path only) hands the solver the objective divided by it -- the same
+        minimiser, better scaled when the penalty weight dwarfs the cost -- and multiplies the duals back.
+        """
         if self.data is None:
             raise RuntimeError("update() must be called before solve()")
         name = solver or self.solver
@@ -632,7 +637,7 @@ class ConvexSubproblem:
         # the data are compiled for this instance's form (SOC, or polygon for QP-only solvers);
         # Clarabel solves either form, OSQP only the polygon form
         if self.layout is not None and name in DIRECT_SOLVERS and (name not in QP_ONLY_SOLVERS or self.qp_form):
-            return self._solve_direct(name, opts)
+            return self._solve_direct(name, opts, objective_scale=float(objective_scale))
         return self._solve_cvxpy(name, opts)
 
     def _assemble(self) -> tuple:
@@ -686,10 +691,12 @@ class ConvexSubproblem:
         Af = sp.csc_matrix((A_data[L.csc_perm], L.csc_indices, L.csc_indptr), shape=L.A.shape)
         return P, c, Af, b, L.n_nonneg, None, None
 
-    def _solve_direct(self, name: str, opts: dict) -> SubproblemSolution:
+    def _solve_direct(self, name: str, opts: dict, objective_scale: float = 1.0) -> SubproblemSolution:
         L, d = self.layout, self.data
         t0 = time.perf_counter()
         P, q, A, b, n_nonneg, rows, cols = self._assemble()
+        if objective_scale != 1.0:
+            P, q = P / objective_scale, q / objective_scale
         solve_time = 0.0
         try:
             if name == "CLARABEL":
@@ -742,6 +749,8 @@ class ConvexSubproblem:
             wall = time.perf_counter() - t0
             return SubproblemSolution(False, str(status), None, None, None, np.nan, None, None, solve_time, wall, name,
                                       rows_kept=kept, path="direct")
+        if objective_scale != 1.0:
+            zs = zs * objective_scale  # the duals of the unscaled objective
         if cols is not None:
             xf = np.zeros(L.ncol)
             xf[cols] = xs

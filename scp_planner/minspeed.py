@@ -1,4 +1,4 @@
-"""The smallest feasible speed limit of a problem.
+"""The smallest feasible speed limit of a problem, searched locally and bracketed by a certified bound.
 
 ``v_min = min_z max_t ||x_{t+1} - x_t||`` subject to the problem's endpoints and
 keep-outs (its collision model, margin and moving obstacles; its own ``v_max`` is
@@ -9,7 +9,12 @@ ignored).  Solved as the epigraph NLP ::
 with scipy's SLSQP and the analytic keep-out Jacobians of :class:`~scp_planner.nlp.NLP`,
 started from the same homotopy-class guesses as the global search (the problem
 is non-convex: each class has its own local minimum), keeping the best point
-that satisfies every keep-out row to ``1e-9``.
+that satisfies every keep-out row to ``1e-9``.  When no start reaches a feasible
+point, an SCP solve at a non-binding speed limit (with its restarts) supplies one.
+
+``v_max_min`` is therefore an upper bound on the true minimum (the best local
+minimum found), not a proof of minimality: measured against brute force on 150
+T = 2 scenes it was above the true minimum on 2 (by 7.7% and 11.7%).
 
 What is certified: the returned trajectory is a *witness* -- it is feasible for
 any ``v_max >= v_max_min`` -- and ``lower_bound`` (``T v >= L(v)``, from
@@ -115,6 +120,34 @@ def min_speed(problem: Problem, *, max_classes: int | None = None, feas_tol: flo
         if feasible and (best is None or vmax < best[0]):
             best = (vmax, P, viol, rows[-1]["label"])
     lb = min_speed_lower_bound(problem)
+    if best is None and np.isfinite(lb):
+        # no start reached a feasible point (moving disks are not in the class guesses): the SCP solver with its
+        # restarts (shortest path, straight line) at a speed limit that does not bind finds one to start from
+        # (measured: T = 2, two moving disks, continuous mode -- null from every start before, 8.70 now)
+        from .scp import solve_scp
+
+        ts = time.perf_counter()
+        dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
+        loose = problem.with_(v_max=float(min(1e99, 10.0 * max(lb, dist / problem.steps, 1e-6))))
+        res = solve_scp(loose)
+        if res.status.value == "converged":
+            for src, P0 in (("scp witness", res.trajectory), ("scp witness, epigraph", None)):
+                if P0 is None:
+                    z, _s, ok = _epigraph_slsqp(nlp, res.trajectory)
+                    P = problem.unpack(z)
+                else:
+                    P, ok = np.asarray(P0, dtype=float), True
+                    z = problem.pack(P)
+                d = np.diff(P, axis=0)
+                vmax = float(np.max(np.hypot(d[:, 0], d[:, 1])))
+                g = nlp.ineq(z)[nlp.T:]
+                viol = float(max(np.max(g, initial=0.0), np.max(np.abs(nlp.eq(z)))))
+                feasible = viol <= feas_tol and np.all(np.isfinite(z))
+                rows.append({"source": src, "label": trajectory_label(problem, P), "v_max": vmax,
+                             "feasible": bool(feasible), "slsqp_success": ok, "max_keepout_violation": viol,
+                             "time_s": time.perf_counter() - ts})
+                if feasible and (best is None or vmax < best[0]):
+                    best = (vmax, P, viol, rows[-1]["label"])
     out = {"v_max_min": None if best is None else best[0], "lower_bound": lb,
            "statement": ("v_max_min: largest step of a feasible witness trajectory (local minima over the homotopy-class "
                          "starts, best kept); lower_bound: no v_max below it is feasible (T v >= L(v))"),

@@ -410,6 +410,14 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
         sol = sub.solve(options=relaxed)
         if sol.ok:
             return sol, events
+        if sub.layout is not None and w > gscale:
+            # a penalty weight far above the cost scale (measured: 3e8 on a T = 4 wall of 500 small disks)
+            # can make Clarabel misjudge the subproblem as dual infeasible; the same objective divided by the
+            # weight is the same problem, well scaled -- and far cheaper than re-posing it for SCS each round
+            events.append(f"{sol.solver} returned {sol.status}; retrying with the objective scaled by 1/{w / gscale:.1e}")
+            sol = sub.solve(options=relaxed, objective_scale=w / gscale)
+            if sol.ok:
+                return sol, events
         for fb in fallbacks:
             events.append(f"{sol.solver} returned {sol.status}; falling back to {fb}")
             sol = sub.solve(solver=fb)

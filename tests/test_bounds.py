@@ -140,3 +140,34 @@ def test_detour_shortcut_gives_the_same_certificate_decision_as_the_graph():
             L = shortest_length(q)
             cert = length_certificate(q)
             assert (cert is not None) == (q.steps * q.v_max < L * (1 - 1e-12))
+
+
+@pytest.mark.parametrize("mode,k,steps", [("sampled", 4, 6), ("sampled", 1, 12), ("waypoints", 0, 5), ("sampled", 2, 40)])
+def test_speed_bound_bracketing_equals_bisection_in_few_shortest_paths(mode, k, steps, monkeypatch):
+    # f(v) = L(v)/T is nonincreasing, so lo -> f(lo) -> f(f(lo)) brackets v* from both sides: the answer equals
+    # a plain bisection's, in a handful of shortest-path computations (the certificate message's v_max_needed
+    # was a 34-step bisection: 54 s on a wall of 212 disks at T = 800, found by the third sweep)
+    from scp_planner import bounds as B
+    from scp_planner.problem import Collision
+
+    pb = scenario("baseline", "tables2-5").with_(steps=steps, collision=Collision(mode, k, 0.1))
+    T = pb.steps
+    dist = float(np.hypot(*(np.subtract(pb.goal, pb.start))))
+    lo, hi = dist / T, 50.0
+    for _ in range(80):  # reference: bisection on T v >= L(v)
+        mid = 0.5 * (lo + hi)
+        lo, hi = (lo, mid) if T * mid >= B.shortest_length(pb, mid) else (mid, hi)
+    ref = lo
+    calls = []
+    real = B.shortest_length
+    monkeypatch.setattr(B, "shortest_length", lambda p, v=None: calls.append(v) or real(p, v))
+    got = B.min_speed_lower_bound(pb)
+    assert got == pytest.approx(ref, rel=1e-9)
+    assert T * got * (1 - 1e-9) < real(pb, got * (1 - 1e-9))  # a valid bound: infeasible just below it
+    assert len(calls) <= 12
+    # the certificate's cheap version (from (v_max, L / T), at most 8 shortest paths) is a valid bound too
+    slow = pb.with_(v_max=0.9 * ref)
+    calls.clear()
+    cert = B.length_certificate(slow)
+    assert cert is not None and len(calls) <= 8 + 3
+    assert cert["v_max_needed"] <= ref * (1 + 1e-9) and cert["v_max_needed"] == pytest.approx(ref, rel=1e-6)

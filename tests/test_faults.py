@@ -5,6 +5,8 @@ what happened in the history."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import clarabel
 import cvxpy as cp
 import numpy as np
@@ -31,8 +33,8 @@ def _events(res) -> str:
 def test_every_subproblem_fails_gives_solver_error_with_events(monkeypatch):
     calls = []
 
-    def always_fail(self, solver=None, options=None):
-        calls.append((solver or self.solver, options))
+    def always_fail(self, solver=None, options=None, **kw):
+        calls.append((solver or self.solver, options, kw.get("objective_scale", 1.0)))
         return _failed(solver or self.solver)
 
     monkeypatch.setattr(ConvexSubproblem, "solve", always_fail)
@@ -42,9 +44,12 @@ def test_every_subproblem_fails_gives_solver_error_with_events(monkeypatch):
     assert "retrying with relaxed settings" in ev
     assert "falling back to SCS" in ev  # SCS is installed next to Clarabel
     assert "all solvers failed" in ev
-    # the primary was tried twice (default, relaxed), then each fallback once
-    assert calls[0] == ("CLARABEL", None) and calls[1][0] == "CLARABEL" and calls[1][1]
-    assert [c[0] for c in calls[2:]] == ["SCS"]
+    # the primary was tried three times (default, relaxed, relaxed with the objective divided by the penalty
+    # weight's multiple of the gradient scale), then each fallback once
+    assert calls[0] == ("CLARABEL", None, 1.0) and calls[1][0] == "CLARABEL" and calls[1][1] and calls[1][2] == 1.0
+    assert calls[2][0] == "CLARABEL" and calls[2][1] == calls[1][1] and calls[2][2] == pytest.approx(100.0)
+    assert "retrying with the objective scaled by 1/1.0e+02" in ev
+    assert [c[0] for c in calls[3:]] == ["SCS"]
     assert res.exit_code == 1
     assert np.all(np.isfinite(res.trajectory))
 
@@ -53,7 +58,7 @@ def test_first_attempt_fails_then_relaxed_retry_recovers(monkeypatch):
     original = ConvexSubproblem.solve
     state = {"n": 0}
 
-    def flaky(self, solver=None, options=None):
+    def flaky(self, solver=None, options=None, **kw):
         state["n"] += 1
         if options is None and solver is None:  # every first attempt of a round fails
             return _failed(self.solver, "optimal_inaccurate_garbage")
@@ -71,7 +76,7 @@ def test_first_attempt_fails_then_relaxed_retry_recovers(monkeypatch):
 def test_primary_solver_dead_fallback_recovers(monkeypatch):
     original = ConvexSubproblem.solve
 
-    def clarabel_dead(self, solver=None, options=None):
+    def clarabel_dead(self, solver=None, options=None, **kw):
         if (solver or self.solver) == "CLARABEL":
             return _failed("CLARABEL")
         return original(self, solver=solver, options=options)
@@ -130,7 +135,7 @@ def test_cvxpy_reports_infeasible_subproblem_status(monkeypatch):
 def test_garbage_subproblem_values_never_crash_or_converge_falsely(monkeypatch, kind):
     original = ConvexSubproblem.solve
 
-    def garbage(self, solver=None, options=None):
+    def garbage(self, solver=None, options=None, **kw):
         sol = original(self, solver=solver, options=options)
         if not sol.ok:
             return sol
@@ -154,7 +159,7 @@ def test_lying_subproblem_finite_garbage_is_never_a_false_success(monkeypatch):
     """The subproblem returns 'optimal' with a random point through the obstacle and a tiny model value."""
     rng = np.random.default_rng(0)
 
-    def liar(self, solver=None, options=None):
+    def liar(self, solver=None, options=None, **kw):
         n = self.nlp.N
         z = np.concatenate([np.linspace(0, 10, n), np.linspace(0, 10, n)]) + rng.normal(0, 0.01, 2 * n)
         z[0] = z[n] = 0.0
@@ -172,7 +177,7 @@ def test_lying_subproblem_finite_garbage_is_never_a_false_success(monkeypatch):
 def test_osqp_qp_form_faults_fall_back_to_clarabel(monkeypatch):
     original = ConvexSubproblem.solve
 
-    def osqp_dead(self, solver=None, options=None):
+    def osqp_dead(self, solver=None, options=None, **kw):
         if (solver or self.solver) == "OSQP":
             return _failed("OSQP", "solver_error")
         return original(self, solver=solver, options=options)
@@ -277,3 +282,39 @@ def test_slsqp_mode_4_is_not_called_infeasible(monkeypatch):
 def test_slsqp_uses_the_straight_line_certificate():
     res = api.solve(scenarios.scenario(steps=4, v_max=3.0), method="slsqp")
     assert res.status == Status.INFEASIBLE and res.info["certificate"]["reach"] == 12.0 and res.iterations == 0
+
+
+def test_objective_scaling_gives_the_same_subproblem_solution():
+    # objective_scale hands Clarabel the objective divided by it: the same minimiser, the duals multiplied back
+    from scp_planner.guesses import initial_guess
+    from scp_planner.nlp import NLP
+
+    nlp = NLP(BASE)
+    sub = ConvexSubproblem(nlp)
+    z = BASE.pack(initial_guess(BASE, "straight"))
+    sub.update(z, 1.0, 1e4)
+    a, b = sub.solve(), sub.solve(objective_scale=1e4)
+    assert a.ok and b.ok
+    # Clarabel's absolute gap tolerance now applies to an objective 1e4 x smaller: agreement to ~1e-10 x 1e4
+    assert np.max(np.abs(a.z - b.z)) <= 1e-5
+    assert abs(a.model_value - b.model_value) <= 1e-6 * (1 + abs(a.model_value))
+    assert np.max(np.abs(a.dual_obs - b.dual_obs)) <= 1e-4 * (1 + np.max(a.dual_obs))
+
+
+def test_a_huge_penalty_weight_is_retried_scaled_not_re_posed_for_scs():
+    # found by the third adversarial sweep: a T = 4 wall of 126 small disks whose checked points can step over
+    # it. From the shortest-path start the penalty reaches its cap (3.1e8) and Clarabel calls every subproblem
+    # dual infeasible; each round then re-posed the model for SCS (~0.7 s a round, 9.4 s for the run; 54 s with
+    # 251 disks). The same objective divided by the weight is well scaled: Clarabel solves it, no SCS.
+    from scp_planner.problem import Problem
+    from scp_planner.scp import shortest_path_guess, solve_scp
+
+    pb = Problem.load(str(Path(__file__).parent / "data" / "hopwall_126.json"))
+    res = solve_scp(pb, guess=shortest_path_guess(pb), fallback=False)
+    ev = _events(res)
+    assert "retrying with the objective scaled" in ev
+    assert "falling back to" not in ev
+    assert res.status in (Status.INFEASIBLE, Status.CONVERGED, Status.NOT_CONVERGED)  # an honest ending
+    full = api.solve(pb)  # with the restarts: the straight-line start steps over the wall
+    assert full.status == Status.CONVERGED
+    assert full.objective == pytest.approx(25.000983076923, rel=1e-9)

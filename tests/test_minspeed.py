@@ -56,3 +56,26 @@ def test_cli_min_speed(capsys):
     d = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert d["v_max_min"] == pytest.approx(2.467, abs=1e-3)
     assert main(["min-speed", "--scenario", "nowhere"]) == 2
+
+
+def test_min_speed_finds_a_witness_among_moving_disks_only():
+    # found by the third adversarial sweep: T = 2, continuous mode, two moving disks. Moving disks are not in
+    # the homotopy-class starts, and SLSQP from the straight line and the sine reached no feasible point, so
+    # min-speed answered null although a grid point at speed 8.6974 is feasible (independent check). Now an
+    # SCP solve at a non-binding speed limit supplies a start: a witness no faster than that grid point.
+    import numpy as np
+    from independent import max_violation
+
+    from scp_planner.problem import Problem
+
+    d = {"start": [0.0, 0.0], "goal": [10.0, 0.0], "steps": 2, "beta": 0.1, "v_max": 6.359040231653425,
+         "obstacles": [{"center": [2.548362387748857, -0.8617516005472523], "radius": 2.069063316515865,
+                        "velocity": [-0.4891375713288528, -0.18441031277575212]},
+                       {"center": [2.5321957795370693, 0.14456832977764808], "radius": 1.7681937372939385,
+                        "velocity": [-0.8745633334115657, 0.44327080796473534]}],
+         "collision": {"mode": "continuous", "points_per_segment": 0, "margin": 0.1}}
+    out = min_speed(Problem.from_dict(d))
+    v = out["v_max_min"]
+    assert v is not None and out["lower_bound"] <= v <= 8.6974 * (1 + 1e-9)
+    P = np.asarray(out["trajectory"])
+    assert max_violation(dict(d, v_max=v * (1 + 1e-12)), P) <= 1e-9

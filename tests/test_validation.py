@@ -408,6 +408,25 @@ CLI_CASES = [
     ("--guess", ["solve", "--guess", ""]),
     ("--solver", ["solve", "--solver", ""]),
     ("--solver", ["solve-multi", "--scenario", "swap", "--solver", ""]),
+    # found by the third adversarial sweep: outputs checked only after the work, empty values taken as absent
+    ("--out", ["solve", "--out", ""]),
+    ("--out", ["solve", "--out", "DIR"]),
+    ("--out", ["compare", "--out", "/nonexistent-dir/x.json"]),
+    ("--out", ["min-speed", "--out", "/nonexistent-dir/x.json"]),
+    ("--out", ["min-speed", "--out", ""]),
+    ("--out", ["solve-multi", "--scenario", "swap", "--out", "/nonexistent-dir/x.json"]),
+    ("--out", ["sweep", "--grid", "beta=1", "--workers", "1", "--no-progress", "--out", "DIR"]),
+    ("--out", ["sweep", "--grid", "beta=1", "--workers", "1", "--no-progress", "--out", ""]),
+    ("--out", ["soak", "--n", "2", "--out", ""]),
+    ("--out", ["bench", "--steps", "6", "--obstacles", "1", "--methods", "scp-clarabel", "--out", "@valid"]),
+    ("--out", ["bench", "--steps", "6", "--obstacles", "1", "--methods", "scp-clarabel", "--out", "/dev/null/x"]),
+    ("--plot", ["solve", "--plot", ""]),
+    ("--animate", ["solve", "--animate", ""]),
+    ("--plot", ["solve-multi", "--scenario", "swap", "--plot", ""]),
+    ("--only", ["reproduce", "--only", "", "--out", "DIR"]),
+    ("--only", ["reproduce", "--only", "table1_beta,", "--out", "DIR"]),
+    ("--only", ["reproduce", "--only", "table1_beta,table1_beta", "--out", "DIR"]),
+    ("--methods", ["soak", "--n", "2", "--methods", "scp,"]),
 ]
 
 FILES = {
@@ -438,6 +457,8 @@ def _materialize(argv: list[str], tmp_path: Path) -> list[str]:
             out.append(_write(tmp_path, name + ".json", FILES[name]))
         elif a == "missing.json":
             out.append(str(tmp_path / "missing.json"))
+        elif a == "DIR":
+            out.append(str(tmp_path))
         else:
             out.append(a)
     return out
@@ -457,6 +478,27 @@ def test_cli_bad_input_exit_2_one_line(field, argv, tmp_path, capsys):
     cap = capsys.readouterr()
     assert code == 2
     _check_one_line(cap.err, field)
+
+
+@pytest.mark.parametrize("argv", [
+    ["solve", "--scenario", "baseline", "--out", "/nonexistent-dir/r.json"],
+    ["compare", "--scenario", "baseline", "--out", "/nonexistent-dir/r.json"],
+    ["min-speed", "--scenario", "baseline", "--out", "/nonexistent-dir/r.json"],
+    ["bench", "--steps", "6", "--obstacles", "1", "--methods", "scp-clarabel", "--out", "/dev/null/x"],
+])
+def test_unwritable_out_is_refused_before_any_solve(argv, monkeypatch, capsys):
+    # nothing is solved (a solve that cannot be saved must not cost its time first)
+    from scp_planner import api as api_mod
+    from scp_planner import bench, minspeed
+
+    def boom(*a, **k):
+        raise AssertionError("solved before checking --out")
+
+    monkeypatch.setattr(api_mod, "solve", boom)
+    monkeypatch.setattr(minspeed, "min_speed", boom)
+    monkeypatch.setattr(bench, "run", boom)
+    assert cli.main(argv) == 2
+    _check_one_line(capsys.readouterr().err, "--out")
 
 
 def _run_module(args: list[str], cwd: Path) -> subprocess.CompletedProcess:

@@ -25,7 +25,7 @@ _int_list = _int_list_min(2)  # steps: the benchmark scenes need T >= 2
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from .. import bench
+    from .. import bench, cli
 
     steps = args.steps or (bench.QUICK_STEPS if args.quick else bench.FULL_STEPS)
     obst = args.obstacles or (bench.QUICK_OBSTACLES if args.quick else bench.FULL_OBSTACLES)
@@ -41,6 +41,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise ValueError(f"--seed: must be >= 0, got {args.seed}")
     timeout = args.timeout if args.timeout is not None else (60.0 if args.quick else 300.0)
+    cli.check_out_dir("--out", args.out)  # before the benchmark, not after it
     t0 = time.perf_counter()
     rows = bench.run(steps, obst, methods, quick=args.quick, timeout=timeout, seed=args.seed, guess=args.guess)
     config = {"steps": list(steps), "obstacles": list(obst), "methods": list(methods), "quick": args.quick,

@@ -1,4 +1,4 @@
-"""``scp-planner min-speed``: the smallest feasible speed limit; and the class
+"""``scp-planner min-speed``: the smallest feasible speed limit, bracketed; and the class
 table printed after ``solve --global``."""
 
 from __future__ import annotations
@@ -12,6 +12,7 @@ def cmd_min_speed(args: argparse.Namespace, cli: Any) -> int:
     from ..minspeed import min_speed
 
     pb = cli.problem_from_args(args)
+    cli.check_out_file("--out", args.out)
     out = min_speed(pb, max_classes=args.max_classes)
     from ..result import _jsonable
 
@@ -19,7 +20,7 @@ def cmd_min_speed(args: argparse.Namespace, cli: Any) -> int:
     summary = {"v_max_min": out["v_max_min"], "lower_bound": out["lower_bound"],
                "homotopy_class": out.get("homotopy_class")}
     print(json.dumps(summary, allow_nan=False))
-    if args.out:
+    if args.out is not None:
         cli._write_json(args.out, out)
     return 0 if out["v_max_min"] is not None else 1
 
@@ -46,7 +47,8 @@ def print_class_table(args: argparse.Namespace, res: Any) -> None:
 
 
 def register(subparsers: Any, cli: Any) -> None:
-    p = subparsers.add_parser("min-speed", help="smallest feasible speed limit (prints JSON {\"v_max_min\": ...})")
+    p = subparsers.add_parser("min-speed", help="bracket the smallest feasible speed limit: a witness's speed (local search, an upper "
+                                "bound) and a certified lower bound (prints JSON {\"v_max_min\": ..., \"lower_bound\": ...})")
     cli.add_problem_arguments(p)
     p.add_argument("--max-classes", dest="max_classes", type=int, default=None, help="homotopy classes tried")
     p.add_argument("--out", default=None, help="write the full record (witness trajectory, classes) here")

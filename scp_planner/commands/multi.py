@@ -83,12 +83,13 @@ _PLOT_FORMATS = (".png", ".svg", ".pdf")
 def _check_outputs(args: argparse.Namespace) -> tuple[str | None, str | None]:
     """``--plot`` and ``--gif`` (``--animate`` on ``solve``) checked before solving."""
     plot_path = getattr(args, "plot", None)
-    gif_flag = "--gif" if getattr(args, "gif", None) else "--animate"
-    gif_path = getattr(args, "gif", None) or getattr(args, "animate", None)
-    if plot_path:
+    gif_flag = "--gif" if getattr(args, "gif", None) is not None else "--animate"
+    gif_path = getattr(args, "gif", None) if getattr(args, "gif", None) is not None else getattr(args, "animate", None)
+    if plot_path is not None:
         _CLI.check_output_path("--plot", plot_path, _PLOT_FORMATS, allow_stem=True)
-    if gif_path:
+    if gif_path is not None:
         _CLI.check_output_path(gif_flag, gif_path, (".gif",))
+    _CLI.check_out_file("--out", getattr(args, "out", None))
     return plot_path, gif_path
 
 
@@ -103,7 +104,7 @@ def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
     if getattr(args, "verbose", False) and res.history:
         print(format_history(res.history))
     print(res.summary())
-    if getattr(args, "out", None):
+    if getattr(args, "out", None) is not None:
         _CLI._write_json(args.out, res.to_dict())
     # solve-multi has --plot/--gif; on ``solve`` the plot command's --plot/--animate mean the same here
     # (for several robots the GIF shows the plan in time, not the SCP iterates)

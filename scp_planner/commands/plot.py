@@ -99,9 +99,9 @@ def register(subparsers: Any, cli: Any) -> None:
     solve_func = p.get_default("func")
 
     def solve_with_plots(args: argparse.Namespace) -> int:
-        if args.plot:
+        if args.plot is not None:
             cli.check_output_path("--plot", args.plot, _PLOT_FORMATS)
-        if args.animate:
+        if args.animate is not None:
             cli.check_output_path("--animate", args.animate, (".gif",))
             if args.method != "scp":
                 raise ValueError("--animate: needs --method scp (SLSQP does not expose its iterates)")

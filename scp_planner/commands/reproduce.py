@@ -29,9 +29,17 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from ..reproduce.runner import reproduce
     from ..reproduce.stages import ORDER
 
-    stages = ORDER if not args.only else tuple(s.strip() for s in args.only.split(",") if s.strip())
-    if not stages:
-        raise ValueError("--only: no stage given")
+    if args.only is None:
+        stages = ORDER
+    else:
+        stages = tuple(s.strip() for s in args.only.split(","))
+        if not any(stages):
+            raise ValueError("--only: no stage given (leave the flag out to run every stage)")
+        if "" in stages:
+            raise ValueError(f"--only: empty stage name in {args.only!r}")
+        dup = sorted({s for s in stages if stages.count(s) > 1})
+        if dup:
+            raise ValueError(f"--only: stage {dup[0]!r} given twice")
     options = {"scp": {"solver": args.solver}} if args.solver else {}
     ctx = reproduce(args.out, stages=stages, progress=not args.no_progress, options=options)
     for st in ctx.stages:

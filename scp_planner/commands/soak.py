@@ -24,9 +24,13 @@ def register(subparsers: Any, cli: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from .. import cli
     from ..soak import soak
 
-    methods = [m.strip() for m in str(args.methods).split(",") if m.strip()]
+    cli.check_out_file("--out", args.out)
+    methods = [m.strip() for m in str(args.methods).split(",")]
+    if "" in methods:
+        raise ValueError(f"--methods: empty method name in {args.methods!r}")
     try:
         summary = soak(args.n, args.seed, workers=args.workers, methods=methods, out=args.out,
                        progress=not args.quiet, slsqp_every=args.slsqp_every)

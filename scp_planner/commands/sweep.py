@@ -89,8 +89,7 @@ def cmd_sweep(args: argparse.Namespace, cli: Any) -> int:
     else:
         base = cli.problem_from_args(args)
         options = cli.solver_options_from_args(args, args.method, base)
-    if args.out:
-        _check_writable(args.out)
+    cli.check_out_file("--out", args.out)
     with contextlib.ExitStack() as stack:
         executor = stack.enter_context(dask_executor(args.dask)) if args.dask else None
         df = sweep(grid, method=args.method, executor=executor, workers=args.workers,
@@ -100,21 +99,13 @@ def cmd_sweep(args: argparse.Namespace, cli: Any) -> int:
             if c in df.columns]
     with _pandas_display():
         print(df[cols].to_string(index=False))
-    if args.out:
+    if args.out is not None:
         try:
             df.to_csv(args.out, index=False)
         except OSError as exc:
             raise ValueError(f"--out: cannot write {args.out!r} ({exc.strerror})") from None
         print(f"wrote {len(df)} rows to {args.out}", file=sys.stderr)
     return 0 if bool(df["success"].all()) else 1
-
-
-def _check_writable(path: str) -> None:
-    import os
-
-    d = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(d):
-        raise ValueError(f"--out: directory {d!r} does not exist")
 
 
 @contextlib.contextmanager
