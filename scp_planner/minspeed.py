@@ -105,20 +105,27 @@ def min_speed(problem: Problem, *, max_classes: int | None = None, feas_tol: flo
     classes, _ = k_shortest_classes(problem, disks, K) if (K and disks) else ([], {})
     starts = [(f"tangent-graph #{i + 1}", guess_from_class(problem, c)) for i, c in enumerate(classes)]
     starts += [("straight", straight_guess(problem)), ("sine", sine_guess(problem))]
-    rows, best = [], None
-    for src, P0 in starts:
-        ts = time.perf_counter()
-        z, s, ok = _epigraph_slsqp(nlp, P0)
+    rows: list[dict] = []
+    best = None
+
+    def judge(src: str, z: np.ndarray, ok: bool | None, ts: float) -> None:
+        """Record one candidate witness ``z`` (``ok``: SLSQP's own success flag, None when not from SLSQP)."""
+        nonlocal best
         P = problem.unpack(z)
         d = np.diff(P, axis=0)
         vmax = float(np.max(np.hypot(d[:, 0], d[:, 1])))
         g = nlp.ineq(z)[nlp.T :]
         viol = float(max(np.max(g, initial=0.0), np.max(np.abs(nlp.eq(z)))))
-        feasible = viol <= feas_tol and np.all(np.isfinite(z))
-        rows.append({"source": src, "label": trajectory_label(problem, P), "v_max": vmax, "feasible": bool(feasible),
+        feasible = viol <= feas_tol and bool(np.all(np.isfinite(z)))
+        rows.append({"source": src, "label": trajectory_label(problem, P), "v_max": vmax, "feasible": feasible,
                      "slsqp_success": ok, "max_keepout_violation": viol, "time_s": time.perf_counter() - ts})
         if feasible and (best is None or vmax < best[0]):
             best = (vmax, P, viol, rows[-1]["label"])
+
+    for src, P0 in starts:
+        ts = time.perf_counter()
+        z, _s, ok = _epigraph_slsqp(nlp, P0)
+        judge(src, z, ok, ts)
     lb = min_speed_lower_bound(problem)
     if best is None and np.isfinite(lb):
         # no start reached a feasible point (moving disks are not in the class guesses): the SCP solver with its
@@ -131,23 +138,10 @@ def min_speed(problem: Problem, *, max_classes: int | None = None, feas_tol: flo
         loose = problem.with_(v_max=float(min(1e99, 10.0 * max(lb, dist / problem.steps, 1e-6))))
         res = solve_scp(loose)
         if res.status.value == "converged":
-            for src, P0 in (("scp witness", res.trajectory), ("scp witness, epigraph", None)):
-                if P0 is None:
-                    z, _s, ok = _epigraph_slsqp(nlp, res.trajectory)
-                    P = problem.unpack(z)
-                else:
-                    P, ok = np.asarray(P0, dtype=float), True
-                    z = problem.pack(P)
-                d = np.diff(P, axis=0)
-                vmax = float(np.max(np.hypot(d[:, 0], d[:, 1])))
-                g = nlp.ineq(z)[nlp.T:]
-                viol = float(max(np.max(g, initial=0.0), np.max(np.abs(nlp.eq(z)))))
-                feasible = viol <= feas_tol and np.all(np.isfinite(z))
-                rows.append({"source": src, "label": trajectory_label(problem, P), "v_max": vmax,
-                             "feasible": bool(feasible), "slsqp_success": ok, "max_keepout_violation": viol,
-                             "time_s": time.perf_counter() - ts})
-                if feasible and (best is None or vmax < best[0]):
-                    best = (vmax, P, viol, rows[-1]["label"])
+            judge("scp witness", problem.pack(res.trajectory), None, ts)
+            ts = time.perf_counter()
+            z, _s, ok = _epigraph_slsqp(nlp, res.trajectory)
+            judge("scp witness, then the epigraph SLSQP", z, ok, ts)
     out = {"v_max_min": None if best is None else best[0], "lower_bound": lb,
            "statement": ("v_max_min: largest step of a feasible witness trajectory (local minima over the homotopy-class "
                          "starts, best kept); lower_bound: no v_max below it is feasible (T v >= L(v))"),
