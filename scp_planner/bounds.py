@@ -369,26 +369,31 @@ def min_speed_lower_bound(problem: Problem, tol: float = 1e-10, *, max_evals: in
     if problem.collision.mode == "continuous":
         return shortest_length(problem) / T
 
-    def f(v: float) -> float:
-        return shortest_length(problem, v) / T
+    memo: dict[float, float] = {}
+
+    def f(v: float) -> float:  # one shortest path per distinct v (a bisection step re-reads the last midpoint)
+        if v not in memo:
+            memo[v] = shortest_length(problem, v) / T
+        return memo[v]
 
     if start is None:
         lo = dist / T
         f_lo = f(lo)
     else:
         lo, f_lo = float(start[0]), float(start[1])
+        memo[lo] = f_lo
     if lo >= f_lo:  # the reach of the straight line already suffices at the smallest possible speed
         return lo
     hi = f_lo  # above v* (lo is below it)
     evals = 0
     while hi - lo > tol * max(1.0, hi) and evals < max_evals:
+        evals += hi not in memo
         c = f(hi)  # <= v*
-        evals += 1
         fixed_point_step = c > lo
-        if not fixed_point_step:  # no progress from the fixed-point step: bisect
+        if not fixed_point_step:  # no progress from the fixed-point step (L jumps where disks part): bisect
             c = 0.5 * (lo + hi)
+        evals += c not in memo
         fc = f(c)
-        evals += 1
         if c < fc:
             lo, hi = c, min(hi, fc)
         elif fixed_point_step:  # c <= v* <= c: the answer itself
@@ -494,9 +499,10 @@ def length_certificate(problem: Problem) -> dict | None:
         "steps": T,
         "v_max": v,
         "reach": reach,
-        # (the bracketing iteration from (v_max, L / T) is a few shortest paths; the bisection was 34 of them,
-        # 54 s on a wall of 212 disks at T = 800)
-        "v_max_needed": min_speed_lower_bound(problem, tol=1e-9, max_evals=8, start=(v, L / T)),
+        # (the bracketing iteration from (v_max, L / T) is a few shortest paths where L(v) is smooth; the plain
+        # bisection was 34 of them, 54 s on a wall of 212 disks at T = 800.  Where L jumps it bisects, one
+        # shortest path a halving, so 40 is the old bisection's cost at worst)
+        "v_max_needed": min_speed_lower_bound(problem, tol=1e-9, max_evals=40, start=(v, L / T)),
     }
 
 
@@ -571,8 +577,15 @@ def certificate_message(cert: dict) -> str:
     if cert.get("kind") == "fixed path":
         return (f"infeasible (certified): with T = 1 the only path is the fixed segment from start to goal, and it "
                 f"enters obstacle {cert['obstacle']} by {cert['max_violation']:.6g}")
+    need = cert["v_max_needed"]
+    # the bound can equal v_max itself when the evaluation budget ran out just above it: then say "> v_max"
+    if need > cert["v_max"]:
+        digits = ".6g" if need > cert["v_max"] * (1 + 1e-5) else ".12g"  # never print v_max's own digits
+        needs = f"needs v_max >= {need:{digits}}"
+    else:
+        needs = f"needs v_max > {cert['v_max']:.12g}"
     return (f"infeasible (certified): T*v_max = {cert['reach']:.6g} < {cert.get('distance_name', '|goal - start|')} = "
-            f"{cert['distance']:.6g}; needs v_max >= {cert['v_max_needed']:.6g}")
+            f"{cert['distance']:.6g}; {needs}")
 
 
 def infeasibility_certificate(problem: Problem) -> dict | None:

@@ -141,7 +141,7 @@ def check_out_file(flag: str, path: str | None) -> None:
         return
     if not str(path).strip():
         raise ValueError(f"{flag}: empty (leave the flag out to write nothing)")
-    if os.path.isdir(path):
+    if os.path.isdir(path) or path.endswith(("/", os.sep)):
         raise ValueError(f"{flag}: {path!r} is a directory (give a file name)")
     d = os.path.dirname(os.path.abspath(path))
     if not os.path.isdir(d):

@@ -634,11 +634,17 @@ class ConvexSubproblem:
         opts = dict(self.options if name == self.solver else DEFAULT_SOLVER_OPTIONS.get(name, {}))
         if options:
             opts.update(options)
-        # the data are compiled for this instance's form (SOC, or polygon for QP-only solvers);
-        # Clarabel solves either form, OSQP only the polygon form
-        if self.layout is not None and name in DIRECT_SOLVERS and (name not in QP_ONLY_SOLVERS or self.qp_form):
+        if self.uses_direct_path(name):
             return self._solve_direct(name, opts, objective_scale=float(objective_scale))
         return self._solve_cvxpy(name, opts)
+
+    def uses_direct_path(self, solver: str | None = None) -> bool:
+        """Whether ``solve(solver)`` calls the solver on the compiled data (not ``problem.solve``).
+
+        The data are compiled for this instance's form (SOC, or polygon for QP-only solvers); Clarabel
+        solves either form, OSQP only the polygon form."""
+        name = solver or self.solver
+        return self.layout is not None and name in DIRECT_SOLVERS and (name not in QP_ONLY_SOLVERS or self.qp_form)
 
     def _assemble(self) -> tuple:
         L, d = self.layout, self.data

@@ -410,7 +410,7 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
         sol = sub.solve(options=relaxed)
         if sol.ok:
             return sol, events
-        if sub.layout is not None and w > gscale:
+        if sub.uses_direct_path() and w > gscale:
             # a penalty weight far above the cost scale (measured: 3e8 on a T = 4 wall of 500 small disks)
             # can make Clarabel misjudge the subproblem as dual infeasible; the same objective divided by the
             # weight is the same problem, well scaled -- and far cheaper than re-posing it for SCS each round

@@ -142,15 +142,34 @@ def test_detour_shortcut_gives_the_same_certificate_decision_as_the_graph():
             assert (cert is not None) == (q.steps * q.v_max < L * (1 - 1e-12))
 
 
-@pytest.mark.parametrize("mode,k,steps", [("sampled", 4, 6), ("sampled", 1, 12), ("waypoints", 0, 5), ("sampled", 2, 40)])
-def test_speed_bound_bracketing_equals_bisection_in_few_shortest_paths(mode, k, steps, monkeypatch):
-    # f(v) = L(v)/T is nonincreasing, so lo -> f(lo) -> f(f(lo)) brackets v* from both sides: the answer equals
-    # a plain bisection's, in a handful of shortest-path computations (the certificate message's v_max_needed
-    # was a 34-step bisection: 54 s on a wall of 212 disks at T = 800, found by the third sweep)
-    from scp_planner import bounds as B
-    from scp_planner.problem import Collision
+def _wall_scene(T, disks, mode="waypoints", k=0):
+    return Problem.from_dict({"start": [-5, 0], "goal": [5, 0], "steps": T, "beta": 0.1, "v_max": 1.0,
+                              "obstacles": [{"center": list(c), "radius": r} for c, r in disks],
+                              "collision": {"mode": mode, "points_per_segment": k, "margin": 0.0}})
 
-    pb = scenario("baseline", "tables2-5").with_(steps=steps, collision=Collision(mode, k, 0.1))
+
+SPEED_BOUND_SCENES = {
+    # L(v) smooth in v (one disk; the chord shrink): a few shortest paths
+    "baseline sampled k=4": (lambda: scenario("baseline", "tables2-5", steps=6), 12),
+    "baseline sampled k=1": (lambda: scenario("baseline", "tables2-5").with_(steps=12, collision=Collision("sampled", 1, 0.1)), 12),
+    "baseline waypoints": (lambda: scenario("baseline", "tables2-5").with_(steps=5, collision=Collision("waypoints", 0, 0.1)), 12),
+    "baseline sampled T=40": (lambda: scenario("baseline", "tables2-5").with_(steps=40, collision=Collision("sampled", 2, 0.1)), 12),
+    # L(v) jumps where two disks part as v grows (found by the review): bisection, one shortest path a halving
+    "two-disk gap": (lambda: _wall_scene(11, [((0, 1.5), 1.1), ((0, -0.5), 1.1)]), 50),
+    "wall of 12 disks": (lambda: _wall_scene(16, [((0.0, 0.8 + j), 0.6) for j in range(-6, 6)]), 50),
+}
+
+
+@pytest.mark.parametrize("name", list(SPEED_BOUND_SCENES))
+def test_speed_bound_bracketing_equals_bisection_in_few_shortest_paths(name, monkeypatch):
+    # f(v) = L(v)/T is nonincreasing, so lo -> f(lo) -> f(f(lo)) brackets v* from both sides: the answer equals
+    # a plain bisection's, in a handful of shortest-path computations where L is smooth (the certificate
+    # message's v_max_needed was a 34-step bisection: 54 s on a wall of 212 disks at T = 800, found by the
+    # third sweep) and no more than the bisection where L jumps
+    from scp_planner import bounds as B
+
+    build, max_calls = SPEED_BOUND_SCENES[name]
+    pb = build()
     T = pb.steps
     dist = float(np.hypot(*(np.subtract(pb.goal, pb.start))))
     lo, hi = dist / T, 50.0
@@ -158,16 +177,20 @@ def test_speed_bound_bracketing_equals_bisection_in_few_shortest_paths(mode, k, 
         mid = 0.5 * (lo + hi)
         lo, hi = (lo, mid) if T * mid >= B.shortest_length(pb, mid) else (mid, hi)
     ref = lo
+    assert ref > dist / T * (1 + 1e-6)  # the disks matter
     calls = []
     real = B.shortest_length
     monkeypatch.setattr(B, "shortest_length", lambda p, v=None: calls.append(v) or real(p, v))
     got = B.min_speed_lower_bound(pb)
     assert got == pytest.approx(ref, rel=1e-9)
     assert T * got * (1 - 1e-9) < real(pb, got * (1 - 1e-9))  # a valid bound: infeasible just below it
-    assert len(calls) <= 12
-    # the certificate's cheap version (from (v_max, L / T), at most 8 shortest paths) is a valid bound too
-    slow = pb.with_(v_max=0.9 * ref)
-    calls.clear()
-    cert = B.length_certificate(slow)
-    assert cert is not None and len(calls) <= 8 + 3
-    assert cert["v_max_needed"] <= ref * (1 + 1e-9) and cert["v_max_needed"] == pytest.approx(ref, rel=1e-6)
+    assert len(calls) <= max_calls
+    # the certificate's version (from (v_max, L / T), at most 40 shortest paths) gives the same bound
+    for frac in (0.9, 1 - 1e-4):
+        slow = pb.with_(v_max=frac * ref)
+        calls.clear()
+        cert = B.length_certificate(slow)
+        assert cert is not None and len(calls) <= max_calls + 3
+        assert cert["v_max_needed"] <= ref * (1 + 1e-9) and cert["v_max_needed"] == pytest.approx(ref, rel=1e-8)
+        msg = B.certificate_message(cert)
+        assert "needs v_max >= " in msg and f"{slow.v_max:.6g}" not in msg.split("needs")[1]

@@ -284,6 +284,21 @@ def test_slsqp_uses_the_straight_line_certificate():
     assert res.status == Status.INFEASIBLE and res.info["certificate"]["reach"] == 12.0 and res.iterations == 0
 
 
+def test_no_scaled_retry_off_the_direct_path(monkeypatch):
+    # the objective scale applies only where the solver is called on the compiled data: with SCS (problem.solve)
+    # the "scaled" retry would be the same solve again, so it is not attempted (found by the review)
+    calls = []
+
+    def always_fail(self, solver=None, options=None, **kw):
+        calls.append((solver or self.solver, kw.get("objective_scale", 1.0)))
+        return _failed(solver or self.solver)
+
+    monkeypatch.setattr(ConvexSubproblem, "solve", always_fail)
+    res = api.solve(BASE, solver="SCS")
+    assert res.status == Status.SOLVER_ERROR
+    assert all(scale == 1.0 for _, scale in calls) and "objective scaled" not in _events(res)
+
+
 def test_objective_scaling_gives_the_same_subproblem_solution():
     # objective_scale hands Clarabel the objective divided by it: the same minimiser, the duals multiplied back
     from scp_planner.guesses import initial_guess

@@ -411,6 +411,8 @@ CLI_CASES = [
     # found by the third adversarial sweep: outputs checked only after the work, empty values taken as absent
     ("--out", ["solve", "--out", ""]),
     ("--out", ["solve", "--out", "DIR"]),
+    ("--out", ["solve", "--out", "no-such-dir/"]),
+    ("--out", ["sweep", "--grid", "beta=1", "--workers", "1", "--no-progress", "--out", "no-such-dir/"]),
     ("--out", ["compare", "--out", "/nonexistent-dir/x.json"]),
     ("--out", ["min-speed", "--out", "/nonexistent-dir/x.json"]),
     ("--out", ["min-speed", "--out", ""]),
