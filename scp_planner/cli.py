@@ -120,17 +120,13 @@ def guess_from_arg(value: str, field: str, names: Sequence[str], what: str) -> A
 
 def check_output_path(flag: str, path: str, exts: Sequence[str], *, allow_stem: bool = False) -> None:
     """Before solving: ``path`` must end in one of ``exts`` (or have no extension when ``allow_stem``) and
-    its directory must exist and be writable -- a plot that cannot be written must not cost a solve first."""
+    be a writable file name (:func:`check_out_file`) -- a plot that cannot be written must not cost a solve first."""
     if not str(path).strip():
         raise ValueError(f"{flag}: empty (leave the flag out to write nothing)")
     ext = os.path.splitext(path)[1].lower()
     if ext not in exts and not (allow_stem and ext == ""):
         raise ValueError(f"{flag}: file name must end in {' or '.join(exts)}, got {path!r}")
-    d = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(d):
-        raise ValueError(f"{flag}: directory {d!r} does not exist")
-    if not os.access(d, os.W_OK):
-        raise ValueError(f"{flag}: directory {d!r} is not writable")
+    check_out_file(flag, path)
 
 
 def check_out_file(flag: str, path: str | None) -> None:
