@@ -9,7 +9,8 @@ which Newton's method (with the exact Lagrangian Hessian) finds in a few
 steps with quadratic convergence -- this removes the linear tail of SCP and
 brings stationarity to ~1e-12.  The result is accepted only if every
 multiplier is >= 0 and every inactive row stays feasible; otherwise rows
-with negative multipliers are dropped / violated rows added and it retries.
+with negative multipliers are dropped / violated rows added (at most one per
+segment and obstacle, see :func:`_violated_to_add`) and it retries.
 
 For the single-robot NLP the KKT matrix is assembled straight into LAPACK band
 storage (:class:`_BandedKKT`: unknowns ordered along the path, endpoints fixed,
@@ -49,7 +50,8 @@ MAX_TOTAL_NEWTON_STEPS = 40
 #: negative one T=400 x 1: 4 -> 10.
 DROP_FRACTION = 0.7
 #: a restart adds at most one violated keep-out row per (segment, obstacle) group, and none to a group with
-#: GROUP_CAP active rows (:func:`_violated_to_add`)
+#: GROUP_CAP active rows (:func:`_violated_to_add`; False: every violated row, the rule before commit ee6a33b,
+#: kept so that a test can compare the two)
 GROUPED_ADDS = True
 GROUP_CAP = 2
 #: a singular KKT system is solved by dense least squares only up to this size (cost is cubic: ~5 ms at 160)
