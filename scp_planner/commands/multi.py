@@ -83,8 +83,8 @@ _PLOT_FORMATS = (".png", ".svg", ".pdf")
 def _check_outputs(args: argparse.Namespace) -> tuple[str | None, str | None]:
     """``--plot`` and ``--gif`` (``--animate`` on ``solve``) checked before solving."""
     plot_path = getattr(args, "plot", None)
-    gif_flag = "--gif" if getattr(args, "gif", None) is not None else "--animate"
-    gif_path = getattr(args, "gif", None) if getattr(args, "gif", None) is not None else getattr(args, "animate", None)
+    gif = getattr(args, "gif", None)
+    gif_flag, gif_path = ("--gif", gif) if gif is not None else ("--animate", getattr(args, "animate", None))
     if plot_path is not None:
         _CLI.check_output_path("--plot", plot_path, _PLOT_FORMATS, allow_stem=True)
     if gif_path is not None:
