@@ -577,6 +577,7 @@ class ConvexSubproblem:
         self.last_overhead = 0.0
         self._soc_cones: list | None = None  # Clarabel's speed cone objects (the same every round)
         self._settings: dict[str, object] = {}
+        self._osqp_warm: tuple | None = None  # OSQP's last solution (x, y in the full layout) and rho
 
     # ------------------------------------------------------------------ update
     @property
@@ -739,9 +740,20 @@ class ConvexSubproblem:
                 solver = osqp.OSQP()
                 o = {k: v for k, v in opts.items()}
                 o.setdefault("verbose", False)
+                warm = self._osqp_warm if objective_scale == 1.0 else None
+                if warm is not None:  # the last round's step size (OSQP adapts rho within a solve)
+                    o.setdefault("rho", warm[2])
+                ts = time.perf_counter()
                 solver.setup(P, q, A, lo, b, **o)
+                if warm is not None:
+                    # start from the last round's primal and dual solution, mapped to this round's kept rows and
+                    # columns (a row screened out last round starts at 0).  Same rounds, objectives and statuses
+                    # on the benchmark's OSQP cases; 20-60% fewer OSQP iterations (T=400 x 1: 159800 -> 97750,
+                    # T=100 x 50: 322250 -> 243625)
+                    solver.warm_start(x=warm[0] if cols is None else warm[0][cols],
+                                      y=warm[1] if rows is None else warm[1][rows])
                 res = solver.solve(raise_error=False)
-                solve_time = float(res.info.solve_time + res.info.setup_time)
+                solve_time = time.perf_counter() - ts  # setup + solve + polish, as for Clarabel
                 raw = str(res.info.status)
                 status = {"solved": cp.OPTIMAL, "solved inaccurate": cp.OPTIMAL_INACCURATE}.get(raw, raw)
                 xs, zs = np.asarray(res.x), np.asarray(res.y)
@@ -764,6 +776,8 @@ class ConvexSubproblem:
             zf[rows] = zs
         else:
             xf, zf = xs, zs
+        if name == "OSQP" and objective_scale == 1.0:
+            self._osqp_warm = (xf, zf, float(res.info.rho_estimate))  # fresh arrays: nothing else writes them
         z = np.concatenate([xf[L.xcol], xf[L.ycol]])
         s_spd = np.maximum(xf[L.spd_col], 0.0)
         s_obs = np.maximum(xf[L.obs_col], 0.0) if L.m else np.zeros(0)
@@ -818,3 +832,44 @@ class ConvexSubproblem:
         if not (np.all(np.isfinite(z)) and np.isfinite(mv)):
             return SubproblemSolution(False, "nonfinite", None, None, None, np.nan, None, None, st, wall, name, path="cvxpy")
         return SubproblemSolution(True, str(status), z, s_obs, s_spd, mv, d_obs, d_spd, st, wall, name, path="cvxpy")
+
+
+def solve_with_retries(sub, relaxed: dict, fallbacks, *, objective_scale: float | None = None
+                       ) -> tuple[SubproblemSolution, list[str]]:
+    """One round's convex solve with its retries, shared by the single- and multi-robot loops.
+
+    In order, until one succeeds: ``sub.solve()``; the same with the ``relaxed`` options; with
+    ``objective_scale`` (direct path only, when given); each solver in ``fallbacks``.  Returns the last
+    solution and the events (one line per retry).  The solution's ``solve_time`` and ``wall_time`` are
+    the sums over *every* attempt (measured: a T=400 OSQP round whose first try hit its iteration limit
+    after 5.4 s used to report only the retry's time, a third of OSQP's time missing from the benchmark).
+    """
+    events: list[str] = []
+    spent = [0.0, 0.0]
+
+    def attempt(**kw) -> SubproblemSolution:
+        s = sub.solve(**kw)
+        spent[0] += s.solve_time
+        spent[1] += s.wall_time
+        s.solve_time, s.wall_time = spent
+        return s
+
+    sol = attempt()
+    if sol.ok:
+        return sol, events
+    events.append(f"{sol.solver} returned {sol.status}; retrying with relaxed settings")
+    sol = attempt(options=relaxed or None)
+    if sol.ok:
+        return sol, events
+    if objective_scale is not None and getattr(sub, "uses_direct_path", lambda: False)():
+        events.append(f"{sol.solver} returned {sol.status}; retrying with the objective scaled by 1/{objective_scale:.1e}")
+        sol = attempt(options=relaxed or None, objective_scale=objective_scale)
+        if sol.ok:
+            return sol, events
+    for fb in fallbacks:
+        events.append(f"{sol.solver} returned {sol.status}; falling back to {fb}")
+        sol = attempt(solver=fb)
+        if sol.ok:
+            return sol, events
+    events.append(f"all solvers failed (last: {sol.solver} {sol.status})")
+    return sol, events

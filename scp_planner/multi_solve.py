@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
-from .convex import installed_solvers
+from .convex import installed_solvers, solve_with_retries
 from .guesses import guess_values, sine_guess, straight_guess
 from .kkt import certify, estimate_multipliers
 from .multi import MultiProblem
@@ -231,20 +231,10 @@ def _solve_multi_scp_once(problem: MultiProblem, guess: Any, S: SCPSettings, *, 
     it = 0
     phi = merit(z, w)
 
+    relaxed = {"max_iter": 1000, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8} if sub.solver == "CLARABEL" else {}
+
     def subsolve() -> tuple[Any, list[str]]:
-        events: list[str] = []
-        sol = sub.solve()
-        if sol.ok:
-            return sol, events
-        events.append(f"{sol.solver} returned {sol.status}; retrying relaxed")
-        sol = sub.solve(options={"max_iter": 1000, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8}
-                        if sub.solver == "CLARABEL" else None)
-        for fb in fallbacks:
-            if sol.ok:
-                break
-            events.append(f"{sol.solver} returned {sol.status}; falling back to {fb}")
-            sol = sub.solve(solver=fb)
-        return sol, events
+        return solve_with_retries(sub, relaxed, fallbacks)
 
     def try_polish(act: np.ndarray, mu_sub: np.ndarray, events: list[str]):
         # the single-robot polish step, on the stacked NLP (its own duplicate-row filter first)

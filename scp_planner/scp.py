@@ -53,7 +53,7 @@ from typing import Any
 import numpy as np
 
 from .bounds import certificate_message, solver_certificate, straight_line_certificate
-from .convex import QP_ONLY_SOLVERS, ConvexSubproblem, SubproblemSolution, installed_solvers
+from .convex import QP_ONLY_SOLVERS, ConvexSubproblem, SubproblemSolution, installed_solvers, solve_with_retries
 from .curvature import keepout_curvature
 from .finalize import finalize
 from .guesses import initial_guess, shortest_path_guess
@@ -398,33 +398,15 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
     cvx_solve_time = cvx_wall_time = 0.0
     it = 0
 
+    relaxed = {"CLARABEL": {"max_iter": 1000, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8},
+               "OSQP": {"max_iter": max(50000, int((solver_options or {}).get("max_iter", 0) or 0)),
+                        "eps_abs": 1e-6, "eps_rel": 1e-6}}.get(sub.solver, {})
+
     def subsolve() -> tuple[SubproblemSolution, list[str]]:
-        events: list[str] = []
-        sol = sub.solve()
-        if sol.ok:
-            return sol, events
-        events.append(f"{sol.solver} returned {sol.status}; retrying with relaxed settings")
-        relaxed = {"CLARABEL": {"max_iter": 1000, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8},
-                   "OSQP": {"max_iter": max(50000, int((solver_options or {}).get("max_iter", 0) or 0)),
-                            "eps_abs": 1e-6, "eps_rel": 1e-6}}.get(sub.solver, {})
-        sol = sub.solve(options=relaxed)
-        if sol.ok:
-            return sol, events
-        if sub.uses_direct_path() and w > gscale:
-            # a penalty weight far above the cost scale (measured: 3e8 on a T = 4 wall of 500 small disks)
-            # can make Clarabel misjudge the subproblem as dual infeasible; the same objective divided by the
-            # weight is the same problem, well scaled -- and far cheaper than re-posing it for SCS each round
-            events.append(f"{sol.solver} returned {sol.status}; retrying with the objective scaled by 1/{w / gscale:.1e}")
-            sol = sub.solve(options=relaxed, objective_scale=w / gscale)
-            if sol.ok:
-                return sol, events
-        for fb in fallbacks:
-            events.append(f"{sol.solver} returned {sol.status}; falling back to {fb}")
-            sol = sub.solve(solver=fb)
-            if sol.ok:
-                return sol, events
-        events.append(f"all solvers failed (last: {sol.solver} {sol.status})")
-        return sol, events
+        # a penalty weight far above the cost scale (measured: 3e8 on a T = 4 wall of 500 small disks)
+        # can make Clarabel misjudge the subproblem as dual infeasible; the same objective divided by the
+        # weight is the same problem, well scaled -- and far cheaper than re-posing it for SCS each round
+        return solve_with_retries(sub, relaxed, fallbacks, objective_scale=w / gscale if w > gscale else None)
 
     phi = merit(z, w)
     # not in continuous mode: there the closest point moves with z and the fixed-point curvature

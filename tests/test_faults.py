@@ -73,6 +73,28 @@ def test_first_attempt_fails_then_relaxed_retry_recovers(monkeypatch):
     assert abs(res.objective - ref.objective) <= 1e-6 * abs(ref.objective)
 
 
+def test_failed_attempts_count_in_the_round_and_solver_times(monkeypatch):
+    """A failed attempt's solver time is spent time: the round's times are the sums over its attempts."""
+    original = ConvexSubproblem.solve
+
+    def slow_failure_first(self, solver=None, options=None, **kw):
+        if options is None and solver is None:
+            out = _failed(self.solver)
+            out.solve_time, out.wall_time = 0.25, 0.5  # what a first try that hit its iteration limit cost
+            return out
+        return original(self, solver=solver, options=options, **kw)
+
+    monkeypatch.setattr(ConvexSubproblem, "solve", slow_failure_first)
+    res = api.solve(BASE)
+    assert res.status == Status.CONVERGED
+    rounds = [h for h in res.history if "subproblem_solve_time_s" in h]
+    assert rounds and all(h["subproblem_solve_time_s"] >= 0.25 for h in rounds)
+    assert all(h["subproblem_wall_time_s"] >= 0.5 for h in rounds)
+    total = sum(h["subproblem_solve_time_s"] for h in rounds)
+    assert res.info["solver_time_s"] == pytest.approx(total, rel=1e-12)
+    assert res.info["solver_time_s"] >= 0.25 * len(rounds)
+
+
 def test_primary_solver_dead_fallback_recovers(monkeypatch):
     original = ConvexSubproblem.solve
 

@@ -196,3 +196,28 @@ def test_obstacle_free_long_horizon_converges_to_the_analytic_optimum():
     assert res.objective == pytest.approx(200.0 / T, rel=1e-9)
     assert res.iterations <= 3
     assert any("Newton polish" in (h.get("event") or "") for h in res.history)
+
+
+def test_osqp_warm_start_across_rounds_changes_no_round_solution():
+    """OSQP starts each round from the last round's solution (mapped to the round's kept rows); the
+    solution must be the cold solve's, also when the screened rows change between rounds."""
+    from scp_planner.convex import ConvexSubproblem
+
+    p = scenario("two-obstacles", "tables2-5", steps=20)
+    nlp = NLP(p)
+    s = np.linspace(0.0, 1.0, nlp.N)
+    z1 = np.concatenate([10 * s, 10 * s])  # the straight line through both disks
+    z2 = z1 + 0.6 * np.concatenate([np.sin(np.pi * s), -np.sin(np.pi * s)])
+    warm = ConvexSubproblem(nlp, solver="OSQP")
+    warm.update(z1, 3.0, 100.0)
+    first = warm.solve()
+    kept1 = warm.data.keep.copy()
+    warm.update(z2, 0.4, 100.0)
+    assert warm._osqp_warm is not None and not np.array_equal(kept1, warm.data.keep)
+    second = warm.solve()
+    cold = ConvexSubproblem(nlp, solver="OSQP")
+    cold.update(z2, 0.4, 100.0)
+    ref = cold.solve()
+    assert first.ok and second.ok and ref.ok
+    assert np.max(np.abs(second.z - ref.z)) <= 1e-5
+    assert abs(second.model_value - ref.model_value) <= 1e-6 * (1 + abs(ref.model_value))
