@@ -26,7 +26,18 @@ from typing import Any
 
 import numpy as np
 
-from .problem import Collision, Obstacle, Problem, _collision_from_dict, _key, _number, _obstacle_from_dict, _point
+from .problem import (
+    Collision,
+    Obstacle,
+    Problem,
+    _collision_from_dict,
+    _key,
+    _number,
+    _obstacle_from_dict,
+    _point,
+    parse_json_text,
+    read_json_file,
+)
 
 MAX_ROBOTS = 64
 _MULTI_KEYS = {"robots", "separation", "steps", "beta", "v_max", "obstacles", "collision"}
@@ -222,22 +233,13 @@ class MultiProblem:
 
     @classmethod
     def from_json(cls, text: str) -> MultiProblem:
-        try:
-            d = json.loads(text)
-        except (json.JSONDecodeError, TypeError) as exc:
-            raise ValueError(f"problem: malformed JSON ({exc})") from None
-        return cls.from_dict(d)
+        """Parse JSON text; malformed JSON raises ``ValueError`` (the same checks as :meth:`Problem.from_json`)."""
+        return cls.from_dict(parse_json_text(text))
 
     @classmethod
     def load(cls, path: str) -> MultiProblem:
-        try:
-            with open(path, encoding="utf-8") as fh:
-                text = fh.read()
-        except OSError as exc:
-            raise ValueError(f"problem: cannot read {path!r} ({exc.strerror})") from None
-        except UnicodeDecodeError:
-            raise ValueError(f"problem: {path!r} is not UTF-8 text") from None
-        return cls.from_json(text)
+        """Read a multi-robot problem JSON file; unreadable or invalid files raise ``ValueError``."""
+        return cls.from_json(read_json_file(path))
 
 
 def _robot_from_dict(r: Any, name: str) -> Robot:

@@ -29,6 +29,7 @@ from .multi_nlp import MultiNLP
 from .multi_result import MultiResult, finalize_multi
 from .result import Status
 from .scp import SCPSettings, _rank, _try_polish, _worth_a_fallback, straight_line_certificate
+from .slsqp import _MODE4_NOTE, _MODE_STATUS
 
 MULTI_METHODS = ("scp", "slsqp", "independent")
 MULTI_GUESSES = ("sine", "straight", "independent")
@@ -383,12 +384,15 @@ def solve_multi_slsqp(
                                   elapsed=time.perf_counter() - t0, history=[], feas_tol=feas_tol,
                                   kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP"})
     mode = int(res.status)
-    raw = {0: Status.CONVERGED, 4: Status.INFEASIBLE, 8: Status.NOT_CONVERGED, 9: Status.ITERATION_LIMIT}.get(
-        mode, Status.SOLVER_ERROR)
+    # mode 4 ("inequality constraints incompatible") is the linearized subproblem at one iterate: a local
+    # failure, not a proof (found by the fourth adversarial sweep: a feasible 3-robot scene was reported
+    # infeasible), as for one robot (slsqp._MODE_STATUS)
+    raw = _MODE_STATUS.get(mode, Status.SOLVER_ERROR)
+    note = _MODE4_NOTE if mode == 4 else ""
     z = np.asarray(res.x, dtype=float)
     if not np.all(np.isfinite(z)):
         raw, z = Status.SOLVER_ERROR, z0
-    return finalize_multi(problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {res.message}",
+    return finalize_multi(problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {res.message}{note}",
                           iterations=int(getattr(res, "nit", 0)), elapsed=time.perf_counter() - t0, history=[],
                           feas_tol=feas_tol, kkt_tol=kkt_tol,
                           info={"solver": "scipy-SLSQP", "scipy_status": mode, "nfev": int(getattr(res, "nfev", 0))})

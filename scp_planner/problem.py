@@ -321,36 +321,46 @@ class Problem:
     @classmethod
     def from_json(cls, text: str) -> Problem:
         """Parse JSON text; malformed JSON raises ``ValueError``."""
-        if isinstance(text, (bytes, bytearray)):
-            try:
-                text = bytes(text).decode("utf-8")
-            except UnicodeDecodeError:
-                raise ValueError("problem: JSON text is not UTF-8") from None
-        if not isinstance(text, str):
-            raise ValueError(f"problem: expected JSON text, got {type(text).__name__}")
-        if not text.strip():
-            raise ValueError("problem: empty JSON text")
-        try:
-            d = json.loads(text)
-        except RecursionError:
-            raise ValueError("problem: malformed JSON (nested too deeply)") from None
-        except ValueError as exc:  # JSONDecodeError, and too many digits in an integer literal
-            raise ValueError(f"problem: malformed JSON ({_cut(str(exc), 120)})") from None
-        return cls.from_dict(d)
+        return cls.from_dict(parse_json_text(text))
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> Problem:
         """Read a problem JSON file; unreadable or invalid files raise ``ValueError``."""
-        if not isinstance(path, (str, os.PathLike)) or not str(path):
-            raise ValueError(f"problem: expected a file path, got {_short(path)}")
+        return cls.from_json(read_json_file(path))
+
+
+def parse_json_text(text: str | bytes) -> Any:
+    """JSON text (or UTF-8 bytes) to Python objects; anything malformed -- not text, not UTF-8, empty,
+    nested too deeply, an integer literal over Python's digit limit -- raises a ``problem:`` ``ValueError``
+    (shared by :class:`Problem` and the multi-robot problem)."""
+    if isinstance(text, (bytes, bytearray)):
         try:
-            with open(path, encoding="utf-8") as fh:
-                text = fh.read()
-        except OSError as exc:
-            raise ValueError(f"problem: cannot read {_short(str(path))} ({exc.strerror or exc})") from None
+            text = bytes(text).decode("utf-8")
         except UnicodeDecodeError:
-            raise ValueError(f"problem: {_short(str(path))} is not UTF-8 text") from None
-        return cls.from_json(text)
+            raise ValueError("problem: JSON text is not UTF-8") from None
+    if not isinstance(text, str):
+        raise ValueError(f"problem: expected JSON text, got {type(text).__name__}")
+    if not text.strip():
+        raise ValueError("problem: empty JSON text")
+    try:
+        return json.loads(text)
+    except RecursionError:
+        raise ValueError("problem: malformed JSON (nested too deeply)") from None
+    except ValueError as exc:  # JSONDecodeError, and too many digits in an integer literal
+        raise ValueError(f"problem: malformed JSON ({_cut(str(exc), 120)})") from None
+
+
+def read_json_file(path: str | os.PathLike) -> str:
+    """A problem file's text; a bad path, an unreadable file or one that is not UTF-8 raises ``ValueError``."""
+    if not isinstance(path, (str, os.PathLike)) or not str(path):
+        raise ValueError(f"problem: expected a file path, got {_short(path)}")
+    try:
+        with open(path, encoding="utf-8") as fh:
+            return fh.read()
+    except OSError as exc:
+        raise ValueError(f"problem: cannot read {_short(str(path))} ({exc.strerror or exc})") from None
+    except UnicodeDecodeError:
+        raise ValueError(f"problem: {_short(str(path))} is not UTF-8 text") from None
 
 
 def _obstacle_from_dict(o: Any, name: str) -> Obstacle:

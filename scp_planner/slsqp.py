@@ -22,6 +22,8 @@ _MODE_STATUS = {
     8: Status.NOT_CONVERGED,  # positive directional derivative in line search
     9: Status.ITERATION_LIMIT,
 }
+#: the message suffix of mode 4
+_MODE4_NOTE = " (a local failure of the linearized subproblem, not a proof of infeasibility)"
 
 
 def solve_slsqp(
@@ -113,7 +115,7 @@ def solve_slsqp(
     except (TypeError, ValueError, AttributeError):
         mode = -1
     raw = _MODE_STATUS.get(mode, Status.SOLVER_ERROR)
-    note = " (a local failure of the linearized subproblem, not a proof of infeasibility)" if mode == 4 else ""
+    note = _MODE4_NOTE if mode == 4 else ""
     try:
         z = np.asarray(res.x, dtype=float).reshape(z0.shape)
     except (TypeError, ValueError, AttributeError):

@@ -301,6 +301,20 @@ def test_slsqp_mode_4_is_not_called_infeasible(monkeypatch):
     assert res.status == Status.NOT_CONVERGED and "not a proof" in res.message
 
 
+def test_multi_robot_slsqp_mode_4_is_not_called_infeasible(monkeypatch):
+    """The same for the stacked multi-robot SLSQP (found by the fourth adversarial sweep: a feasible 3-robot
+    scene was reported 'infeasible -- SLSQP: Inequality constraints incompatible')."""
+    from scp_planner.multi import MultiProblem, Robot
+    from scp_planner.multi_solve import solve_multi
+
+    mp = MultiProblem(robots=(Robot((0, 0), (10, 10)), Robot((10, 0), (0, 10))), steps=10, separation=1.0,
+                      v_max=3.0, obstacles=())
+    monkeypatch.setattr("scp_planner.multi_solve.minimize", lambda fun, z0, *a, **k: _FakeResult(
+        z0, status=4, success=False, message="Inequality constraints incompatible"))
+    res = solve_multi(mp, method="slsqp")
+    assert res.status == Status.NOT_CONVERGED and "not a proof" in res.message
+
+
 def test_slsqp_uses_the_straight_line_certificate():
     res = api.solve(scenarios.scenario(steps=4, v_max=3.0), method="slsqp")
     assert res.status == Status.INFEASIBLE and res.info["certificate"]["reach"] == 12.0 and res.iterations == 0

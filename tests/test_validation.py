@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 
 from scp_planner import api, cli, scenarios
+from scp_planner.multi import MultiProblem
 from scp_planner.problem import Collision, Obstacle, Problem
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -199,6 +200,30 @@ def test_from_json_rejects(field, text):
 def test_from_json_rejects_non_text(value):
     with pytest.raises(ValueError, match="^problem: "):
         Problem.from_json(value)
+
+
+BAD_JSON_TEXT = ["[" * 100_000 + "]" * 100_000, b'{"robots": \xff}', '{"robots": [], "steps": ' + "1" * 5000 + "}", "",
+                 "  ", 5, None]
+
+
+@pytest.mark.parametrize("cls", [Problem, MultiProblem])
+@pytest.mark.parametrize("text", BAD_JSON_TEXT, ids=[f"text{i}" for i in range(len(BAD_JSON_TEXT))])
+def test_both_problem_types_reject_malformed_json_with_one_line(cls, text):
+    # found by the fourth adversarial sweep: MultiProblem.from_json raised RecursionError, UnicodeDecodeError
+    # and an unprefixed int-digits ValueError where Problem.from_json gave "problem: ..." messages
+    with pytest.raises(ValueError) as e:
+        cls.from_json(text)
+    msg = str(e.value)
+    assert msg.startswith("problem: ") and "\n" not in msg and len(msg) < 300, msg
+
+
+@pytest.mark.parametrize("cls", [Problem, MultiProblem])
+def test_both_problem_types_reject_unreadable_files(cls, tmp_path):
+    (tmp_path / "bin.json").write_bytes(b"\xff\xfe\x00")
+    (tmp_path / "deep.json").write_text("[" * 100_000 + "]" * 100_000)
+    for path in (tmp_path / "missing.json", tmp_path, tmp_path / "bin.json", tmp_path / "deep.json", 3, ""):
+        with pytest.raises(ValueError, match="^problem: "):
+            cls.load(path)
 
 
 @pytest.mark.parametrize("value", [[], "x", 3, None, {1: 2}])
