@@ -268,12 +268,18 @@ def global_solve(
                     nxt = c["pending"][0]
                     level.append({**nxt, "pending": c["pending"][1:]})
 
+    if best is None or best.status != Status.CONVERGED:
+        # no class certified a point: the plain solve is a candidate too, so that the search is never worse
+        # than solve() -- its default guess gets the whole restart chain (shortest path, straight line,
+        # sampled relaxation), which the class guesses, passed as arrays, do not (found by the fourth
+        # adversarial sweep: a continuous-mode T = 2 scene the plain solve certifies, every class infeasible)
+        from .api import solve
+
+        ts = time.perf_counter()
+        res = solve(problem, method=method, **options)
+        consider({"source": "plain solve (default guess and restarts)", "guess_label": None, "class_length": None,
+                  "class_lower_bound": None}, res, "no class certified a point", time.perf_counter() - ts)
     elapsed = time.perf_counter() - t0
-    if best is None:  # every class pruned as infeasible: the shortest one proves it
-        cert = infeasibility_certificate(problem)
-        if cert is not None:  # pragma: no cover - caught above
-            return _certificate_result(problem, method, cert, elapsed)
-        best = _solve_one(problem, method, straight_guess(problem), options)
     LB = lb["lower_bound"]
     J = best.objective
     gap = (J - LB) / max(abs(J), 1e-300) if best.status == Status.CONVERGED else None

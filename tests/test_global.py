@@ -120,3 +120,15 @@ def test_moving_obstacle_label_uses_relative_motion():
     assert trajectory_label(pb, P) == "L"
     assert trajectory_label(pb.with_(obstacles=(Obstacle((5, 3), 0.5),)), P) == "R"
     assert trajectory_label(pb.with_(obstacles=(Obstacle((5, -3), 0.5),)), P) == "L"
+
+
+def test_search_is_never_worse_than_the_plain_solve_when_no_class_converges():
+    # found by the fourth adversarial sweep: every class guess (passed as an array, so without the restart
+    # chain) ends locally infeasible, while the plain solve certifies a point through its restarts
+    p = api.Problem.from_dict({"start": [0, 0], "goal": [5.867327211077113, 9.927771651286616], "steps": 2, "beta": 0.1, "v_max": 7.096635284183932, "obstacles": [{"center": [5.024065997450934, 7.054466408000204], "radius": 0.802153616947489}, {"center": [2.160967232561828, 5.378917752779639], "radius": 0.8604997004352004}, {"center": [3.443177149933156, 3.647455607311389], "radius": 1.220937991120006}, {"center": [4.780560671973959, 5.834325851196456], "radius": 1.7702173871328526}], "collision": {"mode": "continuous", "points_per_segment": 0, "margin": 0.0}})
+    plain = api.solve(p)
+    res = api.solve(p, global_search=True)
+    assert plain.status.value == "converged"
+    assert res.status.value == "converged" and res.objective <= plain.objective * (1 + 1e-9)
+    assert res.kkt.primal_feasibility <= 1e-9
+    assert any(r["source"].startswith("plain solve") for r in res.info["classes"])
