@@ -222,7 +222,9 @@ def solve_scp(
         step over an overlap, and there is none among moving disks only.
         In ``'continuous'`` mode a run still uncertified after that restarts once more from the
         solution of the sampled relaxation (:data:`SAMPLED_START_POINTS` points per segment;
-        ``info['sampled_start']``).  Arrays given as ``guess`` are used as they are.
+        ``info['sampled_start']``).  Last, on small problems (:data:`RANDOM_START_MAX_SIZE`), up to
+        :data:`RANDOM_STARTS` seeded perturbations of the straight line (``info['random_starts']``;
+        the same guesses every run).  Arrays given as ``guess`` are used as they are.
     """
     if settings is None:
         settings = SCPSettings(
@@ -231,6 +233,16 @@ def solve_scp(
             second_order=second_order,
         )
     kwargs = dict(solver=solver, solver_options=solver_options, store_iterates=store_iterates)
+    res = _solve_with_restarts(problem, guess, settings, kwargs, fallback)
+    if verbose:
+        print(format_history(res.history))
+        print(res.message)
+    return res
+
+
+def _solve_with_restarts(problem: Problem, guess: Any, settings: SCPSettings, kwargs: dict, fallback: bool,
+                         random_starts: bool = True) -> Result:
+    """The run from ``guess`` and, with ``fallback``, the restart chain (see :func:`solve_scp`)."""
     res = _solve_scp(problem, guess, settings, **kwargs)
     named = guess is None or (isinstance(guess, str) and guess != "shortest")  # 'shortest' is the fallback's own start
     first_guess = "sine" if guess is None else guess
@@ -240,9 +252,8 @@ def solve_scp(
         res = _with_straight_start(problem, res, settings, kwargs)
     if fallback and named and problem.collision.mode == "continuous" and _worth_a_fallback(res):
         res = _with_sampled_start(problem, res, settings, kwargs)
-    if verbose:
-        print(format_history(res.history))
-        print(res.message)
+    if fallback and named and random_starts and _worth_a_fallback(res) and _random_starts_affordable(problem):
+        res = _with_random_starts(problem, res, settings, kwargs)
     return res
 
 
@@ -262,7 +273,7 @@ def _with_fallback(problem: Problem, first: Result, first_guess: str, settings: 
 
 
 #: the notes of the restarts (in the order they run), carried to a later restart's result when it is returned
-_RESTART_NOTES = ("fallback", "straight_start", "sampled_start")
+_RESTART_NOTES = ("fallback", "straight_start", "sampled_start", "random_starts")
 
 
 def _better_of(first: Result, second: Result, key: str, note: dict, why: str, extra_time: float = 0.0) -> Result:
@@ -318,7 +329,8 @@ def _with_sampled_start(problem: Problem, first: Result, settings: SCPSettings, 
 
     t0 = time.perf_counter()
     relaxed = replace(problem, collision=Collision("sampled", SAMPLED_START_POINTS, problem.collision.margin))
-    start = solve_scp(relaxed, guess="sine", settings=settings, **kwargs)
+    # its own restart chain, but no random starts: those run once, on the problem itself
+    start = _solve_with_restarts(relaxed, "sine", settings, kwargs, True, random_starts=False)
     note = {"relaxation": f"sampled, {SAMPLED_START_POINTS} points per segment", "relaxation_status": start.status.value,
             "first_status": first.status.value, "first_message": first.message}
     if start.status != Status.CONVERGED:
@@ -332,6 +344,56 @@ def _with_sampled_start(problem: Problem, first: Result, settings: SCPSettings, 
     return _better_of(first, second, "sampled_start", note,
                       f"from the solution of the sampled relaxation: {before} ended {first.status.value}",
                       extra_time=start.solve_time)
+
+
+#: seeded random starts tried, in order, when every other start ended uncertified (the first that converges wins)
+RANDOM_STARTS = 4
+#: ... only on problems with at most this many steps x obstacles (each start is a whole SCP run)
+RANDOM_START_MAX_SIZE = 500
+#: the random starts' waypoint perturbation, as a fraction of max(|goal - start|, largest radius)
+RANDOM_START_SPREAD = 0.25
+
+
+def _random_starts_affordable(problem: Problem) -> bool:
+    return problem.steps * max(1, len(problem.obstacles)) <= RANDOM_START_MAX_SIZE and problem.steps >= 2
+
+
+def random_start_guess(problem: Problem, seed: int) -> np.ndarray:
+    """The straight line with every interior waypoint moved by a normal perturbation of standard deviation
+    ``RANDOM_START_SPREAD * max(|goal - start|, largest radius)`` (seeded: the same guess every run)."""
+    from .guesses import straight_guess
+
+    G = straight_guess(problem)
+    dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
+    spread = RANDOM_START_SPREAD * max([dist] + [o.radius for o in problem.obstacles])
+    G[1:-1] += np.random.default_rng(seed).normal(0.0, spread, G[1:-1].shape)
+    return G
+
+
+def _with_random_starts(problem: Problem, first: Result, settings: SCPSettings, kwargs: dict) -> Result:
+    """Still uncertified after every other start (a small problem, :data:`RANDOM_START_MAX_SIZE`): up to
+    :data:`RANDOM_STARTS` runs from seeded perturbations of the straight line (:func:`random_start_guess`),
+    stopping at the first that converges; the better result, with ``info['random_starts']``.
+
+    Measured (fourth adversarial sweep, moving disks, T <= 20): of 30 scenes SCP left uncertified, 3 were
+    feasible; the first four random starts found a certified point on all 3 (seeds 1, 0 and 3), and the 30
+    solves took 7.3 s instead of 4.1 s.  (The sampled relaxation's own solve gets no random starts.)"""
+    t0 = time.perf_counter()
+    tried, best = [], first
+    extra = 0.0
+    for seed in range(RANDOM_STARTS):
+        res = _solve_scp(problem, random_start_guess(problem, seed), settings, **kwargs)
+        tried.append({"seed": seed, "status": res.status.value, "iterations": res.iterations})
+        if res.status == Status.CONVERGED:
+            note = {"tried": tried, "first_status": first.status.value, "first_message": first.message,
+                    "status": res.status.value, "time_s": time.perf_counter() - t0}
+            before = "the earlier starts" if any(k in first.info for k in _RESTART_NOTES) else "the first run"
+            return _better_of(first, res, "random_starts", note,
+                              f"from seeded random start {seed}, a perturbed straight line: {before} ended {first.status.value}", extra_time=extra)
+        extra += res.solve_time
+    best.info["random_starts"] = {"tried": tried, "status": "none converged", "time_s": time.perf_counter() - t0}
+    best.solve_time += extra
+    return best
 
 
 def _worth_a_fallback(res: Result) -> bool:

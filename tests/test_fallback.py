@@ -138,3 +138,50 @@ def test_straight_line_start_after_the_shortest_path_fallback(d):
     assert a["feasible"] and a["kkt_ok"] and not a["false_success"]
     ref = solve_slsqp(pb, guess=res.trajectory)
     assert ref.objective >= res.objective - 1e-6 * (1 + abs(res.objective))
+
+
+# found by the fourth adversarial sweep: two moving disks' scene (continuous mode, T = 2) that the sine, the
+# shortest path, the straight line and the sampled relaxation all leave locally infeasible; it is feasible
+MOVING_T2 = {"start": [0.0, 0.0], "goal": [8.814587582068519, -6.3009248175679655], "steps": 2, "beta": 0.1,
+             "v_max": 7.053778909750466, "collision": {"mode": "continuous", "points_per_segment": 0, "margin": 0.1},
+             "obstacles": [
+                 {"center": [5.3832308123179375, -3.3491809734870768], "radius": 0.3745629511363137,
+                  "velocity": [-0.7402095374937365, 1.2537073277763058]},
+                 {"center": [2.1502437074552563, -3.809543445996317], "radius": 0.6395779916042894,
+                  "velocity": [-0.43798807560230063, -0.20689292471224427]},
+                 {"center": [3.9594492451073635, -1.6681951350565662], "radius": 0.684638183374772,
+                  "velocity": [-0.06463918515716598, -0.027329919259176834]},
+                 {"center": [3.34714150125132, -3.9183545907257717], "radius": 2.052401443030547,
+                  "velocity": [-0.149171279637665, 0.07184893040224091]}]}
+
+
+def test_seeded_random_starts_after_every_other_start():
+    from independent import assert_feasible_independently
+
+    p = Problem.from_dict(MOVING_T2)
+    res = api.solve(p)
+    assert res.status.value == "converged", res.message
+    assert_feasible_independently(res)
+    note = res.info["random_starts"]
+    assert note["first_status"] == "infeasible" and note["tried"][-1]["status"] == "converged"
+    assert "random start" in res.message
+    for key in ("straight_start", "sampled_start"):  # the chain ran first (no static disk: no shortest path)
+        assert key in res.info
+    again = api.solve(p)  # seeded: the same answer
+    assert again.objective == res.objective and np.array_equal(again.trajectory, res.trajectory)
+
+
+def test_random_starts_only_for_named_guesses_small_problems_and_with_fallback():
+    from scp_planner import scp
+
+    p = Problem.from_dict(MOVING_T2)
+    assert "random_starts" not in api.solve(p, fallback=False).info
+    from scp_planner.guesses import straight_guess
+
+    arr = api.solve(p, guess=straight_guess(p))  # an array is used as it is: no restarts of any kind
+    assert arr.status.value != "converged" and not any(k in arr.info for k in ("fallback", "random_starts"))
+    G = scp.random_start_guess(p, 0)
+    assert np.array_equal(G[0], p.start) and np.array_equal(G[-1], p.goal)
+    assert np.array_equal(G, scp.random_start_guess(p, 0)) and not np.array_equal(G, scp.random_start_guess(p, 1))
+    big = Problem.from_dict({**MOVING_T2, "steps": scp.RANDOM_START_MAX_SIZE // 4 + 1})
+    assert not scp._random_starts_affordable(big) and scp._random_starts_affordable(p)
