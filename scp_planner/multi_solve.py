@@ -28,7 +28,16 @@ from .multi_convex import MultiSubproblem
 from .multi_nlp import MultiNLP
 from .multi_result import MultiResult, finalize_multi
 from .result import Status
-from .scp import SCPSettings, _rank, _try_polish, _worth_a_fallback, straight_line_certificate
+from .scp import (
+    RANDOM_START_MAX_SIZE,
+    RANDOM_STARTS,
+    SCPSettings,
+    _rank,
+    _try_polish,
+    _worth_a_fallback,
+    random_start_guess,
+    straight_line_certificate,
+)
 from .slsqp import _MODE4_NOTE, _MODE_STATUS
 
 MULTI_METHODS = ("scp", "slsqp", "independent")
@@ -135,7 +144,9 @@ def solve_multi_scp(
     then the straight lines -- until one is certified, and return the best result
     (``info['fallback']`` lists the runs; each run's time is counted).  Measured by an adversarial sweep:
     7 of 109 and 2 of 136 random scenes ended uncertified from the sine while SLSQP or the independent
-    plan found a feasible point; with the restarts a fresh 139-scene seed leaves 1.
+    plan found a feasible point; with the restarts a fresh 139-scene seed leaves 1.  Still uncertified after
+    those, a small problem (:func:`_multi_random_starts_affordable`) tries up to ``scp.RANDOM_STARTS`` seeded
+    perturbations of the straight lines (``'random start k'`` in the runs).
     """
     from .validation import boolean
 
@@ -161,6 +172,23 @@ def solve_multi_scp(
             best, chosen = nxt, g
         if best.status == Status.CONVERGED:
             break
+    if best.status != Status.CONVERGED and _worth_a_fallback(best) and _multi_random_starts_affordable(problem):
+        # as for one robot (scp.RANDOM_STARTS): seeded perturbations of every robot's straight line (found by
+        # the fourth adversarial sweep: 2 of 320 random scenes ended locally infeasible after the named
+        # restarts; both are feasible, and the first random start certified a point on each)
+        probs = problem.robot_problems()
+        for seed in range(RANDOM_STARTS):
+            name = f"random start {seed}"
+            G = np.array([random_start_guess(p, seed * len(probs) + r) for r, p in enumerate(probs)])
+            t0 = time.perf_counter()
+            nxt = _solve_multi_scp_once(problem, G, S, **run)
+            total += max(nxt.solve_time, time.perf_counter() - t0)
+            runs.append({"guess": name, "status": nxt.status.value, "objective": nxt.objective,
+                         "iterations": nxt.iterations, "message": nxt.message})
+            if _rank(nxt) < _rank(best):
+                best, chosen = nxt, name
+            if best.status == Status.CONVERGED:
+                break
     if best is not res:
         best.message = (f"{best.message} (from the {chosen} guess: the {guess} guess ended {res.status.value} "
                         f"after {res.iterations} rounds)")
@@ -191,8 +219,16 @@ def check_multi_scp_size(problem: MultiProblem, nlp: MultiNLP | None = None) -> 
             "points, or method='independent'")
 
 
-#: the restarts of an uncertified multi-robot SCP run, in order (see :func:`solve_multi_scp`)
+#: the restarts of an uncertified multi-robot SCP run, in order (see :func:`solve_multi_scp`), then up to
+#: ``scp.RANDOM_STARTS`` seeded random starts on small problems (:func:`_multi_random_starts_affordable`)
 MULTI_RESTARTS = ("independent", "straight")
+
+
+def _multi_random_starts_affordable(problem: MultiProblem) -> bool:
+    """Random starts only where a run is cheap: robots x steps x (obstacles + other robots) within the
+    single-robot rule's ``RANDOM_START_MAX_SIZE`` (each start is a whole SCP run with its own compile)."""
+    R, T = problem.n_robots, problem.steps
+    return T >= 2 and R * T * max(1, len(problem.obstacles) + R - 1) <= RANDOM_START_MAX_SIZE
 
 
 def _solve_multi_scp_once(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: str,

@@ -395,6 +395,31 @@ def test_multi_scp_restarts_from_the_independent_plan(text):
         _solve(mp, fallback="yes")
 
 
+#: found by the fourth adversarial sweep: locally infeasible from the sine, the independent plans and the
+#: straight lines, but feasible (a moving disk, continuous mode)
+_STUCK_AFTER_NAMED = '{"robots": [{"start": [2.0324980368778784, -3.8227049750865163], "goal": [-1.2803588028306563, 4.894640232272401], "v_max": 2.8827643482377283}, {"start": [5.169794430264698, 1.2749959368972577], "goal": [-5.435530711574312, -0.5968481655937475]}, {"start": [-1.741160523360115, -4.099738451931302], "goal": [1.8136775424556921, 2.6474396334990513]}], "separation": 0.44124895071801506, "steps": 4, "beta": 0.0, "v_max": 3.16383055898183, "obstacles": [{"center": [0.673194339416043, 0.7328576968785878], "radius": 0.5601033175276646, "velocity": [0.0, 0.0]}, {"center": [1.7909186613535666, 0.24623956021046722], "radius": 0.9685924703115485, "velocity": [0.2125243808208417, 0.11088147745377883]}], "collision": {"mode": "continuous", "points_per_segment": 0, "margin": 0.1}}'
+
+
+def test_multi_scp_random_starts_after_the_named_restarts():
+    import json as _json
+
+    from scp_planner.multi import MultiProblem
+    from scp_planner.multi_solve import MULTI_RESTARTS, _multi_random_starts_affordable
+    from scp_planner.multi_solve import solve_multi as _solve
+
+    mp = MultiProblem.from_dict(_json.loads(_STUCK_AFTER_NAMED))
+    res = _solve(mp)
+    assert res.success, res.message
+    runs = res.info["fallback"]["runs"]
+    assert [r["guess"] for r in runs][: 1 + len(MULTI_RESTARTS)] == ["sine", *MULTI_RESTARTS]
+    assert all(r["status"] != "converged" for r in runs[: 1 + len(MULTI_RESTARTS)])
+    assert res.info["fallback"]["chosen"].startswith("random start")
+    assert res.kkt.stationarity <= 1e-8 * res.kkt.grad_scale and res.kkt.primal_feasibility <= 1e-9
+    assert res.metrics["min_pair_distance_continuous"] >= mp.separation - 1e-9
+    assert _multi_random_starts_affordable(mp)
+    assert not _multi_random_starts_affordable(MultiProblem.from_dict({**_json.loads(_STUCK_AFTER_NAMED), "steps": 100}))
+
+
 def test_multi_scp_refuses_a_model_too_large_to_compile():
     # found by the second adversarial sweep: 64 robots x 10 steps (38304 separation rows) died in CVXPY's DPP
     # compile asking for a 100 GiB array; now a ValueError naming the sizes, before anything is built
