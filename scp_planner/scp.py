@@ -41,7 +41,8 @@ model once, or only binding this problem's numbers to a cached compile of the
 same structure), ``model_cache_hit`` (whether that cached compile was used),
 ``solver_time_s`` (sum of the solver's own times), ``cvxpy_wall_time_s`` (sum of the subproblem wall times; the name is kept for
 compatibility, ``subproblem_wall_time_s`` is the same number) and
-``subproblem_path``.
+``subproblem_path``.  When restarts ran (``fallback``), these times and ``result.solve_time`` are sums over
+every run; ``history`` and ``iterations`` are the returned run's.
 """
 
 from __future__ import annotations
@@ -276,10 +277,25 @@ def _with_fallback(problem: Problem, first: Result, first_guess: str, settings: 
 _RESTART_NOTES = ("fallback", "straight_start", "sampled_start", "random_starts")
 
 
-def _better_of(first: Result, second: Result, key: str, note: dict, why: str, extra_time: float = 0.0) -> Result:
+#: per-run times in ``result.info`` that a returned result sums over every run of its restart chain
+RUN_TIME_KEYS = ("model_build_time_s", "solver_time_s", "cvxpy_wall_time_s", "subproblem_wall_time_s")
+
+
+def _count_runs(res: Result, runs) -> None:
+    """Add the time of ``runs`` (results not returned) to ``res``: ``solve_time`` and :data:`RUN_TIME_KEYS`
+    (measured: a T=400 OSQP benchmark case that converged through the fallback reported 5.3 s of solver time
+    in a 139 s solve -- only the returned run's)."""
+    for r in runs:
+        res.solve_time += r.solve_time
+        for k in RUN_TIME_KEYS:
+            if k in res.info and k in r.info:
+                res.info[k] = float(res.info[k]) + float(r.info[k])
+
+
+def _better_of(first: Result, second: Result, key: str, note: dict, why: str, extra=()) -> Result:
     """The better of an earlier result and a restart's (:func:`_rank`), with the restart's ``note`` under
     ``info[key]``, the earlier restarts' notes kept, ``why`` appended to the message when the restart wins,
-    and the time of every run counted (``extra_time``: runs that produced neither result)."""
+    and the time of every run counted (``extra``: runs that produced neither result)."""
     better = second if _rank(second) < _rank(first) else first
     better.info[key] = note
     if better is second:
@@ -287,7 +303,7 @@ def _better_of(first: Result, second: Result, key: str, note: dict, why: str, ex
         for k in _RESTART_NOTES:
             if k in first.info and k not in better.info:
                 better.info[k] = first.info[k]
-    better.solve_time = first.solve_time + second.solve_time + extra_time
+    _count_runs(better, [first if better is second else second, *extra])
     return better
 
 
@@ -336,14 +352,14 @@ def _with_sampled_start(problem: Problem, first: Result, settings: SCPSettings, 
     if start.status != Status.CONVERGED:
         first.info["sampled_start"] = dict(note, status="not run (the relaxation did not converge)",
                                            time_s=time.perf_counter() - t0)
-        first.solve_time += start.solve_time
+        _count_runs(first, [start])
         return first
     second = _solve_scp(problem, start.trajectory, settings, **kwargs)
     note.update(status=second.status.value, time_s=time.perf_counter() - t0)
     before = "the earlier starts" if any(k in first.info for k in _RESTART_NOTES) else "the first run"
     return _better_of(first, second, "sampled_start", note,
                       f"from the solution of the sampled relaxation: {before} ended {first.status.value}",
-                      extra_time=start.solve_time)
+                      extra=[start])
 
 
 #: seeded random starts tried, in order, when every other start ended uncertified (the first that converges wins)
@@ -379,8 +395,7 @@ def _with_random_starts(problem: Problem, first: Result, settings: SCPSettings, 
     feasible; the first four random starts found a certified point on all 3 (seeds 1, 0 and 3), and the 30
     solves took 7.3 s instead of 4.1 s.  (The sampled relaxation's own solve gets no random starts.)"""
     t0 = time.perf_counter()
-    tried, best = [], first
-    extra = 0.0
+    tried, failed = [], []
     for seed in range(RANDOM_STARTS):
         res = _solve_scp(problem, random_start_guess(problem, seed), settings, **kwargs)
         tried.append({"seed": seed, "status": res.status.value, "iterations": res.iterations})
@@ -389,11 +404,12 @@ def _with_random_starts(problem: Problem, first: Result, settings: SCPSettings, 
                     "status": res.status.value, "time_s": time.perf_counter() - t0}
             before = "the earlier starts" if any(k in first.info for k in _RESTART_NOTES) else "the first run"
             return _better_of(first, res, "random_starts", note,
-                              f"from seeded random start {seed}, a perturbed straight line: {before} ended {first.status.value}", extra_time=extra)
-        extra += res.solve_time
-    best.info["random_starts"] = {"tried": tried, "status": "none converged", "time_s": time.perf_counter() - t0}
-    best.solve_time += extra
-    return best
+                              f"from seeded random start {seed}, a perturbed straight line: {before} ended {first.status.value}",
+                              extra=failed)
+        failed.append(res)
+    first.info["random_starts"] = {"tried": tried, "status": "none converged", "time_s": time.perf_counter() - t0}
+    _count_runs(first, failed)
+    return first
 
 
 def _worth_a_fallback(res: Result) -> bool:

@@ -27,6 +27,11 @@ def test_fallback_turns_a_failed_sine_start_into_a_certified_point(index):
     # the point is a real local minimum: SLSQP started there does not find anything lower
     ref = solve_slsqp(pb, guess=res.trajectory)
     assert ref.objective >= res.objective - 1e-6 * (1 + abs(res.objective))
+    # the times count both runs (the benchmark's solver column had only the returned run's): the first run's
+    # rounds are not in the returned history, but their solver time is in info
+    own = sum(h["subproblem_solve_time_s"] for h in res.history)
+    assert fb["first_iterations"] >= 1 and res.info["solver_time_s"] > own * (1 + 1e-9)
+    assert res.info["subproblem_wall_time_s"] >= res.info["solver_time_s"]
 
 
 def test_no_fallback_for_arrays_certificates_or_when_off():
