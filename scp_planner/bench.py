@@ -107,17 +107,27 @@ def _run_method(case: Case, timeout: float = float("inf")) -> dict:
     solver_s = float(info.get("solver_time_s", 0.0) or 0.0)
     it = int(res.iterations)
     overhead = np.nan
-    if case.method.startswith("scp") and it:
-        overhead = 1e3 * (float(info.get("cvxpy_wall_time_s", 0.0)) - solver_s) / it
-    other = wall - build - solver_s - (0.0 if np.isnan(overhead) else overhead * it / 1e3)
+    rounds = int(info.get("rounds_all_runs", it) or 0)  # the sums above cover every run of a restart chain
+    if case.method.startswith("scp") and rounds:
+        overhead = 1e3 * (float(info.get("cvxpy_wall_time_s", 0.0)) - solver_s) / rounds
+    other = wall - build - solver_s - (0.0 if np.isnan(overhead) else overhead * rounds / 1e3)
     return {
         "steps": case.steps, "obstacles": case.obstacles, "method": case.method, "status": res.status.value,
         "check_pass": bool(passed), "objective": float(res.objective), "iterations": it, "wall_s": wall,
         "warm_wall_s": warm, "warm_cache_hit": warm_hit, "build_s": build, "solver_s": solver_s, "overhead_per_iter_ms": overhead, "other_s": other,
         "peak_rss_mb": peak, "delta_rss_mb": max(peak - rss0, 0.0), "stationarity": rep.stationarity,
         "primal": rep.primal_feasibility, "complementarity": rep.complementarity, "n_vars": nlp.n, "n_rows": nlp.m,
-        "note": "",
+        "note": _restart_note(info, rounds),
     }
+
+
+def _restart_note(info: dict, rounds: int) -> str:
+    """Say when the returned run is a restart's: ``iter`` is that run's rounds, the times are every run's."""
+    ran = [k for k in ("fallback", "straight_start", "sampled_start", "random_starts") if k in info]
+    if not ran:
+        return ""
+    total = f", {rounds} rounds in all runs" if "rounds_all_runs" in info else ""
+    return f"restarts ran ({', '.join(ran)}): iter is the returned run's{total}"
 
 
 def _child(case: Case, conn, timeout: float = float("inf")) -> None:

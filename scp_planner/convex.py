@@ -577,7 +577,7 @@ class ConvexSubproblem:
         self.last_overhead = 0.0
         self._soc_cones: list | None = None  # Clarabel's speed cone objects (the same every round)
         self._settings: dict[str, object] = {}
-        self._osqp_warm: tuple | None = None  # OSQP's last solution (x, y in the full layout) and rho
+        self._osqp_warm: tuple | None = None  # OSQP's last solution (x, y in the full layout), rho, penalty
 
     # ------------------------------------------------------------------ update
     @property
@@ -636,7 +636,9 @@ class ConvexSubproblem:
         if options:
             opts.update(options)
         if self.uses_direct_path(name):
-            return self._solve_direct(name, opts, objective_scale=float(objective_scale))
+            # OSQP warm-starts only the first attempt of a round: a retry (relaxed options) starts cold, so that
+            # it is a different attempt, not the same iterations again
+            return self._solve_direct(name, opts, objective_scale=float(objective_scale), warm=not options)
         return self._solve_cvxpy(name, opts)
 
     def uses_direct_path(self, solver: str | None = None) -> bool:
@@ -698,7 +700,7 @@ class ConvexSubproblem:
         Af = sp.csc_matrix((A_data[L.csc_perm], L.csc_indices, L.csc_indptr), shape=L.A.shape)
         return P, c, Af, b, L.n_nonneg, None, None
 
-    def _solve_direct(self, name: str, opts: dict, objective_scale: float = 1.0) -> SubproblemSolution:
+    def _solve_direct(self, name: str, opts: dict, objective_scale: float = 1.0, warm: bool = True) -> SubproblemSolution:
         L, d = self.layout, self.data
         t0 = time.perf_counter()
         P, q, A, b, n_nonneg, rows, cols = self._assemble()
@@ -740,9 +742,9 @@ class ConvexSubproblem:
                 solver = osqp.OSQP()
                 o = {k: v for k, v in opts.items()}
                 o.setdefault("verbose", False)
-                warm = self._osqp_warm if objective_scale == 1.0 else None
-                if warm is not None:  # the last round's step size (OSQP adapts rho within a solve)
-                    o.setdefault("rho", warm[2])
+                warm = self._osqp_warm if warm and objective_scale == 1.0 else None
+                if warm is not None and warm[2] is not None and warm[3] == self.data.weight:
+                    o.setdefault("rho", warm[2])  # the last round's step size (OSQP adapts rho), same penalty only
                 ts = time.perf_counter()
                 solver.setup(P, q, A, lo, b, **o)
                 if warm is not None:
@@ -777,7 +779,9 @@ class ConvexSubproblem:
         else:
             xf, zf = xs, zs
         if name == "OSQP" and objective_scale == 1.0:
-            self._osqp_warm = (xf, zf, float(res.info.rho_estimate))  # fresh arrays: nothing else writes them
+            rho = getattr(res.info, "rho_estimate", None)
+            rho = float(rho) if isinstance(rho, (int, float)) and np.isfinite(rho) and rho > 0 else None
+            self._osqp_warm = (xf, zf, rho, self.data.weight)  # fresh arrays: nothing else writes them
         z = np.concatenate([xf[L.xcol], xf[L.ycol]])
         s_spd = np.maximum(xf[L.spd_col], 0.0)
         s_obs = np.maximum(xf[L.obs_col], 0.0) if L.m else np.zeros(0)

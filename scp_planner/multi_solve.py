@@ -30,6 +30,7 @@ from .multi_result import MultiResult, finalize_multi
 from .result import Status
 from .scp import (
     RANDOM_START_MAX_SIZE,
+    RANDOM_START_MAX_STEPS,
     RANDOM_STARTS,
     SCPSettings,
     _rank,
@@ -160,22 +161,25 @@ def solve_multi_scp(
     runs = [{"guess": guess, "status": res.status.value, "objective": res.objective, "iterations": res.iterations,
              "message": res.message}]
     best, chosen, total = res, guess, res.solve_time
+    build = float(res.info.get("model_build_time_s", 0.0))
     for g in MULTI_RESTARTS:
         if g == guess:
             continue
         t0 = time.perf_counter()
         nxt = _solve_multi_scp_once(problem, g, S, **run)
         total += max(nxt.solve_time, time.perf_counter() - t0)  # the independent guess's own solves included
+        build += float(nxt.info.get("model_build_time_s", 0.0))
         runs.append({"guess": g, "status": nxt.status.value, "objective": nxt.objective,
                      "iterations": nxt.iterations, "message": nxt.message})
         if _rank(nxt) < _rank(best):
             best, chosen = nxt, g
         if best.status == Status.CONVERGED:
             break
-    if best.status != Status.CONVERGED and _worth_a_fallback(best) and _multi_random_starts_affordable(problem):
+    if (best.status != Status.CONVERGED and _worth_a_fallback(best)
+            and _multi_random_starts_affordable(problem, solver)):
         # as for one robot (scp.RANDOM_STARTS): seeded perturbations of every robot's straight line (found by
         # the fourth adversarial sweep: 2 of 320 random scenes ended locally infeasible after the named
-        # restarts; both are feasible, and the first random start certified a point on each)
+        # restarts, both feasible; these starts certify a point on one of them, random start 1)
         probs = problem.robot_problems()
         for seed in range(RANDOM_STARTS):
             name = f"random start {seed}"
@@ -183,6 +187,7 @@ def solve_multi_scp(
             t0 = time.perf_counter()
             nxt = _solve_multi_scp_once(problem, G, S, **run)
             total += max(nxt.solve_time, time.perf_counter() - t0)
+            build += float(nxt.info.get("model_build_time_s", 0.0))
             runs.append({"guess": name, "status": nxt.status.value, "objective": nxt.objective,
                          "iterations": nxt.iterations, "message": nxt.message})
             if _rank(nxt) < _rank(best):
@@ -194,6 +199,7 @@ def solve_multi_scp(
                         f"after {res.iterations} rounds)")
     best.info["fallback"] = {"runs": runs, "chosen": chosen}
     best.solve_time = total
+    best.info["model_build_time_s"] = build  # every run's compile, like the time
     return best
 
 
@@ -224,11 +230,13 @@ def check_multi_scp_size(problem: MultiProblem, nlp: MultiNLP | None = None) -> 
 MULTI_RESTARTS = ("independent", "straight")
 
 
-def _multi_random_starts_affordable(problem: MultiProblem) -> bool:
-    """Random starts only where a run is cheap: robots x steps x (obstacles + other robots) within the
-    single-robot rule's ``RANDOM_START_MAX_SIZE`` (each start is a whole SCP run with its own compile)."""
+def _multi_random_starts_affordable(problem: MultiProblem, solver: str = "CLARABEL") -> bool:
+    """Random starts only where a run is cheap: Clarabel, at most ``RANDOM_START_MAX_STEPS`` steps and
+    robots x steps x (obstacles + other robots) within the single-robot rule's ``RANDOM_START_MAX_SIZE``
+    (each start is a whole SCP run with its own compile)."""
     R, T = problem.n_robots, problem.steps
-    return T >= 2 and R * T * max(1, len(problem.obstacles) + R - 1) <= RANDOM_START_MAX_SIZE
+    return (2 <= T <= RANDOM_START_MAX_STEPS and str(solver).upper() == "CLARABEL"
+            and R * T * max(1, len(problem.obstacles) + R - 1) <= RANDOM_START_MAX_SIZE)
 
 
 def _solve_multi_scp_once(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: str,

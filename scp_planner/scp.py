@@ -42,7 +42,8 @@ same structure), ``model_cache_hit`` (whether that cached compile was used),
 ``solver_time_s`` (sum of the solver's own times), ``cvxpy_wall_time_s`` (sum of the subproblem wall times; the name is kept for
 compatibility, ``subproblem_wall_time_s`` is the same number) and
 ``subproblem_path``.  When restarts ran (``fallback``), these times and ``result.solve_time`` are sums over
-every run; ``history`` and ``iterations`` are the returned run's.
+every run, and ``rounds_all_runs`` counts every run's rounds; ``history`` and ``iterations`` are the
+returned run's.
 """
 
 from __future__ import annotations
@@ -170,6 +171,7 @@ def solve_scp(
     settings: SCPSettings | None = None,
     store_iterates: bool = False,
     fallback: bool = True,
+    random_starts: bool = True,
 ) -> Result:
     """Solve ``problem`` by sequential convex programming.
 
@@ -223,9 +225,11 @@ def solve_scp(
         step over an overlap, and there is none among moving disks only.
         In ``'continuous'`` mode a run still uncertified after that restarts once more from the
         solution of the sampled relaxation (:data:`SAMPLED_START_POINTS` points per segment;
-        ``info['sampled_start']``).  Last, on small problems (:data:`RANDOM_START_MAX_SIZE`), up to
+        ``info['sampled_start']``).  Last, on small problems with Clarabel (:data:`RANDOM_START_MAX_SIZE`), up to
         :data:`RANDOM_STARTS` seeded perturbations of the straight line (``info['random_starts']``;
         the same guesses every run).  Arrays given as ``guess`` are used as they are.
+    random_starts : bool
+        Allow the seeded random starts at the end of the ``fallback`` chain (default True).
     """
     if settings is None:
         settings = SCPSettings(
@@ -234,7 +238,7 @@ def solve_scp(
             second_order=second_order,
         )
     kwargs = dict(solver=solver, solver_options=solver_options, store_iterates=store_iterates)
-    res = _solve_with_restarts(problem, guess, settings, kwargs, fallback)
+    res = _solve_with_restarts(problem, guess, settings, kwargs, fallback, random_starts=random_starts)
     if verbose:
         print(format_history(res.history))
         print(res.message)
@@ -253,7 +257,8 @@ def _solve_with_restarts(problem: Problem, guess: Any, settings: SCPSettings, kw
         res = _with_straight_start(problem, res, settings, kwargs)
     if fallback and named and problem.collision.mode == "continuous" and _worth_a_fallback(res):
         res = _with_sampled_start(problem, res, settings, kwargs)
-    if fallback and named and random_starts and _worth_a_fallback(res) and _random_starts_affordable(problem):
+    if (fallback and named and random_starts and _worth_a_fallback(res)
+            and random_starts_affordable(problem, kwargs.get("solver", "CLARABEL"))):
         res = _with_random_starts(problem, res, settings, kwargs)
     return res
 
@@ -277,19 +282,19 @@ def _with_fallback(problem: Problem, first: Result, first_guess: str, settings: 
 _RESTART_NOTES = ("fallback", "straight_start", "sampled_start", "random_starts")
 
 
-#: per-run times in ``result.info`` that a returned result sums over every run of its restart chain
-RUN_TIME_KEYS = ("model_build_time_s", "solver_time_s", "cvxpy_wall_time_s", "subproblem_wall_time_s")
+#: per-run numbers in ``result.info`` that a returned result sums over every run of its restart chain
+RUN_SUM_KEYS = ("model_build_time_s", "solver_time_s", "cvxpy_wall_time_s", "subproblem_wall_time_s", "rounds_all_runs")
 
 
 def _count_runs(res: Result, runs) -> None:
-    """Add the time of ``runs`` (results not returned) to ``res``: ``solve_time`` and :data:`RUN_TIME_KEYS`
+    """Add the time of ``runs`` (results not returned) to ``res``: ``solve_time`` and :data:`RUN_SUM_KEYS`
     (measured: a T=400 OSQP benchmark case that converged through the fallback reported 5.3 s of solver time
     in a 139 s solve -- only the returned run's)."""
     for r in runs:
         res.solve_time += r.solve_time
-        for k in RUN_TIME_KEYS:
+        for k in RUN_SUM_KEYS:
             if k in res.info and k in r.info:
-                res.info[k] = float(res.info[k]) + float(r.info[k])
+                res.info[k] = res.info[k] + r.info[k]
 
 
 def _better_of(first: Result, second: Result, key: str, note: dict, why: str, extra=()) -> Result:
@@ -364,14 +369,19 @@ def _with_sampled_start(problem: Problem, first: Result, settings: SCPSettings, 
 
 #: seeded random starts tried, in order, when every other start ended uncertified (the first that converges wins)
 RANDOM_STARTS = 4
-#: ... only on problems with at most this many steps x obstacles (each start is a whole SCP run)
+#: ... only on problems with at most this many steps x obstacles and at most RANDOM_START_MAX_STEPS steps, and
+#: only with Clarabel: each start is a whole SCP run (a review measured an uncertified T = 500 run 1.3 -> 5.0 s
+#: and a T = 40 OSQP run 15 -> 75 s before these limits)
 RANDOM_START_MAX_SIZE = 500
+RANDOM_START_MAX_STEPS = 50
 #: the random starts' waypoint perturbation, as a fraction of max(|goal - start|, largest radius)
 RANDOM_START_SPREAD = 0.25
 
 
-def _random_starts_affordable(problem: Problem) -> bool:
-    return problem.steps * max(1, len(problem.obstacles)) <= RANDOM_START_MAX_SIZE and problem.steps >= 2
+def random_starts_affordable(problem: Problem, solver: str = "CLARABEL") -> bool:
+    """Whether the random starts run for ``problem`` (see :data:`RANDOM_START_MAX_SIZE`)."""
+    return (2 <= problem.steps <= RANDOM_START_MAX_STEPS and str(solver).upper() == "CLARABEL"
+            and problem.steps * max(1, len(problem.obstacles)) <= RANDOM_START_MAX_SIZE)
 
 
 def random_start_guess(problem: Problem, seed: int) -> np.ndarray:
@@ -666,6 +676,7 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
         "cvxpy_wall_time_s": cvx_wall_time,
         "subproblem_wall_time_s": cvx_wall_time,
         "solver_time_s": cvx_solve_time,
+        "rounds_all_runs": it,  # with restarts: the rounds of every run (``iterations`` is the returned run's)
         "subproblem_path": "direct" if sub.layout is not None and sub.solver in ("CLARABEL", "OSQP") else "cvxpy",
         "second_order": bool(use_curv),  # the keep-out curvature term was available to the rounds
         "final_trust_radius": delta,

@@ -269,16 +269,19 @@ def global_solve(
                     level.append({**nxt, "pending": c["pending"][1:]})
 
     if best is None or best.status != Status.CONVERGED:
-        # no class certified a point: the plain solve is a candidate too, so that the search is never worse
-        # than solve() -- its default guess gets the whole restart chain (shortest path, straight line,
-        # sampled relaxation), which the class guesses, passed as arrays, do not (found by the fourth
-        # adversarial sweep: a continuous-mode T = 2 scene the plain solve certifies, every class infeasible)
-        from .api import solve
-
-        ts = time.perf_counter()
-        res = solve(problem, method=method, **options)
-        consider({"source": "plain solve (default guess and restarts)", "guess_label": None, "class_length": None,
-                  "class_lower_bound": None}, res, "no class certified a point", time.perf_counter() - ts)
+        # no class certified a point: the starts of the plain solve's restart chain that the search has not
+        # run (the class guesses, the sine and the straight line are arrays here, so they got no restarts):
+        # in continuous mode the sampled relaxation's solution, then the seeded random starts -- so that the
+        # search is never worse than solve() (found by the fourth adversarial sweep: a continuous-mode T = 2
+        # scene the plain solve certifies through the relaxation, every class locally infeasible)
+        for cand in _late_starts(problem, method, options):
+            ts = time.perf_counter()
+            res = _solve_one(problem, method, cand["guess"], options)
+            consider(cand, res, cand["note"], time.perf_counter() - ts)
+            if res.status == Status.CONVERGED:
+                break
+    if best is None:  # every candidate pruned (no extra guesses) and no late start: the straight line's solve
+        best = _solve_one(problem, method, straight_guess(problem), options)
     elapsed = time.perf_counter() - t0
     LB = lb["lower_bound"]
     J = best.objective
@@ -413,6 +416,32 @@ def refine_point(problem: Problem, res: Result, method: str = "scp") -> Result:
         return res
     fin.info["refined"] = "SLSQP from the SCP iterate, then active-set Newton polish; certified independently"
     return fin
+
+
+def _late_starts(problem: Problem, method: str, options: dict):
+    """The plain solve's last restarts as search candidates (a generator: each is made only when needed)."""
+    from .api import solve
+    from .problem import Collision
+    from .scp import RANDOM_STARTS, SAMPLED_START_POINTS, random_start_guess, random_starts_affordable
+
+    if options.get("fallback", True) is False:  # solve() would run no restarts either
+        return
+
+    def row(source: str, P: np.ndarray, note: str) -> dict:
+        return {"source": source, "guess_label": trajectory_label(problem, P), "class_length": None,
+                "class_lower_bound": None, "bound_length": None, "guess": P, "note": note}
+
+    if problem.collision.mode == "continuous":
+        relaxed = replace(problem, collision=Collision("sampled", SAMPLED_START_POINTS, problem.collision.margin))
+        # with its own restart chain but no random starts, as in the plain solve's chain (those run below)
+        rel = solve(relaxed, method=method, **({**options, "random_starts": False} if method == "scp" else options))
+        if rel.status == Status.CONVERGED:
+            yield row("sampled relaxation", rel.trajectory,
+                      f"no class certified a point; from the solution of the sampled relaxation ({SAMPLED_START_POINTS} points)")
+    if options.get("random_starts", True) and random_starts_affordable(
+            problem, options.get("solver", "CLARABEL") if method == "scp" else "CLARABEL"):
+        for seed in range(RANDOM_STARTS):
+            yield row(f"random start {seed}", random_start_guess(problem, seed), "no class certified a point")
 
 
 def _promising_unfinished(res: Result, best: Result | None) -> bool:

@@ -132,7 +132,7 @@ def check_scp_options(problem: Any, options: dict) -> None:
     for name in ("penalty", "penalty_max", "feas_tol", "kkt_tol"):
         if name in options:
             positive_number(name, options[name])
-    for name in ("polish_kkt", "verbose", "second_order", "fallback", "store_iterates"):
+    for name in ("polish_kkt", "verbose", "second_order", "fallback", "random_starts", "store_iterates"):
         if name in options:
             boolean(name, options[name])
     if "polygon_sides" in options:

@@ -125,3 +125,12 @@ def test_figure_marks_time_outs(tmp_path, monkeypatch):
     assert ax.get_ylim()[1] > 300.0
     labels = [t.get_text() for t in ax.get_legend().get_texts()]
     assert labels[:3] == ["scp-clarabel", "slsqp", "ipopt"] and "time-out (at the limit)" in labels
+
+
+def test_restart_note_says_which_rounds_iter_counts():
+    from scp_planner.bench import _restart_note
+
+    assert _restart_note({"solver_time_s": 1.0}, 5) == ""
+    note = _restart_note({"fallback": {}, "rounds_all_runs": 11}, 11)
+    assert "fallback" in note and "11 rounds in all runs" in note and "returned run" in note
+    assert "rounds in all runs" not in _restart_note({"fallback": {}}, 3)  # SLSQP / IPOPT: no round count

@@ -32,6 +32,7 @@ def test_fallback_turns_a_failed_sine_start_into_a_certified_point(index):
     own = sum(h["subproblem_solve_time_s"] for h in res.history)
     assert fb["first_iterations"] >= 1 and res.info["solver_time_s"] > own * (1 + 1e-9)
     assert res.info["subproblem_wall_time_s"] >= res.info["solver_time_s"]
+    assert res.info["rounds_all_runs"] == fb["first_iterations"] + res.iterations
 
 
 def test_no_fallback_for_arrays_certificates_or_when_off():
@@ -181,6 +182,10 @@ def test_random_starts_only_for_named_guesses_small_problems_and_with_fallback()
 
     p = Problem.from_dict(MOVING_T2)
     assert "random_starts" not in api.solve(p, fallback=False).info
+    off = api.solve(p, random_starts=False)
+    assert off.status.value != "converged" and "random_starts" not in off.info and "sampled_start" in off.info
+    with pytest.raises(ValueError, match="random_starts"):
+        api.solve(p, random_starts="yes")
     from scp_planner.guesses import straight_guess
 
     arr = api.solve(p, guess=straight_guess(p))  # an array is used as it is: no restarts of any kind
@@ -188,5 +193,6 @@ def test_random_starts_only_for_named_guesses_small_problems_and_with_fallback()
     G = scp.random_start_guess(p, 0)
     assert np.array_equal(G[0], p.start) and np.array_equal(G[-1], p.goal)
     assert np.array_equal(G, scp.random_start_guess(p, 0)) and not np.array_equal(G, scp.random_start_guess(p, 1))
-    big = Problem.from_dict({**MOVING_T2, "steps": scp.RANDOM_START_MAX_SIZE // 4 + 1})
-    assert not scp._random_starts_affordable(big) and scp._random_starts_affordable(p)
+    assert scp.random_starts_affordable(p) and not scp.random_starts_affordable(p, "OSQP")
+    for steps in (scp.RANDOM_START_MAX_STEPS + 1, scp.RANDOM_START_MAX_SIZE // 4 + 1):
+        assert not scp.random_starts_affordable(Problem.from_dict({**MOVING_T2, "steps": steps}))

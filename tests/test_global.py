@@ -131,4 +131,4 @@ def test_search_is_never_worse_than_the_plain_solve_when_no_class_converges():
     assert plain.status.value == "converged"
     assert res.status.value == "converged" and res.objective <= plain.objective * (1 + 1e-9)
     assert res.kkt.primal_feasibility <= 1e-9
-    assert any(r["source"].startswith("plain solve") for r in res.info["classes"])
+    assert any(r["source"] == "sampled relaxation" for r in res.info["classes"])

@@ -198,7 +198,7 @@ def test_obstacle_free_long_horizon_converges_to_the_analytic_optimum():
     assert any("Newton polish" in (h.get("event") or "") for h in res.history)
 
 
-def test_osqp_warm_start_across_rounds_changes_no_round_solution():
+def test_osqp_warm_start_across_rounds_changes_no_round_solution(monkeypatch):
     """OSQP starts each round from the last round's solution (mapped to the round's kept rows); the
     solution must be the cold solve's, also when the screened rows change between rounds."""
     from scp_planner.convex import ConvexSubproblem
@@ -208,6 +208,17 @@ def test_osqp_warm_start_across_rounds_changes_no_round_solution():
     s = np.linspace(0.0, 1.0, nlp.N)
     z1 = np.concatenate([10 * s, 10 * s])  # the straight line through both disks
     z2 = z1 + 0.6 * np.concatenate([np.sin(np.pi * s), -np.sin(np.pi * s)])
+    import osqp
+
+    iters = []
+    original = osqp.OSQP.solve
+
+    def counting(self, *a, **k):
+        res = original(self, *a, **k)
+        iters.append(int(res.info.iter))
+        return res
+
+    monkeypatch.setattr(osqp.OSQP, "solve", counting)
     warm = ConvexSubproblem(nlp, solver="OSQP")
     warm.update(z1, 3.0, 100.0)
     first = warm.solve()
@@ -221,3 +232,9 @@ def test_osqp_warm_start_across_rounds_changes_no_round_solution():
     assert first.ok and second.ok and ref.ok
     assert np.max(np.abs(second.z - ref.z)) <= 1e-5
     assert abs(second.model_value - ref.model_value) <= 1e-6 * (1 + abs(ref.model_value))
+    # the same round solved again from its own solution: the warm start must be used (and mapped right)
+    again = warm.solve()
+    assert again.ok and np.max(np.abs(again.z - ref.z)) <= 1e-5
+    assert len(iters) == 4 and iters[3] < iters[2] / 4, iters  # warm re-solve vs the cold solve of that round
+    assert iters[1] < iters[2], iters  # warm across a change of screened rows (mapped): fewer than cold
+    assert warm.solve(options={"eps_abs": 1e-8}).ok and iters[4] >= iters[3], iters  # a retry starts cold
