@@ -162,38 +162,30 @@ def solve_multi_scp(
              "message": res.message}]
     best, chosen, total = res, guess, res.solve_time
     build = float(res.info.get("model_build_time_s", 0.0))
-    for g in MULTI_RESTARTS:
-        if g == guess:
-            continue
+
+    def restarts():
+        """(name, guess) of each restart, in order; read lazily, so the random starts see the best result so far."""
+        yield from ((g, g) for g in MULTI_RESTARTS if g != guess)
+        if _worth_a_fallback(best) and _multi_random_starts_affordable(problem, solver):
+            # as for one robot (scp.RANDOM_STARTS): seeded perturbations of every robot's straight line (found by
+            # the fourth adversarial sweep: 2 of 320 random scenes ended locally infeasible after the named
+            # restarts, both feasible; these starts certify a point on one of them, random start 1)
+            probs = problem.robot_problems()
+            for seed in range(RANDOM_STARTS):
+                yield (f"random start {seed}",
+                       np.array([random_start_guess(p, seed * len(probs) + r) for r, p in enumerate(probs)]))
+
+    for name, g in restarts():
         t0 = time.perf_counter()
         nxt = _solve_multi_scp_once(problem, g, S, **run)
         total += max(nxt.solve_time, time.perf_counter() - t0)  # the independent guess's own solves included
         build += float(nxt.info.get("model_build_time_s", 0.0))
-        runs.append({"guess": g, "status": nxt.status.value, "objective": nxt.objective,
+        runs.append({"guess": name, "status": nxt.status.value, "objective": nxt.objective,
                      "iterations": nxt.iterations, "message": nxt.message})
         if _rank(nxt) < _rank(best):
-            best, chosen = nxt, g
+            best, chosen = nxt, name
         if best.status == Status.CONVERGED:
             break
-    if (best.status != Status.CONVERGED and _worth_a_fallback(best)
-            and _multi_random_starts_affordable(problem, solver)):
-        # as for one robot (scp.RANDOM_STARTS): seeded perturbations of every robot's straight line (found by
-        # the fourth adversarial sweep: 2 of 320 random scenes ended locally infeasible after the named
-        # restarts, both feasible; these starts certify a point on one of them, random start 1)
-        probs = problem.robot_problems()
-        for seed in range(RANDOM_STARTS):
-            name = f"random start {seed}"
-            G = np.array([random_start_guess(p, seed * len(probs) + r) for r, p in enumerate(probs)])
-            t0 = time.perf_counter()
-            nxt = _solve_multi_scp_once(problem, G, S, **run)
-            total += max(nxt.solve_time, time.perf_counter() - t0)
-            build += float(nxt.info.get("model_build_time_s", 0.0))
-            runs.append({"guess": name, "status": nxt.status.value, "objective": nxt.objective,
-                         "iterations": nxt.iterations, "message": nxt.message})
-            if _rank(nxt) < _rank(best):
-                best, chosen = nxt, name
-            if best.status == Status.CONVERGED:
-                break
     if best is not res:
         best.message = (f"{best.message} (from the {chosen} guess: the {guess} guess ended {res.status.value} "
                         f"after {res.iterations} rounds)")
