@@ -177,7 +177,7 @@ def solve_multi_scp(
 
     for name, g in restarts():
         t0 = time.perf_counter()
-        nxt = _solve_multi_scp_once(problem, g, S, **run)
+        nxt = _solve_multi_scp_once(problem, g, S, **run, solver_fallbacks=isinstance(g, str))
         total += max(nxt.solve_time, time.perf_counter() - t0)  # the independent guess's own solves included
         build += float(nxt.info.get("model_build_time_s", 0.0))
         runs.append({"guess": name, "status": nxt.status.value, "objective": nxt.objective,
@@ -232,8 +232,9 @@ def _multi_random_starts_affordable(problem: MultiProblem, solver: str = "CLARAB
 
 
 def _solve_multi_scp_once(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: str,
-                          solver_options: dict | None, verbose: bool) -> MultiResult:
-    """One multi-robot SCP run from one guess (see :func:`solve_multi_scp`)."""
+                          solver_options: dict | None, verbose: bool, solver_fallbacks: bool = True) -> MultiResult:
+    """One multi-robot SCP run from one guess (see :func:`solve_multi_scp`); ``solver_fallbacks=False``: no
+    fallback solvers after the primary's retries (the random starts, as for one robot)."""
     nlp = MultiNLP(problem)
     t0 = time.perf_counter()
     info: dict[str, Any] = {"settings": asdict(S), "n_robots": problem.n_robots, "n_vars": nlp.n,
@@ -251,7 +252,7 @@ def _solve_multi_scp_once(problem: MultiProblem, guess: Any, S: SCPSettings, *, 
     sub = MultiSubproblem(nlp, solver=solver, solver_options=solver_options)
     info.update({"solver": sub.solver, "form": "SOCP (exact speed cones), one program for all robots",
                  "model_build_time_s": sub.build_time})
-    fallbacks = [s for s in ("CLARABEL", "ECOS", "SCS") if s in installed_solvers() and s != sub.solver]
+    fallbacks = [s for s in ("CLARABEL", "ECOS", "SCS") if s in installed_solvers() and s != sub.solver] if solver_fallbacks else []
     merit = _Merit(nlp)
     dists = [float(np.hypot(*np.subtract(p.goal, p.start))) for p in problem.robot_problems()]
     scale = max(max(dists), 1.0)

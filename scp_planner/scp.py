@@ -403,11 +403,14 @@ def _with_random_starts(problem: Problem, first: Result, settings: SCPSettings, 
 
     Measured (fourth adversarial sweep, moving disks, T <= 20): of 30 scenes SCP left uncertified, 3 were
     feasible; the first four random starts found a certified point on all 3 (seeds 1, 0 and 3), and the 30
-    solves took 7.3 s instead of 4.1 s.  (The sampled relaxation's own solve gets no random starts.)"""
+    solves took 7.3 s instead of 4.1 s.  (The sampled relaxation's own solve gets no random starts, and the random
+    starts run without the fallback solvers.)"""
     t0 = time.perf_counter()
     tried, failed = [], []
     for seed in range(RANDOM_STARTS):
-        res = _solve_scp(problem, random_start_guess(problem, seed), settings, **kwargs)
+        # without the fallback solvers: a last-ditch start whose subproblems Clarabel cannot solve is not worth
+        # SCS's rounds (measured: the baseline translated by 1e9, 5.0 s for the chain, 14 s per random start)
+        res = _solve_scp(problem, random_start_guess(problem, seed), settings, **kwargs, solver_fallbacks=False)
         tried.append({"seed": seed, "status": res.status.value, "iterations": res.iterations})
         if res.status == Status.CONVERGED:
             note = {"tried": tried, "first_status": first.status.value, "first_message": first.message,
@@ -435,8 +438,9 @@ def _rank(res: Result) -> tuple:
 
 
 def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: str, solver_options: dict | None,
-               store_iterates: bool) -> Result:
-    """One SCP run from one guess (see :func:`solve_scp`)."""
+               store_iterates: bool, solver_fallbacks: bool = True) -> Result:
+    """One SCP run from one guess (see :func:`solve_scp`); ``solver_fallbacks=False``: a subproblem the primary
+    solver fails (after its retries) ends the run instead of going to the fallback solvers."""
     S = settings
     nlp = NLP(problem)
     t0 = time.perf_counter()
@@ -467,6 +471,8 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
         )
     merit = _Merit(nlp, sub.qp_form, S.polygon_sides)
     fallbacks = _fallback_chain(sub.solver) if not sub.qp_form else [s for s in ("CLARABEL",) if s in installed_solvers() and s != sub.solver]
+    if not solver_fallbacks:
+        fallbacks = []
 
     z = problem.pack(initial_guess(problem, guess))
     dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
@@ -584,8 +590,13 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
                 history.append(rec)
                 if feasible:
                     status = Status.NOT_CONVERGED
+                    # the endpoints too: at coordinates near 1e9 they come back 1-2 ulp (2.4e-7) off, above feas_tol
+                    # (found by the fourth adversarial sweep: the message said "max violation 0" only)
+                    ends = float(np.max(np.abs(nlp.eq(z))))
+                    off = f", endpoints off by {ends:.1e}" if ends > S.feas_tol else ""
                     message = (f"not converged: stalled at the penalty cap {w_max:.1e} with a feasible iterate "
-                               f"(max violation {viol:.1e}) but subproblem slack {slack:.3e} (inaccurate subproblem solves)")
+                               f"(max inequality violation {viol:.1e}{off}) but subproblem slack {slack:.3e} "
+                               "(inaccurate subproblem solves)")
                 else:
                     status = Status.INFEASIBLE
                     message = (f"locally infeasible: SCP stalled at the penalty cap {w_max:.1e} with constraint "

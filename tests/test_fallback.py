@@ -196,3 +196,22 @@ def test_random_starts_only_for_named_guesses_small_problems_and_with_fallback()
     assert scp.random_starts_affordable(p) and not scp.random_starts_affordable(p, "OSQP")
     for steps in (scp.RANDOM_START_MAX_STEPS + 1, scp.RANDOM_START_MAX_SIZE // 4 + 1):
         assert not scp.random_starts_affordable(Problem.from_dict({**MOVING_T2, "steps": steps}))
+
+
+def test_random_starts_run_without_the_fallback_solvers(monkeypatch):
+    # a last-ditch start whose subproblems Clarabel cannot solve is not worth SCS's rounds (measured: the baseline
+    # translated by 1e9 took 60 s with them, 5.5 s without); the earlier starts keep the whole solver chain
+    from scp_planner import scp
+
+    calls = []
+    original = scp._solve_scp
+
+    def spy(problem, guess, settings, **kw):
+        calls.append(kw.get("solver_fallbacks", True))
+        return original(problem, guess, settings, **kw)
+
+    monkeypatch.setattr(scp, "_solve_scp", spy)
+    res = api.solve(Problem.from_dict(MOVING_T2))
+    n_random = len(res.info["random_starts"]["tried"])
+    assert n_random >= 1 and calls[-n_random:] == [False] * n_random
+    assert all(calls[:-n_random])

@@ -238,3 +238,18 @@ def test_osqp_warm_start_across_rounds_changes_no_round_solution(monkeypatch):
     assert len(iters) == 4 and iters[3] < iters[2] / 4, iters  # warm re-solve vs the cold solve of that round
     assert iters[1] < iters[2], iters  # warm across a change of screened rows (mapped): fewer than cold
     assert warm.solve(options={"eps_abs": 1e-8}).ok and iters[4] >= iters[3], iters  # a retry starts cold
+
+
+def test_coordinates_near_1e9_end_honestly_and_say_why():
+    # found by the fourth adversarial sweep: translated by 1e9 the endpoints come back 1-2 ulp (2.4e-7) off, above
+    # the absolute feas_tol; the run is not converged, and the message must not say the iterate is feasible only
+    from dataclasses import replace
+
+    p = scenario("baseline", "tables2-5")
+    s = 1e9
+    q = replace(p, start=(p.start[0] + s, p.start[1] + s), goal=(p.goal[0] + s, p.goal[1] + s),
+                obstacles=tuple(replace(o, center=(o.center[0] + s, o.center[1] + s)) for o in p.obstacles))
+    res = solve(q, fallback=False)  # one run (the restarts end the same way, in 60 s)
+    assert res.status.value == "not_converged"
+    assert res.kkt_estimate.primal_feasibility > 1e-9  # the endpoint residual the status is judged on
+    assert "penalty cap" in res.message and "endpoints off by" in res.message
