@@ -56,6 +56,12 @@ GROUPED_ADDS = True
 GROUP_CAP = 2
 #: a singular KKT system is solved by dense least squares only up to this size (cost is cubic: ~5 ms at 160)
 DENSE_LSTSQ_MAX = 160
+#: Newton gives up after NEWTON_PATIENCE steps while its KKT residual is above NEWTON_PROGRESS x the first
+#: one.  Measured over the 789 Newton runs of the 174-run set: 555 of the 556 that converge do so within 11
+#: steps (the other took 23), while 29 runs stalled for all 30 steps at a residual near their first one
+#: (a wrong active set: at T=400 x 1 one such run cost 18 ms of a 110 ms solve).
+NEWTON_PATIENCE = 12
+NEWTON_PROGRESS = 1e-3
 
 
 def _dedupe_active(nlp: NLP, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -262,6 +268,12 @@ def _bad_step(z: np.ndarray, z_start: np.ndarray, max_move: float | None) -> str
     return None
 
 
+def _stalled(step: int, residual: float, first: float) -> bool:
+    """Whether Newton at ``step`` with KKT ``residual`` (``first`` at step 1) is not converging: near a regular
+    KKT point the residual falls quadratically, so after :data:`NEWTON_PATIENCE` steps it is far below the first."""
+    return step > NEWTON_PATIENCE and residual > NEWTON_PROGRESS * first
+
+
 def newton_kkt(
     nlp: NLP,
     z: np.ndarray,
@@ -306,6 +318,7 @@ def newton_kkt(
     steps = 0
     lam_out = np.asarray(lam, dtype=float)
     tol = max(tol, _roundoff_floor(nlp, z))
+    r0 = np.inf  # the first step's KKT residual
     for steps in range(1, max_steps + 1):
         R, C, V, Gz, Gv = kkt.assemble(nlp, z, mu_spd, mu_ko, ev)
         mu_a = np.concatenate([mu_spd, mu_ko])
@@ -320,9 +333,14 @@ def newton_kkt(
         lam_out = -grad[ends]
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(V))):
             return PolishOutcome(False, z_start, lam_out, mu_full, steps, "non-finite KKT data", active)
-        if np.max(np.abs(r), initial=0.0) <= tol:
+        rmax = float(np.max(np.abs(r), initial=0.0))
+        if rmax <= tol:
             steps -= 1
             break
+        if steps == 1:
+            r0 = rmax
+        elif _stalled(steps, rmax, r0):
+            return PolishOutcome(False, z, lam_out, mu_full, steps, "Newton stalled", active)
         try:
             d = kkt.solve(R, C, V, -r)
             Kd = np.bincount(R, weights=V * d[C], minlength=kkt.size)
@@ -378,6 +396,7 @@ def _newton_generic(
     mu_ev = np.zeros(ev.m)
     steps = 0
     tol = max(tol, _roundoff_floor(nlp, z))
+    r0 = np.inf  # the first step's KKT residual
     for steps in range(1, max_steps + 1):
         mu_ev[vidx] = mu_full[active]
         G = ev.ineq_jac(z)[vidx] if na else sp.csr_matrix((0, n))
@@ -386,9 +405,14 @@ def _newton_generic(
         r2 = nlp.eq(z)
         r3 = ev.ineq(z)[vidx] if na else np.zeros(0)
         r = np.concatenate([r1, r2, r3])
-        if np.max(np.abs(r)) <= tol:
+        rmax = float(np.max(np.abs(r)))
+        if rmax <= tol:
             steps -= 1
             break
+        if steps == 1:
+            r0 = rmax
+        elif _stalled(steps, rmax, r0):
+            return PolishOutcome(False, z, lam, mu_full, steps, "Newton stalled", active)
         K = sp.bmat([[H, A.T, G.T], [A, None, None], [G, None, None]], format="csc")
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(K.data))):
             return PolishOutcome(False, z_start, lam, mu_full, steps, "non-finite KKT data", active)

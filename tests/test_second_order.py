@@ -276,3 +276,50 @@ def test_a_certified_polish_point_with_a_lower_cost_is_no_worse():
     assert not _no_worse(1.0, 1.0 + 1e-6, 1.0, 1.0)  # higher merit, same cost: rejected
     assert _no_worse(1.0, 1.0 + 3e-7, 0.9, 0.9 - 1e-8)  # merit up by the tolerated violation's penalty, cost down
     assert not _no_worse(1.0, 1.0 + 3e-7, 0.9, 0.9 - 1e-14)  # a cost decrease at round-off does not count
+
+
+# a random scene of experiments/fallback_check.py (index 44) whose polish tries stall on wrong active sets
+_STALL_SCENE = (
+    '{"start": [0.0, 0.0], "goal": [-5.023689472015243, -11.816607907531214], "steps": 18, "beta": 0.03948332169224856,'
+    ' "v_max": 1.2674718862400693, "obstacles": [{"center": [-1.786454473033594, -1.271179675866484], "radius":'
+    ' 1.2376460359268715}, {"center": [-0.983644930987242, -1.740917337722284], "radius": 1.5495157004857525},'
+    ' {"center": [-2.3409731340474327, -8.084264717348768], "radius": 0.7713844128692974}, {"center":'
+    ' [-1.672143201813277, -1.2254082799390689], "radius": 1.0056418384063082}, {"center": [-3.0058333588677457,'
+    ' -6.4451602658949145], "radius": 1.0924271420747274}, {"center": [-0.5089658881663923, -7.743734363659658],'
+    ' "radius": 0.858578083025402}, {"center": [-1.151994785341366, -11.629087644000059], "radius": 0.9124700942227427},'
+    ' {"center": [-0.8022234866843422, -2.5897366151666095], "radius": 0.8465241298783466}], "collision": {"mode":'
+    ' "waypoints", "points_per_segment": 0, "margin": 0.05}}'
+)
+
+
+def test_newton_gives_up_early_on_a_stalled_active_set_without_changing_the_result(monkeypatch):
+    # Newton on a wrong active set keeps its KKT residual near the first step's; after NEWTON_PATIENCE steps
+    # it stops ("Newton stalled") instead of running all 30: fewer Newton steps, the same SCP run
+    from scp_planner import Problem
+    from scp_planner import polish as P
+
+    pb = Problem.from_json(_STALL_SCENE)
+    patience_default = P.NEWTON_PATIENCE
+    runs = {}
+    for rule, patience in (("stall rule", P.NEWTON_PATIENCE), ("off", 10**9)):
+        monkeypatch.setattr(P, "NEWTON_PATIENCE", patience)
+        calls = []
+        orig = P.newton_kkt
+
+        def rec(*a, _orig=orig, _calls=calls, **k):
+            out = _orig(*a, **k)
+            _calls.append((out.reason, out.newton_steps))
+            return out
+
+        monkeypatch.setattr(P, "newton_kkt", rec)
+        res = solve_scp(pb, fallback=False)
+        monkeypatch.setattr(P, "newton_kkt", orig)
+        runs[rule] = (res, calls)
+    (res_a, calls_a), (res_b, calls_b) = runs["stall rule"], runs["off"]
+    stalled = [s for r, s in calls_a if r == "Newton stalled"]
+    assert stalled and all(s == patience_default + 1 for s in stalled)
+    assert sum(s for r, s in calls_b if r == "Newton did not converge") >= 30 * len(stalled)
+    assert sum(s for _, s in calls_a) < sum(s for _, s in calls_b)
+    assert res_a.status == res_b.status and res_a.success
+    assert res_a.iterations == res_b.iterations
+    assert abs(res_a.objective - res_b.objective) <= 1e-12 * (1 + abs(res_b.objective))
