@@ -157,10 +157,70 @@ def path_length_lower_bound(problem: Problem, sides: int = 32, max_nodes: int = 
     return float(dist[1])
 
 
+#: the quadtree of :func:`waypoint_region_empty` gives up (unconfirmed) past this many boxes at one level
+QUADTREE_MAX_BOXES = 400_000
+QUADTREE_MAX_LEVELS = 120
+
+
+def waypoint_region_empty(problem: Problem, k: int) -> bool:
+    """Whether no point can be waypoint ``k``: within ``k v_max`` of ``start``, ``(T - k) v_max`` of ``goal`` and
+    outside every keep-out disk (radius + margin) at time ``k`` (centre ``center + k * velocity``).
+
+    A quadtree over the two reach disks' common bounding box, written here from the problem statement (no
+    circle intersections, unlike :func:`scp_planner.bounds.waypoint_certificate`): a box is discarded only when
+    it provably holds no such point -- its nearest point is farther than a reach radius, or its farthest corner
+    is inside one keep-out disk -- and the others are halved across their longer side.  ``True`` once none is left; ``False``
+    as soon as a box centre satisfies every row (the region is not empty), and (unconfirmed) when the boxes exceed :data:`QUADTREE_MAX_BOXES` or the levels :data:`QUADTREE_MAX_LEVELS`.
+    """
+    T, v = problem.steps, problem.v_max
+    if not (isinstance(k, int) and 1 <= k <= T - 1):
+        return False
+    s = np.asarray(problem.start, dtype=float)
+    g = np.asarray(problem.goal, dtype=float)
+    a, b = k * v, (T - k) * v
+    C = np.array([np.asarray(o.center, dtype=float) + k * np.asarray(o.velocity, dtype=float)
+                  for o in problem.obstacles]).reshape(-1, 2)
+    R = np.array([o.radius + problem.collision.margin for o in problem.obstacles], dtype=float)
+    lo = np.maximum(s - a, g - b)
+    hi = np.minimum(s + a, g + b)
+    if np.any(lo > hi):
+        return True
+    scale = 1.0 + float(np.max(np.abs(np.concatenate([s, g, C.ravel()])))) + a + b
+    slack = 1e-13 * scale  # rounding of the distances below: a box is kept when in doubt
+    LO, HI = lo[None, :], hi[None, :]
+    for _ in range(QUADTREE_MAX_LEVELS):
+        for c, r in ((s, a), (g, b)):
+            near = np.clip(c, LO, HI)  # the box's point nearest to the reach disk's centre
+            keep = np.hypot(*(near - c).T) <= r + slack
+            LO, HI = LO[keep], HI[keep]
+        for c, r in zip(C, R):
+            far = np.where(np.abs(LO - c) > np.abs(HI - c), LO, HI)  # the box's corner farthest from the centre
+            keep = np.hypot(*(far - c).T) >= r - slack
+            LO, HI = LO[keep], HI[keep]
+        if LO.shape[0] == 0:
+            return True
+        M = 0.5 * (LO + HI)  # a box centre that satisfies every row: the region is not empty
+        ok = (np.hypot(*(M - s).T) <= a) & (np.hypot(*(M - g).T) <= b)
+        for c, r in zip(C, R):
+            ok &= np.hypot(*(M - c).T) >= r
+        if ok.any():
+            return False
+        if 2 * LO.shape[0] > QUADTREE_MAX_BOXES:
+            return False
+        # halve each box across its longer side (a box of zero width -- the lens of T v_max = |goal - start| --
+        # stays one box, not two copies)
+        wide = (HI[:, 0] - LO[:, 0]) >= (HI[:, 1] - LO[:, 1])
+        mid_hi = np.where(wide[:, None], np.stack([M[:, 0], HI[:, 1]], 1), np.stack([HI[:, 0], M[:, 1]], 1))
+        mid_lo = np.where(wide[:, None], np.stack([M[:, 0], LO[:, 1]], 1), np.stack([LO[:, 0], M[:, 1]], 1))
+        LO, HI = np.concatenate([LO, mid_lo]), np.concatenate([mid_hi, HI])
+    return False
+
+
 def certificate_holds(result: Any) -> bool | None:
     """Whether the result's infeasibility certificate is confirmed here: ``T * v_max`` below the straight
     distance, or below :func:`path_length_lower_bound` for a shortest-path certificate (32-gons, then
-    64-gons when the margin is thin).  ``None`` without a certificate."""
+    64-gons when the margin is thin), or :func:`waypoint_region_empty` for a waypoint-reach one.  ``None``
+    without a certificate."""
     pb = result.problem
     cert = result.info.get("certificate")
     if cert is None:
@@ -174,6 +234,8 @@ def certificate_holds(result: Any) -> bool | None:
             return False
         v = violations(pb, np.array([pb.start, pb.goal], dtype=float))
         return bool(v["keepout"] > 1e-10 * fixed_path_scale(pb))
+    if cert.get("kind") == "waypoint reach":
+        return waypoint_region_empty(pb, cert.get("step"))
     reach = pb.steps * pb.v_max
     if reach < math.hypot(pb.goal[0] - pb.start[0], pb.goal[1] - pb.start[1]):
         return True

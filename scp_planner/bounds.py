@@ -26,6 +26,8 @@ of *accepting* an edge (which can only lower ``L``).
 
 from __future__ import annotations
 
+import copy
+import functools
 import heapq
 import math
 from dataclasses import dataclass, field
@@ -566,6 +568,124 @@ def fixed_path_scale(problem: Problem) -> float:
     return m
 
 
+#: a candidate point counts as feasible when it misses each row by at most this x the scene's magnitude: above
+#: the solvers' feas_tol (1e-9) and any rounding of the intersection points, so that the test errs towards
+#: "feasible" (no certificate), never towards a false one
+WAYPOINT_TOL = 1e-8
+
+
+def _circle_pair_points(Q: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """The intersection points of every pair of circles (centres ``Q``, radii ``r``); a pair within
+    ``1e-7`` (relative) of tangency contributes its tangent point."""
+    i, j = np.triu_indices(r.size, 1)
+    d_vec = Q[j] - Q[i]
+    d = np.hypot(d_vec[:, 0], d_vec[:, 1])
+    ok = d > 0
+    i, j, d_vec, d = i[ok], j[ok], d_vec[ok], d[ok]
+    a = (r[i] ** 2 - r[j] ** 2 + d * d) / (2 * d)
+    h2 = r[i] ** 2 - a * a
+    near = h2 >= -((1e-7 * (r[i] + r[j])) ** 2)
+    i, j, d_vec, d, a, h2 = i[near], j[near], d_vec[near], d[near], a[near], h2[near]
+    u = d_vec / d[:, None]
+    base = Q[i] + a[:, None] * u
+    w = np.stack([-u[:, 1], u[:, 0]], axis=1) * np.sqrt(np.maximum(h2, 0.0))[:, None]
+    return np.concatenate([base + w, base - w])
+
+
+def _any_in_region(cand: np.ndarray, s, a, g, b, C: np.ndarray, R: np.ndarray, tol: float) -> bool:
+    """Whether a candidate point is within ``tol`` of both reach disks and of outside every keep-out disk."""
+    ok = (np.hypot(*(cand - s).T) <= a + tol) & (np.hypot(*(cand - g).T) <= b + tol)
+    for c, rr in zip(C, R):
+        if not ok.any():
+            return False
+        ok &= np.hypot(*(cand - c).T) >= rr - tol
+    return bool(ok.any())
+
+
+def waypoint_certificate(problem: Problem) -> dict | None:
+    """Infeasibility certificate from one waypoint (see :func:`_waypoint_certificate`); memoized per problem
+    (the global search's class solves ask for the same problem's), a fresh copy each call."""
+    cert = _waypoint_certificate(problem)
+    return None if cert is None else copy.deepcopy(cert)
+
+
+@functools.lru_cache(maxsize=32)
+def _waypoint_certificate(problem: Problem) -> dict | None:
+    """Infeasibility certificate from one waypoint: some interior waypoint ``k`` has nowhere to go.
+
+    Waypoint ``k`` is a checked point in every collision mode, so it lies outside every keep-out disk at
+    time ``k`` (moving obstacles included: centre ``c + k * velocity``); and within ``k * v_max`` of the
+    start and ``(T - k) * v_max`` of the goal.  If that region is empty for some ``k``, no trajectory exists.
+
+    The test is exact up to :data:`WAYPOINT_TOL`: the region ``F`` is compact, and a linear function's
+    minimum over a nonempty ``F`` lies at an intersection point of two of the circles or at the extreme
+    point of one of the two reach disks (on a keep-out circle alone the function can always decrease
+    further outside the disk), so ``F`` is empty iff none of those candidates is in ``F``.  Keep-out disks
+    that cannot meet the reach disks' intersection are left out (which only enlarges ``F``).  Returns the
+    certificate of the first such ``k``, or ``None``.  Costs ``O(T * n^2)`` for ``n`` obstacles (0.1-0.5 s at
+    T=1000 x 50), so the solvers call it only after a run that did not converge
+    (:func:`upgrade_with_waypoint_certificate`).
+    """
+    T, v = problem.steps, problem.v_max
+    if T < 2 or not problem.obstacles:
+        return None
+    s = np.asarray(problem.start, dtype=float)
+    g = np.asarray(problem.goal, dtype=float)
+    R = np.array([o.radius for o in problem.obstacles], dtype=float) + problem.collision.margin
+    C0 = np.array([o.center for o in problem.obstacles], dtype=float)
+    V = np.array([o.velocity for o in problem.obstacles], dtype=float)
+    u = np.array([0.6, 0.8])  # any fixed direction
+    for k in range(1, T):
+        a, b = k * v, (T - k) * v
+        C = C0 + k * V
+        ds = np.hypot(*(C - s).T)
+        dg = np.hypot(*(C - g).T)
+        keep = (ds < a + R) & (dg < b + R)
+        Ck, Rk = C[keep], R[keep]
+        Q = np.concatenate([s[None], g[None], Ck])
+        r = np.concatenate([[a, b], Rk])
+        scale = 1.0 + float(np.max(np.abs(Q))) + float(np.max(r))
+        tol = WAYPOINT_TOL * scale
+        # the reach disks' own candidates first (most steps end there), then every pair
+        if _any_in_region(np.concatenate([(s - a * u)[None], (g - b * u)[None], _circle_pair_points(Q[:2], r[:2])]),
+                          s, a, g, b, Ck, Rk, tol) or _any_in_region(_circle_pair_points(Q, r), s, a, g, b, Ck, Rk, tol):
+            continue
+        idx = np.flatnonzero(keep)
+        return {
+            "kind": "waypoint reach",
+            "statement": (f"waypoint {k} must lie within k*v_max of the start and (T-k)*v_max of the goal, and every "
+                          f"such point is inside a keep-out disk at time {k}"),
+            "collision_mode": problem.collision.mode,
+            "step": k,
+            "start_reach": a,
+            "goal_reach": b,
+            "disks": [{"obstacle": int(i), "center": [float(C[i, 0]), float(C[i, 1])], "radius": float(R[i])}
+                      for i in idx],
+            "steps": T,
+            "v_max": v,
+            "tolerance": tol,
+        }
+    return None
+
+
+def upgrade_with_waypoint_certificate(problem: Problem, result):
+    """``result`` certified infeasible by :func:`waypoint_certificate` when it did not converge and carries no
+    certificate yet (its status, message and trajectory as they were otherwise).  The local ending is kept in
+    ``info['local_ending']``."""
+    from .result import Status
+
+    if result.status == Status.CONVERGED or "certificate" in result.info:
+        return result
+    cert = waypoint_certificate(problem)
+    if cert is None:
+        return result
+    result.info["local_ending"] = {"status": result.status.value, "message": result.message}
+    result.info["certificate"] = cert
+    result.status = Status.INFEASIBLE
+    result.message = f"{certificate_message(cert)} (the {result.method} run had ended {result.info['local_ending']['status']})"
+    return result
+
+
 def solver_certificate(problem: Problem) -> dict | None:
     """What the local solvers check before iterating: the straight-line reach, the shortest-path
     reach (:func:`length_certificate`), then the fixed path of ``T = 1``; the first that applies."""
@@ -574,6 +694,11 @@ def solver_certificate(problem: Problem) -> dict | None:
 
 def certificate_message(cert: dict) -> str:
     """The one-line ``infeasible (certified): ...`` message of a certificate."""
+    if cert.get("kind") == "waypoint reach":
+        k = cert["step"]
+        return (f"infeasible (certified): waypoint {k} must lie within {k}*v_max = {cert['start_reach']:.6g} of the start "
+                f"and {cert['steps'] - k}*v_max = {cert['goal_reach']:.6g} of the goal, and every such point is inside "
+                f"a keep-out disk at time {k} (obstacles {', '.join(str(d['obstacle']) for d in cert['disks'])})")
     if cert.get("kind") == "fixed path":
         return (f"infeasible (certified): with T = 1 the only path is the fixed segment from start to goal, and it "
                 f"enters obstacle {cert['obstacle']} by {cert['max_violation']:.6g}")
@@ -589,11 +714,11 @@ def certificate_message(cert: dict) -> str:
 
 
 def infeasibility_certificate(problem: Problem) -> dict | None:
-    """The straight-line certificate (``T v_max < |goal - start|``), the shortest-path one, or the
-    fixed path of ``T = 1``."""
+    """The straight-line certificate (``T v_max < |goal - start|``), the shortest-path one, the
+    fixed path of ``T = 1``, or the waypoint reach (:func:`waypoint_certificate`)."""
     cert = straight_line_certificate(problem)
     if cert is None:
-        return length_certificate(problem) or fixed_path_certificate(problem)
+        return length_certificate(problem) or fixed_path_certificate(problem) or waypoint_certificate(problem)
     if problem.obstacles:
         cert["v_max_needed"] = max(cert["v_max_needed"], min_speed_lower_bound(problem))
     return cert
@@ -603,5 +728,5 @@ __all__ = [
     "Disk", "bound_disks", "TangentGraph", "build_tangent_graph", "shortest_path", "shortest_length",
     "lower_bound", "min_speed_lower_bound", "length_certificate", "infeasibility_certificate",
     "fixed_path_certificate", "fixed_path_scale", "solver_certificate", "certificate_message",
-    "straight_line_certificate",
+    "straight_line_certificate", "waypoint_certificate", "upgrade_with_waypoint_certificate",
 ]

@@ -54,7 +54,12 @@ from typing import Any
 
 import numpy as np
 
-from .bounds import certificate_message, solver_certificate, straight_line_certificate
+from .bounds import (
+    certificate_message,
+    solver_certificate,
+    straight_line_certificate,
+    upgrade_with_waypoint_certificate,
+)
 from .convex import QP_ONLY_SOLVERS, ConvexSubproblem, SubproblemSolution, installed_solvers, solve_with_retries
 from .curvature import keepout_curvature
 from .finalize import finalize
@@ -249,6 +254,10 @@ def _solve_with_restarts(problem: Problem, guess: Any, settings: SCPSettings, kw
                          random_starts: bool = True) -> Result:
     """The run from ``guess`` and, with ``fallback``, the restart chain (see :func:`solve_scp`)."""
     res = _solve_scp(problem, guess, settings, **kwargs)
+    # a run that did not converge: is some waypoint provably without a place?  (cheap next to the restarts it spares:
+    # 16 of 22 uncertified infeasible endings of 4000 soak scenes, all with moving obstacles, which the
+    # shortest-path certificate leaves out)
+    res = upgrade_with_waypoint_certificate(problem, res)
     named = guess is None or (isinstance(guess, str) and guess != "shortest")  # 'shortest' is the fallback's own start
     first_guess = "sine" if guess is None else guess
     if fallback and named and _worth_a_fallback(res):

@@ -134,11 +134,13 @@ def solve_slsqp(
         "ftol": ftol,
         "maxiter": maxiter,
     }
-    return finalize(
+    from .bounds import upgrade_with_waypoint_certificate
+
+    return upgrade_with_waypoint_certificate(problem, finalize(
         problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {info['scipy_message']}{note}",
         iterations=_int_or(getattr(res, "nit", len(history)), len(history)), elapsed=elapsed, history=history,
         feas_tol=feas_tol, kkt_tol=kkt_tol, info=info,
-    )
+    ))
 
 
 def _int_or(value: Any, default: int = 0) -> int:
