@@ -14,7 +14,8 @@ def solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
     """Solve ``problem`` with ``method`` (``'scp'`` or ``'slsqp'``).
 
     ``global_search=True`` runs :func:`scp_planner.search.global_solve` (its own
-    options ``max_classes``, ``workers``, ``max_pops``, ``extra_guesses``).
+    options ``max_classes``, ``workers``, ``max_pops``, ``extra_guesses``, ``refine``;
+    ``guess`` is not allowed there).
     Options are passed to the method (see :func:`scp_planner.scp.solve_scp` and
     :func:`scp_planner.slsqp.solve_slsqp`); an unknown option raises ``ValueError``.
 

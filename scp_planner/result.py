@@ -78,7 +78,9 @@ class Result:
     metrics : dict
         :func:`scp_planner.metrics.compute_metrics` of the trajectory.
     kkt : KKTReport or None
-        Certificate with the method's own multipliers when it has them, else estimated.
+        Certificate with the method's own multipliers when it has them, else estimated; for a
+        ``converged`` result, the better (smaller ``max_residual``) of that and ``kkt_estimate``
+        (``kkt.multiplier_source`` says which).
     kkt_estimate : KKTReport or None
         Certificate with independently estimated multipliers.
     iterations : int
@@ -91,6 +93,10 @@ class Result:
         The tolerances the status was judged against.
     info : dict
         Method-specific details (solver, settings, approximation notes, certificates).
+    problem : Problem
+        The problem that was solved.
+
+    ``success`` is ``status == converged``; ``exit_code`` is the CLI's (0 converged, else 1).
     """
 
     method: str

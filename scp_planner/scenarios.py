@@ -80,7 +80,7 @@ def scenario(
     name : str
         One of :data:`SCENARIOS`.
     preset : str
-        One of :data:`PRESETS`.
+        One of :data:`PRESETS` (default ``'tables2-5'``: 4 interpolation points, 0.1 m margin).
     steps, beta, v_max
         Problem parameters (the paper's defaults: T=6, beta=0.1, v_max=3).
 

@@ -188,12 +188,13 @@ def solve_scp(
         ``'OSQP'`` (QP form: speed cone -> inscribed ``polygon_sides``-gon, a
         conservative approximation stated in ``result.info``), or any other
         installed CVXPY solver.
-    guess : 'sine' | 'straight' | array (T+1, 2)
-        Initial guess (default: the paper's sine wave).
+    guess : 'sine' | 'straight' | 'shortest' | array (T+1, 2)
+        Initial guess (default: the paper's sine wave; ``'shortest'``: the shortest
+        collision-free path, :func:`shortest_path_guess`).
     max_iterations : int
         Cap on SCP rounds; reaching it gives ``iteration_limit`` (never ``converged``).
     trust_radius : float, optional
-        Initial box half-width (default ``|goal - start| / T``).
+        Initial box half-width (default ``max(|goal - start| / T, 1e-3)``).
     penalty, penalty_max : float
         Initial and largest l1 penalty weight, in units of the cost-gradient scale
         ``max(1, ||grad J(z0)||_inf)`` (an exact penalty needs ``w`` above the largest multiplier).

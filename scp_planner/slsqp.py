@@ -49,6 +49,8 @@ def solve_slsqp(
         The result is ``converged`` only if SLSQP reports success *and* the
         independent check finds max violation <= ``feas_tol`` and KKT residuals
         (estimated multipliers) <= ``kkt_tol``.
+    verbose : bool
+        Print SLSQP's own iteration output (scipy's ``disp``).
     """
     if isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or not 1 <= maxiter <= 10**7:
         raise ValueError(f"maxiter: must be an integer in [1, 10000000], got {maxiter!r}")
