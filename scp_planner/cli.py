@@ -64,12 +64,14 @@ def add_problem_arguments(p: argparse.ArgumentParser, *, positional: bool = True
 
 def add_solver_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--solver", default=None, help="CVXPY solver for SCP subproblems (default CLARABEL; OSQP = QP form)")
-    p.add_argument("--max-iterations", dest="max_iterations", type=_int_arg("--max-iterations"), default=None)
+    p.add_argument("--max-iterations", dest="max_iterations", type=_int_arg("--max-iterations"), default=None,
+                   help="cap on SCP rounds (default 100); with --method slsqp, SLSQP iterations (default 500)")
     p.add_argument("--guess", default=None, help="initial guess: sine (paper, default), straight, shortest (the shortest collision-free path), or a JSON file of [[x,y],...]")
     p.add_argument("--first-order", dest="first_order", action="store_true",
                    help="SCP rounds without the keep-out curvature term (plain SCP; default: SQP rounds)")
     p.add_argument("--no-fallback", dest="no_fallback", action="store_true",
-                   help="do not retry from the shortest collision-free path when the named guess ends uncertified")
+                   help="do not restart (shortest collision-free path, straight line, sampled relaxation, "
+                        "random starts) when the named guess ends uncertified")
 
 
 def _int_arg(name: str):

@@ -144,7 +144,8 @@ def register(subparsers: Any, cli: Any) -> None:
     p.add_argument("--max-iterations", dest="max_iterations", type=int, default=None)
     p.add_argument("--guess", default=None, help="sine (alternating sign), straight, independent, or a JSON file (R, T+1, 2)")
     p.add_argument("--no-fallback", dest="no_fallback", action="store_true",
-                   help="do not restart from the independent plan / straight lines when the named guess ends uncertified")
+                   help="do not restart from the independent plan / straight lines / random starts when the named "
+                        "guess ends uncertified")
     p.add_argument("--out", default=None, help="write the result JSON here")
     p.add_argument("--plot", default=None, help="write a figure (PNG/SVG by extension)")
     p.add_argument("--gif", default=None, help="write an animation (GIF)")

@@ -13,7 +13,7 @@ def register(subparsers: Any, cli: Any) -> None:
 
     p = subparsers.add_parser(
         "reproduce", help="reproduce the paper's tables, figures and REPORT.md into a directory",
-        description="Run experiments/ (tables 1-4, figures 1-5, REPORT.md) with SCP and SLSQP; writes "
+        description="Run experiments/ (tables 1-4, figures 1-7, REPORT.md) with SCP and SLSQP; writes "
                     "CSV/Markdown tables, PNG/SVG figures, REPORT.md and record.json.",
     )
     p.add_argument("--out", default="results", help="output directory (default results/)")
