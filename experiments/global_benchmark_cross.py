@@ -14,7 +14,7 @@ from global_benchmark_summary import load  # noqa: E402  (same folder)
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("--global-records", nargs="+", required=True)
     ap.add_argument("--reference", nargs="+", required=True)
     a = ap.parse_args(argv)

@@ -15,7 +15,7 @@ from scp_planner.global_bench import summarize
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=" ".join(__doc__.split("\n\n")[0].split()))
     ap.add_argument("records", nargs="+")
     ap.add_argument("--reference", nargs="*", default=[], help="records that carry a multistart SLSQP reference")
     ap.add_argument("--out", default=None)

@@ -54,7 +54,7 @@ def _field_first(message: str) -> str:
 def add_problem_arguments(p: argparse.ArgumentParser, *, positional: bool = True) -> None:
     """The options that define a problem (shared by every sub-command)."""
     if positional:
-        p.add_argument("problem", nargs="?", help="problem JSON file (otherwise --scenario)")
+        p.add_argument("problem", nargs="?", help="problem JSON file (otherwise --scenario; neither: the baseline scenario)")
     p.add_argument("--scenario", default=None, help=f"named scenario ({', '.join(SCENARIOS)})")
     p.add_argument("--preset", default=None, help=f"formulation preset ({', '.join(PRESETS)}; default {DEFAULT_PRESET})")
     p.add_argument("--beta", type=_float_arg("--beta"), default=None, help="smoothness weight beta")
@@ -214,6 +214,16 @@ def solver_options_from_args(args: argparse.Namespace, method: str, problem: Pro
 
 
 # ---------------------------------------------------------------- sub-commands
+def max_classes_flag(value):
+    """``--max-classes`` checked by the search's own rule, the error naming the flag."""
+    from .search import check_max_classes
+
+    try:
+        return check_max_classes(value)
+    except ValueError as exc:
+        raise ValueError(str(exc).replace("max_classes:", "--max-classes:", 1)) from None
+
+
 def cmd_solve(args: argparse.Namespace) -> int:
     from .api import solve
     from .scp import format_history
@@ -223,7 +233,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     opts = solver_options_from_args(args, method, pb)
     check_out_file("--out", args.out)
     if getattr(args, "global_search", False):  # homotopy-class global search (issue 5)
-        opts.update(global_search=True, max_classes=args.max_classes, workers=args.workers)
+        opts.update(global_search=True, max_classes=max_classes_flag(args.max_classes), workers=args.workers)
     elif args.max_classes is not None or args.workers != 1:
         raise ValueError("--max-classes/--workers: only apply with --global")
     res = solve(pb, method=method, **opts)
@@ -309,7 +319,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=_Parser)
     p = sub.add_parser("solve", help="solve one problem and write the result JSON")
     add_problem_arguments(p)
-    p.add_argument("--method", choices=("scp", "slsqp"), default="scp")
+    p.add_argument("--method", choices=("scp", "slsqp"), default="scp", help="local method (default scp)")
     add_solver_arguments(p)
     p.add_argument("--out", default=None, help="write the result JSON here")
     p.add_argument("--verbose", action="store_true", help="print the per-iteration table")
@@ -324,10 +334,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_problem)
     p = sub.add_parser("scenarios", help="list scenarios and presets")
     p.set_defaults(func=cmd_scenarios)
-    p = sub.add_parser("compare", help="SCP and SLSQP side by side")
+    p = sub.add_parser("compare", help="SCP and SLSQP side by side (--solver, --first-order and --no-fallback apply to "
+                                          "SCP only; exit code: the worse of the two results)")
     add_problem_arguments(p)
     add_solver_arguments(p)
-    p.add_argument("--out", default=None)
+    p.add_argument("--out", default=None, help="write both results as one JSON here")
     p.set_defaults(func=cmd_compare)
     from . import commands
 

@@ -154,8 +154,11 @@ class Result:
         def f(v: Any, fmt: str = ".6g") -> str:
             return "n/a" if v is None else format(v, fmt)
 
-        lines = [
-            f"method {self.method}: {self.status.value} -- {self.message}",
+        lines = [f"method {self.method}: {self.status.value} -- {self.message}"]
+        if not self.success:  # the numbers below are of a trajectory that is no solution: say which
+            what = "the initial guess (no iteration ran)" if self.iterations == 0 else "the last iterate"
+            lines.append(f"  not a solution: the numbers below are of {what}")
+        lines += [
             f"  objective {f(self.objective, '.10g')}   path {f(m.get('path_length'), '.6f')} m   "
             f"peak accel {f(m.get('peak_acceleration'), '.4f')}   max speed {f(m.get('max_speed'), '.4f')}",
             f"  clearance: waypoints {f(m.get('min_clearance_waypoints'), '.4f')}  checked "

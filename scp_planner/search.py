@@ -93,6 +93,28 @@ def _certificate_result(problem: Problem, method: str, cert: dict, elapsed: floa
     return res
 
 
+#: the global search's own options (the others go to the local method)
+GLOBAL_OPTIONS = ("max_classes", "workers", "max_pops", "extra_guesses", "refine")
+
+
+def _check_local_options(method: str, options: dict) -> None:
+    """``ValueError`` naming an option that neither the search nor its local ``method`` takes (the message lists
+    both, without ``guess``, which the search sets itself)."""
+    import inspect
+
+    if method == "slsqp":
+        from .slsqp import solve_slsqp as fn
+    elif method == "scp":
+        from .scp import solve_scp as fn
+    else:
+        raise ValueError(f"method: unknown {method!r} (choose from scp, slsqp)")
+    local = set(inspect.signature(fn).parameters) - {"problem", "guess"}
+    unknown = sorted(set(options) - local)
+    if unknown:
+        raise ValueError(f"{unknown[0]}: unknown option for the global search with method {method!r} (search options: "
+                         f"{', '.join(GLOBAL_OPTIONS)}; {method} options: {', '.join(sorted(local))})")
+
+
 def global_solve(
     problem: Problem,
     method: str = "scp",
@@ -135,6 +157,7 @@ def global_solve(
     """
     if "guess" in options:
         raise ValueError("guess: not allowed with global_search (the search generates its guesses)")
+    _check_local_options(method, options)
     max_classes = check_max_classes(max_classes)
     from .validation import boolean, integer_in
 

@@ -66,7 +66,7 @@ def register(subparsers, cli) -> None:
     p.add_argument("--methods", default=None, help="comma-separated subset of scp-clarabel,scp-osqp,slsqp,ipopt")
     p.add_argument("--timeout", type=cli._float_arg("--timeout"), default=None,
                    help="seconds per case, > 0 (default 60 quick, 300 full)")
-    p.add_argument("--seed", type=cli._int_arg("--seed"), default=0)
+    p.add_argument("--seed", type=cli._int_arg("--seed"), default=0, help="seed of the random obstacle scenes (default 0)")
     p.add_argument("--guess", choices=GUESSES, default="sine",
                    help="the start of every method (default: the paper's sine; shortest: the shortest collision-free path)")
     p.add_argument("--out", default="results", help="output directory (default results)")

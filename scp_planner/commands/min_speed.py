@@ -13,7 +13,7 @@ def cmd_min_speed(args: argparse.Namespace, cli: Any) -> int:
 
     pb = cli.problem_from_args(args)
     cli.check_out_file("--out", args.out)
-    out = min_speed(pb, max_classes=args.max_classes)
+    out = min_speed(pb, max_classes=cli.max_classes_flag(args.max_classes))
     from ..result import _jsonable
 
     out = _jsonable(out)  # strict JSON: no collision-free path at all gives lower_bound inf -> null
@@ -50,7 +50,8 @@ def register(subparsers: Any, cli: Any) -> None:
     p = subparsers.add_parser("min-speed", help="bracket the smallest feasible speed limit: a witness's speed (local search, an upper "
                                 "bound) and a certified lower bound (prints JSON {\"v_max_min\": ..., \"lower_bound\": ...})")
     cli.add_problem_arguments(p)
-    p.add_argument("--max-classes", dest="max_classes", type=int, default=None, help="homotopy classes tried")
+    p.add_argument("--max-classes", dest="max_classes", type=cli._int_arg("--max-classes"), default=None,
+                   help="homotopy classes tried (0-1000; default min(16, 2 + 2 x obstacles))")
     p.add_argument("--out", default=None, help="write the full record (witness trajectory, classes) here")
     p.set_defaults(func=lambda a: cmd_min_speed(a, cli))
     if print_class_table not in cli._SOLVE_HOOKS:

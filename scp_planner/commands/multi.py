@@ -134,14 +134,16 @@ def register(subparsers: Any, cli: Any) -> None:
     p = subparsers.add_parser("solve-multi", help="plan several robots together (problem JSON with \"robots\")")
     p.add_argument("problem", nargs="?", help="multi-robot problem JSON (otherwise --scenario)")
     p.add_argument("--scenario", default=None, help=f"multi-robot scenario ({', '.join(MULTI_SCENARIOS)}; default swap3)")
-    p.add_argument("--beta", type=float, default=None)
-    p.add_argument("--steps", type=int, default=None)
-    p.add_argument("--v-max", dest="v_max", type=float, default=None)
-    p.add_argument("--separation", type=float, default=None, help="minimum pairwise distance (m)")
+    p.add_argument("--beta", type=cli._float_arg("--beta"), default=None, help="smoothness weight beta (every robot)")
+    p.add_argument("--steps", type=cli._int_arg("--steps"), default=None, help="number of steps T (every robot)")
+    p.add_argument("--v-max", dest="v_max", type=cli._float_arg("--v-max"), default=None,
+                   help="speed limit per step (every robot)")
+    p.add_argument("--separation", type=cli._float_arg("--separation"), default=None, help="minimum pairwise distance (m)")
     p.add_argument("--method", choices=("scp", "slsqp", "independent"), default="scp",
                    help="scp / slsqp (joint), or independent (each robot alone, then checked together)")
     p.add_argument("--solver", default=None, help="conic CVXPY solver for the SCP subproblem (default CLARABEL)")
-    p.add_argument("--max-iterations", dest="max_iterations", type=int, default=None)
+    p.add_argument("--max-iterations", dest="max_iterations", type=cli._int_arg("--max-iterations"), default=None,
+                   help="cap on SCP rounds (default 100); with --method slsqp, SLSQP iterations")
     p.add_argument("--guess", default=None, help="sine (alternating sign), straight, independent, or a JSON file (R, T+1, 2)")
     p.add_argument("--no-fallback", dest="no_fallback", action="store_true",
                    help="do not restart from the independent plan / straight lines / random starts when the named "
@@ -149,7 +151,7 @@ def register(subparsers: Any, cli: Any) -> None:
     p.add_argument("--out", default=None, help="write the result JSON here")
     p.add_argument("--plot", default=None, help="write a figure (PNG/SVG by extension)")
     p.add_argument("--gif", default=None, help="write an animation (GIF)")
-    p.add_argument("--verbose", action="store_true")
+    p.add_argument("--verbose", action="store_true", help="print the per-iteration table")
     p.set_defaults(func=lambda a: run(a))
 
     solve = subparsers.choices.get("solve")

@@ -229,7 +229,7 @@ def fig5_speed(ctx: Context, t4: Table, out: str) -> list[str]:
             ax.axvspan(min(xs) - 0.05, bis["lower"], color="tab:red", alpha=0.12, label="certified infeasible")
             ax.axvline(bis["upper"], color="tab:green", lw=0.9, label=f"SCP feasible from {bis['upper']:.4f}")
         ax.set_xlabel("v_max [m/step]")
-        ax.set_title("table rows (missing points: not converged)", fontsize=9)
+        ax.set_title("table rows (missing points: no converged solution, e.g. certified infeasible)", fontsize=9)
         ax.legend(fontsize=7)
     ax = axes[2]
     if bis:
