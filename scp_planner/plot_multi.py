@@ -391,7 +391,9 @@ def future_work_figures(out_dir: str, *, animations: bool = True) -> dict[str, A
     out["files"] += save(fig, os.path.join(out_dir, "fig7_multi_robot"))
     plt.close(fig)
     out["fig7"] = {"joint": {"objective": joint.objective, "status": joint.status.value,
-                             "min_pair_distance_checked": joint.metrics["min_pair_distance_checked"]},
+                             "min_pair_distance_checked": joint.metrics["min_pair_distance_checked"],
+                             "min_pair_distance_continuous": joint.metrics["min_pair_distance_continuous"],
+                             "separation": mp.separation},
                    "alone": {"objective": alone.objective, "status": alone.status.value,
                              "min_pair_distance_checked": alone.metrics["min_pair_distance_checked"]}}
     if animations:

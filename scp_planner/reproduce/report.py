@@ -396,7 +396,12 @@ def render(ctx: Context) -> str:
         w(f"\n**Three robots** (scenario `swap3`): planned one at a time the robots collide (min pair distance "
           f"{al['min_pair_distance_checked']:.3f} m, status `{al['status']}`); planned together in one convex program per "
           f"round, SCP returns `{jt['status']}` with J = {jt['objective']:.6f} and min pair distance "
-          f"{jt['min_pair_distance_checked']:.3f} m at the checked points.\n")
+          f"{jt['min_pair_distance_checked']:.3f} m at the checked points"
+          + (f" (the exact closest approach between checked instants is {jt['min_pair_distance_continuous']:.3f} m, "
+             f"against the required {jt['separation']:g} m: the separation is enforced at the checked points only)"
+             if jt.get("min_pair_distance_continuous") is not None
+             and jt["min_pair_distance_continuous"] < jt.get("separation", 0.0) - 1e-9 else "")
+          + ".\n")
         w("![Figure 6 -- moving obstacle](fig6_moving_obstacle.png)\n")
         w("![Figure 7 -- three robots](fig7_multi_robot.png)\n")
 
