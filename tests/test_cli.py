@@ -54,6 +54,16 @@ def test_first_order_flag_switches_the_curvature_term(flag, expect, tmp_path, ca
 def test_iteration_limit_exit_1(capsys):
     code, stdout, _ = run(["solve", "--scenario", "baseline", "--max-iterations", "1"], capsys)
     assert code == 1 and "iteration_limit" in stdout
+    assert "not a solution: the numbers below are of the last iterate" in stdout
+
+
+def test_a_certified_infeasible_summary_says_it_prints_the_initial_guess(capsys):
+    # found by the UX review: the summary printed the sine guess's objective and speeds unlabelled
+    code, stdout, _ = run(["solve", "--scenario", "baseline", "--v-max", "2.4"], capsys)
+    assert code == 1 and "infeasible (certified)" in stdout
+    assert "not a solution: the numbers below are of the initial guess (no iteration ran)" in stdout
+    code, stdout, _ = run(["solve", "--scenario", "baseline"], capsys)
+    assert code == 0 and "not a solution" not in stdout
 
 
 def test_infeasible_exit_1(capsys):
