@@ -568,28 +568,39 @@ def fixed_path_scale(problem: Problem) -> float:
     return m
 
 
-#: a candidate point counts as feasible when it misses each row by at most this x the scene's magnitude: above
-#: the solvers' feas_tol (1e-9) and any rounding of the intersection points, so that the test errs towards
-#: "feasible" (no certificate), never towards a false one
+#: every row of waypoint ``k``'s region is relaxed by this x the scene's magnitude before its emptiness is tested (and
+#: the candidate points are tested with the same slack again): above the solvers' feas_tol (1e-9) and any rounding
+#: of the intersection points, so that the test errs towards "feasible" (no certificate), never towards a false one
 WAYPOINT_TOL = 1e-8
 
+#: the per-step speed slack of the solvers' default feasibility tolerance: a trajectory they accept has steps up to
+#: ``v_max + 1e-9`` long, so its waypoint ``k`` lies within ``k (v_max + 1e-9)`` of the start -- the reach radii
+#: are widened by that much too
+WAYPOINT_STEP_SLACK = 1e-9
 
-def _circle_pair_points(Q: np.ndarray, r: np.ndarray) -> np.ndarray:
+
+def _circle_pair_points(Q: np.ndarray, r: np.ndarray, gap: float = 0.0) -> np.ndarray:
     """The intersection points of every pair of circles (centres ``Q``, radii ``r``); a pair within
-    ``1e-7`` (relative) of tangency contributes its tangent point."""
+    ``1e-7`` (relative) of tangency contributes its tangent point, and a pair that misses tangency (outside each
+    other or one inside the other) by at most ``gap`` contributes the points ``Q[i] +- r[i] u`` on the line of the
+    centres, one of which is within that gap of both circles."""
     i, j = np.triu_indices(r.size, 1)
     d_vec = Q[j] - Q[i]
     d = np.hypot(d_vec[:, 0], d_vec[:, 1])
     ok = d > 0
     i, j, d_vec, d = i[ok], j[ok], d_vec[ok], d[ok]
-    a = (r[i] ** 2 - r[j] ** 2 + d * d) / (2 * d)
-    h2 = r[i] ** 2 - a * a
-    near = h2 >= -((1e-7 * (r[i] + r[j])) ** 2)
-    i, j, d_vec, d, a, h2 = i[near], j[near], d_vec[near], d[near], a[near], h2[near]
     u = d_vec / d[:, None]
+    miss = np.maximum(d - (r[i] + r[j]), np.abs(r[i] - r[j]) - d)
+    close = (miss > 0) & (miss <= gap)
+    extra = [Q[i[close]] + r[i[close], None] * u[close], Q[i[close]] - r[i[close], None] * u[close]]
+    with np.errstate(over="ignore"):  # |a| past 1e154 (nearly concentric huge circles): no intersection, h2 = -inf
+        a = (r[i] ** 2 - r[j] ** 2 + d * d) / (2 * d)
+        h2 = r[i] ** 2 - a * a
+    near = h2 >= -((1e-7 * (r[i] + r[j])) ** 2)
+    i, j, u, a, h2 = i[near], j[near], u[near], a[near], h2[near]
     base = Q[i] + a[:, None] * u
     w = np.stack([-u[:, 1], u[:, 0]], axis=1) * np.sqrt(np.maximum(h2, 0.0))[:, None]
-    return np.concatenate([base + w, base - w])
+    return np.concatenate([base + w, base - w, *extra])
 
 
 def _any_in_region(cand: np.ndarray, s, a, g, b, C: np.ndarray, R: np.ndarray, tol: float) -> bool:
@@ -617,10 +628,14 @@ def _waypoint_certificate(problem: Problem) -> dict | None:
     time ``k`` (moving obstacles included: centre ``c + k * velocity``); and within ``k * v_max`` of the
     start and ``(T - k) * v_max`` of the goal.  If that region is empty for some ``k``, no trajectory exists.
 
-    The test is exact up to :data:`WAYPOINT_TOL`: the region ``F`` is compact, and a linear function's
-    minimum over a nonempty ``F`` lies at an intersection point of two of the circles or at the extreme
-    point of one of the two reach disks (on a keep-out circle alone the function can always decrease
-    further outside the disk), so ``F`` is empty iff none of those candidates is in ``F``.  Keep-out disks
+    The region tested is ``F`` with every row relaxed by ``tol`` = :data:`WAYPOINT_TOL` x the scene's magnitude
+    (the reach radii also by :data:`WAYPOINT_STEP_SLACK` per step): a waypoint the solvers would accept at their
+    feasibility tolerance lies in it, so a certificate never contradicts a converged run.  That region is
+    compact, and a linear function's minimum over it, when nonempty, lies at an intersection point of two of
+    its circles or at the extreme point of one of the two reach disks (on a keep-out circle alone the function
+    can always decrease further outside the disk), so it is empty iff none of those candidates is in it --
+    tested with ``tol`` again for their rounding, and with the points of nearly tangent pairs that miss each
+    other by rounding added.  Keep-out disks
     that cannot meet the reach disks' intersection are left out (which only enlarges ``F``).  Returns the
     certificate of the first such ``k``, or ``None``.  Costs ``O(T * n^2)`` for ``n`` obstacles (0.1-0.5 s at
     T=1000 x 50), so the solvers call it only after a run that did not converge
@@ -640,21 +655,30 @@ def _waypoint_certificate(problem: Problem) -> dict | None:
         C = C0 + k * V
         ds = np.hypot(*(C - s).T)
         dg = np.hypot(*(C - g).T)
-        keep = (ds < a + R) & (dg < b + R)
-        Ck, Rk = C[keep], R[keep]
-        Q = np.concatenate([s[None], g[None], Ck])
-        r = np.concatenate([[a, b], Rk])
-        scale = 1.0 + float(np.max(np.abs(Q))) + float(np.max(r))
+        # the disks that can meet the relaxed reach disks (below: the sum of a relaxed reach and keep-out radius
+        # does not depend on the tolerance)
+        keep = (ds < a + R + k * WAYPOINT_STEP_SLACK) & (dg < b + R + (T - k) * WAYPOINT_STEP_SLACK)
+        Q = np.concatenate([s[None], g[None], C[keep]])
+        scale = 1.0 + float(np.max(np.abs(Q))) + max(a, b, float(np.max(R[keep], initial=0.0)))
         tol = WAYPOINT_TOL * scale
+        # the relaxed region: reach radii widened (tolerance and the speed rows' slack), keep-out radii narrowed
+        ar, br = a + tol + k * WAYPOINT_STEP_SLACK, b + tol + (T - k) * WAYPOINT_STEP_SLACK
+        keep &= R > tol
+        Ck, Rk = C[keep], R[keep] - tol
+        Q = np.concatenate([s[None], g[None], Ck])
+        r = np.concatenate([[ar, br], Rk])
         # the reach disks' own candidates first (most steps end there), then every pair
-        if _any_in_region(np.concatenate([(s - a * u)[None], (g - b * u)[None], _circle_pair_points(Q[:2], r[:2])]),
-                          s, a, g, b, Ck, Rk, tol) or _any_in_region(_circle_pair_points(Q, r), s, a, g, b, Ck, Rk, tol):
+        own = np.concatenate([(s - ar * u)[None], (g - br * u)[None], _circle_pair_points(Q[:2], r[:2], 2 * tol)])
+        if (_any_in_region(own, s, ar, g, br, Ck, Rk, tol)
+                or _any_in_region(_circle_pair_points(Q, r, 2 * tol), s, ar, g, br, Ck, Rk, tol)):
             continue
         idx = np.flatnonzero(keep)
         return {
             "kind": "waypoint reach",
             "statement": (f"waypoint {k} must lie within k*v_max of the start and (T-k)*v_max of the goal, and every "
-                          f"such point is inside a keep-out disk at time {k}"),
+                          f"such point is inside a keep-out disk at time {k}" if idx.size else
+                          f"waypoint {k} must lie within k*v_max of the start and (T-k)*v_max of the goal, and no point "
+                          f"is within both"),
             "collision_mode": problem.collision.mode,
             "step": k,
             "start_reach": a,
@@ -696,9 +720,12 @@ def certificate_message(cert: dict) -> str:
     """The one-line ``infeasible (certified): ...`` message of a certificate."""
     if cert.get("kind") == "waypoint reach":
         k = cert["step"]
-        return (f"infeasible (certified): waypoint {k} must lie within {k}*v_max = {cert['start_reach']:.6g} of the start "
-                f"and {cert['steps'] - k}*v_max = {cert['goal_reach']:.6g} of the goal, and every such point is inside "
-                f"a keep-out disk at time {k} (obstacles {', '.join(str(d['obstacle']) for d in cert['disks'])})")
+        head = (f"infeasible (certified): waypoint {k} must lie within {k}*v_max = {cert['start_reach']:.6g} of the start "
+                f"and {cert['steps'] - k}*v_max = {cert['goal_reach']:.6g} of the goal, and ")
+        if not cert["disks"]:  # the two reach disks do not meet (T v_max < |goal - start|): no disk is involved
+            return head + "no point is within both"
+        return head + (f"every such point is inside a keep-out disk at time {k} "
+                       f"(obstacles {', '.join(str(d['obstacle']) for d in cert['disks'])})")
     if cert.get("kind") == "fixed path":
         return (f"infeasible (certified): with T = 1 the only path is the fixed segment from start to goal, and it "
                 f"enters obstacle {cert['obstacle']} by {cert['max_violation']:.6g}")

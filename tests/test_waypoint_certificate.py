@@ -96,3 +96,64 @@ def test_random_scenes_certificate_is_sound_and_confirmed():
         assert res.status.value == "infeasible" and "certificate" in res.info
         upgraded += res.info["certificate"]["kind"] == "waypoint reach"
     assert fired >= 20 and upgraded >= 1  # 42 and 1 (the others are straight-line or shortest-path certified)
+
+
+def _swallowing(gap: float) -> Problem:
+    # at t = 1 a disk of radius 6.5 + gap centred at (-5, 0) swallows waypoint 1's whole reach disk (radius 1.5 about the
+    # start), by `gap` at its far point (1.5, 0); it races off upwards (20 per step), so that is its only effect
+    return Problem.from_json(json.dumps({
+        "start": [0, 0], "goal": [10, 0], "steps": 10, "v_max": 1.5, "beta": 0.1,
+        "obstacles": [{"center": [-5, -20], "radius": 6.5 + gap, "velocity": [0, 20]}],
+        "collision": {"mode": "waypoints", "points_per_segment": 0},
+    }))
+
+
+def _witness(pb: Problem) -> np.ndarray:
+    # waypoint 1 at the reach disk's far point, then straight on to the goal
+    return np.concatenate([[[0.0, 0.0]], np.stack([np.linspace(1.5, 10.0, 10), np.zeros(10)], axis=1)])
+
+
+def test_a_covering_within_the_solvers_tolerance_is_no_certificate():
+    # covered by 1e-11 only: the witness misses that row by 1e-11 (<< feas_tol = 1e-9), SLSQP converges -- before the
+    # certificate relaxed its rows by its tolerance, the disk pair's near-tangency (one inside the other, no intersection
+    # point) left no candidate and it certified this problem infeasible (SCP and the global search said so, SLSQP
+    # converged)
+    from scp_planner.audit import violations
+
+    pb = _swallowing(1e-11)
+    v = violations(pb, _witness(pb))
+    assert v["speed"] <= 0 and 0 < v["keepout"] <= 1e-10
+    assert waypoint_certificate(pb) is None
+    assert waypoint_region_empty(pb, 1)  # (exactly, the region is empty: by 1e-11)
+    assert not global_solve(pb).status.value == "infeasible"
+    cert = waypoint_certificate(_swallowing(1e-4))  # beyond the tolerance (~2.5e-7 here): certified
+    assert cert is not None and cert["step"] == 1 and waypoint_region_empty(_swallowing(1e-4), 1)
+
+
+def test_reach_disks_missing_each_other_by_rounding_are_no_certificate():
+    # T v_max = |goal - start| (1 - 1e-13): the straight-line certificate keeps a 1e-12 margin and the solvers converge
+    # (steps 1e-13 too long); the waypoint certificate used to claim waypoint 1 "inside a keep-out disk (obstacles )"
+    # -- no disk at all, the reach disks missing each other by 1e-12 -- whenever some obstacle existed anywhere
+    pb = Problem.from_json(json.dumps({
+        "start": [0, 0], "goal": [10, 0], "steps": 10, "v_max": 1.0 - 1e-13, "beta": 0.1,
+        "obstacles": [{"center": [5, 100], "radius": 1.0}], "collision": {"mode": "waypoints", "points_per_segment": 0},
+    }))
+    assert solver_certificate(pb) is None
+    assert waypoint_certificate(pb) is None
+    res = solve(pb, method="slsqp")
+    assert res.success and "certificate" not in res.info
+
+
+def test_a_certificate_without_disks_does_not_name_a_keep_out_disk():
+    # T v_max < |goal - start| (the straight-line certificate's case, which the solvers check first): the waypoint
+    # certificate alone used to say "every such point is inside a keep-out disk (obstacles )"
+    from scp_planner.bounds import certificate_message
+
+    pb = Problem.from_json(json.dumps({
+        "start": [0, 0], "goal": [10, 0], "steps": 2, "v_max": 1.0,
+        "obstacles": [{"center": [5, 100], "radius": 1.0}], "collision": {"mode": "waypoints", "points_per_segment": 0},
+    }))
+    cert = waypoint_certificate(pb)
+    assert cert is not None and cert["disks"] == []
+    msg = certificate_message(cert)
+    assert "keep-out" not in msg and msg.endswith("no point is within both")
