@@ -228,7 +228,9 @@ class Problem:
         if not isinstance(col, Collision):
             raise ValueError(f"collision: expected a collision model, got {_short(col)}")
         object.__setattr__(self, "collision", col)
-        per_segment = 1 if col.mode == "continuous" else col.points_per_segment + 1
+        # rows per step: one closest approach (continuous), the waypoint (waypoints), the waypoint and the
+        # interior points (sampled; points_per_segment is ignored in waypoints mode)
+        per_segment = {"continuous": 1, "waypoints": 1}.get(col.mode, col.points_per_segment + 1)
         rows = T * len(obs) * per_segment
         if rows > MAX_KEEPOUT_ROWS:
             raise ValueError(

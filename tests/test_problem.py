@@ -89,3 +89,19 @@ def test_moving_goal_checked_at_final_time():
         Problem((0, 3), (10, 0), steps=10, obstacles=(Obstacle((0, 0.0), 0.5, velocity=(1.0, 0.0)),))
     # the same obstacle standing still is harmless
     Problem((0, 3), (10, 0), steps=10, obstacles=(Obstacle((0, 0.0), 0.5),))
+
+
+def test_the_keepout_row_limit_counts_the_mode_s_rows():
+    # found by the waypoint-certificate review: waypoints mode was charged points_per_segment + 1 rows per step
+    # (the default 4 interior points it ignores): T = 10000 x 200 obstacles was refused as 10M rows, it has 2M
+    import json
+
+    from scp_planner.problem import MAX_KEEPOUT_ROWS
+
+    obs = [{"center": [5 + 0.01 * i, 50], "radius": 0.1} for i in range(200)]
+    doc = {"start": [0, 0], "goal": [10, 10], "steps": 10000, "v_max": 1, "obstacles": obs, "collision": {"mode": "waypoints"}}
+    assert Problem.from_json(json.dumps(doc)).steps == 10000
+    assert 10000 * 200 <= MAX_KEEPOUT_ROWS
+    doc["collision"] = {"mode": "sampled", "points_per_segment": 4}
+    with pytest.raises(ValueError, match="^steps: .* 10000000 keep-out rows"):
+        Problem.from_json(json.dumps(doc))
