@@ -352,17 +352,23 @@ def build_parser() -> argparse.ArgumentParser:
 class _QuietPipe:
     """``sys.stdout`` for the CLI: once the reader has gone (output piped into ``head``), further output is
     dropped instead of raising ``BrokenPipeError``, so the command still finishes -- writes its ``--out`` files,
-    returns its own exit code."""
+    returns its own exit code.  Any other write error (a full disk, ``> /dev/full``, an I/O error) is remembered
+    in ``error`` and output is dropped the same way; :func:`main` then reports it on one line (exit 2, like an
+    unwritable ``--out``).  A closed stdout (``>&-``: ``sys.stdout`` is ``None``) has no reader at all."""
 
     def __init__(self, stream: Any):
         self.stream = stream
-        self.broken = False
+        self.broken = stream is None
+        self.error: OSError | None = None
 
     def write(self, data: str) -> int:
         if not self.broken:
             try:
                 return self.stream.write(data)
             except BrokenPipeError:
+                self._gone()
+            except OSError as exc:
+                self.error = self.error or exc
                 self._gone()
         return len(data)
 
@@ -371,6 +377,9 @@ class _QuietPipe:
             try:
                 self.stream.flush()
             except BrokenPipeError:
+                self._gone()
+            except OSError as exc:
+                self.error = self.error or exc
                 self._gone()
 
     def _gone(self) -> None:
@@ -389,21 +398,31 @@ class _QuietPipe:
 def main(argv: Sequence[str] | None = None) -> int:
     stdout = _QuietPipe(sys.stdout)
     sys.stdout = stdout
+    code = 2
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
         if not getattr(args, "command", None):
             raise CLIError("command: a sub-command is required (try scp-planner --help)")
-        return int(args.func(args))
+        code = int(args.func(args))
     except (CLIError, ValueError) as exc:
         print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)  # exactly one line
-        return 2
+        code = 2
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)
-        return 130
+        code = 130
+    except SystemExit:  # argparse's --help / usage errors: as before, unless their output was lost
+        stdout.flush()
+        if stdout.error is None:
+            raise
     finally:
         stdout.flush()  # a reader that has gone is noticed here, not in Python's flush at exit
         sys.stdout = stdout.stream
+    if stdout.error is not None:  # the output itself was lost: say so (once), as for an unwritable --out
+        err = stdout.error
+        print(f"error: stdout: cannot write ({err.strerror or err})", file=sys.stderr)
+        return 2
+    return code
 
 
 if __name__ == "__main__":  # pragma: no cover

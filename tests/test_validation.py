@@ -611,3 +611,27 @@ def test_output_piped_into_a_closed_reader_keeps_the_exit_code_and_the_files(tmp
     assert p.returncode == 1, p.stderr  # iteration_limit, as without the pipe
     assert "Traceback" not in p.stderr and "BrokenPipe" not in p.stderr
     assert json.loads(out.read_text())["status"] == "iteration_limit"
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+@pytest.mark.parametrize("args", [["problem", "--scenario", "baseline"], ["scenarios"], ["--help"]])
+def test_stdout_on_a_full_device_is_one_error_line_not_a_traceback(args):
+    # fifth sweep: `scp-planner problem ... > /dev/full` ended in an OSError traceback (exit 1); a write error
+    # other than a gone reader is now reported once, exit 2, like an unwritable --out
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
+    with open("/dev/full", "w") as full:
+        p = subprocess.run([sys.executable, "-m", "scp_planner", *args], stdout=full, stderr=subprocess.PIPE,
+                           text=True, env=env, timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert "Traceback" not in p.stderr
+    assert p.stderr.strip().splitlines() == ["error: stdout: cannot write (No space left on device)"]
+
+
+def test_closed_stdout_is_not_a_traceback():
+    # fifth sweep: with stdout closed (`>&-`, sys.stdout is None) the CLI died in _QuietPipe.flush
+    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
+    p = subprocess.run([sys.executable, "-c", "import os, sys; os.close(1); sys.stdout = None; "
+                        "from scp_planner.cli import main; sys.exit(main(['scenarios']))"],
+                       stderr=subprocess.PIPE, text=True, env=env, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "Traceback" not in p.stderr
