@@ -21,7 +21,7 @@ from collections.abc import Iterator, Sequence
 from typing import Any
 
 from .guesses import GUESSES
-from .problem import Problem
+from .problem import DuplicateKeyError, Problem, loads_strict
 from .scenarios import DEFAULT_PRESET, PRESETS, SCENARIOS, scenario
 
 
@@ -102,9 +102,11 @@ def read_json_file(path: str, field: str, what: str) -> Any:
     nested too deeply); ``what`` says what the file should hold."""
     try:
         with open(path, encoding="utf-8") as fh:
-            return json.load(fh)
+            return loads_strict(fh.read())
     except OSError as exc:
         raise ValueError(f"{field}: cannot read {path!r} ({exc.strerror or exc})") from None
+    except DuplicateKeyError as exc:
+        raise ValueError(f"{field}: {path!r}: {exc}") from None
     except RecursionError:
         raise ValueError(f"{field}: {path!r} is not {what} (JSON nested too deeply)") from None
     except ValueError as exc:  # malformed JSON, not UTF-8, too many digits

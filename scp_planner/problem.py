@@ -331,6 +331,41 @@ class Problem:
         return cls.from_json(read_json_file(path))
 
 
+class DuplicateKeyError(ValueError):
+    """A JSON object gives one key twice (the message starts with the key)."""
+
+
+def reject_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict:
+    """``object_pairs_hook`` for :func:`json.loads`: a key given twice in one object is a ``ValueError`` naming
+    it (Python keeps the last silently, so ``"steps": 6, ..., "steps": 60`` would solve T = 60 unnoticed)."""
+    out: dict = {}
+    for k, v in pairs:
+        if k in out:
+            raise ValueError(f"{_key(k)}: duplicate key in a JSON object (given more than once)")
+        out[k] = v
+    return out
+
+
+class _DuplicateKey(Exception):
+    """A duplicate key, carried out of :func:`json.loads` without its ``JSONDecodeError`` wrapping."""
+
+
+def _strict_pairs(pairs: list[tuple[str, Any]]) -> dict:
+    try:
+        return reject_duplicate_keys(pairs)
+    except ValueError as exc:
+        raise _DuplicateKey(str(exc)) from None
+
+
+def loads_strict(text: str) -> Any:
+    """``json.loads`` that refuses duplicate keys (``ValueError`` naming the key); other errors as ``json.loads``."""
+    try:
+        return json.loads(text, object_pairs_hook=_strict_pairs)
+    except _DuplicateKey as exc:
+        raise DuplicateKeyError(str(exc)) from None
+
+
+
 def parse_json_text(text: str | bytes) -> Any:
     """JSON text (or UTF-8 bytes) to Python objects; anything malformed -- not text, not UTF-8, empty,
     nested too deeply, an integer literal over Python's digit limit -- raises a ``problem:`` ``ValueError``
@@ -345,9 +380,11 @@ def parse_json_text(text: str | bytes) -> Any:
     if not text.strip():
         raise ValueError("problem: empty JSON text")
     try:
-        return json.loads(text)
+        return loads_strict(text)
     except RecursionError:
         raise ValueError("problem: malformed JSON (nested too deeply)") from None
+    except DuplicateKeyError:
+        raise
     except ValueError as exc:  # JSONDecodeError, and too many digits in an integer literal
         raise ValueError(f"problem: malformed JSON ({_cut(str(exc), 120)})") from None
 

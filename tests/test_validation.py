@@ -635,3 +635,24 @@ def test_closed_stdout_is_not_a_traceback():
                        stderr=subprocess.PIPE, text=True, env=env, timeout=120)
     assert p.returncode == 0, p.stderr
     assert "Traceback" not in p.stderr
+
+
+@pytest.mark.parametrize("text, field", [
+    ('{"start": [0, 0], "goal": [10, 10], "steps": 6, "steps": 60}', "steps"),
+    ('{"start": [0, 0], "goal": [10, 10], "steps": 6, "obstacles": [{"center": [5, 5], "radius": 1, "radius": 2}]}',
+     "radius"),
+    ('{"start": [0, 0], "goal": [10, 10], "steps": 6, "collision": {"mode": "sampled", "mode": "continuous"}}', "mode"),
+])
+def test_duplicate_json_keys_are_refused_not_silently_last_wins(text, field, tmp_path):
+    # fifth sweep: json.loads keeps the last of a repeated key, so a file giving "steps" twice solved the second
+    # value without a word; every JSON reader (Problem, MultiProblem, the CLI) now names the key
+    for cls in (Problem, MultiProblem):
+        with pytest.raises(ValueError, match=rf"^{field}: duplicate key"):
+            cls.from_json(text)
+    path = tmp_path / "dup.json"
+    path.write_text(text)
+    assert cli.main(["solve", str(path)]) == 2
+    multi = tmp_path / "mdup.json"
+    multi.write_text('{"robots": [{"start": [0, 0], "goal": [5, 0]}, {"start": [5, 0], "goal": [0, 0]}], '
+                     '"steps": 8, "steps": 9}')
+    assert cli.main(["solve-multi", str(multi)]) == 2

@@ -8,10 +8,10 @@
 from __future__ import annotations
 
 import argparse
-import json
 from typing import Any
 
 from ..multi import MULTI_SCENARIOS, MultiProblem, is_multi_dict, multi_scenario
+from ..problem import loads_strict
 
 
 def _load_multi_if_any(path: str | None) -> MultiProblem | None:
@@ -19,7 +19,7 @@ def _load_multi_if_any(path: str | None) -> MultiProblem | None:
         return None
     try:
         with open(path, encoding="utf-8") as fh:
-            d = json.load(fh)
+            d = loads_strict(fh.read())
     except (OSError, ValueError, RecursionError):  # ValueError: bad JSON, not UTF-8, too many digits
         return None  # the ordinary loader reports the problem with the file
     return MultiProblem.from_dict(d) if is_multi_dict(d) else None
