@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from .problem import Problem
 from .result import Result
 
@@ -31,8 +33,9 @@ def solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
     if not isinstance(method, str):
         raise ValueError(f"method: expected a name ({', '.join(METHODS)}), got {type(method).__name__}")
     global_search = options.pop("global_search", False)
-    if not isinstance(global_search, bool):
+    if not isinstance(global_search, (bool, np.bool_)):  # numpy's bool too, as for every other boolean option
         raise ValueError(f"global_search: expected True or False, got {global_search!r}")
+    global_search = bool(global_search)
     if global_search:  # homotopy-class global search (issue 5)
         from .search import global_solve
 

@@ -656,3 +656,12 @@ def test_duplicate_json_keys_are_refused_not_silently_last_wins(text, field, tmp
     multi.write_text('{"robots": [{"start": [0, 0], "goal": [5, 0]}, {"start": [5, 0], "goal": [0, 0]}], '
                      '"steps": 8, "steps": 9}')
     assert cli.main(["solve-multi", str(multi)]) == 2
+
+
+def test_numpy_bool_global_search_is_a_boolean_like_every_other_flag():
+    # fifth sweep: solve(..., global_search=np.True_) was "expected True or False" while polish_kkt=np.True_ etc.
+    # were accepted; a non-bool still fails
+    pb = Problem(start=(0, 0), goal=(10, 0), steps=4, obstacles=[Obstacle((5, 0.2), 2.0)])
+    assert api.solve(pb, global_search=np.False_).method == "scp"
+    with pytest.raises(ValueError, match="^global_search: expected True or False"):
+        api.solve(pb, global_search=1)
