@@ -101,7 +101,7 @@ def read_json_file(path: str, field: str, what: str) -> Any:
     """The parsed JSON of ``path``, or a ``ValueError`` naming ``field`` (unreadable, not UTF-8, malformed,
     nested too deeply); ``what`` says what the file should hold."""
     try:
-        with open(path, encoding="utf-8") as fh:
+        with open(path, encoding="utf-8-sig") as fh:
             return loads_strict(fh.read())
     except OSError as exc:
         raise ValueError(f"{field}: cannot read {path!r} ({exc.strerror or exc})") from None

@@ -372,11 +372,12 @@ def parse_json_text(text: str | bytes) -> Any:
     (shared by :class:`Problem` and the multi-robot problem)."""
     if isinstance(text, (bytes, bytearray)):
         try:
-            text = bytes(text).decode("utf-8")
+            text = bytes(text).decode("utf-8-sig")  # a leading byte order mark is dropped (RFC 8259 allows it)
         except UnicodeDecodeError:
             raise ValueError("problem: JSON text is not UTF-8") from None
     if not isinstance(text, str):
         raise ValueError(f"problem: expected JSON text, got {type(text).__name__}")
+    text = text.removeprefix("\ufeff")  # a byte order mark (editors on Windows write one)
     if not text.strip():
         raise ValueError("problem: empty JSON text")
     try:
@@ -394,7 +395,7 @@ def read_json_file(path: str | os.PathLike) -> str:
     if not isinstance(path, (str, os.PathLike)) or not str(path):
         raise ValueError(f"problem: expected a file path, got {_short(path)}")
     try:
-        with open(path, encoding="utf-8") as fh:
+        with open(path, encoding="utf-8-sig") as fh:  # utf-8-sig: a leading byte order mark is dropped
             return fh.read()
     except OSError as exc:
         raise ValueError(f"problem: cannot read {_short(str(path))} ({exc.strerror or exc})") from None

@@ -105,3 +105,15 @@ def test_the_keepout_row_limit_counts_the_mode_s_rows():
     doc["collision"] = {"mode": "sampled", "points_per_segment": 4}
     with pytest.raises(ValueError, match="^steps: .* 10000000 keep-out rows"):
         Problem.from_json(json.dumps(doc))
+
+
+def test_a_byte_order_mark_is_accepted(tmp_path):
+    # found by the fifth sweep: a UTF-8 BOM (as some Windows editors write) was refused as malformed JSON
+    text = '{"start": [0, 0], "goal": [10, 10], "steps": 6}'
+    path = tmp_path / "bom.json"
+    path.write_bytes(b"\xef\xbb\xbf" + text.encode())
+    assert Problem.load(path) == Problem.from_json(text)
+    assert Problem.from_json("\ufeff" + text) == Problem.from_json(text)
+    assert Problem.from_json(b"\xef\xbb\xbf" + text.encode()) == Problem.from_json(text)
+    with pytest.raises(ValueError, match="^problem: malformed JSON"):
+        Problem.from_json("\ufeff\ufeff" + text)  # one mark only

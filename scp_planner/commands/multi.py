@@ -18,7 +18,7 @@ def _load_multi_if_any(path: str | None) -> MultiProblem | None:
     if not path:
         return None
     try:
-        with open(path, encoding="utf-8") as fh:
+        with open(path, encoding="utf-8-sig") as fh:
             d = loads_strict(fh.read())
     except (OSError, ValueError, RecursionError):  # ValueError: bad JSON, not UTF-8, too many digits
         return None  # the ordinary loader reports the problem with the file
