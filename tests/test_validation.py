@@ -3,6 +3,7 @@ with exactly one line ``error: <field>: <what is wrong>`` (CLI), never a traceba
 
 from __future__ import annotations
 
+import errno
 import json
 import os
 import subprocess
@@ -613,18 +614,28 @@ def test_output_piped_into_a_closed_reader_keeps_the_exit_code_and_the_files(tmp
     assert json.loads(out.read_text())["status"] == "iteration_limit"
 
 
-@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="needs /dev/full")
+class _FullDevice:
+    """A stdout whose every write fails as on a full disk (what ``> /dev/full`` gives)."""
+
+    def write(self, data):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    def flush(self):
+        pass
+
+
 @pytest.mark.parametrize("args", [["problem", "--scenario", "baseline"], ["scenarios"], ["--help"]])
-def test_stdout_on_a_full_device_is_one_error_line_not_a_traceback(args):
+def test_stdout_on_a_full_device_is_one_error_line_not_a_traceback(args, monkeypatch, capsys):
     # fifth sweep: `scp-planner problem ... > /dev/full` ended in an OSError traceback (exit 1); a write error
     # other than a gone reader is now reported once, exit 2, like an unwritable --out
-    env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
-    with open("/dev/full", "w") as full:
-        p = subprocess.run([sys.executable, "-m", "scp_planner", *args], stdout=full, stderr=subprocess.PIPE,
-                           text=True, env=env, timeout=120)
-    assert p.returncode == 2, p.stderr
-    assert "Traceback" not in p.stderr
-    assert p.stderr.strip().splitlines() == ["error: stdout: cannot write (No space left on device)"]
+    from scp_planner.cli import main
+
+    monkeypatch.setattr(sys, "stdout", _FullDevice())
+    code = main(args)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert "Traceback" not in err
+    assert err.strip().splitlines() == ["error: stdout: cannot write (No space left on device)"]
 
 
 def test_closed_stdout_is_not_a_traceback():
