@@ -12,6 +12,24 @@ from .result import Result
 METHODS = ("scp", "slsqp")
 
 
+def method_function(method: str):
+    """The local solver function of ``method`` (``'scp'`` or ``'slsqp'``), or ``ValueError`` naming the field."""
+    if method == "slsqp":
+        from .slsqp import solve_slsqp as fn
+    elif method == "scp":
+        from .scp import solve_scp as fn
+    else:
+        raise ValueError(f"method: unknown {method!r} (choose from {', '.join(METHODS)})")
+    return fn
+
+
+def method_options(method: str) -> set[str]:
+    """The options ``method``'s solver function takes (its keyword parameters)."""
+    import inspect
+
+    return set(inspect.signature(method_function(method)).parameters) - {"problem"}
+
+
 def solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
     """Solve ``problem`` with ``method`` (``'scp'`` or ``'slsqp'``).
 
@@ -40,15 +58,8 @@ def solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
         from .search import global_solve
 
         return global_solve(problem, method=method, **options)
-    if method == "slsqp":
-        from .slsqp import solve_slsqp as fn
-    elif method == "scp":
-        from .scp import solve_scp as fn
-    else:
-        raise ValueError(f"method: unknown {method!r} (choose from {', '.join(METHODS)})")
-    import inspect
-
-    allowed = set(inspect.signature(fn).parameters) - {"problem"}
+    fn = method_function(method)
+    allowed = method_options(method)
     unknown = set(options) - allowed
     if unknown:
         raise ValueError(f"{sorted(unknown)[0]}: unknown option for method {method!r} (allowed: {', '.join(sorted(allowed))})")

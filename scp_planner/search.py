@@ -100,15 +100,9 @@ GLOBAL_OPTIONS = ("max_classes", "workers", "max_pops", "extra_guesses", "refine
 def _check_local_options(method: str, options: dict) -> None:
     """``ValueError`` naming an option that neither the search nor its local ``method`` takes (the message lists
     both, without ``guess``, which the search sets itself)."""
-    import inspect
+    from .api import method_options
 
-    if method == "slsqp":
-        from .slsqp import solve_slsqp as fn
-    elif method == "scp":
-        from .scp import solve_scp as fn
-    else:
-        raise ValueError(f"method: unknown {method!r} (choose from scp, slsqp)")
-    local = set(inspect.signature(fn).parameters) - {"problem", "guess"}
+    local = method_options(method) - {"guess"}
     unknown = sorted(set(options) - local)
     if unknown:
         raise ValueError(f"{unknown[0]}: unknown option for the global search with method {method!r} (search options: "

@@ -20,7 +20,6 @@ Grid keys (:data:`GRID_KEYS`): ``beta``, ``steps``, ``v_max``, ``margin``,
 
 from __future__ import annotations
 
-import inspect
 import itertools
 import os
 import sys
@@ -172,13 +171,9 @@ def _result_columns(res: Any) -> dict[str, Any]:
 
 
 def _check_options(method: str, options: Mapping[str, Any]) -> None:
-    if method == "scp":
-        from .scp import solve_scp as fn
-    elif method == "slsqp":
-        from .slsqp import solve_slsqp as fn
-    else:
-        raise ValueError(f"method: unknown {method!r} (choose from {', '.join(METHODS)})")
-    allowed = set(inspect.signature(fn).parameters) - {"problem"}
+    from .api import method_options
+
+    allowed = method_options(method)
     unknown = sorted(set(options) - allowed)
     if unknown:
         raise ValueError(f"{unknown[0]}: unknown option for method {method!r} (allowed: {', '.join(sorted(allowed))})")
