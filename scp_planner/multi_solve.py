@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
+from .bounds import certificate_message, length_certificate, waypoint_certificate
 from .convex import installed_solvers, solve_with_retries
 from .guesses import guess_values, sine_guess, straight_guess
 from .kkt import certify, estimate_multipliers
@@ -87,6 +88,27 @@ class _Merit:
         return self.nlp.objective(z) + w * self.violation(z)
 
 
+def _robot_message(r: int, cert: dict) -> str:
+    """A single-robot certificate's message, said of robot ``r`` alone."""
+    return certificate_message(cert).replace("infeasible (certified): ", f"infeasible (certified): robot {r} alone: ", 1)
+
+
+def _upgrade_multi(problem: MultiProblem, res: MultiResult) -> MultiResult:
+    """``res`` certified infeasible when it did not converge and some robot alone has a waypoint with no admissible
+    position (:func:`scp_planner.bounds.waypoint_certificate`: a relaxation of the scene), else ``res``."""
+    if res.status == Status.CONVERGED or "certificate" in res.info:
+        return res
+    for r, p in enumerate(problem.robot_problems()):
+        cert = waypoint_certificate(p)
+        if cert is not None:
+            res.info["local_ending"] = {"status": res.status.value, "message": res.message}
+            res.info["certificate"] = dict(cert, robot=r)
+            res.status = Status.INFEASIBLE
+            res.message = f"{_robot_message(r, cert)} (the {res.method} run had ended {res.info['local_ending']['status']})"
+            return res
+    return res
+
+
 def _multi_certificate(problem: MultiProblem, nlp: MultiNLP) -> tuple[dict, str] | None:
     """A proof of infeasibility checked before iterating, with its message, or None: some robot's
     ``T v_max < |goal - start|``, or, with ``T = 1`` (every path is the fixed segment from start to goal),
@@ -96,6 +118,12 @@ def _multi_certificate(problem: MultiProblem, nlp: MultiNLP) -> tuple[dict, str]
         if cert is not None:
             return dict(cert, robot=r), (f"infeasible (certified): robot {r} needs v_max >= {cert['v_max_needed']:.6g} "
                                          f"to reach its goal in {p.steps} steps")
+    # each robot alone among the obstacles is a relaxation (the separation rows dropped): its shortest-path
+    # certificate proves the scene infeasible too
+    for r, p in enumerate(problem.robot_problems()):
+        cert = length_certificate(p) if problem.steps != 1 else None
+        if cert is not None:
+            return dict(cert, robot=r), _robot_message(r, cert)
     if problem.steps != 1:
         return None
     from .bounds import fixed_path_scale
@@ -155,7 +183,7 @@ def solve_multi_scp(
     S = SCPSettings(max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty,
                     penalty_max=penalty_max, feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt)
     run = dict(solver=solver, solver_options=solver_options, verbose=verbose)
-    res = _solve_multi_scp_once(problem, guess, S, **run)
+    res = _upgrade_multi(problem, _solve_multi_scp_once(problem, guess, S, **run))
     if not (fallback and isinstance(guess, str) and guess in ("sine", "straight") and _worth_a_fallback(res)):
         return res
     runs = [{"guess": guess, "status": res.status.value, "objective": res.objective, "iterations": res.iterations,
@@ -429,10 +457,10 @@ def solve_multi_slsqp(
     z = np.asarray(res.x, dtype=float)
     if not np.all(np.isfinite(z)):
         raw, z = Status.SOLVER_ERROR, z0
-    return finalize_multi(problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {res.message}{note}",
-                          iterations=int(getattr(res, "nit", 0)), elapsed=time.perf_counter() - t0, history=[],
-                          feas_tol=feas_tol, kkt_tol=kkt_tol,
-                          info={"solver": "scipy-SLSQP", "scipy_status": mode, "nfev": int(getattr(res, "nfev", 0))})
+    return _upgrade_multi(problem, finalize_multi(
+        problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {res.message}{note}",
+        iterations=int(getattr(res, "nit", 0)), elapsed=time.perf_counter() - t0, history=[], feas_tol=feas_tol,
+        kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP", "scipy_status": mode, "nfev": int(getattr(res, "nfev", 0))}))
 
 
 def solve_independent(problem: MultiProblem, *, method: str = "scp", guess: Any = "sine", **options: Any) -> MultiResult:

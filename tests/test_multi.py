@@ -462,3 +462,33 @@ def test_multi_api_messages_name_the_field():
         _solve(mp, method="independent", bogus=1)
     r = _solve(mp)
     assert repr(r).startswith("MultiResult(method='scp', status='converged'")
+
+
+def _two_robots(robots, steps, v_max, obstacles):
+    return MultiProblem.from_json(json.dumps({
+        "robots": [{"start": a, "goal": b} for a, b in robots], "separation": 0.5, "steps": steps, "v_max": v_max,
+        "beta": 0.1, "obstacles": obstacles, "collision": {"mode": "sampled", "points_per_segment": 3}}))
+
+
+@pytest.mark.parametrize("method", ["scp", "slsqp"])
+def test_a_robot_alone_proves_the_scene_infeasible(method):
+    # each robot alone among the obstacles is a relaxation of the scene; before, both scenes ended "locally
+    # infeasible" after the restarts (1.3 s / 0.65 s with SCP)
+    from scp_planner.bounds import length_certificate, waypoint_certificate
+
+    # robot 0 must go round a disk: T v_max = 10.4 < L = 10.806 (its straight line, 10, is short enough)
+    mp = _two_robots([([0, 0], [10, 0]), ([0, 6], [10, 6])], 8, 1.3, [{"center": [5, 0], "radius": 2.0}])
+    res = solve_multi(mp, method=method)
+    cert = res.info["certificate"]
+    assert res.status.value == "infeasible" and cert["kind"] == "shortest-path reach" and cert["robot"] == 0
+    assert cert["distance"] == pytest.approx(length_certificate(mp.robot_problems()[0])["distance"])
+    assert res.message.startswith("infeasible (certified): robot 0 alone: T*v_max = 10.4 < L")
+    # robot 1's waypoint 5 has nowhere to go: a disk moving up across its line covers the whole reach at t = 5
+    mp = _two_robots([([0, 6], [10, 6]), ([0, 0], [10, 0])], 10, 1.1,
+                     [{"center": [5, -10], "radius": 2.4, "velocity": [0, 2]}])
+    assert waypoint_certificate(mp.robot_problems()[0]) is None
+    res = solve_multi(mp, method=method)
+    cert = res.info["certificate"]
+    assert res.status.value == "infeasible" and cert["kind"] == "waypoint reach" and cert["robot"] == 1
+    assert cert["step"] == 5 and res.info["local_ending"]["status"] != "converged"
+    assert res.message.startswith("infeasible (certified): robot 1 alone: waypoint 5")
