@@ -692,6 +692,25 @@ def _waypoint_certificate(problem: Problem) -> dict | None:
     return None
 
 
+def waypoint_speed_lower_bound(problem: Problem, lower: float, upper: float, *, evals: int = 40) -> float:
+    """The largest speed limit in ``[lower, upper]`` that :func:`waypoint_certificate` proves infeasible, found by
+    bisection (``lower`` when it proves nothing there).  Feasibility only grows with ``v_max`` (every reach disk
+    grows), so no ``v_max`` up to the returned value is feasible; moving obstacles count, unlike in
+    :func:`min_speed_lower_bound`."""
+    lo, hi = float(lower), float(upper)
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi) or waypoint_certificate(problem.with_(v_max=lo)) is None:
+        return lower
+    for _ in range(int(evals)):
+        mid = 0.5 * (lo + hi)
+        if not lo < mid < hi:
+            break
+        if waypoint_certificate(problem.with_(v_max=mid)) is None:
+            hi = mid
+        else:
+            lo = mid
+    return lo
+
+
 def upgrade_with_waypoint_certificate(problem: Problem, result):
     """``result`` certified infeasible by :func:`waypoint_certificate` when it did not converge and carries no
     certificate yet (its status, message and trajectory as they were otherwise).  The local ending is kept in
@@ -755,5 +774,5 @@ __all__ = [
     "Disk", "bound_disks", "TangentGraph", "build_tangent_graph", "shortest_path", "shortest_length",
     "lower_bound", "min_speed_lower_bound", "length_certificate", "infeasibility_certificate",
     "fixed_path_certificate", "fixed_path_scale", "solver_certificate", "certificate_message",
-    "straight_line_certificate", "waypoint_certificate", "upgrade_with_waypoint_certificate",
+    "straight_line_certificate", "waypoint_certificate", "upgrade_with_waypoint_certificate", "waypoint_speed_lower_bound",
 ]

@@ -18,7 +18,9 @@ T = 2 scenes it was above the true minimum on 2 (by 7.7% and 11.7%).
 
 What is certified: the returned trajectory is a *witness* -- it is feasible for
 any ``v_max >= v_max_min`` -- and ``lower_bound`` (``T v >= L(v)``, from
-:mod:`scp_planner.bounds`) proves no ``v_max`` below it is feasible.
+:mod:`scp_planner.bounds`) proves no ``v_max`` below it is feasible.  With moving obstacles (which ``L``
+leaves out) it is raised by :func:`~scp_planner.bounds.waypoint_speed_lower_bound` where that proves more:
+every ``v_max`` up to it leaves some waypoint without an admissible position (``lower_bound_kind`` says which).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import minimize
 
-from .bounds import Disk, min_speed_lower_bound
+from .bounds import Disk, min_speed_lower_bound, waypoint_speed_lower_bound
 from .guesses import sine_guess, straight_guess
 from .homotopy import guess_from_class, k_shortest_classes, trajectory_label
 from .nlp import NLP
@@ -142,9 +144,17 @@ def min_speed(problem: Problem, *, max_classes: int | None = None, feas_tol: flo
             ts = time.perf_counter()
             z, _s, ok = _epigraph_slsqp(nlp, res.trajectory)
             judge("scp witness, then the epigraph SLSQP", z, ok, ts)
-    out = {"v_max_min": None if best is None else best[0], "lower_bound": lb,
+    # moving obstacles: a waypoint with no admissible position at its time may prove more than T v >= L(v) does
+    lb_w = lb
+    if np.isfinite(lb) and lb > 0 and any(o.moving for o in problem.obstacles):
+        dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
+        upper = best[0] if best is not None else 10.0 * max(lb, dist / problem.steps)
+        lb_w = waypoint_speed_lower_bound(problem, lb, upper)
+    out = {"v_max_min": None if best is None else best[0], "lower_bound": max(lb, lb_w),
+           "lower_bound_kind": "waypoint reach" if lb_w > lb else "shortest-path reach",
            "statement": ("v_max_min: largest step of a feasible witness trajectory (local minima over the homotopy-class "
-                         "starts, best kept); lower_bound: no v_max below it is feasible (T v >= L(v))"),
+                         "starts, best kept); lower_bound: no v_max below it is feasible (T v >= L(v); with moving "
+                         "obstacles also: every v_max up to it leaves some waypoint without an admissible position)"),
            "classes": rows, "time_s": time.perf_counter() - t0}
     if best is not None:
         out.update({"homotopy_class": best[3], "trajectory": best[1].tolist(), "max_keepout_violation": best[2]})

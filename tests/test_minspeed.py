@@ -7,7 +7,7 @@ import pytest
 from scp_planner import api
 from scp_planner.cli import main
 from scp_planner.minspeed import min_speed
-from scp_planner.problem import Collision
+from scp_planner.problem import Collision, Problem
 from scp_planner.scenarios import scenario
 
 
@@ -79,3 +79,20 @@ def test_min_speed_finds_a_witness_among_moving_disks_only():
     assert v is not None and out["lower_bound"] <= v <= 8.6974 * (1 + 1e-9)
     P = np.asarray(out["trajectory"])
     assert max_violation(dict(d, v_max=v * (1 + 1e-12)), P) <= 1e-9
+
+
+def test_moving_obstacles_raise_the_certified_lower_bound_by_the_waypoint_reach():
+    # the shortest-path bound leaves moving disks out (here it is the straight line's 1.0); a disk moving up across
+    # the line covers waypoint 5's reach at every v_max up to ~1.109, so no such v_max is feasible
+    from scp_planner.bounds import waypoint_certificate
+
+    pb = Problem.from_json('{"start": [0, 0], "goal": [10, 0], "steps": 10, "v_max": 1.1, "beta": 0.1, "obstacles": '
+                           '[{"center": [5, -10], "radius": 2.4, "velocity": [0, 2]}], '
+                           '"collision": {"mode": "sampled", "points_per_segment": 3}}')
+    out = min_speed(pb)
+    lb, vmin = out["lower_bound"], out["v_max_min"]
+    assert out["lower_bound_kind"] == "waypoint reach"
+    assert 1.1 < lb < vmin  # above the straight line's 1.0 and the scene's own 1.1 (certified infeasible)
+    assert waypoint_certificate(pb.with_(v_max=lb)) is not None  # the bound itself is proved infeasible
+    assert waypoint_certificate(pb.with_(v_max=lb * (1 + 1e-6))) is None  # and bisected to 1e-6
+    assert waypoint_certificate(pb.with_(v_max=vmin)) is None  # the witness's speed is not contradicted
