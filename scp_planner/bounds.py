@@ -474,7 +474,14 @@ def detour_length(start, goal, disks: list[Disk]) -> float | None:
 
 
 def length_certificate(problem: Problem) -> dict | None:
-    """Infeasibility certificate ``T * v_max < L`` (or ``None`` when it does not apply)."""
+    """Infeasibility certificate ``T * v_max < L`` (or ``None`` when it does not apply); memoized per problem
+    (every run of a restart chain asks again), a fresh copy each call."""
+    cert = _length_certificate(problem)
+    return None if cert is None else copy.deepcopy(cert)
+
+
+@functools.lru_cache(maxsize=32)
+def _length_certificate(problem: Problem) -> dict | None:
     T, v = problem.steps, problem.v_max
     reach = T * v
     if not problem.obstacles:
