@@ -20,6 +20,7 @@ from independent import assert_feasible_independently
 from scenes import scenes
 
 from scp_planner import api
+from scp_planner.audit import certificate_holds
 from scp_planner.problem import Problem
 from scp_planner.result import Status
 
@@ -39,8 +40,11 @@ def _check_result(pb: Problem, res) -> None:
     cert = res.info.get("certificate")
     if cert is not None:
         assert res.status == Status.INFEASIBLE
-        assert reach < dist, (reach, dist)  # the certificate's claim, recomputed
-        assert math.isclose(cert["reach"], reach, rel_tol=1e-12) and math.isclose(cert["distance"], dist, rel_tol=1e-12)
+        if cert["kind"] == "straight-line reach":
+            assert reach < dist, (reach, dist)  # the certificate's claim, recomputed
+            assert math.isclose(cert["reach"], reach, rel_tol=1e-12) and math.isclose(cert["distance"], dist, rel_tol=1e-12)
+        else:  # shortest-path, fixed-path or waypoint reach: confirmed by the audit's own geometry
+            assert certificate_holds(res) is True, cert
     if not pb.obstacles and reach >= dist * (1 + 1e-9):
         # no obstacles and enough reach: a convex, feasible problem (the straight line) -- never "infeasible"
         assert res.status != Status.INFEASIBLE, res.message
