@@ -729,10 +729,18 @@ def upgrade_with_waypoint_certificate(problem: Problem, result):
     cert = waypoint_certificate(problem)
     if cert is None:
         return result
+    return mark_certified(result, cert, certificate_message(cert))
+
+
+def mark_certified(result, cert: dict, message: str):
+    """``result`` (a single- or multi-robot result that did not converge) turned ``infeasible`` by ``cert``, its
+    message ``message`` plus the ending of the run; that ending is kept in ``info['local_ending']``."""
+    from .result import Status
+
     result.info["local_ending"] = {"status": result.status.value, "message": result.message}
     result.info["certificate"] = cert
     result.status = Status.INFEASIBLE
-    result.message = f"{certificate_message(cert)} (the {result.method} run had ended {result.info['local_ending']['status']})"
+    result.message = f"{message} (the {result.method} run had ended {result.info['local_ending']['status']})"
     return result
 
 
@@ -781,5 +789,5 @@ __all__ = [
     "Disk", "bound_disks", "TangentGraph", "build_tangent_graph", "shortest_path", "shortest_length",
     "lower_bound", "min_speed_lower_bound", "length_certificate", "infeasibility_certificate",
     "fixed_path_certificate", "fixed_path_scale", "solver_certificate", "certificate_message",
-    "straight_line_certificate", "waypoint_certificate", "upgrade_with_waypoint_certificate", "waypoint_speed_lower_bound",
+    "straight_line_certificate", "waypoint_certificate", "upgrade_with_waypoint_certificate", "waypoint_speed_lower_bound", "mark_certified",
 ]

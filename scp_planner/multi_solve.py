@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
-from .bounds import certificate_message, length_certificate, waypoint_certificate
+from .bounds import certificate_message, length_certificate, mark_certified, waypoint_certificate
 from .convex import installed_solvers, solve_with_retries
 from .guesses import guess_values, sine_guess, straight_guess
 from .kkt import certify, estimate_multipliers
@@ -101,11 +101,7 @@ def _upgrade_multi(problem: MultiProblem, res: MultiResult) -> MultiResult:
     for r, p in enumerate(problem.robot_problems()):
         cert = waypoint_certificate(p)
         if cert is not None:
-            res.info["local_ending"] = {"status": res.status.value, "message": res.message}
-            res.info["certificate"] = dict(cert, robot=r)
-            res.status = Status.INFEASIBLE
-            res.message = f"{_robot_message(r, cert)} (the {res.method} run had ended {res.info['local_ending']['status']})"
-            return res
+            return mark_certified(res, dict(cert, robot=r), _robot_message(r, cert))
     return res
 
 
