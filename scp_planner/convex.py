@@ -451,6 +451,19 @@ class _Layout:
             cnt = (hi - lo).reshape(m, 2).sum(axis=1)
             self.ko_ptr = np.concatenate([[0], np.cumsum(cnt)])
             self.ko_pos = _ragged_range(lo, hi - lo).astype(itype)
+            # the same in CSC numbering, so that a screened round's matrix comes out in CSC order from a merge of
+            # two sorted position lists (no COO -> CSC conversion, no sort of the kept matrix): the fixed entries'
+            # CSC positions (sorted), each keep-out row's (ragged, like ko_pos), the column of every CSC entry,
+            # and the rows and columns that are never dropped
+            csr_to_csc = np.empty(A.nnz, dtype=itype)
+            csr_to_csc[self.csc_perm] = np.arange(A.nnz, dtype=itype)
+            self.fixed_csc = np.sort(csr_to_csc[self.fixed_pos])
+            self.ko_csc = csr_to_csc[self.ko_pos]
+            self.csc_col = np.repeat(np.arange(ncol, dtype=itype), np.diff(self.csc_indptr))
+            self.fixed_rows = np.flatnonzero(~is_ko).astype(itype)
+            is_slack = np.zeros(ncol, dtype=bool)
+            is_slack[self.obs_col] = True
+            self.fixed_cols = np.flatnonzero(~is_slack).astype(itype)
         if m and np.any(np.diff(P.indptr)[self.obs_col]):
             raise _LayoutError("the cost touches keep-out slack columns")
 
@@ -674,28 +687,27 @@ class ConvexSubproblem:
             b[L.b_lobs_pos] = 0.0
             c[L.c_obs_pos] = d.weight
         if dropping:
-            # drop the screened rows (keep-out row + slack bound row) and their slack columns: the matrix is
-            # gathered from the fixed entries and the kept rows' entries (a slack column has entries only in
-            # its own two rows, and the cost none), then compressed by column
-            drop = ~d.keep
-            row_keep = np.ones(L.nrow, dtype=bool)
-            row_keep[L.obs_row[drop]] = False
-            row_keep[L.lobs_row[drop]] = False
-            col_keep = np.ones(L.ncol, dtype=bool)
-            col_keep[L.obs_col[drop]] = False
-            rows = np.flatnonzero(row_keep)
-            cols = np.flatnonzero(col_keep)
-            rowmap = np.full(L.nrow, -1, dtype=np.int64)
-            rowmap[rows] = np.arange(rows.size)
-            colmap = np.full(L.ncol, -1, dtype=np.int64)
-            colmap[cols] = np.arange(cols.size)
-            sel = np.concatenate([L.fixed_pos, L.ko_pos[_ragged_range(L.ko_ptr[kept], np.diff(L.ko_ptr)[kept])]])
-            As = sp.coo_matrix((A_data[sel], (rowmap[L.entry_row[sel]], colmap[L.A.indices[sel]])),
-                               shape=(rows.size, cols.size)).tocsc()
-            As.sort_indices()
-            Ps = sp.csc_matrix((P.data, colmap[P.indices], np.concatenate([P.indptr[cols], [P.nnz]])),
-                               shape=(cols.size, cols.size))
-            n_nonneg = L.n_nonneg - 2 * int(drop.sum())
+            # drop the screened rows (keep-out row + slack bound row) and their slack columns.  A slack column
+            # has entries only in its own two rows (and the cost none), so the kept matrix holds the fixed
+            # entries and the kept rows' entries: their CSC positions, merged in order, give the kept matrix in
+            # CSC order directly (the kept rows, columns and positions are sorted, so every index is a
+            # searchsorted); the work scales with the fixed and kept entries, not with all keep-out rows
+            ko_sel = L.ko_csc[_ragged_range(L.ko_ptr[kept], np.diff(L.ko_ptr)[kept])]
+            ko_sel.sort()
+            sel = np.concatenate([L.fixed_csc, ko_sel])
+            sel.sort(kind="stable")  # two sorted runs: a linear merge
+            rows = np.concatenate([L.fixed_rows, L.obs_row[kept], L.lobs_row[kept]])
+            rows.sort()
+            cols = np.concatenate([L.fixed_cols, L.obs_col[kept]])
+            cols.sort()
+            it = L.fixed_rows.dtype  # int32 where the sizes allow (scipy's checks of int64 indices cost ~2x)
+            ent_col = L.csc_col[sel]
+            indptr = np.concatenate([np.searchsorted(ent_col, cols), [sel.size]]).astype(it)
+            As = sp.csc_matrix((A_data[L.csc_perm[sel]], np.searchsorted(rows, L.csc_indices[sel]).astype(it), indptr),
+                               shape=(rows.size, cols.size), copy=False)
+            Ps = sp.csc_matrix((P.data, np.searchsorted(cols, P.indices).astype(it),
+                                np.concatenate([P.indptr[cols], [P.nnz]]).astype(it)), shape=(cols.size, cols.size), copy=False)
+            n_nonneg = L.n_nonneg - 2 * (L.m - kept.size)
             return Ps, c[cols], As, b[rows], n_nonneg, rows, cols
         Af = sp.csc_matrix((A_data[L.csc_perm], L.csc_indices, L.csc_indptr), shape=L.A.shape)
         return P, c, Af, b, L.n_nonneg, None, None

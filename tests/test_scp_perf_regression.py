@@ -102,6 +102,40 @@ def test_screening_is_exact():
         assert np.all(b.dual_obs[dropped] == 0.0)
 
 
+@pytest.mark.parametrize("steps,n_obs,delta", [(6, 1, 0.3), (40, 10, 0.2), (120, 50, 0.05), (40, 10, 5.0)])
+def test_screened_assembly_is_the_full_matrix_sliced(steps, n_obs, delta):
+    """A screened round's solver data are exactly the full compiled data with the dropped rows and slack
+    columns removed: every matrix entry, index and bound bit for bit (the kept matrix is gathered in CSC
+    order from precomputed positions, not sliced), and the nonnegative cone shrinks by two rows per drop."""
+    from scp_planner.benchscenes import make_scene
+    from scp_planner.guesses import initial_guess
+
+    pb, _ = make_scene(steps, n_obs, seed=2)
+    nlp = NLP(pb)
+    scr = ConvexSubproblem(nlp, screening=True)
+    full = ConvexSubproblem(nlp, screening=False)
+    z = pb.pack(initial_guess(pb))
+    for sub in (scr, full):
+        sub.update(z, delta, 1e3)
+    P, q, A, b, n_nonneg, rows, cols = scr._assemble()
+    Pf, qf, Af, bf, nf, _, _ = full._assemble()
+    n_drop = int((~scr.data.keep).sum())
+    assert n_drop > 0 and rows is not None  # every case screens rows (from 29 of 29 to 605 of 1990)
+    assert rows.size == Af.shape[0] - 2 * n_drop and cols.size == Af.shape[1] - n_drop
+    assert n_nonneg == nf - 2 * n_drop
+    ref = Af.tocsr()[rows][:, cols].tocsc()
+    ref.sort_indices()
+    assert A.shape == ref.shape
+    assert np.array_equal(A.indptr, ref.indptr) and np.array_equal(A.indices, ref.indices)
+    assert np.array_equal(A.data, ref.data)
+    refP = Pf.tocsr()[cols][:, cols].tocsc()
+    refP.sort_indices()
+    Pc = P.tocsc()
+    Pc.sort_indices()
+    assert (abs(Pc - refP)).nnz == 0
+    assert np.array_equal(q, qf[cols]) and np.array_equal(b, bf[rows])
+
+
 def test_fallback_solver_uses_cvxpy_path():
     """A solver without a direct interface still works through problem.solve()."""
     pb = scenario("baseline", "table1", beta=0.1)
