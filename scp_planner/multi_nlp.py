@@ -334,6 +334,10 @@ class MultiNLP:
                 geo, a = ko_geo[r], ko_geo[r]["alpha"][j]
                 ident: tuple = ("ko", r, int(self.robot_nlps[r].checks.obs[j]))
                 i0 = int(geo["i0"][j])
+                tan = self.robot_nlps[r].checks.tangent
+                if tan is not None and tan[j]:  # a tangent row's normal is its own: never a duplicate
+                    keep.append(row)
+                    continue
             else:
                 j = k - self.n_keepout
                 a = sep_geo["alpha"][j]

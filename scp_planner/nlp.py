@@ -18,6 +18,18 @@ Constraint rows of ``g``, in order:
   ``a_k`` is the closest-approach fraction of the segment to the (moving) centre,
   a function of ``z``; the distance is C^1 there and the gradient formula is the
   same (envelope theorem).
+* *tangent rows* (continuous mode only): where a fixed endpoint lies on an inflated
+  circle (up to rounding, :data:`ON_CIRCLE_RTOL`), the closest approach of its segment is
+  that endpoint whatever the free waypoint, so the distance row has a zero gradient in
+  it (tilting the step into the disk violates the row only to second order) and no
+  multiplier can certify a point where it binds.  With ``w = x_0 - c(0)``, ``|w| = R``
+  and ``e = x_1 - x_0 - (c(1) - c(0))`` the segment keeps out exactly when
+  ``|w + t e|^2 = R^2 + 2 t w.e + t^2 |e|^2 >= R^2`` on ``[0, 1]``, i.e. ``w.e >= 0``:
+  that row is linear, exact and regular, and replaces the distance row
+  (``g = -n . e``, ``n = w / |w|``; the goal end likewise with the segment reversed).
+  It is written in the keep-out form (fraction 1 at the start end, 0 at the goal end,
+  normal ``n``, an effective centre with ``n . (p - c) = R + n . e``), so every
+  consumer of the geometry (subproblem, polish, KKT check) handles it unchanged.
 
 Endpoint waypoints are fixed by ``h`` and validated to lie outside every
 inflated obstacle, so they carry no keep-out rows.
@@ -26,6 +38,7 @@ inflated obstacle, so they carry no keep-out rows.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -61,6 +74,13 @@ def _hf_absmax(T: int, beta: float) -> float:
     return float(np.max(np.abs(H.data))) if H.nnz else 0.0
 
 
+#: a fixed endpoint at distance ``d <= R (1 + ON_CIRCLE_RTOL)`` from an obstacle's centre is *on* its inflated
+#: circle (rounding of the input: the problem refuses ``d < R``), and its segment's continuous row becomes the
+#: tangent row of the module docstring.  Kept at rounding level: the tangent row is exact only at ``d = R``;
+#: at ``d = R + eps`` it forbids a wedge of step directions of half-angle ``sqrt(2 eps / R)`` that the
+#: distance row allows (1e-7 rad here)
+ON_CIRCLE_RTOL = 8 * np.finfo(float).eps
+
 #: how many points' keep-out geometry an NLP remembers (see :meth:`NLP.check_points`)
 _GEO_MEMO_SIZE = 4
 
@@ -85,13 +105,16 @@ def cost_hessian_triplets(T: int, beta: float) -> tuple[np.ndarray, np.ndarray, 
 @dataclass(frozen=True)
 class CheckSet:
     """Keep-out rows: checked point ``k`` sits on segment ``seg[k]`` at fraction ``alpha[k]``
-    (NaN in continuous mode: computed from z) and is tested against obstacle ``obs[k]``."""
+    (NaN in continuous mode: computed from z) and is tested against obstacle ``obs[k]``.
+    ``tangent[k]`` (continuous mode) is 1 for a tangent row at the start end of its segment,
+    2 at the goal end, 0 for a distance row (see the module docstring); None: no tangent rows."""
 
     seg: np.ndarray
     alpha: np.ndarray
     obs: np.ndarray
     R: np.ndarray
     continuous: bool
+    tangent: np.ndarray | None = None
 
     @property
     def size(self) -> int:
@@ -106,10 +129,21 @@ def build_checks(problem: Problem) -> CheckSet:
     if n_obs == 0:
         e = np.zeros(0)
         return CheckSet(e.astype(int), e, e.astype(int), e, col.mode == "continuous")
+    radii = np.array([o.radius for o in problem.obstacles]) + col.margin
     if col.mode == "continuous":
         seg = np.repeat(np.arange(T), n_obs)
         obs = np.tile(np.arange(n_obs), T)
         alpha = np.full(seg.size, np.nan)
+        tangent = np.zeros(seg.size, dtype=np.int8)
+        # only where a free waypoint exists (T >= 2): with T = 1 the one segment is fixed and its row a constant
+        # whose value is the penetration depth (the fixed-path certificate reads it as such)
+        for code, p, t, s in ((2, problem.goal, float(T), T - 1), (1, problem.start, 0.0, 0)) if T >= 2 else ():
+            for j, o in enumerate(problem.obstacles):
+                c = o.center_at(t)
+                if math.hypot(p[0] - c[0], p[1] - c[1]) <= radii[j] * (1 + ON_CIRCLE_RTOL):
+                    tangent[s * n_obs + j] = code
+        return CheckSet(seg.astype(int), alpha, obs.astype(int), radii[obs], True,
+                        tangent if np.any(tangent) else None)
     else:
         segs, alphas = [], []
         # interior waypoints t = 1..T-1, as the start (a=0) of segment t
@@ -127,7 +161,6 @@ def build_checks(problem: Problem) -> CheckSet:
         seg = np.repeat(seg1, n_obs)
         alpha = np.repeat(alpha1, n_obs)
         obs = np.tile(np.arange(n_obs), seg1.size)
-    radii = np.array([o.radius for o in problem.obstacles]) + col.margin
     return CheckSet(seg.astype(int), alpha, obs.astype(int), radii[obs], col.mode == "continuous")
 
 
@@ -163,7 +196,9 @@ class NLP:
         ch = self.checks
         view = object.__new__(NLP)
         view.__dict__.update(self.__dict__)
-        view.checks = CheckSet(ch.seg[rows], ch.alpha[rows], ch.obs[rows], ch.R[rows], ch.continuous)
+        tan = None if ch.tangent is None else ch.tangent[rows]
+        view.checks = CheckSet(ch.seg[rows], ch.alpha[rows], ch.obs[rows], ch.R[rows], ch.continuous,
+                               tan if tan is not None and np.any(tan) else None)
         view._geo_memo = None
         view._rowc = None
         view.m = self.T + rows.size
@@ -242,6 +277,23 @@ class NLP:
             if not ch.continuous:
                 rc["c"] = c0 + ch.alpha[:, None] * vel
                 rc["a1"] = 1 - ch.alpha
+            elif ch.tangent is not None:
+                # tangent rows: the fixed endpoint q, its normal n = (q - c) / |q - c| at its instant, the fraction
+                # of the free waypoint, and the effective centre c_eff = c(other end) + (|q - c| - R) n, for which
+                # n . (p_free - c_eff) = R + n . e (see the module docstring)
+                k = np.flatnonzero(ch.tangent)
+                at_start = ch.tangent[k] == 1
+                pb = self.problem
+                q = np.where(at_start[:, None], np.asarray(pb.start, dtype=float), np.asarray(pb.goal, dtype=float))
+                cq = np.where(at_start[:, None], c0[k], c0[k] + vel[k])  # centre at the endpoint's instant
+                w = q - cq
+                dq = np.hypot(w[:, 0], w[:, 1])
+                n = w / dq[:, None]
+                c_other = np.where(at_start[:, None], cq + vel[k], cq - vel[k])
+                rc["tan"] = k
+                rc["tan_a"] = np.where(at_start, 1.0, 0.0)
+                rc["tan_n"] = n
+                rc["tan_c"] = c_other + (dq - ch.R[k])[:, None] * n
             for v in rc.values():
                 v.flags.writeable = False
             self._rowc = rc
@@ -275,6 +327,14 @@ class NLP:
         safe = np.where(dist > 1e-300, dist, 1.0)
         nrm = diff / safe[:, None]
         nrm[dist <= 1e-300] = (1.0, 0.0)  # any unit vector is a subgradient direction
+        if ch.continuous and "tan" in rc:
+            # tangent rows: linear in the free waypoint (the "distance" is R + n . e, signed)
+            k, a, n, ce = rc["tan"], rc["tan_a"], rc["tan_n"], rc["tan_c"]
+            alpha[k] = a
+            p[k] = (1 - a)[:, None] * p0[k] + a[:, None] * p1[k]
+            c[k] = ce
+            dist[k] = np.einsum("ij,ij->i", n, p[k] - ce)
+            nrm[k] = n
         return {"alpha": alpha, "i0": i0, "i1": i1, "p": p, "c": c, "dist": dist, "n": nrm}
 
     # ----------------------------------------------------------- inequalities
@@ -451,4 +511,8 @@ class NLP:
         diff = w + a[:, None] * e
         d = np.maximum(np.hypot(diff[:, 0], diff[:, 1]), 1e-300)
         n = diff / d[:, None]
+        rc = self._row_constants()
+        if "tan" in rc:  # tangent rows are linear: a constant gradient
+            a[rc["tan"]] = rc["tan_a"]
+            n[rc["tan"]] = rc["tan_n"]
         return np.stack([-(1 - a) * n[:, 0], -a * n[:, 0], -(1 - a) * n[:, 1], -a * n[:, 1]], axis=1)

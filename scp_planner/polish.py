@@ -71,6 +71,7 @@ def _dedupe_active(nlp: NLP, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
         return rows
     T = nlp.T
     geo = nlp.check_points(z)
+    tan = nlp.checks.tangent
     keep, seen = [], set()
     for r in rows:
         if r < T:
@@ -78,7 +79,7 @@ def _dedupe_active(nlp: NLP, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
             continue
         k = r - T
         a = geo["alpha"][k]
-        if a <= 0.0 or a >= 1.0:
+        if (a <= 0.0 or a >= 1.0) and (tan is None or not tan[k]):  # a tangent row's normal is its own
             wp = int(geo["i0"][k] + (1 if a >= 1.0 else 0))
             key = (wp, int(nlp.checks.obs[k]))
             if key in seen:
