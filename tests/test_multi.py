@@ -492,3 +492,23 @@ def test_a_robot_alone_proves_the_scene_infeasible(method):
     assert res.status.value == "infeasible" and cert["kind"] == "waypoint reach" and cert["robot"] == 1
     assert cert["step"] == 5 and res.info["local_ending"]["status"] != "converged"
     assert res.message.startswith("infeasible (certified): robot 1 alone: waypoint 5")
+
+
+def test_robot_starts_and_goals_on_inflated_circles_continuous():
+    """Robot 0 starts on one disk's circle, robot 1 ends on another's, continuous mode: the tangent rows of the
+    single-robot NLP serve the stacked one (before them SCP ended at its iteration limit, J = 37.64587 with
+    the paths inside; SLSQP converges to 37.65247)."""
+    mp = MultiProblem.from_dict({
+        "robots": [{"start": [0, 0], "goal": [10, 10]}, {"start": [0, 10], "goal": [10, 0]}],
+        "separation": 1.0, "steps": 12, "beta": 0.1, "v_max": 3.0,
+        "obstacles": [{"center": [2, 0], "radius": 2.0}, {"center": [10, 2], "radius": 2.0},
+                      {"center": [5, 5], "radius": 1.0}],
+        "collision": {"mode": "continuous", "margin": 0.0},
+    })
+    a = solve_multi(mp, method="scp")
+    b = solve_multi(mp, method="slsqp")
+    assert a.success, a.message
+    assert a.kkt.stationarity <= KKT
+    assert_multi_feasible(mp, a.trajectories)
+    assert b.success
+    assert a.objective == pytest.approx(b.objective, rel=1e-7)
