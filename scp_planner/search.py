@@ -109,6 +109,25 @@ def _check_local_options(method: str, options: dict) -> None:
                          f"{', '.join(GLOBAL_OPTIONS)}; {method} options: {', '.join(sorted(local))})")
 
 
+def check_global_options(method: str, options: dict) -> dict:
+    """Validate the options of a global search with local ``method`` (the search's own, in
+    :data:`GLOBAL_OPTIONS`, and the local method's, without ``guess``) without solving anything; returns
+    the local method's options.  :func:`global_solve` and :func:`scp_planner.sweep.sweep` both use it."""
+    from .validation import boolean, integer_in
+
+    options = dict(options)
+    if "guess" in options:
+        raise ValueError("guess: not allowed with global_search (the search generates its guesses)")
+    own = {k: options.pop(k) for k in GLOBAL_OPTIONS if k in options}
+    _check_local_options(method, options)
+    check_max_classes(own.get("max_classes"))
+    integer_in("workers", own.get("workers", 1), 1, 1024)
+    integer_in("max_pops", own.get("max_pops", 50_000), 1, 10**9)
+    boolean("extra_guesses", own.get("extra_guesses", True))
+    boolean("refine", own.get("refine", True))
+    return options
+
+
 def global_solve(
     problem: Problem,
     method: str = "scp",
@@ -149,18 +168,10 @@ def global_solve(
         ``classes``, ``lower_bound``, ``gap``, ``search``; ``metrics`` also
         gets ``lower_bound`` and ``gap``.
     """
-    if "guess" in options:
-        raise ValueError("guess: not allowed with global_search (the search generates its guesses)")
-    _check_local_options(method, options)
+    check_global_options(method, {**options, "max_classes": max_classes, "workers": workers, "max_pops": max_pops,
+                                  "extra_guesses": extra_guesses, "refine": refine})
     max_classes = check_max_classes(max_classes)
-    from .validation import boolean, integer_in
-
-    integer_in("workers", workers, 1, 1024)
     workers = int(workers)
-
-    integer_in("max_pops", max_pops, 1, 10**9)
-    boolean("extra_guesses", extra_guesses)
-    boolean("refine", refine)
     t0 = time.perf_counter()
     cert = infeasibility_certificate(problem)
     if cert is not None:

@@ -30,6 +30,8 @@ from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
 from dataclasses import replace
 from typing import Any
 
+import numpy as np
+
 from .api import METHODS
 from .problem import Problem
 from .scenarios import DEFAULT_PRESET, PRESETS, SCENARIOS, scenario
@@ -170,13 +172,24 @@ def _result_columns(res: Any) -> dict[str, Any]:
     return d
 
 
-def _check_options(method: str, options: Mapping[str, Any]) -> None:
+def _check_options(method: str, options: Mapping[str, Any]) -> dict[str, Any]:
+    """Validate the options as :func:`scp_planner.solve` would (``global_search=True`` included: then the
+    search's own options too); returns the local method's options (the ones its value checks apply to)."""
     from .api import method_options
 
+    options = dict(options)
+    gs = options.pop("global_search", False)
+    if not isinstance(gs, (bool, np.bool_)):
+        raise ValueError(f"global_search: expected True or False, got {gs!r}")
+    if gs:
+        from .search import check_global_options
+
+        return check_global_options(method, options)
     allowed = method_options(method)
     unknown = sorted(set(options) - allowed)
     if unknown:
         raise ValueError(f"{unknown[0]}: unknown option for method {method!r} (allowed: {', '.join(sorted(allowed))})")
+    return options
 
 
 def build_cases(
@@ -225,8 +238,7 @@ def build_cases(
         methods.add(m)
         cases.append({"index": i, "params": params, "method": method, "options": options,
                       "problem": problem, "base": base, "preset": preset})
-    for m in sorted(methods):
-        _check_options(m, options)
+    local = {m: _check_options(m, options) for m in sorted(methods)}
     # every case's problem and the options' values, before anything is solved: a bad grid value (beta = -1,
     # steps = 0) or option value (max_iterations = 0) is bad input, not a failed case
     from .validation import check_scp_options, check_slsqp_options
@@ -241,7 +253,7 @@ def build_cases(
         key = (m, pb.steps)  # what an option's validity can depend on (an array guess's shape)
         if key not in checked:
             try:
-                (check_scp_options if m == "scp" else check_slsqp_options)(pb, options)
+                (check_scp_options if m == "scp" else check_slsqp_options)(pb, local[m])
             except ValueError as exc:
                 raise ValueError(f"{exc} (sweep case {c['index']}: {c['params'] or 'the base problem'})") from None
             checked.add(key)

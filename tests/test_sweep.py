@@ -40,6 +40,26 @@ def test_bad_option_and_executor_fail_before_solving():
         sweep(GRID, workers=0, progress=False)
 
 
+def test_sweep_runs_the_global_search_and_validates_its_options():
+    """``global_search=True`` reaches every case as in :func:`scp_planner.solve` (the sixth sweep found it
+    refused): on two-obstacles the local SCP stops at J = 44.24, the search finds the 33.33 minimum."""
+    rows = sweep([scenario("two-obstacles"), scenario("baseline")], workers=1, progress=False,
+                 global_search=True, max_classes=6)
+    for (_, row), name in zip(rows.iterrows(), ("two-obstacles", "baseline")):
+        ref = solve(scenario(name), global_search=True, max_classes=6)
+        assert row.status == "converged" and abs(row.objective - ref.objective) <= 1e-9 * ref.objective
+    local = solve(scenario("two-obstacles"))
+    assert rows.objective[0] < local.objective - 10.0
+    for bad, field in ((dict(guess="sine"), "guess"), (dict(max_classes=-1), "max_classes"),
+                       (dict(bogus=1), "bogus"), (dict(max_iterations=0), "max_iterations")):
+        with pytest.raises(ValueError, match=field):
+            sweep(GRID, workers=1, progress=False, global_search=True, **bad)
+    with pytest.raises(ValueError, match="global_search"):
+        sweep(GRID, workers=1, progress=False, global_search="yes")
+    with pytest.raises(ValueError, match="max_classes"):  # a search option without the search
+        sweep(GRID, workers=1, progress=False, max_classes=3)
+
+
 @pytest.fixture(scope="module")
 def serial() -> pd.DataFrame:
     return sweep(GRID, base="baseline", preset="tables2-5", workers=1, progress=False)
