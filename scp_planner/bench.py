@@ -123,7 +123,9 @@ def _run_method(case: Case, timeout: float = float("inf")) -> dict:
 
 def _restart_note(info: dict, rounds: int) -> str:
     """Say when the returned run is a restart's: ``iter`` is that run's rounds, the times are every run's."""
-    ran = [k for k in ("fallback", "straight_start", "sampled_start", "random_starts") if k in info]
+    from .scp import _RESTART_NOTES
+
+    ran = [k for k in _RESTART_NOTES if k in info]
     if not ran:
         return ""
     total = f", {rounds} rounds in all runs" if "rounds_all_runs" in info else ""

@@ -32,6 +32,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import minimize
 
+from .blas import one_blas_thread
 from .bounds import Disk, min_speed_lower_bound, waypoint_speed_lower_bound
 from .guesses import sine_guess, straight_guess
 from .homotopy import guess_from_class, k_shortest_classes, trajectory_label
@@ -82,8 +83,9 @@ def _epigraph_slsqp(nlp: NLP, P0: np.ndarray, *, ftol: float = 1e-14, maxiter: i
     c[-1] = 1.0
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = minimize(lambda u: u[-1], u0, jac=lambda u: c, method="SLSQP", constraints=cons,
-                       bounds=[(None, None)] * (2 * N) + [(0.0, None)], options={"ftol": ftol, "maxiter": maxiter})
+        with one_blas_thread():  # reproducible iterates (see scp_planner.blas)
+            res = minimize(lambda u: u[-1], u0, jac=lambda u: c, method="SLSQP", constraints=cons,
+                           bounds=[(None, None)] * (2 * N) + [(0.0, None)], options={"ftol": ftol, "maxiter": maxiter})
     z = np.asarray(res.x[:-1], dtype=float)
     return z, float(res.x[-1]), bool(res.success)
 

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
+from .blas import one_blas_thread
 from .bounds import certificate_message, length_certificate, mark_certified, waypoint_certificate
 from .convex import installed_solvers, solve_with_retries
 from .guesses import guess_values, sine_guess, straight_guess
@@ -437,8 +438,9 @@ def solve_multi_slsqp(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
-            res = minimize(nlp.objective, z0, jac=nlp.gradient, method="SLSQP", constraints=cons,
-                           options={"ftol": ftol, "maxiter": maxiter})
+            with one_blas_thread():  # reproducible iterates (see scp_planner.blas)
+                res = minimize(nlp.objective, z0, jac=nlp.gradient, method="SLSQP", constraints=cons,
+                               options={"ftol": ftol, "maxiter": maxiter})
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
             return finalize_multi(problem, nlp, z0, method="slsqp", raw_status=Status.SOLVER_ERROR,
                                   message=f"SLSQP raised {type(exc).__name__}: {exc}", iterations=0,

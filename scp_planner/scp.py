@@ -231,11 +231,15 @@ def solve_scp(
         step over an overlap, and there is none among moving disks only.
         In ``'continuous'`` mode a run still uncertified after that restarts once more from the
         solution of the sampled relaxation (:data:`SAMPLED_START_POINTS` points per segment;
-        ``info['sampled_start']``).  Last, on small problems with Clarabel (:data:`RANDOM_START_MAX_SIZE`), up to
+        ``info['sampled_start']``).  Then, on small problems with Clarabel (:data:`RANDOM_START_MAX_SIZE`), up to
         :data:`RANDOM_STARTS` seeded perturbations of the straight line (``info['random_starts']``;
-        the same guesses every run).  Arrays given as ``guess`` are used as they are.
+        the same guesses every run).  Last, a run still *locally infeasible* where SLSQP is cheap
+        (:data:`SLSQP_START_MAX_WORK`) runs SCP from the point of an SLSQP solve from the sine
+        (``info['slsqp_start']``).  Arrays given as ``guess`` are
+        used as they are.
     random_starts : bool
-        Allow the seeded random starts at the end of the ``fallback`` chain (default True).
+        Allow the last-ditch starts at the end of the ``fallback`` chain: the seeded random starts and the
+        SLSQP start (default True).
     """
     if settings is None:
         settings = SCPSettings(
@@ -270,6 +274,11 @@ def _solve_with_restarts(problem: Problem, guess: Any, settings: SCPSettings, kw
     if (fallback and named and random_starts and _worth_a_fallback(res)
             and random_starts_affordable(problem, kwargs.get("solver", "CLARABEL"))):
         res = _with_random_starts(problem, res, settings, kwargs)
+    if (fallback and named and random_starts and res.status == Status.INFEASIBLE and _worth_a_fallback(res)
+            and slsqp_start_affordable(problem)):
+        # only a claim of local infeasibility is put to the other method: an iteration limit (often the caller's
+        # own cap) or an inaccurate stall stays what it is
+        res = _with_slsqp_start(problem, res, settings, kwargs)
     return res
 
 
@@ -289,7 +298,7 @@ def _with_fallback(problem: Problem, first: Result, first_guess: str, settings: 
 
 
 #: the notes of the restarts (in the order they run), carried to a later restart's result when it is returned
-_RESTART_NOTES = ("fallback", "straight_start", "sampled_start", "random_starts")
+_RESTART_NOTES = ("fallback", "straight_start", "sampled_start", "random_starts", "slsqp_start")
 
 
 #: per-run numbers in ``result.info`` that a returned result sums over every run of its restart chain
@@ -433,6 +442,53 @@ def _with_random_starts(problem: Problem, first: Result, settings: SCPSettings, 
     first.info["random_starts"] = {"tried": tried, "status": "none converged", "time_s": time.perf_counter() - t0}
     _count_runs(first, failed)
     return first
+
+
+#: the last start: SLSQP from the sine, then SCP from SLSQP's point -- only where SLSQP's dense work per iteration
+#: (rows x variables^2) is at most this (T = 50 with 10 obstacles and 4 sampled points: 2.6e7) and T <= 50
+SLSQP_START_MAX_WORK = 5e7
+SLSQP_START_MAX_STEPS = 50
+
+
+def slsqp_start_affordable(problem: Problem) -> bool:
+    """Whether the SLSQP start runs for ``problem`` (see :data:`SLSQP_START_MAX_WORK`)."""
+    T = problem.steps
+    col = problem.collision
+    per_segment = {"continuous": 1, "waypoints": 1}.get(col.mode, col.points_per_segment + 1)
+    rows = T + T * len(problem.obstacles) * per_segment
+    return 2 <= T <= SLSQP_START_MAX_STEPS and rows * (2.0 * (T + 1)) ** 2 <= SLSQP_START_MAX_WORK
+
+
+def slsqp_start(problem: Problem) -> Result:
+    """SLSQP from the sine guess (the reference method), the source of the last start's guess."""
+    from .slsqp import solve_slsqp
+
+    return solve_slsqp(problem, guess="sine")
+
+
+def _with_slsqp_start(problem: Problem, first: Result, settings: SCPSettings, kwargs: dict) -> Result:
+    """Still locally infeasible (uncertified) after every other start (a small problem, :data:`SLSQP_START_MAX_WORK`):
+    SLSQP from the sine, then SCP from SLSQP's last point (whatever its status: SCP certifies or not on its
+    own); the better result, with ``info['slsqp_start']``.
+
+    Found by the sixth adversarial sweep: a scene with three moving disks (T = 12) that every SCP start --
+    sine, shortest path, straight line, four random starts, every homotopy class -- ended locally infeasible
+    or at the iteration limit, while SLSQP from the sine converged (J = 9.5324) and SCP from its point
+    certified the same J."""
+    t0 = time.perf_counter()
+    ref = slsqp_start(problem)
+    note = {"slsqp_status": ref.status.value, "slsqp_iterations": ref.iterations, "first_status": first.status.value,
+            "first_message": first.message}
+    if not np.all(np.isfinite(ref.trajectory)):
+        first.info["slsqp_start"] = dict(note, status="not run (SLSQP's point is not finite)", time_s=time.perf_counter() - t0)
+        _count_runs(first, [ref])
+        return first
+    second = _solve_scp(problem, ref.trajectory, settings, **kwargs, solver_fallbacks=False)
+    note.update(status=second.status.value, time_s=time.perf_counter() - t0)
+    before = "the earlier starts" if any(k in first.info for k in _RESTART_NOTES) else "the first run"
+    return _better_of(first, second, "slsqp_start", note,
+                      f"from SLSQP's point (SLSQP from the sine ended {ref.status.value}): {before} ended "
+                      f"{first.status.value}", extra=[ref])
 
 
 def _worth_a_fallback(res: Result) -> bool:

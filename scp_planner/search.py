@@ -302,7 +302,7 @@ def global_solve(
         # in continuous mode the sampled relaxation's solution, then the seeded random starts -- so that the
         # search is never worse than solve() (found by the fourth adversarial sweep: a continuous-mode T = 2
         # scene the plain solve certifies through the relaxation, every class locally infeasible)
-        for cand in _late_starts(problem, method, options):
+        for cand in _late_starts(problem, method, options, lambda: None if best is None else best.status):
             ts = time.perf_counter()
             res = _solve_one(problem, method, cand["guess"], options)
             consider(cand, res, cand["note"], time.perf_counter() - ts)
@@ -446,11 +446,20 @@ def refine_point(problem: Problem, res: Result, method: str = "scp") -> Result:
     return fin
 
 
-def _late_starts(problem: Problem, method: str, options: dict):
-    """The plain solve's last restarts as search candidates (a generator: each is made only when needed)."""
+def _late_starts(problem: Problem, method: str, options: dict, best_status=lambda: None):
+    """The plain solve's last restarts as search candidates (a generator: each is made only when needed);
+    ``best_status()`` is the best result's status so far (the SLSQP start, as in the plain chain, only
+    follows a claim of local infeasibility)."""
     from .api import solve
     from .problem import Collision
-    from .scp import RANDOM_STARTS, SAMPLED_START_POINTS, random_start_guess, random_starts_affordable
+    from .scp import (
+        RANDOM_STARTS,
+        SAMPLED_START_POINTS,
+        random_start_guess,
+        random_starts_affordable,
+        slsqp_start,
+        slsqp_start_affordable,
+    )
 
     if options.get("fallback", True) is False:  # solve() would run no restarts either
         return
@@ -470,6 +479,12 @@ def _late_starts(problem: Problem, method: str, options: dict):
             problem, options.get("solver", "CLARABEL") if method == "scp" else "CLARABEL"):
         for seed in range(RANDOM_STARTS):
             yield row(f"random start {seed}", random_start_guess(problem, seed), "no class certified a point")
+    if (method == "scp" and options.get("random_starts", True) and best_status() == Status.INFEASIBLE
+            and slsqp_start_affordable(problem)):
+        ref = slsqp_start(problem)
+        if np.all(np.isfinite(ref.trajectory)):
+            yield row("SLSQP point", ref.trajectory,
+                      f"no class certified a point; from SLSQP's point (SLSQP from the sine ended {ref.status.value})")
 
 
 def _promising_unfinished(res: Result, best: Result | None) -> bool:

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
+from .blas import one_blas_thread
 from .finalize import finalize
 from .guesses import initial_guess
 from .nlp import NLP
@@ -93,15 +94,9 @@ def solve_slsqp(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         try:
-            res = minimize(
-                nlp.objective,
-                z0,
-                jac=nlp.gradient,
-                method="SLSQP",
-                constraints=cons,
-                callback=record,
-                options={"ftol": ftol, "maxiter": maxiter, "disp": verbose},
-            )
+            with one_blas_thread():  # reproducible iterates (see scp_planner.blas)
+                res = minimize(nlp.objective, z0, jac=nlp.gradient, method="SLSQP", constraints=cons, callback=record,
+                               options={"ftol": ftol, "maxiter": maxiter, "disp": verbose})
         except Exception as exc:  # any failure inside scipy's routine is a solver fault, never a crash
             elapsed = time.perf_counter() - t0
             history.append({"iteration": len(history) + 1,

@@ -215,3 +215,60 @@ def test_random_starts_run_without_the_fallback_solvers(monkeypatch):
     n_random = len(res.info["random_starts"]["tried"])
     assert n_random >= 1 and calls[-n_random:] == [False] * n_random
     assert all(calls[:-n_random])
+
+
+# the sixth adversarial sweep's scene: three moving disks, T = 12; every SCP start (sine, shortest path, straight
+# line, four random starts, every homotopy class) ends locally infeasible or at the iteration limit, SLSQP from
+# the sine converges
+MOVING_SLSQP = {
+    "start": [0.0, 0.0], "goal": [10.0, -1.7323329482819951], "steps": 12, "beta": 1.0, "v_max": 2.5364900829478993,
+    "obstacles": [
+        {"center": [4.818291527491286, -1.3829551378431901], "radius": 1.4755068728839393,
+         "velocity": [0.0751822576264572, 0.08151262545941107]},
+        {"center": [3.1308656836618147, -0.11681156619856156], "radius": 0.7995022391816311,
+         "velocity": [-0.014550374623834114, -0.0950013510674343]},
+        {"center": [1.8531804117649993, -3.2420249333298794], "radius": 1.4190921224594069,
+         "velocity": [0.3764126846073962, 0.5088541627190991]}],
+    "collision": {"mode": "sampled", "points_per_segment": 3, "margin": 0.0}}
+
+
+@pytest.mark.slow
+def test_slsqp_start_last_in_the_chain_and_in_the_global_search():
+    from independent import assert_feasible_independently
+
+    from scp_planner import scp
+
+    p = Problem.from_dict(MOVING_SLSQP)
+    ref = solve_slsqp(p)
+    assert ref.status.value == "converged" and ref.objective == pytest.approx(9.532388, rel=1e-6)
+    res = api.solve(p)
+    assert res.status.value == "converged", res.message
+    assert_feasible_independently(res)
+    assert res.objective == pytest.approx(ref.objective, rel=1e-7)
+    note = res.info["slsqp_start"]
+    assert note["slsqp_status"] == "converged" and note["status"] == "converged"
+    assert res.info["random_starts"]["status"] == "none converged"  # it ran last, after everything else
+    assert "SLSQP's point" in res.message
+    g = api.solve(p, global_search=True)
+    assert g.status.value == "converged" and g.objective == pytest.approx(ref.objective, rel=1e-7)
+    assert any(r["source"] == "SLSQP point" and r["status"] == "converged" for r in g.info["classes"])
+    off = api.solve(p, random_starts=False)  # the last-ditch starts are off together
+    assert "slsqp_start" not in off.info and off.status.value != "converged"
+    assert scp.slsqp_start_affordable(p)
+    assert not scp.slsqp_start_affordable(Problem.from_dict({**MOVING_SLSQP, "steps": scp.SLSQP_START_MAX_STEPS + 1}))
+
+
+def test_slsqp_iterates_do_not_depend_on_blas_threads():
+    """The reference solve pins BLAS to one thread (scp_planner.blas): on this scene two OpenBLAS threads gave
+    J = 1.8e10 (not converged, 124 iterations) and one thread the certified 9.5324 (136) without the pin."""
+    from threadpoolctl import threadpool_info, threadpool_limits
+
+    p = Problem.from_dict(MOVING_SLSQP)
+    runs = []
+    for n in (1, 2):
+        with threadpool_limits(limits=n, user_api="blas"):
+            runs.append(solve_slsqp(p))
+            # restored after the solve (scipy's and numpy's OpenBLAS; other BLAS builds may stay single-threaded)
+            assert all(i["num_threads"] == n for i in threadpool_info() if "scipy_openblas" in i["filepath"])
+    assert runs[0].iterations == runs[1].iterations and np.array_equal(runs[0].trajectory, runs[1].trajectory)
+    assert runs[1].status.value == "converged"

@@ -1,0 +1,51 @@
+"""One BLAS thread around the SLSQP calls, so that the reference solves are reproducible.
+
+SLSQP's iterates depend on the summation order of the dense linear algebra in its subproblem, which
+a threaded BLAS changes with the number of threads: measured, the ``v_max = 2.4`` row of the paper's
+tables took 83 SLSQP iterations on one OpenBLAS thread and 126 on two, and a three-moving-disk scene of
+the sixth adversarial sweep converged (J = 9.5324) on one thread and ended at J = 1.8e10 on two.  Its
+matrices are small (at most a few thousand rows), where threads buy little.  ``threadpoolctl`` sets the
+limit for the BLAS libraries loaded in this process and restores it afterwards.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+
+_LOCK = threading.Lock()
+_STATE: dict = {"depth": 0, "limiter": None, "controller": None}
+
+
+def _controller():
+    """threadpoolctl's view of the loaded BLAS libraries (built once: a fresh scan costs ~2 ms, the limit
+    itself ~20 us); None without threadpoolctl."""
+    if _STATE["controller"] is None:
+        try:
+            from threadpoolctl import ThreadpoolController
+        except ImportError:  # pragma: no cover - a dependency; kept optional for vendored installs
+            return None
+        import scipy.linalg  # noqa: F401 - scipy's own BLAS is loaded before the scan
+
+        _STATE["controller"] = ThreadpoolController()
+    return _STATE["controller"]
+
+
+@contextlib.contextmanager
+def one_blas_thread():
+    """Limit every loaded BLAS to one thread inside the block.  Reentrant and thread-safe: the first block to
+    enter sets the limit and the last to leave restores the original one (a solve in another thread of a
+    threaded sweep never runs with the limit lifted under it)."""
+    with _LOCK:
+        if _STATE["depth"] == 0:
+            ctl = _controller()
+            _STATE["limiter"] = ctl.limit(limits=1, user_api="blas") if ctl is not None else None
+        _STATE["depth"] += 1
+    try:
+        yield
+    finally:
+        with _LOCK:
+            _STATE["depth"] -= 1
+            if _STATE["depth"] == 0 and _STATE["limiter"] is not None:
+                _STATE["limiter"].restore_original_limits()
+                _STATE["limiter"] = None
