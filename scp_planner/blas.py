@@ -11,6 +11,7 @@ limit for the BLAS libraries loaded in this process and restores it afterwards.
 from __future__ import annotations
 
 import contextlib
+import os
 import threading
 
 _LOCK = threading.Lock()
@@ -19,16 +20,36 @@ _STATE: dict = {"depth": 0, "limiter": None, "controller": None}
 
 def _controller():
     """threadpoolctl's view of the loaded BLAS libraries (built once: a fresh scan costs ~2 ms, the limit
-    itself ~20 us); None without threadpoolctl."""
+    itself ~20 us); None without threadpoolctl (remembered as False: the import is not retried)."""
     if _STATE["controller"] is None:
         try:
             from threadpoolctl import ThreadpoolController
         except ImportError:  # pragma: no cover - a dependency; kept optional for vendored installs
+            _STATE["controller"] = False
             return None
         import scipy.linalg  # noqa: F401 - scipy's own BLAS is loaded before the scan
 
         _STATE["controller"] = ThreadpoolController()
-    return _STATE["controller"]
+    return _STATE["controller"] or None
+
+
+def _after_fork_in_child() -> None:
+    """A forked child (a process pool's worker) starts outside every block: a fresh lock (another thread of
+    the parent may have held it), depth 0, and, when the fork came inside a block of another thread, the
+    BLAS limit that block set lifted again (the child inherited the libraries' one-thread setting)."""
+    global _LOCK
+    _LOCK = threading.Lock()
+    lim = _STATE["limiter"]
+    _STATE["depth"], _STATE["limiter"] = 0, None
+    if lim is not None:
+        try:
+            lim.restore_original_limits()
+        except Exception:  # noqa: BLE001 - never fail a worker's start over a thread count
+            pass
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 @contextlib.contextmanager

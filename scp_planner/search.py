@@ -302,7 +302,8 @@ def global_solve(
         # in continuous mode the sampled relaxation's solution, then the seeded random starts -- so that the
         # search is never worse than solve() (found by the fourth adversarial sweep: a continuous-mode T = 2
         # scene the plain solve certifies through the relaxation, every class locally infeasible)
-        for cand in _late_starts(problem, method, options, lambda: None if best is None else best.status):
+        for cand in _late_starts(problem, method, options,
+                                 lambda: any(r.status == Status.INFEASIBLE and "certificate" not in r.info for r in results)):
             ts = time.perf_counter()
             res = _solve_one(problem, method, cand["guess"], options)
             consider(cand, res, cand["note"], time.perf_counter() - ts)
@@ -446,10 +447,11 @@ def refine_point(problem: Problem, res: Result, method: str = "scp") -> Result:
     return fin
 
 
-def _late_starts(problem: Problem, method: str, options: dict, best_status=lambda: None):
+def _late_starts(problem: Problem, method: str, options: dict, locally_infeasible=lambda: False):
     """The plain solve's last restarts as search candidates (a generator: each is made only when needed);
-    ``best_status()`` is the best result's status so far (the SLSQP start, as in the plain chain, only
-    follows a claim of local infeasibility)."""
+    ``locally_infeasible()`` says whether some candidate so far ended locally infeasible without a certificate
+    (the SLSQP start, as in the plain chain, only follows such a claim -- whatever the best unconverged
+    result, which is the one with the smallest violation)."""
     from .api import solve
     from .problem import Collision
     from .scp import (
@@ -479,7 +481,7 @@ def _late_starts(problem: Problem, method: str, options: dict, best_status=lambd
             problem, options.get("solver", "CLARABEL") if method == "scp" else "CLARABEL"):
         for seed in range(RANDOM_STARTS):
             yield row(f"random start {seed}", random_start_guess(problem, seed), "no class certified a point")
-    if (method == "scp" and options.get("random_starts", True) and best_status() == Status.INFEASIBLE
+    if (method == "scp" and options.get("random_starts", True) and locally_infeasible()
             and slsqp_start_affordable(problem)):
         ref = slsqp_start(problem)
         if np.all(np.isfinite(ref.trajectory)):
