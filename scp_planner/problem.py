@@ -138,6 +138,12 @@ class Obstacle:
         return d
 
 
+def _rows_per_segment(col: Collision) -> int:
+    """Keep-out rows per step and obstacle: one closest approach (continuous), the waypoint (waypoints), the
+    waypoint and the interior points (sampled; ``points_per_segment`` is ignored in waypoints mode)."""
+    return {"continuous": 1, "waypoints": 1}.get(col.mode, col.points_per_segment + 1)
+
+
 @dataclass(frozen=True)
 class Collision:
     """How the keep-out constraints are checked.
@@ -228,9 +234,7 @@ class Problem:
         if not isinstance(col, Collision):
             raise ValueError(f"collision: expected a collision model, got {_short(col)}")
         object.__setattr__(self, "collision", col)
-        # rows per step: one closest approach (continuous), the waypoint (waypoints), the waypoint and the
-        # interior points (sampled; points_per_segment is ignored in waypoints mode)
-        per_segment = {"continuous": 1, "waypoints": 1}.get(col.mode, col.points_per_segment + 1)
+        per_segment = _rows_per_segment(col)
         rows = T * len(obs) * per_segment
         if rows > MAX_KEEPOUT_ROWS:
             raise ValueError(
@@ -254,6 +258,12 @@ class Problem:
     @property
     def n_waypoints(self) -> int:
         return self.steps + 1
+
+    @property
+    def keepout_rows_bound(self) -> int:
+        """``T x obstacles x`` checked points per segment: the keep-out rows, up to the ``T - 1`` interior
+        waypoints that stand for ``T`` in waypoints and sampled mode (what the size limits are judged on)."""
+        return self.steps * len(self.obstacles) * _rows_per_segment(self.collision)
 
     @property
     def n_vars(self) -> int:

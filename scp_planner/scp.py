@@ -235,8 +235,7 @@ def solve_scp(
         :data:`RANDOM_STARTS` seeded perturbations of the straight line (``info['random_starts']``;
         the same guesses every run).  Last, a run still *locally infeasible* where SLSQP is cheap
         (:data:`SLSQP_START_MAX_WORK`) runs SCP from the point of an SLSQP solve from the sine
-        (``info['slsqp_start']``).  Arrays given as ``guess`` are
-        used as they are.
+        (``info['slsqp_start']``).  Arrays given as ``guess`` are used as they are.
     random_starts : bool
         Allow the last-ditch starts at the end of the ``fallback`` chain: the seeded random starts and the
         SLSQP start (default True).
@@ -453,9 +452,7 @@ SLSQP_START_MAX_STEPS = 50
 def slsqp_start_affordable(problem: Problem) -> bool:
     """Whether the SLSQP start runs for ``problem`` (see :data:`SLSQP_START_MAX_WORK`)."""
     T = problem.steps
-    col = problem.collision
-    per_segment = {"continuous": 1, "waypoints": 1}.get(col.mode, col.points_per_segment + 1)
-    rows = T + T * len(problem.obstacles) * per_segment
+    rows = T + problem.keepout_rows_bound
     return 2 <= T <= SLSQP_START_MAX_STEPS and rows * (2.0 * (T + 1)) ** 2 <= SLSQP_START_MAX_WORK
 
 
