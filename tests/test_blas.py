@@ -4,10 +4,8 @@ from __future__ import annotations
 
 import contextlib
 import multiprocessing as mp
-import sys
 import threading
 
-import pytest
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from scp_planner import blas
@@ -67,7 +65,6 @@ def _child(q):
     q.put((parent_limit, blas._STATE["depth"], inside, _threads()))
 
 
-@pytest.mark.skipif(sys.platform != "linux", reason="the fork start method")
 def test_a_child_forked_inside_a_block_starts_outside_it():
     """A process-pool worker forked while another thread of the parent is inside a block: its own block must
     start at depth 0 and, leaving, lift the one-thread limit it inherited (before the fork handler the child
