@@ -1,8 +1,8 @@
 """How often the default SCP start fails on random feasible scenes, and how often the fallback fixes it.
 
 Runs ``solve_scp`` with ``fallback=False`` and with the default ``fallback=True`` on 120 seeded scenes of
-:func:`scp_planner.global_bench.random_scene` (the global-search benchmark's generator) and 40 scenes of
-:func:`scp_planner.benchscenes.make_scene` (T = 6, 25; 10 and 50 obstacles; seeds 0-9), then prints the
+:func:`scp_planner.lab.global_bench.random_scene` (the global-search benchmark's generator) and 40 scenes of
+:func:`scp_planner.lab.scenes.make_scene` (T = 6, 25; 10 and 50 obstacles; seeds 0-9), then prints the
 status counts and the median extra time of a fallback.  Usage::
 
     python experiments/fallback_check.py [--out results/fallback_check.json]
@@ -17,10 +17,10 @@ from collections import Counter
 
 import numpy as np
 
-from scp_planner.audit import audit
-from scp_planner.benchscenes import make_scene
-from scp_planner.global_bench import random_scene
-from scp_planner.scp import solve_scp
+from scp_planner.lab.global_bench import random_scene
+from scp_planner.lab.scenes import make_scene
+from scp_planner.scp.loop import solve_scp
+from scp_planner.verify.audit import audit
 
 
 def scenes() -> list:

@@ -18,7 +18,7 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from scp_planner.global_bench import random_scene, run_scene, summarize
+from scp_planner.lab.global_bench import random_scene, run_scene, summarize
 
 
 def _one(args: tuple[int, int, int]) -> dict:

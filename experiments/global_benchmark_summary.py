@@ -10,8 +10,8 @@ import argparse
 import json
 import sys
 
-from scp_planner.global_bench import load_records as load
-from scp_planner.global_bench import summarize
+from scp_planner.lab.global_bench import load_records as load
+from scp_planner.lab.global_bench import summarize
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from scp_planner.api import solve
-from scp_planner.global_bench import load_records, random_scene
+from scp_planner.lab.global_bench import load_records, random_scene
 
 DATA = os.path.join(os.path.dirname(os.path.abspath(__file__)), "data", "global_benchmark")
 REFERENCE = ["multistart_slsqp_50_starts.jsonl", "global_and_multistart_slsqp_50_starts_scenes_118-199.jsonl"]

@@ -6,13 +6,13 @@
 
 from __future__ import annotations
 
-from .api import METHODS, solve
-from .kkt import KKTReport, certify
-from .metrics import compute_metrics
-from .nlp import NLP
-from .problem import Collision, Obstacle, Problem
-from .result import Result, Status
-from .scenarios import PRESETS, SCENARIOS, scenario
+from scp_planner.api import METHODS, solve
+from scp_planner.model.problem import Collision, Obstacle, Problem
+from scp_planner.model.scenarios import PRESETS, SCENARIOS, scenario
+from scp_planner.nlp.program import NLP
+from scp_planner.verify.kkt import KKTReport, certify
+from scp_planner.verify.metrics import compute_metrics
+from scp_planner.verify.result import Result, Status
 
 __all__ = [
     "Collision", "KKTReport", "METHODS", "NLP", "Obstacle", "PRESETS", "Problem", "Result",

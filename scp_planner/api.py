@@ -6,8 +6,8 @@ from typing import Any
 
 import numpy as np
 
-from .problem import Problem
-from .result import Result
+from scp_planner.model.problem import Problem
+from scp_planner.verify.result import Result
 
 METHODS = ("scp", "slsqp")
 
@@ -15,9 +15,9 @@ METHODS = ("scp", "slsqp")
 def method_function(method: str):
     """The local solver function of ``method`` (``'scp'`` or ``'slsqp'``), or ``ValueError`` naming the field."""
     if method == "slsqp":
-        from .slsqp import solve_slsqp as fn
+        from scp_planner.reference.slsqp import solve_slsqp as fn
     elif method == "scp":
-        from .scp import solve_scp as fn
+        from scp_planner.scp.loop import solve_scp as fn
     else:
         raise ValueError(f"method: unknown {method!r} (choose from {', '.join(METHODS)})")
     return fn
@@ -33,11 +33,11 @@ def method_options(method: str) -> set[str]:
 def solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
     """Solve ``problem`` with ``method`` (``'scp'`` or ``'slsqp'``).
 
-    ``global_search=True`` runs :func:`scp_planner.search.global_solve` (its own
+    ``global_search=True`` runs :func:`scp_planner.search.global_search.global_solve` (its own
     options ``max_classes``, ``workers``, ``max_pops``, ``extra_guesses``, ``refine``;
     ``guess`` is not allowed there).
-    Options are passed to the method (see :func:`scp_planner.scp.solve_scp` and
-    :func:`scp_planner.slsqp.solve_slsqp`); an unknown option raises ``ValueError``.
+    Options are passed to the method (see :func:`scp_planner.scp.loop.solve_scp` and
+    :func:`scp_planner.reference.slsqp.solve_slsqp`); an unknown option raises ``ValueError``.
 
     Returns
     -------
@@ -55,7 +55,7 @@ def solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
         raise ValueError(f"global_search: expected True or False, got {global_search!r}")
     global_search = bool(global_search)
     if global_search:  # homotopy-class global search (issue 5)
-        from .search import global_solve
+        from scp_planner.search.global_search import global_solve
 
         return global_solve(problem, method=method, **options)
     fn = method_function(method)
@@ -63,7 +63,7 @@ def solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
     unknown = set(options) - allowed
     if unknown:
         raise ValueError(f"{sorted(unknown)[0]}: unknown option for method {method!r} (allowed: {', '.join(sorted(allowed))})")
-    from .validation import check_scp_options, check_slsqp_options
+    from scp_planner.validation import check_scp_options, check_slsqp_options
 
     (check_scp_options if method == "scp" else check_slsqp_options)(problem, options)
     return fn(problem, **options)

@@ -2,7 +2,7 @@
 
 Bad arguments fail here with a ``ValueError`` whose message starts with the
 option name; numerical trouble later becomes a result status, never an
-exception.  The problem itself is validated by :class:`~scp_planner.problem.Problem`.
+exception.  The problem itself is validated by :class:`~scp_planner.model.problem.Problem`.
 """
 
 from __future__ import annotations
@@ -52,10 +52,10 @@ def _short(v: Any, limit: int = 60) -> str:
 def check_solver(solver: Any) -> str:
     """Canonical name of an installed CVXPY solver able to take the SCP subproblem.
 
-    Solvers in :data:`scp_planner.convex.QP_ONLY_SOLVERS` get the QP form; every
+    Solvers in :data:`scp_planner.scp.subproblem.QP_ONLY_SOLVERS` get the QP form; every
     other solver must accept second-order cones.
     """
-    from .convex import QP_ONLY_SOLVERS, resolve_solver
+    from scp_planner.scp.subproblem import QP_ONLY_SOLVERS, resolve_solver
 
     name = resolve_solver(solver)
     if name in QP_ONLY_SOLVERS:
@@ -81,7 +81,7 @@ def _probe(solver: str, options: dict) -> str | None:
     """
     import cvxpy as cp
 
-    from .convex import QP_ONLY_SOLVERS
+    from scp_planner.scp.subproblem import QP_ONLY_SOLVERS
 
     def attempt(opts: dict) -> str | None:
         x = cp.Variable(2)
@@ -119,9 +119,9 @@ def check_solver_options(solver: str, options: Any) -> None:
 
 
 def check_scp_options(problem: Any, options: dict) -> None:
-    """Validate the keyword options of :func:`scp_planner.scp.solve_scp`."""
-    from .guesses import check_guess
-    from .scp import SCPSettings
+    """Validate the keyword options of :func:`scp_planner.scp.loop.solve_scp`."""
+    from scp_planner.geometry.guesses import check_guess
+    from scp_planner.scp.loop import SCPSettings
 
     solver = check_solver(options.get("solver", "CLARABEL"))
     check_solver_options(solver, options.get("solver_options"))
@@ -149,8 +149,8 @@ def check_scp_options(problem: Any, options: dict) -> None:
 
 
 def check_slsqp_options(problem: Any, options: dict) -> None:
-    """Validate the keyword options of :func:`scp_planner.slsqp.solve_slsqp`."""
-    from .guesses import check_guess
+    """Validate the keyword options of :func:`scp_planner.reference.slsqp.solve_slsqp`."""
+    from scp_planner.geometry.guesses import check_guess
 
     if "maxiter" in options:
         integer_in("maxiter", options["maxiter"], 1, MAX_ITERATIONS)

@@ -1,6 +1,6 @@
 """An independent feasibility check, written from the problem statement with plain numpy.
 
-It deliberately shares no code with :mod:`scp_planner.nlp` or :mod:`scp_planner.metrics`:
+It deliberately shares no code with :mod:`scp_planner.nlp.program` or :mod:`scp_planner.verify.metrics`:
 speeds are recomputed from the waypoints, clearances from the obstacle centres at the
 right times (checked points for ``waypoints``/``sampled``, exact segment distance with
 the relative obstacle motion for ``continuous``, plus a dense sampling as a second

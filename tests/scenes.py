@@ -6,7 +6,7 @@ import math
 
 from hypothesis import strategies as st
 
-from scp_planner.problem import Problem
+from scp_planner.model.problem import Problem
 
 MODES = ("waypoints", "sampled", "continuous")
 

@@ -8,10 +8,10 @@ import os
 import numpy as np
 import pytest
 
-from scp_planner import bench
-from scp_planner.benchscenes import make_scene, witness
-from scp_planner.cli import main
-from scp_planner.nlp import NLP
+from scp_planner.cli.main import main
+from scp_planner.lab import bench
+from scp_planner.lab.scenes import make_scene, witness
+from scp_planner.nlp.program import NLP
 
 
 @pytest.mark.parametrize("steps", [2, 6, 25, 101])
@@ -52,8 +52,8 @@ def test_bench_guess_is_the_start_of_every_method(tmp_path):
     with open(tmp_path / "scaling.csv", newline="", encoding="utf-8") as fh:
         rows = {r["method"]: r for r in csv.DictReader(fh)}
     pb, _ = make_scene(25, 10)
-    from scp_planner.scp import solve_scp
-    from scp_planner.slsqp import solve_slsqp
+    from scp_planner.reference.slsqp import solve_slsqp
+    from scp_planner.scp.loop import solve_scp
 
     ref = solve_scp(pb, guess="shortest")
     assert float(rows["scp-clarabel"]["objective"]) == pytest.approx(ref.objective, rel=1e-9)
@@ -128,7 +128,7 @@ def test_figure_marks_time_outs(tmp_path, monkeypatch):
 
 
 def test_restart_note_says_which_rounds_iter_counts():
-    from scp_planner.bench import _restart_note
+    from scp_planner.lab.bench import _restart_note
 
     assert _restart_note({"solver_time_s": 1.0}, 5) == ""
     note = _restart_note({"fallback": {}, "rounds_all_runs": 11}, 11)

@@ -1,4 +1,4 @@
-"""scp_planner.blas: SLSQP's one-BLAS-thread block is reentrant, thread-safe and fork-safe."""
+"""scp_planner.reference.blas: SLSQP's one-BLAS-thread block is reentrant, thread-safe and fork-safe."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import threading
 
 from threadpoolctl import threadpool_info, threadpool_limits
 
-from scp_planner import blas
+from scp_planner.reference import blas
 
 
 def _threads() -> list[int]:

@@ -7,7 +7,11 @@ import numpy as np
 import pytest
 
 from scp_planner import api
-from scp_planner.bounds import (
+from scp_planner.cli.main import main
+from scp_planner.lab.global_bench import random_scene
+from scp_planner.model.problem import Collision, Obstacle, Problem
+from scp_planner.model.scenarios import scenario
+from scp_planner.verify.bounds import (
     Disk,
     bound_disks,
     build_tangent_graph,
@@ -19,10 +23,6 @@ from scp_planner.bounds import (
     shortest_length,
     shortest_path,
 )
-from scp_planner.cli import main
-from scp_planner.global_bench import random_scene
-from scp_planner.problem import Collision, Obstacle, Problem
-from scp_planner.scenarios import scenario
 
 
 def _around_one_circle(d_start: float, d_goal: float, angle: float, r: float) -> float:
@@ -166,7 +166,7 @@ def test_speed_bound_bracketing_equals_bisection_in_few_shortest_paths(name, mon
     # a plain bisection's, in a handful of shortest-path computations where L is smooth (the certificate
     # message's v_max_needed was a 34-step bisection: 54 s on a wall of 212 disks at T = 800, found by the
     # third sweep) and no more than the bisection where L jumps
-    from scp_planner import bounds as B
+    from scp_planner.verify import bounds as B
 
     build, max_calls = SPEED_BOUND_SCENES[name]
     pb = build()

@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from scp_planner.cli import main
+from scp_planner.cli.main import main
 
 RESULT_KEYS = {"method", "status", "objective", "trajectory", "metrics", "kkt", "iterations", "solve_time_s", "history"}
 

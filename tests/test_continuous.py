@@ -3,8 +3,8 @@
 import pytest
 
 from scp_planner import api
-from scp_planner.problem import Collision
-from scp_planner.scenarios import PRESETS, SCENARIOS, scenario
+from scp_planner.model.problem import Collision
+from scp_planner.model.scenarios import PRESETS, SCENARIOS, scenario
 
 MARGINS = sorted({p["collision"].margin for p in PRESETS.values()})  # the presets' margins: 0 and 0.1
 
@@ -52,7 +52,7 @@ ON_CIRCLE = {
 
 
 def _on_circle_problem(name, steps=12, v_max=3.0):
-    from scp_planner.problem import Obstacle, Problem
+    from scp_planner.model.problem import Obstacle, Problem
 
     obs, margin = ON_CIRCLE[name]
     return Problem(start=(0.0, 0.0), goal=(10.0, 10.0), steps=steps, v_max=v_max, beta=0.1,
@@ -64,7 +64,7 @@ def test_tangent_row_is_the_exact_segment_condition():
     arithmetic), its gradient is its finite difference and its Hessian is zero; rows elsewhere are untouched."""
     import numpy as np
 
-    from scp_planner.nlp import NLP
+    from scp_planner.nlp.program import NLP
 
     rng = np.random.default_rng(0)
     for name in ("start", "goal", "moving", "both ends"):

@@ -6,8 +6,8 @@ import json
 
 import pytest
 
-from scp_planner import cli
-from scp_planner.result import Status, exit_code
+from scp_planner.cli import main as cli
+from scp_planner.verify.result import Status, exit_code
 
 
 @pytest.mark.parametrize("status,code", [(Status.CONVERGED, 0), (Status.INFEASIBLE, 1), (Status.ITERATION_LIMIT, 1),

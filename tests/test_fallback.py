@@ -4,12 +4,12 @@ import numpy as np
 import pytest
 
 from scp_planner import Problem, api
-from scp_planner.audit import audit, gradient_scale
-from scp_planner.global_bench import random_scene
-from scp_planner.nlp import NLP
-from scp_planner.scenarios import scenario
-from scp_planner.scp import shortest_path_guess, solve_scp
-from scp_planner.slsqp import solve_slsqp
+from scp_planner.lab.global_bench import random_scene
+from scp_planner.model.scenarios import scenario
+from scp_planner.nlp.program import NLP
+from scp_planner.reference.slsqp import solve_slsqp
+from scp_planner.scp.loop import shortest_path_guess, solve_scp
+from scp_planner.verify.audit import audit, gradient_scale
 
 
 @pytest.mark.parametrize("index", [4, 23, 27])
@@ -61,7 +61,7 @@ def test_audit_gradient_scale_matches_the_nlp_gradient():
 
 
 def test_fallback_option_is_validated_and_has_a_cli_switch(tmp_path, capsys):
-    from scp_planner.cli import main
+    from scp_planner.cli.main import main
 
     pb = random_scene(np.random.default_rng([0, 4]))
     with pytest.raises(ValueError, match="fallback"):
@@ -80,7 +80,7 @@ def test_fallback_option_is_validated_and_has_a_cli_switch(tmp_path, capsys):
 def test_continuous_mode_restarts_from_the_sampled_relaxation():
     # soak scene 779: continuous checks, a large moving disk; from the sine (and from the shortest path) SCP
     # ends uncertified at violation ~0.17.  The sampled relaxation's solution restarts it to a certified point.
-    from scp_planner.soak import case_seed, random_problem
+    from scp_planner.lab.soak import case_seed, random_problem
 
     pb, _ = random_problem(np.random.default_rng(case_seed(0, 779)))
     assert pb.collision.mode == "continuous" and any(o.moving for o in pb.obstacles)
@@ -110,7 +110,7 @@ def test_no_sampled_restart_outside_continuous_mode_or_when_off():
     pb = random_scene(np.random.default_rng([0, 3]))
     assert pb.collision.mode != "continuous"
     assert "sampled_start" not in solve_scp(pb).info
-    from scp_planner.soak import case_seed, random_problem
+    from scp_planner.lab.soak import case_seed, random_problem
 
     pc, _ = random_problem(np.random.default_rng(case_seed(0, 779)))
     assert "sampled_start" not in solve_scp(pc, fallback=False).info
@@ -178,7 +178,7 @@ def test_seeded_random_starts_after_every_other_start():
 
 
 def test_random_starts_only_for_named_guesses_small_problems_and_with_fallback():
-    from scp_planner import scp
+    from scp_planner.scp import loop as scp
 
     p = Problem.from_dict(MOVING_T2)
     assert "random_starts" not in api.solve(p, fallback=False).info
@@ -186,7 +186,7 @@ def test_random_starts_only_for_named_guesses_small_problems_and_with_fallback()
     assert off.status.value != "converged" and "random_starts" not in off.info and "sampled_start" in off.info
     with pytest.raises(ValueError, match="random_starts"):
         api.solve(p, random_starts="yes")
-    from scp_planner.guesses import straight_guess
+    from scp_planner.geometry.guesses import straight_guess
 
     arr = api.solve(p, guess=straight_guess(p))  # an array is used as it is: no restarts of any kind
     assert arr.status.value != "converged" and not any(k in arr.info for k in ("fallback", "random_starts"))
@@ -201,7 +201,7 @@ def test_random_starts_only_for_named_guesses_small_problems_and_with_fallback()
 def test_random_starts_run_without_the_fallback_solvers(monkeypatch):
     # a last-ditch start whose subproblems Clarabel cannot solve is not worth SCS's rounds (measured: the baseline
     # translated by 1e9 took 60 s with them, 5.5 s without); the earlier starts keep the whole solver chain
-    from scp_planner import scp
+    from scp_planner.scp import loop as scp
 
     calls = []
     original = scp._solve_scp
@@ -236,7 +236,7 @@ MOVING_SLSQP = {
 def test_slsqp_start_last_in_the_chain_and_in_the_global_search():
     from independent import assert_feasible_independently
 
-    from scp_planner import scp
+    from scp_planner.scp import loop as scp
 
     p = Problem.from_dict(MOVING_SLSQP)
     ref = solve_slsqp(p)
@@ -259,7 +259,7 @@ def test_slsqp_start_last_in_the_chain_and_in_the_global_search():
 
 
 def test_slsqp_iterates_do_not_depend_on_blas_threads():
-    """The reference solve pins BLAS to one thread (scp_planner.blas): on this scene two OpenBLAS threads gave
+    """The reference solve pins BLAS to one thread (scp_planner.reference.blas): on this scene two OpenBLAS threads gave
     J = 1.8e10 (not converged, 124 iterations) and one thread the certified 9.5324 (136) without the pin."""
     from threadpoolctl import threadpool_info, threadpool_limits
 

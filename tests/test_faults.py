@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 from independent import assert_feasible_independently
 
-import scp_planner.convex as convex
-from scp_planner import api, scenarios
-from scp_planner.convex import ConvexSubproblem, SubproblemSolution
-from scp_planner.result import Status
+import scp_planner.scp.subproblem as convex
+from scp_planner import api
+from scp_planner.model import scenarios
+from scp_planner.scp.subproblem import ConvexSubproblem, SubproblemSolution
+from scp_planner.verify.result import Status
 
 BASE = scenarios.scenario("baseline", "tables2-5")
 
@@ -212,7 +213,7 @@ def test_osqp_qp_form_faults_fall_back_to_clarabel(monkeypatch):
 
 
 def test_convex_wrapper_maps_exceptions_to_a_failed_solution(monkeypatch):
-    from scp_planner.nlp import NLP
+    from scp_planner.nlp.program import NLP
 
     sub = ConvexSubproblem(NLP(BASE))
     sub.update(BASE.pack(np.linspace(BASE.start, BASE.goal, BASE.steps + 1)), 1.0, 1e3)
@@ -234,7 +235,7 @@ def test_slsqp_minimize_raising_gives_solver_error(monkeypatch, exc):
     def raising(*a, **k):
         raise exc
 
-    monkeypatch.setattr("scp_planner.slsqp.minimize", raising)
+    monkeypatch.setattr("scp_planner.reference.slsqp.minimize", raising)
     res = api.solve(BASE, method="slsqp")
     assert res.status == Status.SOLVER_ERROR
     assert type(exc).__name__ in res.message
@@ -254,7 +255,7 @@ def test_slsqp_returning_non_finite_or_broken_point(monkeypatch, what):
              "wrong_shape": np.zeros(3), "none": None}[what]
         return _FakeResult(x)
 
-    monkeypatch.setattr("scp_planner.slsqp.minimize", fake)
+    monkeypatch.setattr("scp_planner.reference.slsqp.minimize", fake)
     res = api.solve(BASE, method="slsqp")
     assert res.status == Status.SOLVER_ERROR
     assert any("non-finite" in str(h.get("event", "")) for h in res.history)
@@ -266,7 +267,7 @@ def test_slsqp_claiming_success_at_an_infeasible_point_is_demoted(monkeypatch):
         z = np.concatenate([np.linspace(0, 10, n), np.linspace(0, 10, n)])  # straight through the obstacle
         return _FakeResult(z)
 
-    monkeypatch.setattr("scp_planner.slsqp.minimize", fake)
+    monkeypatch.setattr("scp_planner.reference.slsqp.minimize", fake)
     res = api.solve(BASE, method="slsqp")
     assert res.status == Status.NOT_CONVERGED
     assert "rejected" in res.message
@@ -279,7 +280,7 @@ def test_slsqp_claiming_success_at_a_feasible_non_kkt_point_is_demoted(monkeypat
     def fake(fun, z0, *a, **k):
         return _FakeResult(z0.copy())  # the sine guess: feasible here, but not stationary
 
-    monkeypatch.setattr("scp_planner.slsqp.minimize", fake)
+    monkeypatch.setattr("scp_planner.reference.slsqp.minimize", fake)
     res = api.solve(BASE.with_(v_max=5.0), method="slsqp")  # v_max 5: the guess's steps (<= 3.3) are feasible
     assert res.metrics["min_clearance_checked"] >= 0.1 and res.metrics["max_speed"] <= 5.0
     assert res.status == Status.NOT_CONVERGED
@@ -289,13 +290,13 @@ def test_slsqp_claiming_success_at_a_feasible_non_kkt_point_is_demoted(monkeypat
 def test_slsqp_odd_status_codes(monkeypatch):
     for code, expect in [(None, Status.SOLVER_ERROR), ("x", Status.SOLVER_ERROR), (7, Status.SOLVER_ERROR),
                          (9, Status.ITERATION_LIMIT)]:
-        monkeypatch.setattr("scp_planner.slsqp.minimize", lambda fun, z0, *a, c=code, **k: _FakeResult(z0, status=c))
+        monkeypatch.setattr("scp_planner.reference.slsqp.minimize", lambda fun, z0, *a, c=code, **k: _FakeResult(z0, status=c))
         assert api.solve(BASE, method="slsqp").status == expect
 
 
 def test_slsqp_mode_4_is_not_called_infeasible(monkeypatch):
     """'Inequality constraints incompatible' is a local failure: v_max = 1e300 is trivially feasible."""
-    monkeypatch.setattr("scp_planner.slsqp.minimize", lambda fun, z0, *a, **k: _FakeResult(
+    monkeypatch.setattr("scp_planner.reference.slsqp.minimize", lambda fun, z0, *a, **k: _FakeResult(
         z0, status=4, success=False, message="Inequality constraints incompatible"))
     res = api.solve(BASE, method="slsqp")
     assert res.status == Status.NOT_CONVERGED and "not a proof" in res.message
@@ -304,12 +305,12 @@ def test_slsqp_mode_4_is_not_called_infeasible(monkeypatch):
 def test_multi_robot_slsqp_mode_4_is_not_called_infeasible(monkeypatch):
     """The same for the stacked multi-robot SLSQP (found by the fourth adversarial sweep: a feasible 3-robot
     scene was reported 'infeasible -- SLSQP: Inequality constraints incompatible')."""
-    from scp_planner.multi import MultiProblem, Robot
-    from scp_planner.multi_solve import solve_multi
+    from scp_planner.model.team import MultiProblem, Robot
+    from scp_planner.teams import solve_multi
 
     mp = MultiProblem(robots=(Robot((0, 0), (10, 10)), Robot((10, 0), (0, 10))), steps=10, separation=1.0,
                       v_max=3.0, obstacles=())
-    monkeypatch.setattr("scp_planner.multi_solve.minimize", lambda fun, z0, *a, **k: _FakeResult(
+    monkeypatch.setattr("scp_planner.teams.minimize", lambda fun, z0, *a, **k: _FakeResult(
         z0, status=4, success=False, message="Inequality constraints incompatible"))
     res = solve_multi(mp, method="slsqp")
     assert res.status == Status.NOT_CONVERGED and "not a proof" in res.message
@@ -337,8 +338,8 @@ def test_no_scaled_retry_off_the_direct_path(monkeypatch):
 
 def test_objective_scaling_gives_the_same_subproblem_solution():
     # objective_scale hands Clarabel the objective divided by it: the same minimiser, the duals multiplied back
-    from scp_planner.guesses import initial_guess
-    from scp_planner.nlp import NLP
+    from scp_planner.geometry.guesses import initial_guess
+    from scp_planner.nlp.program import NLP
 
     nlp = NLP(BASE)
     sub = ConvexSubproblem(nlp)
@@ -357,8 +358,8 @@ def test_a_huge_penalty_weight_is_retried_scaled_not_re_posed_for_scs():
     # it. From the shortest-path start the penalty reaches its cap (3.1e8) and Clarabel calls every subproblem
     # dual infeasible; each round then re-posed the model for SCS (~0.7 s a round, 9.4 s for the run; 54 s with
     # 251 disks). The same objective divided by the weight is well scaled: Clarabel solves it, no SCS.
-    from scp_planner.problem import Problem
-    from scp_planner.scp import shortest_path_guess, solve_scp
+    from scp_planner.model.problem import Problem
+    from scp_planner.scp.loop import shortest_path_guess, solve_scp
 
     pb = Problem.load(str(Path(__file__).parent / "data" / "hopwall_126.json"))
     res = solve_scp(pb, guess=shortest_path_guess(pb), fallback=False)

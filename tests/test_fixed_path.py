@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 
 from scp_planner import Collision, Obstacle, Problem, solve
-from scp_planner.audit import audit, certificate_holds
-from scp_planner.bounds import fixed_path_certificate
-from scp_planner.curvature import keepout_curvature
-from scp_planner.multi import MultiProblem, Robot
-from scp_planner.multi_solve import solve_multi
-from scp_planner.nlp import NLP
+from scp_planner.model.team import MultiProblem, Robot
+from scp_planner.nlp.program import NLP
+from scp_planner.scp.curvature import keepout_curvature
+from scp_planner.teams import solve_multi
+from scp_planner.verify.audit import audit, certificate_holds
+from scp_planner.verify.bounds import fixed_path_certificate
 
 
 def _segment_depth(a, b, c, r):

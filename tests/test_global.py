@@ -7,11 +7,11 @@ import numpy as np
 import pytest
 
 from scp_planner import api
-from scp_planner.cli import main
-from scp_planner.global_bench import random_scene, run_scene
-from scp_planner.homotopy import trajectory_label
-from scp_planner.scenarios import scenario
-from scp_planner.search import default_max_classes
+from scp_planner.cli.main import main
+from scp_planner.geometry.homotopy import trajectory_label
+from scp_planner.lab.global_bench import random_scene, run_scene
+from scp_planner.model.scenarios import scenario
+from scp_planner.search.global_search import default_max_classes
 
 
 @pytest.fixture(scope="module")
@@ -47,7 +47,7 @@ def test_class_table_shows_the_paper_local_minimum(two_obstacles):
 
 def test_labels_of_straight_and_sine_guesses():
     pb = scenario("two-obstacles")
-    from scp_planner.guesses import sine_guess, straight_guess
+    from scp_planner.geometry.guesses import sine_guess, straight_guess
 
     assert trajectory_label(pb, straight_guess(pb)) == "RL"
     assert trajectory_label(pb, sine_guess(pb)) == "RR"
@@ -109,8 +109,8 @@ def test_status_is_honest_when_no_class_converges():
 
 
 def test_moving_obstacle_label_uses_relative_motion():
-    from scp_planner.guesses import straight_guess
-    from scp_planner.problem import Obstacle, Problem
+    from scp_planner.geometry.guesses import straight_guess
+    from scp_planner.model.problem import Obstacle, Problem
 
     # the obstacle starts above the line and moves down fast, crossing it before the robot
     # arrives: relative to the obstacle the robot passes above it -> passes left -> 'L'

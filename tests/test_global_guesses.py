@@ -12,9 +12,9 @@ import numpy as np
 import pytest
 
 from scp_planner import api
-from scp_planner.bounds import bound_disks
-from scp_planner.global_bench import multistart_guesses, random_scene
-from scp_planner.homotopy import guess_from_class, k_shortest_classes, obstacle_disks, project_outside
+from scp_planner.geometry.homotopy import guess_from_class, k_shortest_classes, obstacle_disks, project_outside
+from scp_planner.lab.global_bench import multistart_guesses, random_scene
+from scp_planner.verify.bounds import bound_disks
 
 
 def _multistart_best(pb, starts, seed):
@@ -119,7 +119,7 @@ def test_class_bounds_are_certified_lower_bounds():
     that ends in that row's class (winding around the bound disks)."""
     pb = random_scene(np.random.default_rng([7, 28]), steps=(8, 12))
     r = api.solve(pb, global_search=True, max_classes=6)
-    from scp_planner.homotopy import trajectory_label
+    from scp_planner.geometry.homotopy import trajectory_label
 
     keep = [d.index for d in bound_disks(pb)]
     lab = {}

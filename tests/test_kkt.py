@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from scp_planner import Collision, Obstacle, Problem, certify, solve
-from scp_planner.nlp import NLP
+from scp_planner.nlp.program import NLP
 
 BETA = 0.3
 
@@ -81,8 +81,8 @@ def test_estimate_on_touched_coordinates_equals_full_least_squares():
     independently with a dense solve, at a converged point and at a perturbed one."""
     from scipy.optimize import lsq_linear
 
-    from scp_planner.bench import make_scene
-    from scp_planner.kkt import estimate_multipliers
+    from scp_planner.lab.bench import make_scene
+    from scp_planner.verify.kkt import estimate_multipliers
 
     rng = np.random.default_rng(3)
     for seed in range(4):
@@ -110,7 +110,7 @@ def test_estimate_with_every_speed_row_at_the_limit_matches_bvls():
     reach the residual of an independent dense BVLS over all coordinates, with every mu >= 0."""
     from scipy.optimize import lsq_linear
 
-    from scp_planner.kkt import estimate_multipliers
+    from scp_planner.verify.kkt import estimate_multipliers
 
     p = Problem.from_dict({"start": [0.0, 0.0], "goal": [0.02512787172891161, 0.13434878289672336], "steps": 150,
                            "beta": 100.0, "v_max": 0.0009112809492710136, "obstacles": [],
@@ -137,7 +137,7 @@ def test_estimate_with_every_speed_row_at_the_limit_matches_bvls():
 def test_sparse_bounded_lstsq_recovers_an_exact_nonnegative_solution():
     import scipy.sparse as sp
 
-    from scp_planner.kkt import _sparse_bounded_lstsq
+    from scp_planner.verify.kkt import _sparse_bounded_lstsq
 
     rng = np.random.default_rng(0)
     M = rng.standard_normal((60, 12))
@@ -151,7 +151,7 @@ def test_sparse_bounded_lstsq_drops_negative_entries_like_nnls_on_orthogonal_col
     import scipy.sparse as sp
     from scipy.optimize import nnls
 
-    from scp_planner.kkt import _sparse_bounded_lstsq
+    from scp_planner.verify.kkt import _sparse_bounded_lstsq
 
     rng = np.random.default_rng(1)
     Q, _ = np.linalg.qr(rng.standard_normal((40, 10)))
@@ -165,7 +165,7 @@ def test_sparse_bounded_lstsq_drops_negative_entries_like_nnls_on_orthogonal_col
 def test_sparse_bounded_lstsq_survives_dependent_columns():
     import scipy.sparse as sp
 
-    from scp_planner.kkt import _sparse_bounded_lstsq
+    from scp_planner.verify.kkt import _sparse_bounded_lstsq
 
     rng = np.random.default_rng(2)
     A = rng.standard_normal((30, 5))
@@ -180,7 +180,7 @@ def test_sparse_bounded_lstsq_survives_dependent_columns():
 def test_every_speed_row_active_at_large_T_is_certified_by_the_sparse_estimate(T, obstacle, monkeypatch):
     # v_max 1e-9 above what the path needs: every speed row active, so the estimate's matrix is 2(T+1) x T;
     # the dense least squares took 2 s at T=1000 and 16 s at T=2000 (65 GiB at T=100000)
-    from scp_planner import kkt
+    from scp_planner.verify import kkt
 
     calls = []
     real = kkt._sparse_bounded_lstsq
@@ -201,7 +201,7 @@ def test_sparse_bounded_lstsq_finds_the_nonnegative_solution_of_rank_deficient_s
     # nonnegative solution on ~30% of such systems (residual up to 3.4) -- the add-back step finds it
     import scipy.sparse as sp
 
-    from scp_planner.kkt import _sparse_bounded_lstsq
+    from scp_planner.verify.kkt import _sparse_bounded_lstsq
 
     rng = np.random.default_rng(0)
     worst = 0.0

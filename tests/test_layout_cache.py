@@ -1,4 +1,4 @@
-"""The process-level cache of compiled subproblem layouts (scp_planner.convex).
+"""The process-level cache of compiled subproblem layouts (scp_planner.scp.subproblem).
 
 A cache hit must change nothing but the time: the same problem gives the
 bit-for-bit same iterates, and a *different* problem of the same structure
@@ -11,11 +11,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scp_planner import Collision, Obstacle, Problem, convex, scenario
-from scp_planner.convex import ConvexSubproblem, clear_layout_cache, layout_cache_size, layout_key
-from scp_planner.guesses import initial_guess
-from scp_planner.nlp import NLP
-from scp_planner.scp import solve_scp
+from scp_planner import Collision, Obstacle, Problem, scenario
+from scp_planner.geometry.guesses import initial_guess
+from scp_planner.nlp.program import NLP
+from scp_planner.scp import subproblem as convex
+from scp_planner.scp.loop import solve_scp
+from scp_planner.scp.subproblem import ConvexSubproblem, clear_layout_cache, layout_cache_size, layout_key
 
 
 @pytest.fixture(autouse=True)
@@ -150,7 +151,7 @@ def test_canonicalization_backend_changes_no_answer(monkeypatch, solver):
     """The compile uses CVXPY's SciPy canonicalization backend (faster); CVXPY's default backend must
     give the same subproblem solution, to solver precision, on a scene with keep-out rows, screening
     and several obstacles."""
-    from scp_planner.benchscenes import make_scene
+    from scp_planner.lab.scenes import make_scene
 
     assert convex.CANON_BACKEND == "SCIPY"  # every supported CVXPY (>= 1.5) has it
     pb, _ = make_scene(25, 10, seed=3)

@@ -5,10 +5,10 @@ import json
 import pytest
 
 from scp_planner import api
-from scp_planner.cli import main
-from scp_planner.minspeed import min_speed
-from scp_planner.problem import Collision, Problem
-from scp_planner.scenarios import scenario
+from scp_planner.cli.main import main
+from scp_planner.model.problem import Collision, Problem
+from scp_planner.model.scenarios import scenario
+from scp_planner.search.min_speed import min_speed
 
 
 def _bisect_scp(pb, lo: float, hi: float, tol: float = 4e-4) -> float:
@@ -66,7 +66,7 @@ def test_min_speed_finds_a_witness_among_moving_disks_only():
     import numpy as np
     from independent import max_violation
 
-    from scp_planner.problem import Problem
+    from scp_planner.model.problem import Problem
 
     d = {"start": [0.0, 0.0], "goal": [10.0, 0.0], "steps": 2, "beta": 0.1, "v_max": 6.359040231653425,
          "obstacles": [{"center": [2.548362387748857, -0.8617516005472523], "radius": 2.069063316515865,
@@ -84,7 +84,7 @@ def test_min_speed_finds_a_witness_among_moving_disks_only():
 def test_moving_obstacles_raise_the_certified_lower_bound_by_the_waypoint_reach():
     # the shortest-path bound leaves moving disks out (here it is the straight line's 1.0); a disk moving up across
     # the line covers waypoint 5's reach at every v_max up to ~1.109, so no such v_max is feasible
-    from scp_planner.bounds import waypoint_certificate
+    from scp_planner.verify.bounds import waypoint_certificate
 
     pb = Problem.from_json('{"start": [0, 0], "goal": [10, 0], "steps": 10, "v_max": 1.1, "beta": 0.1, "obstacles": '
                            '[{"center": [5, -10], "radius": 2.4, "velocity": [0, 2]}], '

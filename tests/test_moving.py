@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 
 from scp_planner import Collision, Obstacle, Problem, scenario, solve
-from scp_planner.guesses import sine_guess, straight_guess
-from scp_planner.moving import timing_guesses
+from scp_planner.geometry.guesses import sine_guess, straight_guess
+from scp_planner.geometry.moving import timing_guesses
 
 FEAS = 1e-7  # independent feasibility tolerance (m)
 KKT = 1e-8

@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from scp_planner import Collision
-from scp_planner.kkt import certify
-from scp_planner.multi import MultiProblem, multi_scenario
-from scp_planner.multi_nlp import MultiNLP
-from scp_planner.multi_solve import solve_multi
+from scp_planner.model.team import MultiProblem, multi_scenario
+from scp_planner.nlp.team import MultiNLP
+from scp_planner.teams import solve_multi
+from scp_planner.verify.kkt import certify
 
 FEAS = 1e-7
 KKT = 1e-8
@@ -219,7 +219,7 @@ def test_unreachable_goal_is_certified_infeasible():
 
 
 def test_cli_solve_accepts_a_multi_robot_file(tmp_path, capsys):
-    from scp_planner.cli import main
+    from scp_planner.cli.main import main
 
     path = tmp_path / "p.json"
     path.write_text(multi_scenario("swap").to_json())
@@ -247,7 +247,8 @@ def test_plot_functions_take_ax_and_animation_writes_a_gif(tmp_path):
     import matplotlib.pyplot as plt
     from PIL import Image
 
-    from scp_planner import plot_multi, scenario
+    from scp_planner import scenario
+    from scp_planner.viz import team_plots as plot_multi
 
     mp = multi_scenario("swap", steps=6)
     P = np.array([np.linspace(r.start, r.goal, 7) for r in mp.robots])
@@ -267,7 +268,7 @@ def test_plot_functions_take_ax_and_animation_writes_a_gif(tmp_path):
 
 @pytest.mark.slow
 def test_future_work_figures(tmp_path):
-    from scp_planner.plot_multi import future_work_figures
+    from scp_planner.viz.team_plots import future_work_figures
 
     out = future_work_figures(str(tmp_path), animations=False)
     for stem in ("fig6_moving_obstacle", "fig7_multi_robot"):
@@ -282,7 +283,7 @@ def test_future_work_figures(tmp_path):
 def _random_scene(rng: np.random.Generator) -> MultiProblem:
     """Random robots / obstacles (static and moving) in the 10 m square; resampled until valid."""
     from scp_planner import Obstacle
-    from scp_planner.multi import Robot
+    from scp_planner.model.team import Robot
 
     while True:
         R = int(rng.integers(2, 5))
@@ -332,8 +333,8 @@ def test_head_on_on_one_line_from_the_straight_guess_steps_aside():
 
 def test_complex_guess_is_rejected():
     # found in review: np.array(guess, dtype=float) dropped the imaginary parts with only a ComplexWarning
-    from scp_planner.multi import multi_scenario
-    from scp_planner.multi_solve import solve_multi as _solve
+    from scp_planner.model.team import multi_scenario
+    from scp_planner.teams import solve_multi as _solve
 
     p = multi_scenario("swap", steps=4)
     g = np.zeros((p.n_robots, p.n_waypoints, 2), dtype=complex)
@@ -347,9 +348,9 @@ def test_complex_guess_is_rejected():
 
 
 def test_bad_solver_name_is_rejected_even_when_a_certificate_applies():
-    from scp_planner.multi import MultiProblem, Robot
-    from scp_planner.multi_solve import solve_multi as _solve
-    from scp_planner.problem import Obstacle
+    from scp_planner.model.problem import Obstacle
+    from scp_planner.model.team import MultiProblem, Robot
+    from scp_planner.teams import solve_multi as _solve
 
     p = MultiProblem(robots=(Robot((0, 0), (6, 0)), Robot((0, 5), (6, 5))), steps=1, v_max=8,
                      obstacles=(Obstacle((3, 0.5), 1),))
@@ -379,8 +380,8 @@ _STUCK_FROM_SINE = [
 def test_multi_scp_restarts_from_the_independent_plan(text):
     import json as _json
 
-    from scp_planner.multi import MultiProblem
-    from scp_planner.multi_solve import solve_multi as _solve
+    from scp_planner.model.team import MultiProblem
+    from scp_planner.teams import solve_multi as _solve
 
     mp = MultiProblem.from_dict(_json.loads(text))
     first = _solve(mp, fallback=False)
@@ -403,9 +404,9 @@ _STUCK_AFTER_NAMED = '{"robots": [{"start": [2.0324980368778784, -3.822704975086
 def test_multi_scp_random_starts_after_the_named_restarts():
     import json as _json
 
-    from scp_planner.multi import MultiProblem
-    from scp_planner.multi_solve import MULTI_RESTARTS, _multi_random_starts_affordable
-    from scp_planner.multi_solve import solve_multi as _solve
+    from scp_planner.model.team import MultiProblem
+    from scp_planner.teams import MULTI_RESTARTS, _multi_random_starts_affordable
+    from scp_planner.teams import solve_multi as _solve
 
     mp = MultiProblem.from_dict(_json.loads(_STUCK_AFTER_NAMED))
     res = _solve(mp)
@@ -424,8 +425,8 @@ def test_multi_scp_refuses_a_model_too_large_to_compile():
     # found by the second adversarial sweep: 64 robots x 10 steps (38304 separation rows) died in CVXPY's DPP
     # compile asking for a 100 GiB array; now a ValueError naming the sizes, before anything is built
     from scp_planner import Collision
-    from scp_planner.multi import MultiProblem, Robot
-    from scp_planner.multi_solve import solve_multi as _solve
+    from scp_planner.model.team import MultiProblem, Robot
+    from scp_planner.teams import solve_multi as _solve
 
     ang = np.linspace(0, 2 * np.pi, 64, endpoint=False)
     S = 50 * np.stack([np.cos(ang), np.sin(ang)], 1)
@@ -438,7 +439,7 @@ def test_multi_scp_refuses_a_model_too_large_to_compile():
                        beta=0.1, v_max=30.0 / 2000, collision=Collision("waypoints", 0, 0.0))
     with pytest.raises(ValueError, match="^robots: 2 robots x 2000 steps"):
         _solve(two)
-    from scp_planner.multi_solve import check_multi_scp_size
+    from scp_planner.teams import check_multi_scp_size
 
     check_multi_scp_size(two.with_(steps=1000, v_max=0.03))
     # a certificate needs no model: a too-large scene that is provably infeasible says so (review finding)
@@ -452,8 +453,8 @@ def test_multi_scp_refuses_a_model_too_large_to_compile():
 def test_multi_api_messages_name_the_field():
     # found by the second adversarial sweep: with_(bogus=1) was a TypeError, and an unknown option of the
     # independent plan was reported as one of method 'scp'
-    from scp_planner.multi import multi_scenario
-    from scp_planner.multi_solve import solve_multi as _solve
+    from scp_planner.model.team import multi_scenario
+    from scp_planner.teams import solve_multi as _solve
 
     mp = multi_scenario("swap")
     with pytest.raises(ValueError, match="^bogus: unknown field"):
@@ -474,7 +475,7 @@ def _two_robots(robots, steps, v_max, obstacles):
 def test_a_robot_alone_proves_the_scene_infeasible(method):
     # each robot alone among the obstacles is a relaxation of the scene; before, both scenes ended "locally
     # infeasible" after the restarts (1.3 s / 0.65 s with SCP)
-    from scp_planner.bounds import length_certificate, waypoint_certificate
+    from scp_planner.verify.bounds import length_certificate, waypoint_certificate
 
     # robot 0 must go round a disk: T v_max = 10.4 < L = 10.806 (its straight line, 10, is short enough)
     mp = _two_robots([([0, 0], [10, 0]), ([0, 6], [10, 6])], 8, 1.3, [{"center": [5, 0], "radius": 2.0}])

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from scp_planner import Collision, Obstacle, Problem
-from scp_planner.nlp import NLP
+from scp_planner.nlp.program import NLP
 
 
 def make(mode, moving=False, k=3, margin=0.1):

@@ -13,11 +13,11 @@ import pytest  # noqa: E402
 from PIL import Image  # noqa: E402
 
 from scp_planner import NLP, scenario, solve  # noqa: E402
-from scp_planner.animation import animate_scp  # noqa: E402
-from scp_planner.cli import main  # noqa: E402
-from scp_planner.history import history_frame, iterates, kkt_per_iterate  # noqa: E402
-from scp_planner.plotting import plot_convergence, plot_halfplanes, plot_tradeoff, plot_trajectory  # noqa: E402
-from scp_planner.sweep import sweep  # noqa: E402
+from scp_planner.cli.main import main  # noqa: E402
+from scp_planner.lab.sweep import sweep  # noqa: E402
+from scp_planner.verify.history import history_frame, iterates, kkt_per_iterate  # noqa: E402
+from scp_planner.viz.animation import animate_scp  # noqa: E402
+from scp_planner.viz.plotting import plot_convergence, plot_halfplanes, plot_tradeoff, plot_trajectory  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +108,7 @@ def test_cli_plot_and_animate(tmp_path, capsys):
     with Image.open(png) as im:
         assert im.format == "PNG" and im.size[0] > 800 and im.size[1] > 400
     # main() rebuilds the parser each call: the hook must not be registered twice
-    from scp_planner import cli
+    from scp_planner.cli import main as cli
 
     assert sum(h.__name__ == "solve_hook" for h in cli._SOLVE_HOOKS) == 1
 

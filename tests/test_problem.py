@@ -6,7 +6,7 @@ import math
 import pytest
 
 from scp_planner import Collision, Obstacle, Problem, scenario
-from scp_planner.scenarios import PRESETS, SCENARIOS
+from scp_planner.model.scenarios import PRESETS, SCENARIOS
 
 
 def base_dict():
@@ -96,7 +96,7 @@ def test_the_keepout_row_limit_counts_the_mode_s_rows():
     # (the default 4 interior points it ignores): T = 10000 x 200 obstacles was refused as 10M rows, it has 2M
     import json
 
-    from scp_planner.problem import MAX_KEEPOUT_ROWS
+    from scp_planner.model.problem import MAX_KEEPOUT_ROWS
 
     obs = [{"center": [5 + 0.01 * i, 50], "radius": 0.1} for i in range(200)]
     doc = {"start": [0, 0], "goal": [10, 10], "steps": 10000, "v_max": 1, "obstacles": obs, "collision": {"mode": "waypoints"}}

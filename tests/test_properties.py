@@ -20,9 +20,9 @@ from independent import assert_feasible_independently
 from scenes import scenes
 
 from scp_planner import api
-from scp_planner.audit import certificate_holds
-from scp_planner.problem import Problem
-from scp_planner.result import Status
+from scp_planner.model.problem import Problem
+from scp_planner.verify.audit import certificate_holds
+from scp_planner.verify.result import Status
 
 SOLVE_SETTINGS = settings(max_examples=60, deadline=None, derandomize=True, database=None,
                           suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
@@ -77,7 +77,7 @@ def test_same_input_bit_identical_output(pb, method):
 
 def test_certificate_property_on_a_known_case():
     # baseline distance 14.142...: T=4, v_max=3 reaches 12 < 14.14 -> certified infeasible, exit 1
-    from scp_planner import scenarios
+    from scp_planner.model import scenarios
 
     res = api.solve(scenarios.scenario(steps=4, v_max=3.0))
     assert res.status == Status.INFEASIBLE and res.info["certificate"]["reach"] == 12.0
@@ -160,7 +160,7 @@ def test_json_loader_arbitrary_bytes(data):
     optional={"beta": json_values, "v_max": json_values, "obstacles": json_values, "collision": json_values,
               "unknown": json_values})))
 def test_multi_robot_loader_arbitrary_values(value):
-    from scp_planner.multi import MultiProblem
+    from scp_planner.model.team import MultiProblem
 
     try:
         MultiProblem.from_dict(json.loads(json.dumps(value)))

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 from scp_planner.api import solve
-from scp_planner.bounds import min_speed_lower_bound
-from scp_planner.cli import main
-from scp_planner.problem import Problem
+from scp_planner.cli.main import main
+from scp_planner.model.problem import Problem
+from scp_planner.model.scenarios import scenario
 from scp_planner.reproduce import paper, reproduce
 from scp_planner.reproduce.analysis import (
     certified_speed_bound,
@@ -28,7 +28,7 @@ from scp_planner.reproduce.analysis import (
 )
 from scp_planner.reproduce.report import agrees
 from scp_planner.reproduce.tables import result_row
-from scp_planner.scenarios import scenario
+from scp_planner.verify.bounds import min_speed_lower_bound
 
 ROOT = Path(__file__).resolve().parents[1]
 REF = json.loads((ROOT / "tests" / "data" / "reproduce_reference.json").read_text())

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from scp_planner import Collision, Obstacle, Problem, certify, scenario, solve
-from scp_planner.nlp import NLP
+from scp_planner.nlp.program import NLP
 
 CASES = [(p, b) for p in ("table1", "paper-text", "tables2-5") for b in (0.01, 0.1, 1.0)]
 
@@ -62,9 +62,9 @@ def test_rejection_shrinks_the_trust_radius():
 def test_a_rejected_short_step_shrinks_the_box_to_the_step():
     # a step held far inside the box (by the curvature term) and rejected: the next box is half that
     # step (at most x1000 below the box), not half the box -- one rejection instead of a run of them
-    from scp_planner.benchscenes import make_scene
-    from scp_planner.nlp import NLP
-    from scp_planner.scp import _obstacle_free_radius
+    from scp_planner.lab.scenes import make_scene
+    from scp_planner.nlp.program import NLP
+    from scp_planner.scp.loop import _obstacle_free_radius
 
     pb, _ = make_scene(6, 50, seed=0)
     nlp = NLP(pb)
@@ -158,7 +158,7 @@ def test_unknown_solver_and_option_are_value_errors():
 
 
 def test_verbose_prints_the_history_table_and_the_message(capsys):
-    from scp_planner.scp import format_history, solve_scp
+    from scp_planner.scp.loop import format_history, solve_scp
 
     res = solve_scp(scenario("baseline", "tables2-5"), verbose=True)
     out = capsys.readouterr().out
@@ -171,8 +171,8 @@ def test_large_beta_is_polished_to_the_relative_kkt_tolerance(index):
     # beta = 1000 gives cost-Hessian entries ~1e4, so rounding leaves KKT residuals ~1e-11: the Newton
     # polish must not demand 1e-12 absolute (it used to report "did not converge" and SCP ended
     # not_converged with stationarity 1e-7..1e-5 on these soak scenes)
-    from scp_planner.slsqp import solve_slsqp
-    from scp_planner.soak import case_seed, random_problem
+    from scp_planner.lab.soak import case_seed, random_problem
+    from scp_planner.reference.slsqp import solve_slsqp
 
     pb, _ = random_problem(np.random.default_rng(case_seed(0, index)))
     assert pb.beta == 1000.0
@@ -201,7 +201,7 @@ def test_obstacle_free_long_horizon_converges_to_the_analytic_optimum():
 def test_osqp_warm_start_across_rounds_changes_no_round_solution(monkeypatch):
     """OSQP starts each round from the last round's solution (mapped to the round's kept rows); the
     solution must be the cold solve's, also when the screened rows change between rounds."""
-    from scp_planner.convex import ConvexSubproblem
+    from scp_planner.scp.subproblem import ConvexSubproblem
 
     p = scenario("two-obstacles", "tables2-5", steps=20)
     nlp = NLP(p)

@@ -14,11 +14,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from scp_planner.convex import ConvexSubproblem
-from scp_planner.nlp import NLP
-from scp_planner.scenarios import scenario
-from scp_planner.scp import solve_scp
-from scp_planner.slsqp import solve_slsqp
+from scp_planner.model.scenarios import scenario
+from scp_planner.nlp.program import NLP
+from scp_planner.reference.slsqp import solve_slsqp
+from scp_planner.scp.loop import solve_scp
+from scp_planner.scp.subproblem import ConvexSubproblem
 
 CASES = [(p, b) for p in ("table1", "paper-text", "tables2-5") for b in (0.01, 0.1, 1.0)]
 
@@ -65,7 +65,7 @@ def test_direct_path_equals_cvxpy_path(preset):
     rng = np.random.default_rng(3)
     sub = ConvexSubproblem(nlp, screening=False)
     assert sub.layout is not None, sub.layout_error
-    from scp_planner.guesses import initial_guess
+    from scp_planner.geometry.guesses import initial_guess
 
     z = pb.pack(initial_guess(pb)) + 0.05 * rng.standard_normal(nlp.n)
     z[[0, nlp.N, nlp.T, nlp.N + nlp.T]] = [0, 0, 10, 10]
@@ -83,7 +83,7 @@ def test_screening_is_exact():
     """Dropping rows that cannot become active within the box leaves the subproblem's solution unchanged."""
     pb = scenario("two-obstacles", "tables2-5", steps=40, beta=0.1)
     nlp = NLP(pb)
-    from scp_planner.guesses import initial_guess
+    from scp_planner.geometry.guesses import initial_guess
 
     z = pb.pack(initial_guess(pb))
     full = ConvexSubproblem(nlp, screening=False)
@@ -107,8 +107,8 @@ def test_screened_assembly_is_the_full_matrix_sliced(steps, n_obs, delta):
     """A screened round's solver data are exactly the full compiled data with the dropped rows and slack
     columns removed: every matrix entry, index and bound bit for bit (the kept matrix is gathered in CSC
     order from precomputed positions, not sliced), and the nonnegative cone shrinks by two rows per drop."""
-    from scp_planner.benchscenes import make_scene
-    from scp_planner.guesses import initial_guess
+    from scp_planner.geometry.guesses import initial_guess
+    from scp_planner.lab.scenes import make_scene
 
     pb, _ = make_scene(steps, n_obs, seed=2)
     nlp = NLP(pb)

@@ -1,16 +1,16 @@
-"""The SQP curvature term (scp_planner.curvature), the banded KKT solve and the restricted NLP view."""
+"""The SQP curvature term (scp_planner.scp.curvature), the banded KKT solve and the restricted NLP view."""
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
 
 from scp_planner import certify, scenario
-from scp_planner.benchscenes import make_scene
-from scp_planner.convex import ConvexSubproblem
-from scp_planner.curvature import keepout_curvature
-from scp_planner.nlp import NLP
-from scp_planner.polish import polish, solve_kkt
-from scp_planner.scp import solve_scp
+from scp_planner.lab.scenes import make_scene
+from scp_planner.nlp.program import NLP
+from scp_planner.scp.curvature import keepout_curvature
+from scp_planner.scp.loop import solve_scp
+from scp_planner.scp.polish import polish, solve_kkt
+from scp_planner.scp.subproblem import ConvexSubproblem
 
 
 def _iterate_and_duals(problem, rounds=2):
@@ -131,7 +131,7 @@ def test_restricted_view_is_the_row_subset_and_polish_agrees():
 
 
 def test_banded_newton_matches_the_general_sparse_newton():
-    from scp_planner.polish import _newton_generic, newton_kkt
+    from scp_planner.scp.polish import _newton_generic, newton_kkt
 
     pb = make_scene(60, 10, 1)[0]
     nlp = NLP(pb)
@@ -169,7 +169,7 @@ def test_polish_drops_the_strongly_negative_rows_together(monkeypatch):
     # from a perturbed solution with extra near-boundary rows in the working set, the polish must drop
     # several rows; dropping all those at least half as negative as the worst reaches the same certified
     # point as dropping one per restart, in fewer Newton steps
-    from scp_planner import polish as P
+    from scp_planner.scp import polish as P
 
     pb, _ = make_scene(100, 1, seed=0)
     res = solve_scp(pb)
@@ -192,7 +192,7 @@ def test_five_rows_on_one_segment_are_rejected_as_singular_before_assembly():
     # every row on segment t touches only x_t, x_t+1, y_t, y_t+1, so five of them are dependent and the KKT
     # matrix is singular whatever z: newton_kkt says so without a Newton step, and the matrix it would have
     # factorized is indeed rank-deficient
-    from scp_planner.polish import DENSE_LSTSQ_MAX, _BandedKKT, newton_kkt
+    from scp_planner.scp.polish import DENSE_LSTSQ_MAX, _BandedKKT, newton_kkt
 
     pb = make_scene(100, 1, 0)[0]
     nlp = NLP(pb)
@@ -216,7 +216,7 @@ def test_a_restart_adds_one_violated_row_per_segment_and_obstacle():
     # sampled points of one segment next to a binding one are violated together after a Newton step; the
     # restart adds only the most violated of each (segment, obstacle) group, none to a group that already
     # has GROUP_CAP active rows, and every violated speed row
-    from scp_planner import polish as P
+    from scp_planner.scp import polish as P
 
     pb = make_scene(40, 10, 0)[0]
     nlp = NLP(pb)
@@ -239,7 +239,7 @@ def test_a_restart_adds_one_violated_row_per_segment_and_obstacle():
     # continuous mode (one row per segment and obstacle) and other NLPs: every violated row
     from dataclasses import replace
 
-    from scp_planner.problem import Collision
+    from scp_planner.model.problem import Collision
 
     cont = NLP(replace(pb, collision=Collision("continuous", 0, pb.collision.margin)))
     gc = np.full(cont.m, -1.0)
@@ -255,8 +255,8 @@ def test_tail_polish_on_significant_rows_cuts_the_linear_tail(steps, seed, monke
     # restarts identify the active set rounds earlier than the SCP tail converges (measured: T=400 seed 4
     # 22 -> 15 rounds; T=1000 seed 1 ended not_converged after 35 rounds, stationarity 3.9e-8, now certified
     # in 9).  Same certified KKT point: the objective agrees to 1e-9 relative.
-    import scp_planner.polish as P
-    import scp_planner.scp as S
+    import scp_planner.scp.loop as S
+    import scp_planner.scp.polish as P
 
     pb = make_scene(steps, 10, seed)[0]
     new = solve_scp(pb, fallback=False)
@@ -270,7 +270,7 @@ def test_tail_polish_on_significant_rows_cuts_the_linear_tail(steps, seed, monke
 
 
 def test_a_certified_polish_point_with_a_lower_cost_is_no_worse():
-    from scp_planner.scp import _no_worse
+    from scp_planner.scp.loop import _no_worse
 
     assert _no_worse(1.0, 1.0, 1.0, 1.0)  # equal
     assert not _no_worse(1.0, 1.0 + 1e-6, 1.0, 1.0)  # higher merit, same cost: rejected
@@ -296,7 +296,7 @@ def test_newton_gives_up_early_on_a_stalled_active_set_without_changing_the_resu
     # Newton on a wrong active set keeps its KKT residual near the first step's; after NEWTON_PATIENCE steps
     # it stops ("Newton stalled") instead of running all 30: fewer Newton steps, the same SCP run
     from scp_planner import Problem
-    from scp_planner import polish as P
+    from scp_planner.scp import polish as P
 
     pb = Problem.from_json(_STALL_SCENE)
     patience_default = P.NEWTON_PATIENCE

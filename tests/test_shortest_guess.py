@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 
 from scp_planner import api
-from scp_planner.benchscenes import make_scene
-from scp_planner.bounds import Disk, lower_bound
-from scp_planner.global_bench import random_scene
-from scp_planner.guesses import initial_guess, shortest_path_guess, straight_guess
-from scp_planner.homotopy import k_shortest_classes, obstacle_disks, shortest_class
-from scp_planner.nlp import NLP
-from scp_planner.problem import Obstacle, Problem
-from scp_planner.scenarios import scenario
+from scp_planner.geometry.guesses import initial_guess, shortest_path_guess, straight_guess
+from scp_planner.geometry.homotopy import k_shortest_classes, obstacle_disks, shortest_class
+from scp_planner.lab.global_bench import random_scene
+from scp_planner.lab.scenes import make_scene
+from scp_planner.model.problem import Obstacle, Problem
+from scp_planner.model.scenarios import scenario
+from scp_planner.nlp.program import NLP
+from scp_planner.verify.bounds import Disk, lower_bound
 
 
 def _path_clear(cls, disks, tol=1e-9):
@@ -85,7 +85,7 @@ def test_every_method_takes_the_shortest_guess_and_scp_converges_above_the_bound
 
 
 def test_cli_accepts_the_shortest_guess(capsys):
-    from scp_planner.cli import main
+    from scp_planner.cli.main import main
 
     assert main(["solve", "--scenario", "two-obstacles", "--guess", "shortest"]) == 0
     assert "converged" in capsys.readouterr().out

@@ -9,9 +9,11 @@ import numpy as np
 import pytest
 from independent import violations as own_violations
 
-from scp_planner import api, cli, scenarios
-from scp_planner.audit import audit, violations
-from scp_planner.soak import case_seed, random_problem, run_case, soak
+from scp_planner import api
+from scp_planner.cli import main as cli
+from scp_planner.lab.soak import case_seed, random_problem, run_case, soak
+from scp_planner.model import scenarios
+from scp_planner.verify.audit import audit, violations
 
 
 def _as_dict(pb):
@@ -127,7 +129,7 @@ def test_soak_ci_subset(tmp_path, capsys):
 
 
 def test_csv_round_trip_and_combined_table(tmp_path):
-    from scp_planner.soak import read_csv, summary_from_csv, write_csv
+    from scp_planner.lab.soak import read_csv, summary_from_csv, write_csv
 
     a = soak(3, 2, methods=["scp"])
     b = soak(3, 2, methods=["slsqp"])

@@ -10,9 +10,9 @@ import pandas as pd
 import pytest
 
 from scp_planner import scenario, solve
-from scp_planner.cli import main
-from scp_planner.commands.sweep import parse_grid
-from scp_planner.sweep import TIMING_COLUMNS, comparable, grid_cases, sweep
+from scp_planner.cli.main import main
+from scp_planner.cli.sweep import parse_grid
+from scp_planner.lab.sweep import TIMING_COLUMNS, comparable, grid_cases, sweep
 
 GRID = {"beta": [0.01, 0.1, 1.0], "steps": [6, 8]}
 # Table 2 of the paper (tables2-5 preset, beta = 0.1): path length in metres, printed to 3 decimals

@@ -13,9 +13,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from scp_planner import api, cli, scenarios
-from scp_planner.multi import MultiProblem
-from scp_planner.problem import Collision, Obstacle, Problem
+from scp_planner import api
+from scp_planner.cli import main as cli
+from scp_planner.model import scenarios
+from scp_planner.model.problem import Collision, Obstacle, Problem
+from scp_planner.model.team import MultiProblem
 
 ROOT = Path(__file__).resolve().parents[1]
 OK = {"start": [0, 0], "goal": [10, 10], "steps": 6}
@@ -518,7 +520,8 @@ def test_cli_bad_input_exit_2_one_line(field, argv, tmp_path, capsys):
 def test_unwritable_out_is_refused_before_any_solve(argv, monkeypatch, capsys):
     # nothing is solved (a solve that cannot be saved must not cost its time first)
     from scp_planner import api as api_mod
-    from scp_planner import bench, minspeed
+    from scp_planner.lab import bench
+    from scp_planner.search import min_speed as minspeed
 
     def boom(*a, **k):
         raise AssertionError("solved before checking --out")
@@ -557,7 +560,7 @@ def test_python_dash_m_good_input_exit_0(tmp_path):
                                               "separation": 1.0}])
 def test_multi_robot_unknown_key_with_a_newline_gives_one_line(d):
     # regression: found by the multi-robot JSON fuzz test; the raw key used to go into the message
-    from scp_planner.multi import MultiProblem
+    from scp_planner.model.team import MultiProblem
 
     with pytest.raises(ValueError) as e:
         MultiProblem.from_dict(d)
@@ -628,7 +631,7 @@ class _FullDevice:
 def test_stdout_on_a_full_device_is_one_error_line_not_a_traceback(args, monkeypatch, capsys):
     # fifth sweep: `scp-planner problem ... > /dev/full` ended in an OSError traceback (exit 1); a write error
     # other than a gone reader is now reported once, exit 2, like an unwritable --out
-    from scp_planner.cli import main
+    from scp_planner.cli.main import main
 
     monkeypatch.setattr(sys, "stdout", _FullDevice())
     code = main(args)
@@ -642,7 +645,7 @@ def test_closed_stdout_is_not_a_traceback():
     # fifth sweep: with stdout closed (`>&-`, sys.stdout is None) the CLI died in _QuietPipe.flush
     env = dict(os.environ, PYTHONPATH=str(ROOT), MPLBACKEND="Agg")
     p = subprocess.run([sys.executable, "-c", "import os, sys; os.close(1); sys.stdout = None; "
-                        "from scp_planner.cli import main; sys.exit(main(['scenarios']))"],
+                        "from scp_planner.cli.main import main; sys.exit(main(['scenarios']))"],
                        stderr=subprocess.PIPE, text=True, env=env, timeout=120)
     assert p.returncode == 0, p.stderr
     assert "Traceback" not in p.stderr

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from scp_planner import Problem, solve
-from scp_planner.audit import certificate_holds, waypoint_region_empty
-from scp_planner.bounds import solver_certificate, waypoint_certificate
-from scp_planner.search import global_solve
-from scp_planner.soak import random_problem
+from scp_planner.lab.soak import random_problem
+from scp_planner.search.global_search import global_solve
+from scp_planner.verify.audit import certificate_holds, waypoint_region_empty
+from scp_planner.verify.bounds import solver_certificate, waypoint_certificate
 
 
 def _crossing(radius: float, mode: str = "sampled") -> Problem:
@@ -118,7 +118,7 @@ def test_a_covering_within_the_solvers_tolerance_is_no_certificate():
     # certificate relaxed its rows by its tolerance, the disk pair's near-tangency (one inside the other, no intersection
     # point) left no candidate and it certified this problem infeasible (SCP and the global search said so, SLSQP
     # converged)
-    from scp_planner.audit import violations
+    from scp_planner.verify.audit import violations
 
     pb = _swallowing(1e-11)
     v = violations(pb, _witness(pb))
@@ -147,7 +147,7 @@ def test_reach_disks_missing_each_other_by_rounding_are_no_certificate():
 def test_a_certificate_without_disks_does_not_name_a_keep_out_disk():
     # T v_max < |goal - start| (the straight-line certificate's case, which the solvers check first): the waypoint
     # certificate alone used to say "every such point is inside a keep-out disk (obstacles )"
-    from scp_planner.bounds import certificate_message
+    from scp_planner.verify.bounds import certificate_message
 
     pb = Problem.from_json(json.dumps({
         "start": [0, 0], "goal": [10, 0], "steps": 2, "v_max": 1.0,

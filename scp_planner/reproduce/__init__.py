@@ -8,10 +8,10 @@ they call the stages of :mod:`scp_planner.reproduce.stages`, which share one
 
 from __future__ import annotations
 
-from .analysis import equal_cost_family, min_feasible_v_max, speed_lower_bound, tangent_arc_length
-from .context import Context
-from .runner import reproduce, script_main
-from .stages import ORDER, STAGES
+from scp_planner.reproduce.analysis import equal_cost_family, min_feasible_v_max, speed_lower_bound, tangent_arc_length
+from scp_planner.reproduce.context import Context
+from scp_planner.reproduce.runner import reproduce, script_main
+from scp_planner.reproduce.stages import ORDER, STAGES
 
 __all__ = [
     "Context", "ORDER", "STAGES", "equal_cost_family", "min_feasible_v_max", "reproduce", "script_main",

@@ -12,14 +12,14 @@ from typing import Any
 import numpy as np
 from scipy.optimize import LinearConstraint, NonlinearConstraint, minimize, minimize_scalar
 
-from ..bounds import min_speed_lower_bound
-from ..guesses import initial_guess
-from ..metrics import compute_metrics
-from ..nlp import NLP
-from ..problem import Problem
-from ..result import Status
-from ..scenarios import PRESETS, scenario
-from .context import Context
+from scp_planner.geometry.guesses import initial_guess
+from scp_planner.model.problem import Problem
+from scp_planner.model.scenarios import PRESETS, scenario
+from scp_planner.nlp.program import NLP
+from scp_planner.reproduce.context import Context
+from scp_planner.verify.bounds import min_speed_lower_bound
+from scp_planner.verify.metrics import compute_metrics
+from scp_planner.verify.result import Status
 
 
 # ------------------------------------------------------------------ geometry
@@ -116,7 +116,7 @@ def speed_lower_bound(problem: Problem, samples: int = 7200) -> dict:
 
 def certified_speed_bound(problem: Problem) -> dict:
     """The larger of two certified lower bounds on the speed limit: :func:`speed_lower_bound` (one waypoint
-    must clear the disks and stay within reach of both ends) and :func:`~scp_planner.bounds.min_speed_lower_bound`
+    must clear the disks and stay within reach of both ends) and :func:`~scp_planner.verify.bounds.min_speed_lower_bound`
     (the shortest collision-free path must fit in ``T`` steps: ``T v >= L(v)``).  Neither dominates: on the
     paper's baseline the first is tighter for waypoint checks (``table1``: 2.4495 vs 2.4171), the second with
     interpolation points (``tables2-5``: 2.4603 vs 2.4588)."""
@@ -135,7 +135,7 @@ def published_style_slsqp(problem: Problem, *, ftol: float = 1e-7, maxiter: int 
     That script passes no derivatives (scipy differentiates the objective and constraints by finite
     differences), writes the rows squared (``||d_t||^2 <= v_max^2``, ``||x_t - c||^2 >= r^2`` at every
     waypoint) and stops at ``ftol = 1e-7``, ``maxiter = 800``, from the sine guess.  Our
-    :func:`~scp_planner.slsqp.solve_slsqp` uses analytic Jacobians of the unsquared rows, which changes
+    :func:`~scp_planner.reference.slsqp.solve_slsqp` uses analytic Jacobians of the unsquared rows, which changes
     the iteration count but not the answer.  Waypoint checks (preset ``table1``) only."""
     if problem.collision.mode != "waypoints":
         raise ValueError("collision.mode: the published script checks waypoints only")
@@ -249,7 +249,7 @@ def equal_cost_family(problem: Problem, P: np.ndarray, n: int = 3601, span: floa
         v = [m[key] for m in mets]
         return [float(min(v)), float(max(v))]
 
-    from ..kkt import certify
+    from scp_planner.verify.kkt import certify
 
     i_mid = (i0 + hi) // 2
     mid_cert = certify(nlp, problem.pack(Ps[i_mid]))

@@ -13,9 +13,9 @@ import warnings
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..api import solve
-from ..problem import Problem
-from ..result import Result
+from scp_planner.api import solve
+from scp_planner.model.problem import Problem
+from scp_planner.verify.result import Result
 
 
 @dataclass

@@ -1,7 +1,7 @@
 """The paper's five figures, redrawn from the computed results (SCP and SLSQP).
 
 Obstacles are drawn to scale on equal axes with the margin ring and the checked
-points (:mod:`scp_planner.plotting`).  A result that did not converge is never
+points (:mod:`scp_planner.viz.plotting`).  A result that did not converge is never
 drawn as a solution: its last iterate is dotted grey and labelled with its status.
 """
 
@@ -12,10 +12,10 @@ from typing import Any
 
 import numpy as np
 
-from .. import plotting
-from ..result import Result, Status
-from .context import Context
-from .tables import Table
+from scp_planner.reproduce.context import Context
+from scp_planner.reproduce.tables import Table
+from scp_planner.verify.result import Result, Status
+from scp_planner.viz import plotting
 
 STYLE = {
     "scp": {"color": "tab:blue", "linestyle": "-", "marker": "o"},

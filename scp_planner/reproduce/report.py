@@ -8,13 +8,13 @@ from typing import Any
 
 import numpy as np
 
-from ..bounds import shortest_length
-from ..result import Result, Status
-from ..scenarios import PRESETS, SCENARIOS, scenario
-from . import paper
-from .context import Context
-from .stages import ensure_analysis, versions
-from .tables import Table, table
+from scp_planner.model.scenarios import PRESETS, SCENARIOS, scenario
+from scp_planner.reproduce import paper
+from scp_planner.reproduce.context import Context
+from scp_planner.reproduce.stages import ensure_analysis, versions
+from scp_planner.reproduce.tables import Table, table
+from scp_planner.verify.bounds import shortest_length
+from scp_planner.verify.result import Result, Status
 
 
 # ---------------------------------------------------------------------- helpers
@@ -115,7 +115,7 @@ def render(ctx: Context) -> str:
     # ---------------------------------------------------------------- Q1
     ftxt, found = _formulations(ctx)
     w("## 1. Which formulation produced Table 1 and which produced Table 2\n")
-    w("The baseline (T=6, v_max=3) solved under the three formulations (`scp_planner.scenarios.PRESETS`):\n")
+    w("The baseline (T=6, v_max=3) solved under the three formulations (`scp_planner.model.scenarios.PRESETS`):\n")
     w(ftxt)
     p1 = sorted({p for p, _ in found["table1"]})
     p2 = sorted({p for p, _ in found["table2"]})

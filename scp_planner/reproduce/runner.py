@@ -10,8 +10,8 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-from .context import Context
-from .stages import ORDER, STAGES, write_record
+from scp_planner.reproduce.context import Context
+from scp_planner.reproduce.stages import ORDER, STAGES, write_record
 
 
 def experiments_dir() -> Path | None:

@@ -12,11 +12,11 @@ import os
 from collections.abc import Callable
 from typing import Any
 
-from ..result import Status
-from ..scenarios import PRESETS, SCENARIOS, scenario
-from . import analysis, figures, paper
-from .context import Context
-from .tables import table
+from scp_planner.model.scenarios import PRESETS, SCENARIOS, scenario
+from scp_planner.reproduce import analysis, figures, paper
+from scp_planner.reproduce.context import Context
+from scp_planner.reproduce.tables import table
+from scp_planner.verify.result import Status
 
 ORDER = ("table1_beta", "table2_steps", "table3_scenarios", "table4_speed", "figures", "future_work", "report")
 
@@ -100,7 +100,7 @@ def run_figures(ctx: Context, out: str) -> list[str]:
 
 def run_future_work(ctx: Context, out: str) -> list[str]:
     """The paper's Section 7.2: a moving obstacle (fig6) and three robots planned together (fig7)."""
-    from ..plot_multi import future_work_figures
+    from scp_planner.viz.team_plots import future_work_figures
 
     done = future_work_figures(out, animations=True)
     ctx.analysis["future_work"] = {k: v for k, v in done.items() if k != "files"}
@@ -109,7 +109,7 @@ def run_future_work(ctx: Context, out: str) -> list[str]:
 
 def run_report(ctx: Context, out: str) -> list[str]:
     """Write ``REPORT.md`` from the numbers computed in this run."""
-    from .report import render
+    from scp_planner.reproduce.report import render
 
     ensure_analysis(ctx)
     os.makedirs(out, exist_ok=True)
@@ -147,7 +147,7 @@ def versions() -> dict[str, str]:
 
 def record(ctx: Context, config: dict) -> dict:
     """The JSON record: config, versions, stages, analysis and every result's ``to_dict()``."""
-    from ..result import _jsonable
+    from scp_planner.verify.result import _jsonable
 
     analysis_out = {k: v for k, v in ctx.analysis.items() if not k.startswith("_")}
     return _jsonable({

@@ -15,11 +15,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from ..problem import Problem
-from ..result import Result, Status
-from ..scenarios import scenario
-from . import paper
-from .context import Context
+from scp_planner.model.problem import Problem
+from scp_planner.model.scenarios import scenario
+from scp_planner.reproduce import paper
+from scp_planner.reproduce.context import Context
+from scp_planner.verify.result import Result, Status
 
 METHODS = ("scp", "slsqp")
 METRIC_COLUMNS = (

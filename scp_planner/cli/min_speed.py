@@ -1,0 +1,58 @@
+"""``scp-planner min-speed``: the smallest feasible speed limit, bracketed; and the class
+table printed after ``solve --global``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from typing import Any
+
+
+def cmd_min_speed(args: argparse.Namespace, cli: Any) -> int:
+    from scp_planner.search.min_speed import min_speed
+
+    pb = cli.problem_from_args(args)
+    cli.check_out_file("--out", args.out)
+    out = min_speed(pb, max_classes=cli.max_classes_flag(args.max_classes))
+    from scp_planner.verify.result import _jsonable
+
+    out = _jsonable(out)  # strict JSON: no collision-free path at all gives lower_bound inf -> null
+    summary = {"v_max_min": out["v_max_min"], "lower_bound": out["lower_bound"],
+               "homotopy_class": out.get("homotopy_class")}
+    print(json.dumps(summary, allow_nan=False))
+    if args.out is not None:
+        cli._write_json(args.out, out)
+    return 0 if out["v_max_min"] is not None else 1
+
+
+def print_class_table(args: argparse.Namespace, res: Any) -> None:
+    """After ``solve --global``: one line per class tried."""
+    rows = res.info.get("classes") if isinstance(res.info, dict) else None
+    if not getattr(args, "global_search", False) or rows is None:
+        return
+    if "certificate" in res.info:
+        print("certificate: " + json.dumps(res.info["certificate"]))
+        return
+
+    def f(v: Any, spec: str) -> str:
+        return "-" if v is None else format(v, spec)
+
+    print(f"{'source':<18}{'guess':>8}{'L_c':>10}{'LB_c':>11}{'label':>8}{'status':>16}{'objective':>14}{'path':>10}{'time s':>8}  note")
+    for r in rows:
+        print(f"{r['source']:<18}{r['guess_label']:>8}{f(r['class_length'], '.4f'):>10}{f(r['class_lower_bound'], '.4f'):>11}"
+              f"{r['label'] or '-':>8}{r['status']:>16}{f(r['objective'], '.6f'):>14}{f(r['path_length'], '.4f'):>10}"
+              f"{r['time_s']:>8.2f}  {r['note']}")
+    gap = res.info.get("gap")
+    print(f"class {res.info.get('homotopy_class')}  lower bound {res.info['lower_bound']:.6f}  gap {f(gap, '.3%')}")
+
+
+def register(subparsers: Any, cli: Any) -> None:
+    p = subparsers.add_parser("min-speed", help="bracket the smallest feasible speed limit: a witness's speed (local search, an upper "
+                                "bound) and a certified lower bound (prints JSON {\"v_max_min\": ..., \"lower_bound\": ...})")
+    cli.add_problem_arguments(p)
+    p.add_argument("--max-classes", dest="max_classes", type=cli._int_arg("--max-classes"), default=None,
+                   help="homotopy classes tried (0-1000; default min(16, 2 + 2 x obstacles))")
+    p.add_argument("--out", default=None, help="write the full record (witness trajectory, classes) here")
+    p.set_defaults(func=lambda a: cmd_min_speed(a, cli))
+    if print_class_table not in cli._SOLVE_HOOKS:
+        cli._SOLVE_HOOKS.append(print_class_table)

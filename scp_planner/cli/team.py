@@ -1,0 +1,178 @@
+"""``scp-planner solve-multi``: several robots; and ``scp-planner solve`` on a multi-robot file.
+
+``solve`` keeps its own behaviour for single-robot files; a problem file with a
+``"robots"`` key is dispatched here (same options: ``--method``, ``--solver``,
+``--max-iterations``, ``--guess``, ``--out``, ``--verbose``, ``--beta``/``--steps``/``--v-max``).
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from scp_planner.model.problem import loads_strict
+from scp_planner.model.team import MULTI_SCENARIOS, MultiProblem, is_multi_dict, multi_scenario
+
+
+def _load_multi_if_any(path: str | None) -> MultiProblem | None:
+    if not path:
+        return None
+    try:
+        with open(path, encoding="utf-8-sig") as fh:
+            d = loads_strict(fh.read())
+    except (OSError, ValueError, RecursionError):  # ValueError: bad JSON, not UTF-8, too many digits
+        return None  # the ordinary loader reports the problem with the file
+    return MultiProblem.from_dict(d) if is_multi_dict(d) else None
+
+
+def _problem(args: argparse.Namespace) -> MultiProblem:
+    path = getattr(args, "problem", None)
+    scen = getattr(args, "scenario", None)
+    if path and scen:
+        raise ValueError("problem: give either a problem file or --scenario, not both")
+    if path:
+        mp = _load_multi_if_any(path)
+        if mp is None:
+            from scp_planner.model.problem import Problem
+
+            Problem.load(path)  # raises the precise error for unreadable / malformed files
+            raise ValueError(f"problem: {path!r} has no \"robots\" key (use scp-planner solve for one robot)")
+    else:
+        name = scen or "swap3"
+        if name not in MULTI_SCENARIOS:
+            raise ValueError(f"--scenario: unknown multi-robot scenario {name!r} (choose from {', '.join(MULTI_SCENARIOS)})")
+        mp = multi_scenario(name)
+    changes: dict[str, Any] = {}
+    for key in ("beta", "steps", "v_max", "separation"):
+        v = getattr(args, key, None)
+        if v is not None:
+            changes[key] = v
+    return mp.with_(**changes) if changes else mp
+
+
+def _options(args: argparse.Namespace) -> dict:
+    method = args.method
+    opts: dict[str, Any] = {}
+    for flag, dest in (("--solver", "solver"), ("--guess", "guess")):
+        if getattr(args, dest, None) == "":
+            raise ValueError(f"{flag}: empty (leave the flag out for the default)")
+    if getattr(args, "max_iterations", None) is not None:
+        if method == "independent":
+            raise ValueError("--max-iterations: not used by --method independent")
+        opts["max_iterations" if method == "scp" else "maxiter"] = args.max_iterations
+    if getattr(args, "solver", None):
+        if method != "scp":
+            raise ValueError("--solver: only applies to --method scp")
+        opts["solver"] = args.solver
+    if getattr(args, "no_fallback", False):
+        if method != "scp":
+            raise ValueError("--no-fallback: only applies to --method scp")
+        opts["fallback"] = False
+    g = getattr(args, "guess", None)
+    if g:
+        from scp_planner.teams import MULTI_GUESSES
+
+        opts["guess"] = _CLI.guess_from_arg(g, "--guess", MULTI_GUESSES, "JSON trajectories [[[x, y], ...], ...]")
+    return opts
+
+
+#: what ``--plot`` may write for several robots (no extension: both .png and .svg)
+_PLOT_FORMATS = (".png", ".svg", ".pdf")
+
+
+def _check_outputs(args: argparse.Namespace) -> tuple[str | None, str | None]:
+    """``--plot`` and ``--gif`` (``--animate`` on ``solve``) checked before solving."""
+    plot_path = getattr(args, "plot", None)
+    gif = getattr(args, "gif", None)
+    gif_flag, gif_path = ("--gif", gif) if gif is not None else ("--animate", getattr(args, "animate", None))
+    if plot_path is not None:
+        _CLI.check_output_path("--plot", plot_path, _PLOT_FORMATS, allow_stem=True)
+    if gif_path is not None:
+        _CLI.check_output_path(gif_flag, gif_path, (".gif",))
+    _CLI.check_out_file("--out", getattr(args, "out", None))
+    return plot_path, gif_path
+
+
+def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
+    """Solve the multi-robot problem of ``args``; print the summary; write JSON / plots."""
+    from scp_planner.scp.loop import format_history
+    from scp_planner.teams import solve_multi
+
+    mp = mp if mp is not None else _problem(args)
+    plot_path, gif_path = _check_outputs(args)
+    res = solve_multi(mp, method=args.method, **_options(args))
+    if getattr(args, "verbose", False) and res.history:
+        print(format_history(res.history))
+    print(res.summary())
+    if getattr(args, "out", None) is not None:
+        _CLI._write_json(args.out, res.to_dict())
+    # solve-multi has --plot/--gif; on ``solve`` the plot command's --plot/--animate mean the same here
+    # (for several robots the GIF shows the plan in time, not the SCP iterates)
+    if plot_path or gif_path:
+        import sys
+
+        from scp_planner.viz import team_plots as plot_multi
+
+        if plot_path:
+            with _CLI.writing("--plot", plot_path):
+                written = plot_multi.save_plot(res, plot_path)
+            print(f"wrote {', '.join(written)}", file=sys.stderr)
+        if gif_path:
+            with _CLI.writing("--gif" if getattr(args, "gif", None) else "--animate", gif_path):
+                plot_multi.animate(mp, res.trajectories, gif_path)
+            print(f"wrote {gif_path}", file=sys.stderr)
+    return res.exit_code
+
+
+_CLI: Any = None
+
+
+def register(subparsers: Any, cli: Any) -> None:
+    """Add ``solve-multi`` and let ``solve`` accept multi-robot files."""
+    global _CLI
+    _CLI = cli
+    p = subparsers.add_parser("solve-multi", help="plan several robots together (problem JSON with \"robots\")")
+    p.add_argument("problem", nargs="?", help="multi-robot problem JSON (otherwise --scenario)")
+    p.add_argument("--scenario", default=None, help=f"multi-robot scenario ({', '.join(MULTI_SCENARIOS)}; default swap3)")
+    p.add_argument("--beta", type=cli._float_arg("--beta"), default=None, help="smoothness weight beta (every robot)")
+    p.add_argument("--steps", type=cli._int_arg("--steps"), default=None, help="number of steps T (every robot)")
+    p.add_argument("--v-max", dest="v_max", type=cli._float_arg("--v-max"), default=None,
+                   help="speed limit per step (every robot)")
+    p.add_argument("--separation", type=cli._float_arg("--separation"), default=None, help="minimum pairwise distance (m)")
+    p.add_argument("--method", choices=("scp", "slsqp", "independent"), default="scp",
+                   help="scp / slsqp (joint), or independent (each robot alone, then checked together)")
+    p.add_argument("--solver", default=None, help="conic CVXPY solver for the SCP subproblem (default CLARABEL)")
+    p.add_argument("--max-iterations", dest="max_iterations", type=cli._int_arg("--max-iterations"), default=None,
+                   help="cap on SCP rounds (default 100); with --method slsqp, SLSQP iterations")
+    p.add_argument("--guess", default=None, help="sine (alternating sign), straight, independent, or a JSON file (R, T+1, 2)")
+    p.add_argument("--no-fallback", dest="no_fallback", action="store_true",
+                   help="do not restart from the independent plan / straight lines / random starts when the named "
+                        "guess ends uncertified")
+    p.add_argument("--out", default=None, help="write the result JSON here")
+    p.add_argument("--plot", default=None, help="write a figure (PNG/SVG by extension)")
+    p.add_argument("--gif", default=None, help="write an animation (GIF)")
+    p.add_argument("--verbose", action="store_true", help="print the per-iteration table")
+    p.set_defaults(func=lambda a: run(a))
+
+    solve = subparsers.choices.get("solve")
+    if solve is None:
+        return
+    original = solve.get_default("func")
+
+    def solve_dispatch(args: argparse.Namespace) -> int:
+        mp = _load_multi_if_any(getattr(args, "problem", None))
+        if mp is None:
+            return original(args)
+        if getattr(args, "scenario", None):
+            raise ValueError("problem: give either a problem file or --scenario, not both")
+        if getattr(args, "preset", None):
+            raise ValueError("--preset: only applies to --scenario")
+        # options of the single-robot solver that the multi-robot one does not have: an error, not ignored
+        for flag, dest, unset in (("--global", "global_search", False), ("--max-classes", "max_classes", None),
+                                  ("--workers", "workers", 1), ("--first-order", "first_order", False)):
+            if getattr(args, dest, unset) != unset:
+                raise ValueError(f"{flag}: not available for a multi-robot problem (see scp-planner solve-multi --help)")
+        changes = {k: getattr(args, k) for k in ("beta", "steps", "v_max") if getattr(args, k, None) is not None}
+        return run(args, mp.with_(**changes) if changes else mp)
+
+    solve.set_defaults(func=solve_dispatch)

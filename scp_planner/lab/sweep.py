@@ -1,0 +1,372 @@
+"""Parameter sweeps: many solves, one :class:`pandas.DataFrame` row per case.
+
+A sweep is either a *grid* over scenario parameters applied to a base problem
+(every combination, last key varying fastest) or an explicit list of cases::
+
+    >>> from scp_planner.lab.sweep import sweep
+    >>> df = sweep({"beta": [0.01, 0.1, 1.0], "steps": [6, 8]}, base="baseline",
+    ...            preset="tables2-5", workers=2)                     # doctest: +SKIP
+
+Cases run on local processes by default (:class:`~concurrent.futures.ProcessPoolExecutor`);
+any :class:`concurrent.futures.Executor` is accepted, e.g. a Dask cluster's
+``distributed.Client(address).get_executor()``.  Rows come back in case order
+whatever order the cases finish in, and a case that raises is recorded in its
+own row (``status='error'``, ``error`` = the exception text); the others are kept.
+
+Grid keys (:data:`GRID_KEYS`): ``beta``, ``steps``, ``v_max``, ``margin``,
+``points_per_segment``, ``collision_mode`` (problem parameters), ``scenario``,
+``preset`` (the base, when it is a named scenario) and ``method``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import os
+import sys
+import time
+import traceback
+from collections.abc import Iterable, Mapping, Sequence
+from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+from scp_planner.api import METHODS
+from scp_planner.model.problem import Problem
+from scp_planner.model.scenarios import DEFAULT_PRESET, PRESETS, SCENARIOS, scenario
+
+#: problem parameters a grid may vary, with their types
+PROBLEM_KEYS: dict[str, type] = {
+    "beta": float,
+    "steps": int,
+    "v_max": float,
+    "margin": float,
+    "points_per_segment": int,
+    "collision_mode": str,
+}
+#: every key a grid (or a case dict) may hold
+GRID_KEYS: dict[str, type] = {**PROBLEM_KEYS, "scenario": str, "preset": str, "method": str}
+#: columns that depend on the machine's speed (everything else is reproducible)
+TIMING_COLUMNS = ("solve_time_s", "case_wall_time_s")
+
+_METRIC_KEYS = (
+    "path_length", "peak_acceleration", "sum_acceleration", "max_speed", "max_speed_violation",
+    "min_clearance_waypoints", "min_clearance_checked", "min_clearance_continuous", "step_cost", "accel_cost",
+)
+
+
+def grid_cases(grid: Mapping[str, Sequence[Any]]) -> list[dict[str, Any]]:
+    """Every combination of ``grid`` (key order kept, last key varying fastest).
+
+    Raises
+    ------
+    ValueError
+        Unknown key, or a key with no values.
+    """
+    if not isinstance(grid, Mapping) or not grid:
+        raise ValueError("grid: expected a non-empty mapping of parameter -> list of values")
+    keys = list(grid)
+    values = []
+    for k in keys:
+        _check_key(k, "grid")
+        v = grid[k]
+        if isinstance(v, (str, bytes)) or not isinstance(v, Iterable):
+            v = [v]
+        v = list(v)
+        if not v:
+            raise ValueError(f"grid: {k}: no values")
+        values.append(v)
+    return [dict(zip(keys, combo)) for combo in itertools.product(*values)]
+
+
+def _check_key(k: Any, where: str) -> None:
+    if k not in GRID_KEYS:
+        raise ValueError(f"{where}: {k}: unknown parameter (allowed: {', '.join(GRID_KEYS)})")
+
+
+def apply_params(base: Problem, params: Mapping[str, Any]) -> Problem:
+    """``base`` with the problem parameters of ``params`` replaced (validated)."""
+    changes = {k: params[k] for k in ("beta", "steps", "v_max") if k in params}
+    col = {}
+    if "margin" in params:
+        col["margin"] = params["margin"]
+    if "points_per_segment" in params:
+        col["points_per_segment"] = params["points_per_segment"]
+    if "collision_mode" in params:
+        col["mode"] = params["collision_mode"]
+    if col:
+        changes["collision"] = replace(base.collision, **col)
+    return base.with_(**changes) if changes else base
+
+
+def _base_problem(base: Problem | str, preset: str | None, params: Mapping[str, Any]) -> Problem:
+    if isinstance(base, Problem):
+        if "scenario" in params or "preset" in params or preset is not None:
+            raise ValueError("scenario, preset: only apply when the base is a named scenario")
+        return base
+    return scenario(params.get("scenario", base), params.get("preset", preset or DEFAULT_PRESET))
+
+
+def _case_problem(case: dict[str, Any]) -> Problem:
+    """The problem of one case (``ValueError`` naming the field for a bad grid value)."""
+    params = case["params"]
+    if case.get("problem") is not None:
+        pb = case["problem"]
+        pb = pb if isinstance(pb, Problem) else Problem.from_dict(pb)
+    else:
+        pb = _base_problem(case["base"], case["preset"], params)
+    return apply_params(pb, params)
+
+
+def run_case(case: dict[str, Any]) -> dict[str, Any]:
+    """Solve one case and return its row (never raises: errors go into the row).
+
+    ``case`` holds ``index``, ``params`` (grid values), ``method``, ``options``
+    and either ``problem`` (a :class:`Problem` or its dict) or ``base``/``preset``.
+    Module-level so that process pools and Dask workers can pickle it.
+    """
+    from scp_planner.api import solve
+
+    t0 = time.perf_counter()
+    params = dict(case["params"])
+    row: dict[str, Any] = {"case": case["index"], **params}
+    method = params.get("method", case["method"])
+    row["method"] = method
+    try:
+        pb = _case_problem(case)
+        row.update(_problem_columns(pb))
+        res = solve(pb, method=method, **case["options"])
+        row.update(_result_columns(res))
+        row["error"] = ""
+    except Exception as exc:  # one failing case must not lose the others
+        row.update({"status": "error", "success": False, "message": f"{type(exc).__name__}: {exc}",
+                    "error": "".join(traceback.format_exception_only(type(exc), exc)).strip()})
+    row["case_wall_time_s"] = time.perf_counter() - t0
+    return row
+
+
+def _problem_columns(pb: Problem) -> dict[str, Any]:
+    return {
+        "p_beta": pb.beta, "p_steps": pb.steps, "p_v_max": pb.v_max, "p_margin": pb.collision.margin,
+        "p_collision_mode": pb.collision.mode, "p_points_per_segment": pb.collision.points_per_segment,
+        "p_n_obstacles": len(pb.obstacles),
+    }
+
+
+def _result_columns(res: Any) -> dict[str, Any]:
+    d: dict[str, Any] = {
+        "status": res.status.value, "success": bool(res.success), "message": res.message,
+        "objective": float(res.objective),
+    }
+    for k in _METRIC_KEYS:
+        v = res.metrics.get(k)
+        d[k] = float("nan") if v is None else float(v)
+    for prefix, rep in (("kkt", res.kkt), ("kkt_est", res.kkt_estimate)):
+        for name in ("stationarity", "primal_feasibility", "dual_feasibility", "complementarity", "max_residual"):
+            d[f"{prefix}_{name}"] = float(getattr(rep, name)) if rep is not None else float("nan")
+    d["kkt_multipliers"] = res.kkt.multiplier_source if res.kkt is not None else ""
+    d["n_active"] = len(res.kkt.active_set) if res.kkt is not None else 0
+    d["iterations"] = int(res.iterations)
+    d["solve_time_s"] = float(res.solve_time)
+    return d
+
+
+def _check_options(method: str, options: Mapping[str, Any]) -> dict[str, Any]:
+    """Validate the options as :func:`scp_planner.solve` would (``global_search=True`` included: then the
+    search's own options too); returns the local method's options (the ones its value checks apply to)."""
+    from scp_planner.api import method_options
+
+    options = dict(options)
+    gs = options.pop("global_search", False)
+    if not isinstance(gs, (bool, np.bool_)):
+        raise ValueError(f"global_search: expected True or False, got {gs!r}")
+    if gs:
+        from scp_planner.search.global_search import check_global_options
+
+        return check_global_options(method, options)
+    allowed = method_options(method)
+    unknown = sorted(set(options) - allowed)
+    if unknown:
+        raise ValueError(f"{unknown[0]}: unknown option for method {method!r} (allowed: {', '.join(sorted(allowed))})")
+    return options
+
+
+def build_cases(
+    problems_or_grid: Mapping[str, Sequence[Any]] | Sequence[Problem | Mapping[str, Any]],
+    *,
+    method: str = "scp",
+    base: Problem | str = "baseline",
+    preset: str | None = None,
+    options: Mapping[str, Any] | None = None,
+) -> list[dict[str, Any]]:
+    """The case list of :func:`sweep` (validated before anything is solved)."""
+    options = dict(options or {})
+    if isinstance(base, str) and base not in SCENARIOS:
+        raise ValueError(f"base: unknown scenario {base!r} (choose from {', '.join(SCENARIOS)})")
+    if not isinstance(base, (str, Problem)):
+        raise ValueError(f"base: expected a Problem or a scenario name, got {type(base).__name__}")
+    if preset is not None and preset not in PRESETS:
+        raise ValueError(f"preset: unknown name {preset!r} (choose from {', '.join(PRESETS)})")
+    if isinstance(problems_or_grid, Mapping):
+        entries: list[Any] = grid_cases(problems_or_grid)
+    elif isinstance(problems_or_grid, Sequence) and not isinstance(problems_or_grid, (str, bytes)):
+        entries = list(problems_or_grid)
+        if not entries:
+            raise ValueError("problems: empty list")
+    else:
+        raise ValueError("problems_or_grid: expected a grid mapping or a list of problems")
+    cases = []
+    methods = set()
+    for i, e in enumerate(entries):
+        if isinstance(e, Problem):
+            params: dict[str, Any] = {}
+            problem: Any = e
+        elif isinstance(e, Mapping):
+            for k in e:
+                _check_key(k, f"cases[{i}]")
+            params, problem = dict(e), None
+        else:
+            raise ValueError(f"cases[{i}]: expected a Problem or a dict of parameters, got {type(e).__name__}")
+        for k in ("scenario", "preset"):
+            allowed = SCENARIOS if k == "scenario" else PRESETS
+            if k in params and params[k] not in allowed:
+                raise ValueError(f"{k}: unknown name {params[k]!r} (choose from {', '.join(allowed)})")
+        m = params.get("method", method)
+        if m not in METHODS:
+            raise ValueError(f"method: unknown {m!r} (choose from {', '.join(METHODS)})")
+        methods.add(m)
+        cases.append({"index": i, "params": params, "method": method, "options": options,
+                      "problem": problem, "base": base, "preset": preset})
+    local = {m: _check_options(m, options) for m in sorted(methods)}
+    # every case's problem and the options' values, before anything is solved: a bad grid value (beta = -1,
+    # steps = 0) or option value (max_iterations = 0) is bad input, not a failed case
+    from scp_planner.validation import check_scp_options, check_slsqp_options
+
+    checked: set[tuple] = set()
+    for c in cases:
+        try:
+            pb = _case_problem(c)
+        except ValueError as exc:
+            raise ValueError(f"{exc} (sweep case {c['index']}: {c['params'] or 'the base problem'})") from None
+        m = c["params"].get("method", c["method"])
+        key = (m, pb.steps)  # what an option's validity can depend on (an array guess's shape)
+        if key not in checked:
+            try:
+                (check_scp_options if m == "scp" else check_slsqp_options)(pb, local[m])
+            except ValueError as exc:
+                raise ValueError(f"{exc} (sweep case {c['index']}: {c['params'] or 'the base problem'})") from None
+            checked.add(key)
+    return cases
+
+
+def sweep(
+    problems_or_grid: Mapping[str, Sequence[Any]] | Sequence[Problem | Mapping[str, Any]],
+    method: str = "scp",
+    executor: Executor | None = None,
+    workers: int | None = None,
+    progress: bool = True,
+    *,
+    base: Problem | str = "baseline",
+    preset: str | None = None,
+    **solve_options: Any,
+) -> Any:
+    """Solve every case of a grid or list and return one row per case.
+
+    Parameters
+    ----------
+    problems_or_grid : mapping or sequence
+        A grid ``{"beta": [...], "steps": [...]}`` over :data:`GRID_KEYS`
+        (applied to ``base``), or a list whose items are :class:`Problem`
+        objects or dicts of grid keys.
+    method : {'scp', 'slsqp'}
+        Method for every case (a ``method`` grid key overrides it per case).
+    executor : concurrent.futures.Executor, optional
+        Where to run the cases (e.g. ``distributed.Client(...).get_executor()``).
+        It is used, not shut down.  Default: a local process pool.
+    workers : int, optional
+        Size of the local process pool (default ``min(cpu count, cases)``);
+        ``1`` runs the cases in this process.  Ignored with ``executor``.
+    progress : bool
+        Show a tqdm progress bar on stderr.
+    base : Problem or str
+        The problem a grid modifies: a :class:`Problem` or a scenario name.
+    preset : str, optional
+        Formulation preset when ``base`` is a scenario name (default ``tables2-5``).
+    **solve_options
+        Passed to :func:`scp_planner.solve` for every case (validated first).
+
+    Returns
+    -------
+    pandas.DataFrame
+        In case order: ``case``, the grid parameters, ``method``, the solved
+        problem's parameters (``p_*``), ``status``, ``success``, ``message``,
+        ``objective``, the metrics, KKT residuals (``kkt_*`` with the method's
+        multipliers, ``kkt_est_*`` estimated), ``n_active``, ``iterations``,
+        ``solve_time_s``, ``case_wall_time_s`` and ``error`` (empty unless the
+        case raised).
+
+    Raises
+    ------
+    ValueError
+        Bad grid, base, preset, method or option (before anything is solved).
+    """
+    import pandas as pd
+    from tqdm import tqdm
+
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers: must be a positive integer, got {workers!r}")
+    if executor is not None and not isinstance(executor, Executor):
+        raise ValueError(f"executor: expected a concurrent.futures.Executor, got {type(executor).__name__}")
+    cases = build_cases(problems_or_grid, method=method, base=base, preset=preset, options=solve_options)
+    rows: list[dict[str, Any] | None] = [None] * len(cases)
+    bar = tqdm(total=len(cases), desc="sweep", unit="case", file=sys.stderr, disable=not progress)
+    try:
+        if executor is None and (workers == 1 or len(cases) == 1):
+            for c in cases:
+                rows[c["index"]] = run_case(c)
+                bar.update(1)
+        else:
+            own = executor is None
+            ex = ProcessPoolExecutor(max_workers=workers or min(os.cpu_count() or 1, len(cases))) if own else executor
+            try:
+                futures = {ex.submit(run_case, c): c for c in cases}
+                for fut in as_completed(futures):
+                    c = futures[fut]
+                    try:
+                        rows[c["index"]] = fut.result()
+                    except Exception as exc:  # the worker itself failed (crash, pickling, lost worker)
+                        rows[c["index"]] = _failed_row(c, exc)
+                    bar.update(1)
+            finally:
+                if own:
+                    ex.shutdown(wait=True, cancel_futures=True)
+    finally:
+        bar.close()
+    return _frame(pd, rows)
+
+
+def _failed_row(case: dict[str, Any], exc: BaseException) -> dict[str, Any]:
+    text = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+    return {"case": case["index"], **case["params"], "method": case["params"].get("method", case["method"]),
+            "status": "error", "success": False, "message": f"{type(exc).__name__}: {exc}", "error": text}
+
+
+def _frame(pd: Any, rows: list[dict[str, Any] | None]) -> Any:
+    df = pd.DataFrame(rows)
+    order = ["case", *[k for k in GRID_KEYS if k in df.columns and k != "method"], "method"]
+    rest = [c for c in df.columns if c not in order and c != "error"]
+    cols = order + rest + (["error"] if "error" in df.columns else [])
+    df = df[cols]
+    if "error" in df.columns:
+        df["error"] = df["error"].fillna("")
+    return df.reset_index(drop=True)
+
+
+def comparable(df: Any) -> Any:
+    """``df`` without the timing columns (what two runs of one sweep must agree on)."""
+    return df.drop(columns=[c for c in TIMING_COLUMNS if c in df.columns])
+
+
+__all__ = ["GRID_KEYS", "PROBLEM_KEYS", "TIMING_COLUMNS", "apply_params", "build_cases", "comparable",
+           "grid_cases", "run_case", "sweep"]

@@ -1,0 +1,148 @@
+"""Reference solve: scipy's SLSQP with analytic derivatives."""
+
+from __future__ import annotations
+
+import time
+import warnings
+from typing import Any
+
+import numpy as np
+from scipy.optimize import minimize
+
+from scp_planner.geometry.guesses import initial_guess
+from scp_planner.model.problem import Problem
+from scp_planner.nlp.program import NLP
+from scp_planner.reference.blas import one_blas_thread
+from scp_planner.verify.finalize import finalize
+from scp_planner.verify.result import Result, Status
+
+# scipy SLSQP exit modes -> our statuses (anything else is a solver error)
+_MODE_STATUS = {
+    0: Status.CONVERGED,  # provisional: still checked independently
+    4: Status.NOT_CONVERGED,  # linearized constraints incompatible at an iterate: a local failure, not a proof
+    8: Status.NOT_CONVERGED,  # positive directional derivative in line search
+    9: Status.ITERATION_LIMIT,
+}
+#: the message suffix of mode 4
+_MODE4_NOTE = " (a local failure of the linearized subproblem, not a proof of infeasibility)"
+
+
+def solve_slsqp(
+    problem: Problem,
+    *,
+    guess: Any = "sine",
+    ftol: float = 1e-10,
+    maxiter: int = 500,
+    feas_tol: float = 1e-8,
+    kkt_tol: float = 1e-5,
+    verbose: bool = False,
+) -> Result:
+    """Solve with ``scipy.optimize.minimize(method='SLSQP')`` and analytic Jacobians.
+
+    Parameters
+    ----------
+    problem : Problem
+    guess : 'sine' | 'straight' | 'shortest' | array (T+1, 2)
+        Initial guess (default: the paper's sine wave).
+    ftol, maxiter
+        SLSQP's own stopping tolerance and iteration cap.
+    feas_tol, kkt_tol
+        The result is ``converged`` only if SLSQP reports success *and* the
+        independent check finds max violation <= ``feas_tol`` and KKT residuals
+        (estimated multipliers) <= ``kkt_tol``.
+    verbose : bool
+        Print SLSQP's own iteration output (scipy's ``disp``).
+    """
+    if isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or not 1 <= maxiter <= 10**7:
+        raise ValueError(f"maxiter: must be an integer in [1, 10000000], got {maxiter!r}")
+    maxiter = int(maxiter)
+    for name, v in (("ftol", ftol), ("feas_tol", feas_tol), ("kkt_tol", kkt_tol)):
+        if isinstance(v, bool) or not (isinstance(v, (int, float, np.integer, np.floating)) and np.isfinite(v) and v > 0):
+            raise ValueError(f"{name}: must be a positive number, got {v!r}")
+    if not isinstance(verbose, (bool, np.bool_)):
+        raise ValueError(f"verbose: must be True or False, got {verbose!r}")
+    nlp = NLP(problem)
+    z0 = problem.pack(initial_guess(problem, guess))
+    history: list[dict] = []
+    t0 = time.perf_counter()
+    from scp_planner.verify.bounds import certificate_message, solver_certificate
+
+    cert = solver_certificate(problem)
+    if cert is not None:  # proven infeasible before any iteration (the same certificates SCP uses)
+        return finalize(
+            problem, nlp, z0, method="slsqp", raw_status=Status.INFEASIBLE, message=certificate_message(cert),
+            iterations=0, elapsed=time.perf_counter() - t0, history=history, feas_tol=feas_tol, kkt_tol=kkt_tol,
+            info={"solver": "scipy-SLSQP", "certificate": cert},
+        )
+
+    def record(zk: np.ndarray) -> None:
+        g = nlp.ineq(zk)
+        history.append(
+            {
+                "iteration": len(history) + 1,
+                "objective": nlp.objective(zk),
+                "max_violation": float(max(np.max(g, initial=0.0), np.max(np.abs(nlp.eq(zk))))),
+                "wall_time_s": time.perf_counter() - t0,
+            }
+        )
+
+    cons = [
+        {"type": "eq", "fun": nlp.eq, "jac": lambda z: nlp.eq_jac().toarray()},
+    ]
+    if nlp.m:
+        cons.append({"type": "ineq", "fun": lambda z: -nlp.ineq(z), "jac": lambda z: -nlp.ineq_jac(z).toarray()})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            with one_blas_thread():  # reproducible iterates (see scp_planner.reference.blas)
+                res = minimize(nlp.objective, z0, jac=nlp.gradient, method="SLSQP", constraints=cons, callback=record,
+                               options={"ftol": ftol, "maxiter": maxiter, "disp": verbose})
+        except Exception as exc:  # any failure inside scipy's routine is a solver fault, never a crash
+            elapsed = time.perf_counter() - t0
+            history.append({"iteration": len(history) + 1,
+                            "event": f"SLSQP raised {type(exc).__name__}; reporting the initial guess as solver_error"})
+            return finalize(
+                problem, nlp, z0, method="slsqp", raw_status=Status.SOLVER_ERROR,
+                message=f"SLSQP raised {type(exc).__name__}: {exc}", iterations=0, elapsed=elapsed,
+                history=history, feas_tol=feas_tol, kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP"},
+            )
+    elapsed = time.perf_counter() - t0
+    try:
+        mode = int(res.status)
+    except (TypeError, ValueError, AttributeError):
+        mode = -1
+    raw = _MODE_STATUS.get(mode, Status.SOLVER_ERROR)
+    note = _MODE4_NOTE if mode == 4 else ""
+    try:
+        z = np.asarray(res.x, dtype=float).reshape(z0.shape)
+    except (TypeError, ValueError, AttributeError):
+        z = np.full_like(z0, np.nan)
+    if not np.all(np.isfinite(z)):
+        history.append({"iteration": len(history) + 1, "event": "SLSQP returned a non-finite point; "
+                        "reporting the initial guess as solver_error"})
+        raw, z = Status.SOLVER_ERROR, z0
+    info = {
+        "solver": "scipy-SLSQP",
+        "scipy_status": mode,
+        "scipy_message": str(getattr(res, "message", "")),
+        "scipy_success": bool(getattr(res, "success", False)),
+        "nfev": _int_or(getattr(res, "nfev", 0)),
+        "njev": _int_or(getattr(res, "njev", 0)),
+        "ftol": ftol,
+        "maxiter": maxiter,
+    }
+    from scp_planner.verify.bounds import upgrade_with_waypoint_certificate
+
+    return upgrade_with_waypoint_certificate(problem, finalize(
+        problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {info['scipy_message']}{note}",
+        iterations=_int_or(getattr(res, "nit", len(history)), len(history)), elapsed=elapsed, history=history,
+        feas_tol=feas_tol, kkt_tol=kkt_tol, info=info,
+    ))
+
+
+def _int_or(value: Any, default: int = 0) -> int:
+    """``int(value)``, or ``default`` when scipy returned something that is not a count."""
+    try:
+        return int(value)
+    except (TypeError, ValueError, OverflowError):
+        return default

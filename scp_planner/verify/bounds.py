@@ -1,0 +1,793 @@
+"""Certified lower bounds and infeasibility certificates from the circles' geometry.
+
+Every feasible trajectory is a polyline from ``start`` to ``goal`` that stays out
+of certain disks, so its length is at least the length ``L`` of the shortest
+collision-free *continuous* path among those disks (tangent segments and arcs:
+the tangent/visibility graph below is exact for circles).  Because the step term
+alone satisfies ``sum ||d_t||^2 >= (sum ||d_t||)^2 / T`` (Cauchy-Schwarz) and the
+``beta`` term is ``>= 0``::
+
+    J(z) >= L^2 / T        and        T * v_max >= sum ||d_t|| >= L.
+
+Which disks every feasible polyline avoids depends on the collision mode:
+
+* ``continuous``: whole segments keep ``||p - c|| >= R = r + margin``: disk radius ``R``.
+* ``sampled`` with ``k`` interior points (``waypoints``: ``k = 0``): consecutive
+  checked points on a segment are at most ``v_max / (k + 1)`` apart, and a chord of
+  length ``s`` whose ends are outside a circle of radius ``R`` stays outside the
+  concentric circle of radius ``sqrt(R^2 - (s/2)^2)`` -- the shrunk radius used.
+
+Moving obstacles are left out (dropping an obstacle can only lower ``L``, so the
+bound stays valid).  Radii are further reduced by ``2e-9`` m and ``1e-9``
+relative so that points accepted at the solvers' feasibility tolerance
+(``1e-9``) are covered, and every geometric test in the graph errs on the side
+of *accepting* an edge (which can only lower ``L``).
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+import heapq
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scp_planner.model.problem import Problem
+
+_TWO_PI = 2.0 * math.pi
+
+
+@dataclass(frozen=True)
+class Disk:
+    """A keep-out disk of the bound geometry: obstacle ``index`` with centre and radius."""
+
+    index: int
+    center: tuple[float, float]
+    radius: float
+
+
+def bound_disks(problem: Problem, v_max: float | None = None) -> list[Disk]:
+    """The disks every feasible polyline of ``problem`` avoids (see module docstring).
+
+    Parameters
+    ----------
+    problem : Problem
+    v_max : float, optional
+        Speed limit used for the chord shrink in sampled/waypoints modes
+        (default ``problem.v_max``).
+    """
+    v = problem.v_max if v_max is None else float(v_max)
+    col = problem.collision
+    out = []
+    for i, o in enumerate(problem.obstacles):
+        if o.moving:
+            continue
+        R = o.radius + col.margin - 2e-9
+        if col.mode != "continuous":
+            k = col.points_per_segment if col.mode == "sampled" else 0
+            half = 0.5 * v * (1 + 1e-8) / (k + 1)
+            R = math.sqrt(max(R * R - half * half, 0.0))
+        R *= 1 - 1e-9
+        if R > 1e-12:
+            out.append(Disk(i, (float(o.center[0]), float(o.center[1])), R))
+    return out
+
+
+# ---------------------------------------------------------------- the tangent graph
+@dataclass
+class _Piece:
+    """A segment (``kind='seg'``: p -> q) or an arc (``kind='arc'``: centre c, radius r,
+    from angle a0 through signed sweep da)."""
+
+    kind: str
+    p: np.ndarray
+    q: np.ndarray
+    c: np.ndarray | None = None
+    r: float = 0.0
+    a0: float = 0.0
+    da: float = 0.0
+
+    @property
+    def length(self) -> float:
+        if self.kind == "seg":
+            return float(np.hypot(*(self.q - self.p)))
+        return abs(self.da) * self.r
+
+    def points(self, max_angle: float = 0.05) -> np.ndarray:
+        """Polyline approximation (exact for segments)."""
+        if self.kind == "seg":
+            return np.stack([self.p, self.q])
+        n = max(2, int(math.ceil(abs(self.da) / max_angle)) + 1)
+        a = self.a0 + np.linspace(0.0, self.da, n)
+        return self.c + self.r * np.stack([np.cos(a), np.sin(a)], axis=1)
+
+
+def _seg_clear(p: np.ndarray, q: np.ndarray, C: np.ndarray, Rr: np.ndarray) -> bool:
+    """True unless the segment p-q clearly enters a disk (permissive tolerance)."""
+    if C.shape[0] == 0:
+        return True
+    d = q - p
+    dd = float(d @ d)
+    w = C - p
+    s = np.clip((w @ d) / dd, 0.0, 1.0) if dd > 0 else np.zeros(C.shape[0])
+    near = p + s[:, None] * d
+    dist = np.hypot(*(near - C).T)
+    return bool(np.all(dist >= Rr * (1 - 1e-9) - 1e-12))
+
+
+def _segs_clear(P: np.ndarray, Q: np.ndarray, C: np.ndarray, Rr: np.ndarray, block: int = 4096) -> np.ndarray:
+    """:func:`_seg_clear` for many segments ``P[e] - Q[e]`` at once (same tolerance)."""
+    out = np.ones(P.shape[0], dtype=bool)
+    if C.shape[0] == 0:
+        return out
+    for s0 in range(0, P.shape[0], block):
+        p, q = P[s0 : s0 + block], Q[s0 : s0 + block]
+        d = q - p
+        dd = np.einsum("ij,ij->i", d, d)
+        w = C[None, :, :] - p[:, None, :]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            s = np.where(dd[:, None] > 0, np.einsum("ekj,ej->ek", w, d) / dd[:, None], 0.0)
+        s = np.clip(s, 0.0, 1.0)
+        near = p[:, None, :] + s[..., None] * d[:, None, :]
+        dist = np.hypot(near[..., 0] - C[None, :, 0], near[..., 1] - C[None, :, 1])
+        out[s0 : s0 + block] = np.all(dist >= Rr[None, :] * (1 - 1e-9) - 1e-12, axis=1)
+    return out
+
+
+def _winding_increments(pts: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """Signed angle swept around each centre by the polyline ``pts``."""
+    if C.shape[0] == 0:
+        return np.zeros(0)
+    u = pts[:-1, None, :] - C[None]
+    v = pts[1:, None, :] - C[None]
+    cr = u[..., 0] * v[..., 1] - u[..., 1] * v[..., 0]
+    dt = np.einsum("ijk,ijk->ij", u, v)
+    return np.arctan2(cr, dt).sum(axis=0)
+
+
+@dataclass
+class TangentGraph:
+    """Shortest-path graph among disks: nodes 0 (start), 1 (goal) and oriented tangent
+    points ``(disk, angle, dir)`` (``dir=+1`` counter-clockwise travel)."""
+
+    start: np.ndarray
+    goal: np.ndarray
+    disks: list[Disk]
+    label_centers: np.ndarray
+    nodes: list[tuple[int, float, int]] = field(default_factory=list)
+    pos: list[np.ndarray] = field(default_factory=list)
+    adj: list[list[tuple[int, float, _Piece, np.ndarray]]] = field(default_factory=list)
+
+    def _node(self, j: int, ang: float, dr: int) -> int:
+        d = self.disks[j]
+        self.nodes.append((j, ang, dr))
+        self.pos.append(np.array(d.center) + d.radius * np.array([math.cos(ang), math.sin(ang)]))
+        self.adj.append([])
+        return len(self.nodes) - 1
+
+    def _edge(self, a: int, b: int, piece: _Piece) -> None:
+        dth = _winding_increments(piece.points(), self.label_centers) if self.label_centers.shape[0] else np.zeros(0)
+        self.adj[a].append((b, piece.length, piece, dth))
+
+
+def build_tangent_graph(start, goal, disks: list[Disk], label_centers: np.ndarray | None = None) -> TangentGraph:
+    """Build the tangent/visibility graph of ``disks`` between ``start`` and ``goal``.
+
+    ``label_centers`` (default: the disks' centres) are the points whose winding
+    angles are tracked on every edge (for homotopy classes).
+    """
+    s, g = np.asarray(start, float), np.asarray(goal, float)
+    # drop disks contained in another disk (they never touch a shortest path)
+    keep = []
+    for i, a in enumerate(disks):
+        inside = any(
+            j != i and math.hypot(a.center[0] - b.center[0], a.center[1] - b.center[1]) + a.radius <= b.radius
+            and (b.radius > a.radius or j < i)
+            for j, b in enumerate(disks)
+        )
+        if not inside:
+            keep.append(a)
+    disks = keep
+    C = np.array([d.center for d in disks]).reshape(-1, 2)
+    Rr = np.array([d.radius for d in disks])
+    lc = C if label_centers is None else np.asarray(label_centers, float).reshape(-1, 2)
+    G = TangentGraph(s, g, disks, lc)
+    for p in (s, g):
+        G.nodes.append((-1, 0.0, 0))
+        G.pos.append(p)
+        G.adj.append([])
+    on_circle: list[list[int]] = [[] for _ in disks]
+    cache: dict[tuple[int, int, int], int] = {}
+
+    def node(j: int, ang: float, dr: int) -> int:
+        ang = ang % _TWO_PI
+        key = (j, int(round(ang * 1e9)), dr)
+        if key not in cache:
+            cache[key] = G._node(j, ang, dr)
+            on_circle[j].append(cache[key])
+        return cache[key]
+
+    def orient(travel: np.ndarray, t: np.ndarray, c: np.ndarray) -> int:
+        cr = travel[0] * (c[1] - t[1]) - travel[1] * (c[0] - t[0])
+        return 1 if cr > 0 else -1
+
+    if _seg_clear(s, g, C, Rr):
+        G._edge(0, 1, _Piece("seg", s, g))
+    # point <-> circle tangents
+    for j, d in enumerate(disks):
+        c, r = np.array(d.center), d.radius
+        for idx, p in ((0, s), (1, g)):
+            w = p - c
+            dist = float(np.hypot(*w))
+            if dist <= r:
+                continue
+            base = math.atan2(w[1], w[0])
+            beta = math.acos(min(1.0, r / dist))
+            for ang in (base + beta, base - beta):
+                t = c + r * np.array([math.cos(ang), math.sin(ang)])
+                if not _seg_clear(p, t, C, Rr):
+                    continue
+                if idx == 0:  # start -> t
+                    G._edge(0, node(j, ang, orient(t - p, t, c)), _Piece("seg", p, t))
+                else:  # t -> goal
+                    G._edge(node(j, ang, orient(p - t, t, c)), 1, _Piece("seg", t, p))
+    # circle <-> circle bitangents: all candidates first, their clearance tested in one batch
+    cands = []
+    for i in range(len(disks)):
+        ci, ri = np.array(disks[i].center), disks[i].radius
+        for j in range(i + 1, len(disks)):
+            cj, rj = np.array(disks[j].center), disks[j].radius
+            D = float(np.hypot(*(cj - ci)))
+            th = math.atan2(cj[1] - ci[1], cj[0] - ci[0])
+            if D > abs(ri - rj):
+                a = math.acos(max(-1.0, min(1.0, (ri - rj) / D)))
+                cands += [(i, j, th + a, th + a), (i, j, th - a, th - a)]
+            if D > ri + rj:
+                a = math.acos(max(-1.0, min(1.0, (ri + rj) / D)))
+                cands += [(i, j, th + a, th + a + math.pi), (i, j, th - a, th - a + math.pi)]
+    if cands:
+        ci_ = np.array([disks[c[0]].center for c in cands], dtype=float)
+        cj_ = np.array([disks[c[1]].center for c in cands], dtype=float)
+        ri_ = np.array([disks[c[0]].radius for c in cands])
+        rj_ = np.array([disks[c[1]].radius for c in cands])
+        ai_ = np.array([c[2] for c in cands])
+        aj_ = np.array([c[3] for c in cands])
+        TI = ci_ + ri_[:, None] * np.stack([np.cos(ai_), np.sin(ai_)], axis=1)
+        TJ = cj_ + rj_[:, None] * np.stack([np.cos(aj_), np.sin(aj_)], axis=1)
+        clear = _segs_clear(TI, TJ, C, Rr)
+    for e, (i, j, ai, aj) in enumerate(cands):
+        if not clear[e]:
+            continue
+        ci, cj = np.array(disks[i].center), np.array(disks[j].center)
+        ti, tj = TI[e], TJ[e]
+        trav = tj - ti
+        di, dj = orient(trav, ti, ci), orient(trav, tj, cj)
+        G._edge(node(i, ai, di), node(j, aj, dj), _Piece("seg", ti, tj))
+        G._edge(node(j, aj, -dj), node(i, ai, -di), _Piece("seg", tj, ti))
+    # arcs between consecutive tangent points of the same orientation
+    for j, d in enumerate(disks):
+        c, r = np.array(d.center), d.radius
+        others = [k for k in range(len(disks)) if k != j]
+        Co, Ro = C[others], Rr[others]
+        # angular intervals of circle j that lie inside another disk (shrunk by 1e-6 relative: grazing is allowed)
+        Dv = Co - c
+        D = np.hypot(Dv[:, 0], Dv[:, 1])
+        Rs = Ro * (1 - 1e-6)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            kappa = (r * r + D * D - Rs * Rs) / (2 * r * D)
+        hit = kappa < 1.0
+        b_lo = np.arctan2(Dv[hit, 1], Dv[hit, 0]) - np.arccos(np.clip(kappa[hit], -1.0, 1.0))
+        b_len = 2 * np.arccos(np.clip(kappa[hit], -1.0, 1.0))
+        b_all = bool(np.any(kappa[hit] <= -1.0))  # circle j lies inside another disk entirely
+        for dr in (1, -1):
+            ids = [n for n in on_circle[j] if G.nodes[n][2] == dr]
+            if len(ids) < 2:
+                continue
+            ids.sort(key=lambda n: G.nodes[n][1])
+            if dr < 0:
+                ids = ids[::-1]
+            for a_id, b_id in zip(ids, ids[1:] + ids[:1]):
+                a0, a1 = G.nodes[a_id][1], G.nodes[b_id][1]
+                sweep = (a1 - a0) % _TWO_PI if dr > 0 else -((a0 - a1) % _TWO_PI)
+                piece = _Piece("arc", G.pos[a_id], G.pos[b_id], c, r, a0, sweep)
+                if b_all:
+                    continue
+                if b_len.size:
+                    s0, ln = (a0, sweep) if sweep > 0 else (a0 + sweep, -sweep)
+                    # two arcs of a circle overlap iff one's start lies inside the other
+                    if np.any(((b_lo - s0) % _TWO_PI < ln) | ((s0 - b_lo) % _TWO_PI < b_len)):
+                        continue
+                G._edge(a_id, b_id, piece)
+    return G
+
+
+def shortest_path(G: TangentGraph) -> tuple[float, list[_Piece]]:
+    """Dijkstra from start to goal: ``(length, pieces)``; ``(inf, [])`` if unreachable."""
+    dist = {0: 0.0}
+    prev: dict[int, tuple[int, _Piece]] = {}
+    heap = [(0.0, 0)]
+    done = set()
+    while heap:
+        d, u = heapq.heappop(heap)
+        if u in done:
+            continue
+        done.add(u)
+        if u == 1:
+            break
+        for v, w, piece, _ in G.adj[u]:
+            nd = d + w
+            if nd < dist.get(v, math.inf):
+                dist[v] = nd
+                prev[v] = (u, piece)
+                heapq.heappush(heap, (nd, v))
+    if 1 not in dist:
+        return math.inf, []
+    pieces = []
+    u = 1
+    while u != 0:
+        u, pc = prev[u]
+        pieces.append(pc)
+    return dist[1], pieces[::-1]
+
+
+def shortest_length(problem: Problem, v_max: float | None = None) -> float:
+    """Length ``L`` of the shortest continuous path every feasible polyline must exceed."""
+    disks = bound_disks(problem, v_max)
+    if not disks:
+        return float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
+    # no winding labels needed for a length (they are most of the graph's build time)
+    L, _ = shortest_path(build_tangent_graph(problem.start, problem.goal, disks, label_centers=np.zeros((0, 2))))
+    return L
+
+
+def lower_bound(problem: Problem) -> dict:
+    """Certified lower bound on the objective: ``{"lower_bound": L^2/T, "length": L, ...}``."""
+    L = shortest_length(problem)
+    return {
+        "lower_bound": L * L / problem.steps if math.isfinite(L) else math.inf,
+        "length": L,
+        "statement": "J >= (sum ||d_t||)^2 / T >= L^2 / T; L = shortest continuous path around the bound disks",
+        "disks": [{"obstacle": d.index, "radius": d.radius} for d in bound_disks(problem)],
+    }
+
+
+def min_speed_lower_bound(problem: Problem, tol: float = 1e-10, *, max_evals: int = 200,
+                          start: tuple[float, float] | None = None) -> float:
+    """Smallest ``v`` with ``T v >= L(v)`` (``L`` shrinks as ``v`` grows in sampled modes):
+    no speed limit below it is feasible.
+
+    With ``f(v) = L(v) / T`` nonincreasing, ``v - f(v)`` is increasing, so the answer ``v*`` splits the line:
+    ``v < f(v)`` exactly below it.  A point ``lo`` with ``lo < f(lo)`` is below ``v*`` and ``f(lo)`` is above
+    it; a point ``hi`` above ``v*`` maps to ``f(hi) <= v*``.  So the iteration ``lo -> f(lo) -> f(f(lo))``
+    brackets ``v*`` from both sides and every lower end is a valid bound -- a few shortest paths when ``L``
+    depends weakly on ``v`` (as the chord shrink makes it), bisection where a step makes no progress.
+    ``start = (lo, f(lo))`` with ``lo < f(lo)`` skips the first evaluation; ``max_evals`` caps the
+    shortest-path computations (the result is then the best lower end found, still a valid bound).
+    """
+    T = problem.steps
+    dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
+    if problem.collision.mode == "continuous":
+        return shortest_length(problem) / T
+
+    memo: dict[float, float] = {}
+
+    def f(v: float) -> float:  # one shortest path per distinct v (a bisection step re-reads the last midpoint)
+        if v not in memo:
+            memo[v] = shortest_length(problem, v) / T
+        return memo[v]
+
+    if start is None:
+        lo = dist / T
+        f_lo = f(lo)
+    else:
+        lo, f_lo = float(start[0]), float(start[1])
+        memo[lo] = f_lo
+    if lo >= f_lo:  # the reach of the straight line already suffices at the smallest possible speed
+        return lo
+    hi = f_lo  # above v* (lo is below it)
+    evals = 0
+    while hi - lo > tol * max(1.0, hi) and evals < max_evals:
+        evals += hi not in memo
+        c = f(hi)  # <= v*
+        fixed_point_step = c > lo
+        if not fixed_point_step:  # no progress from the fixed-point step (L jumps where disks part): bisect
+            c = 0.5 * (lo + hi)
+        evals += c not in memo
+        fc = f(c)
+        if c < fc:
+            lo, hi = c, min(hi, fc)
+        elif fixed_point_step:  # c <= v* <= c: the answer itself
+            return c
+        else:
+            hi = c
+    return lo
+
+
+def _arc_clear(c: np.ndarray, r: float, a0: float, sweep: float, C: np.ndarray, Rr: np.ndarray) -> bool:
+    """True when the arc of circle (c, r) from angle ``a0`` through signed ``sweep`` enters none of the
+    disks (C, Rr) -- exact angular intervals, with a tolerance that errs towards *not* clear."""
+    if C.shape[0] == 0:
+        return True
+    Dv = C - c
+    D = np.hypot(Dv[:, 0], Dv[:, 1])
+    Rs = Rr * (1 + 1e-9) + 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kappa = (r * r + D * D - Rs * Rs) / (2 * r * D)
+    if np.any(D + r <= Rs):  # the whole circle lies inside another disk
+        return False
+    hit = kappa < 1.0
+    if not np.any(hit):
+        return True
+    half = np.arccos(np.clip(kappa[hit], -1.0, 1.0))
+    lo = np.arctan2(Dv[hit, 1], Dv[hit, 0]) - half
+    s0, ln = (a0, sweep) if sweep > 0 else (a0 + sweep, -sweep)
+    return not bool(np.any(((lo - s0) % _TWO_PI < ln) | ((s0 - lo) % _TWO_PI < 2 * half)))
+
+
+def detour_length(start, goal, disks: list[Disk]) -> float | None:
+    """Length of an explicit collision-free path: the straight line, going round every disk it
+    crosses along that disk's shorter clear arc -- or ``None`` when this simple construction does
+    not give a clear path (crossed disks overlap along the line, an arc meets another disk, or an
+    endpoint lies in a disk).  An upper bound on the shortest path length ``L``."""
+    s, g = np.asarray(start, float), np.asarray(goal, float)
+    d = g - s
+    dd = float(d @ d)
+    total = math.sqrt(dd)
+    if not disks:
+        return total
+    if dd == 0.0:
+        return None
+    C = np.array([k.center for k in disks], dtype=float).reshape(-1, 2)
+    Rr = np.array([k.radius for k in disks], dtype=float)
+    w = C - s
+    tc = (w @ d) / dd  # foot of each centre on the line, as a fraction
+    h2 = np.einsum("ij,ij->i", w, w) - tc * tc * dd  # squared distance centre -> line
+    cross = np.flatnonzero(h2 < Rr * Rr)
+    if cross.size == 0:
+        return total
+    half = np.sqrt(np.maximum(Rr[cross] ** 2 - h2[cross], 0.0)) / math.sqrt(dd)
+    t1, t2 = tc[cross] - half, tc[cross] + half
+    if np.any(t1 <= 0.0) or np.any(t2 >= 1.0):
+        return None  # the line starts or ends inside a disk (or the chord reaches past an endpoint)
+    order = np.argsort(t1)
+    if np.any(t1[order][1:] <= t2[order][:-1]):
+        return None  # overlapping crossings: the simple detour does not apply
+    for k in order:
+        j = int(cross[k])
+        c, r = C[j], float(Rr[j])
+        p1, p2 = s + t1[k] * d, s + t2[k] * d
+        a1 = math.atan2(p1[1] - c[1], p1[0] - c[0])
+        a2 = math.atan2(p2[1] - c[1], p2[0] - c[0])
+        ccw = (a2 - a1) % _TWO_PI
+        others = np.arange(C.shape[0]) != j
+        best = None
+        for sweep in sorted((ccw, ccw - _TWO_PI), key=abs):
+            if _arc_clear(c, r, a1, sweep, C[others], Rr[others]):
+                best = abs(sweep) * r
+                break
+        if best is None:
+            return None
+        total += best - float(np.hypot(*(p2 - p1)))
+    return total
+
+
+def length_certificate(problem: Problem) -> dict | None:
+    """Infeasibility certificate ``T * v_max < L`` (or ``None`` when it does not apply); memoized per problem
+    (every run of a restart chain asks again), a fresh copy each call."""
+    cert = _length_certificate(problem)
+    return None if cert is None else copy.deepcopy(cert)
+
+
+@functools.lru_cache(maxsize=32)
+def _length_certificate(problem: Problem) -> dict | None:
+    T, v = problem.steps, problem.v_max
+    reach = T * v
+    if not problem.obstacles:
+        return None
+    # an explicit clear path no longer than the reach proves L <= reach: no certificate, and no graph
+    W = detour_length(problem.start, problem.goal, bound_disks(problem))
+    if W is not None and W <= reach:
+        return None
+    L = shortest_length(problem)
+    if not reach < L * (1 - 1e-12):
+        return None
+    disks = bound_disks(problem)
+    return {
+        "kind": "shortest-path reach",
+        "statement": (
+            "every feasible polyline avoids the listed disks, so its length is >= L (shortest continuous path "
+            "among them); T steps of length <= v_max cover at most T*v_max < L"
+        ),
+        "collision_mode": problem.collision.mode,
+        "disks": [{"obstacle": d.index, "center": list(d.center), "radius": d.radius} for d in disks],
+        "distance": L,
+        "distance_name": "L (shortest collision-free path)",
+        "straight_distance": float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1])),
+        "steps": T,
+        "v_max": v,
+        "reach": reach,
+        # (the bracketing iteration from (v_max, L / T) is a few shortest paths where L(v) is smooth; the plain
+        # bisection was 34 of them, 54 s on a wall of 212 disks at T = 800.  Where L jumps it bisects, one
+        # shortest path a halving, so 40 is the old bisection's cost at worst)
+        "v_max_needed": min_speed_lower_bound(problem, tol=1e-9, max_evals=40, start=(v, L / T)),
+    }
+
+
+def straight_line_certificate(problem: Problem) -> dict | None:
+    """``T * v_max < |goal - start|`` proves infeasibility: returns the certificate or None."""
+    dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
+    reach = problem.steps * problem.v_max
+    if reach < dist * (1 - 1e-12):
+        return {
+            "kind": "straight-line reach",
+            "statement": "every path needs length >= |goal - start| but T steps of length <= v_max cover at most T*v_max",
+            "distance": dist,
+            "distance_name": "|goal - start|",
+            "steps": problem.steps,
+            "v_max": problem.v_max,
+            "reach": reach,
+            "v_max_needed": dist / problem.steps,
+        }
+    return None
+
+
+def fixed_path_certificate(problem: Problem) -> dict | None:
+    """With ``T = 1`` both waypoints are fixed, so the only path is the segment from start to goal: if
+    it violates a keep-out row, no feasible path exists.  Returns that certificate or None.
+
+    The violation must exceed the rounding of the distance computation to count: ``1e-10`` x the
+    largest magnitude involved (waypoint coordinates, and centre plus radius of every disk -- a huge
+    disk standing in for a wall rounds ``R - ||p - c||`` at ``1e-16 R``); a violation above that but
+    below ``feas_tol`` is still an infeasible problem, exactly."""
+    if problem.steps != 1 or not problem.obstacles:
+        return None
+    from scp_planner.nlp.program import NLP
+
+    nlp = NLP(problem)
+    z = problem.pack(np.array([problem.start, problem.goal], dtype=float))
+    g = nlp.ineq(z)[nlp.T:]
+    if g.size == 0:
+        return None
+    k = int(np.argmax(g))
+    if not g[k] > 1e-10 * fixed_path_scale(problem):
+        return None
+    obs = int(nlp.checks.obs[k])
+    return {
+        "kind": "fixed path",
+        "statement": ("with T = 1 both waypoints are the fixed start and goal, so the only path is the segment "
+                      "between them, and it enters a keep-out disk"),
+        "collision_mode": problem.collision.mode,
+        "obstacle": obs,
+        "max_violation": float(g[k]),
+        "steps": 1,
+    }
+
+
+def fixed_path_scale(problem: Problem) -> float:
+    """The magnitude that bounds the rounding of a keep-out row of the fixed segment (see
+    :func:`fixed_path_certificate`): waypoints, and each disk's centre (over the step) plus radius."""
+    m = max(1.0, *(abs(v) for v in (*problem.start, *problem.goal)))
+    for o in problem.obstacles:
+        c = np.abs(np.asarray(o.center, dtype=float)) + np.abs(np.asarray(o.velocity, dtype=float)) * problem.steps
+        m = max(m, float(np.max(c)) + o.radius + problem.collision.margin)
+    return m
+
+
+#: every row of waypoint ``k``'s region is relaxed by this x the scene's magnitude before its emptiness is tested (and
+#: the candidate points are tested with the same slack again): above the solvers' feas_tol (1e-9) and any rounding
+#: of the intersection points, so that the test errs towards "feasible" (no certificate), never towards a false one
+WAYPOINT_TOL = 1e-8
+
+#: the per-step speed slack of the solvers' default feasibility tolerance: a trajectory they accept has steps up to
+#: ``v_max + 1e-9`` long, so its waypoint ``k`` lies within ``k (v_max + 1e-9)`` of the start -- the reach radii
+#: are widened by that much too
+WAYPOINT_STEP_SLACK = 1e-9
+
+
+def _circle_pair_points(Q: np.ndarray, r: np.ndarray, gap: float = 0.0) -> np.ndarray:
+    """The intersection points of every pair of circles (centres ``Q``, radii ``r``); a pair within
+    ``1e-7`` (relative) of tangency contributes its tangent point, and a pair that misses tangency (outside each
+    other or one inside the other) by at most ``gap`` contributes the points ``Q[i] +- r[i] u`` on the line of the
+    centres, one of which is within that gap of both circles."""
+    i, j = np.triu_indices(r.size, 1)
+    d_vec = Q[j] - Q[i]
+    d = np.hypot(d_vec[:, 0], d_vec[:, 1])
+    ok = d > 0
+    i, j, d_vec, d = i[ok], j[ok], d_vec[ok], d[ok]
+    u = d_vec / d[:, None]
+    miss = np.maximum(d - (r[i] + r[j]), np.abs(r[i] - r[j]) - d)
+    close = (miss > 0) & (miss <= gap)
+    extra = [Q[i[close]] + r[i[close], None] * u[close], Q[i[close]] - r[i[close], None] * u[close]]
+    with np.errstate(over="ignore"):  # |a| past 1e154 (nearly concentric huge circles): no intersection, h2 = -inf
+        a = (r[i] ** 2 - r[j] ** 2 + d * d) / (2 * d)
+        h2 = r[i] ** 2 - a * a
+    near = h2 >= -((1e-7 * (r[i] + r[j])) ** 2)
+    i, j, u, a, h2 = i[near], j[near], u[near], a[near], h2[near]
+    base = Q[i] + a[:, None] * u
+    w = np.stack([-u[:, 1], u[:, 0]], axis=1) * np.sqrt(np.maximum(h2, 0.0))[:, None]
+    return np.concatenate([base + w, base - w, *extra])
+
+
+def _any_in_region(cand: np.ndarray, s, a, g, b, C: np.ndarray, R: np.ndarray, tol: float) -> bool:
+    """Whether a candidate point is within ``tol`` of both reach disks and of outside every keep-out disk."""
+    ok = (np.hypot(*(cand - s).T) <= a + tol) & (np.hypot(*(cand - g).T) <= b + tol)
+    for c, rr in zip(C, R):
+        if not ok.any():
+            return False
+        ok &= np.hypot(*(cand - c).T) >= rr - tol
+    return bool(ok.any())
+
+
+def waypoint_certificate(problem: Problem) -> dict | None:
+    """Infeasibility certificate from one waypoint (see :func:`_waypoint_certificate`); memoized per problem
+    (the global search's class solves ask for the same problem's), a fresh copy each call."""
+    cert = _waypoint_certificate(problem)
+    return None if cert is None else copy.deepcopy(cert)
+
+
+@functools.lru_cache(maxsize=32)
+def _waypoint_certificate(problem: Problem) -> dict | None:
+    """Infeasibility certificate from one waypoint: some interior waypoint ``k`` has nowhere to go.
+
+    Waypoint ``k`` is a checked point in every collision mode, so it lies outside every keep-out disk at
+    time ``k`` (moving obstacles included: centre ``c + k * velocity``); and within ``k * v_max`` of the
+    start and ``(T - k) * v_max`` of the goal.  If that region is empty for some ``k``, no trajectory exists.
+
+    The region tested is ``F`` with every row relaxed by ``tol`` = :data:`WAYPOINT_TOL` x the scene's magnitude
+    (the reach radii also by :data:`WAYPOINT_STEP_SLACK` per step): a waypoint the solvers would accept at their
+    feasibility tolerance lies in it, so a certificate never contradicts a converged run.  That region is
+    compact, and a linear function's minimum over it, when nonempty, lies at an intersection point of two of
+    its circles or at the extreme point of one of the two reach disks (on a keep-out circle alone the function
+    can always decrease further outside the disk), so it is empty iff none of those candidates is in it --
+    tested with ``tol`` again for their rounding, and with the points of nearly tangent pairs that miss each
+    other by rounding added.  Keep-out disks
+    that cannot meet the reach disks' intersection are left out (which only enlarges ``F``).  Returns the
+    certificate of the first such ``k``, or ``None``.  Costs ``O(T * n^2)`` for ``n`` obstacles (0.1-0.5 s at
+    T=1000 x 50), so the solvers call it only after a run that did not converge
+    (:func:`upgrade_with_waypoint_certificate`).
+    """
+    T, v = problem.steps, problem.v_max
+    if T < 2 or not problem.obstacles:
+        return None
+    s = np.asarray(problem.start, dtype=float)
+    g = np.asarray(problem.goal, dtype=float)
+    R = np.array([o.radius for o in problem.obstacles], dtype=float) + problem.collision.margin
+    C0 = np.array([o.center for o in problem.obstacles], dtype=float)
+    V = np.array([o.velocity for o in problem.obstacles], dtype=float)
+    u = np.array([0.6, 0.8])  # any fixed direction
+    for k in range(1, T):
+        a, b = k * v, (T - k) * v
+        C = C0 + k * V
+        ds = np.hypot(*(C - s).T)
+        dg = np.hypot(*(C - g).T)
+        # the disks that can meet the relaxed reach disks (below: the sum of a relaxed reach and keep-out radius
+        # does not depend on the tolerance)
+        keep = (ds < a + R + k * WAYPOINT_STEP_SLACK) & (dg < b + R + (T - k) * WAYPOINT_STEP_SLACK)
+        Q = np.concatenate([s[None], g[None], C[keep]])
+        scale = 1.0 + float(np.max(np.abs(Q))) + max(a, b, float(np.max(R[keep], initial=0.0)))
+        tol = WAYPOINT_TOL * scale
+        # the relaxed region: reach radii widened (tolerance and the speed rows' slack), keep-out radii narrowed
+        ar, br = a + tol + k * WAYPOINT_STEP_SLACK, b + tol + (T - k) * WAYPOINT_STEP_SLACK
+        keep &= R > tol
+        Ck, Rk = C[keep], R[keep] - tol
+        Q = np.concatenate([s[None], g[None], Ck])
+        r = np.concatenate([[ar, br], Rk])
+        # the reach disks' own candidates first (most steps end there), then every pair
+        own = np.concatenate([(s - ar * u)[None], (g - br * u)[None], _circle_pair_points(Q[:2], r[:2], 2 * tol)])
+        if (_any_in_region(own, s, ar, g, br, Ck, Rk, tol)
+                or _any_in_region(_circle_pair_points(Q, r, 2 * tol), s, ar, g, br, Ck, Rk, tol)):
+            continue
+        idx = np.flatnonzero(keep)
+        return {
+            "kind": "waypoint reach",
+            "statement": (f"waypoint {k} must lie within k*v_max of the start and (T-k)*v_max of the goal, and every "
+                          f"such point is inside a keep-out disk at time {k}" if idx.size else
+                          f"waypoint {k} must lie within k*v_max of the start and (T-k)*v_max of the goal, and no point "
+                          f"is within both"),
+            "collision_mode": problem.collision.mode,
+            "step": k,
+            "start_reach": a,
+            "goal_reach": b,
+            "disks": [{"obstacle": int(i), "center": [float(C[i, 0]), float(C[i, 1])], "radius": float(R[i])}
+                      for i in idx],
+            "steps": T,
+            "v_max": v,
+            "tolerance": tol,
+        }
+    return None
+
+
+def waypoint_speed_lower_bound(problem: Problem, lower: float, upper: float, *, evals: int = 40) -> float:
+    """The largest speed limit in ``[lower, upper]`` that :func:`waypoint_certificate` proves infeasible, found by
+    bisection (``lower`` when it proves nothing there).  Feasibility only grows with ``v_max`` (every reach disk
+    grows), so no ``v_max`` up to the returned value is feasible; moving obstacles count, unlike in
+    :func:`min_speed_lower_bound`."""
+    lo, hi = float(lower), float(upper)
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi) or waypoint_certificate(problem.with_(v_max=lo)) is None:
+        return lower
+    for _ in range(int(evals)):
+        mid = 0.5 * (lo + hi)
+        if not lo < mid < hi:
+            break
+        if waypoint_certificate(problem.with_(v_max=mid)) is None:
+            hi = mid
+        else:
+            lo = mid
+    return lo
+
+
+def upgrade_with_waypoint_certificate(problem: Problem, result):
+    """``result`` certified infeasible by :func:`waypoint_certificate` when it did not converge and carries no
+    certificate yet (its status, message and trajectory as they were otherwise).  The local ending is kept in
+    ``info['local_ending']``."""
+    from scp_planner.verify.result import Status
+
+    if result.status == Status.CONVERGED or "certificate" in result.info:
+        return result
+    cert = waypoint_certificate(problem)
+    if cert is None:
+        return result
+    return mark_certified(result, cert, certificate_message(cert))
+
+
+def mark_certified(result, cert: dict, message: str):
+    """``result`` (a single- or multi-robot result that did not converge) turned ``infeasible`` by ``cert``, its
+    message ``message`` plus the ending of the run; that ending is kept in ``info['local_ending']``."""
+    from scp_planner.verify.result import Status
+
+    result.info["local_ending"] = {"status": result.status.value, "message": result.message}
+    result.info["certificate"] = cert
+    result.status = Status.INFEASIBLE
+    result.message = f"{message} (the {result.method} run had ended {result.info['local_ending']['status']})"
+    return result
+
+
+def solver_certificate(problem: Problem) -> dict | None:
+    """What the local solvers check before iterating: the straight-line reach, the shortest-path
+    reach (:func:`length_certificate`), then the fixed path of ``T = 1``; the first that applies."""
+    return straight_line_certificate(problem) or length_certificate(problem) or fixed_path_certificate(problem)
+
+
+def certificate_message(cert: dict) -> str:
+    """The one-line ``infeasible (certified): ...`` message of a certificate."""
+    if cert.get("kind") == "waypoint reach":
+        k = cert["step"]
+        head = (f"infeasible (certified): waypoint {k} must lie within {k}*v_max = {cert['start_reach']:.6g} of the start "
+                f"and {cert['steps'] - k}*v_max = {cert['goal_reach']:.6g} of the goal, and ")
+        if not cert["disks"]:  # the two reach disks do not meet (T v_max < |goal - start|): no disk is involved
+            return head + "no point is within both"
+        return head + (f"every such point is inside a keep-out disk at time {k} "
+                       f"(obstacles {', '.join(str(d['obstacle']) for d in cert['disks'])})")
+    if cert.get("kind") == "fixed path":
+        return (f"infeasible (certified): with T = 1 the only path is the fixed segment from start to goal, and it "
+                f"enters obstacle {cert['obstacle']} by {cert['max_violation']:.6g}")
+    need = cert["v_max_needed"]
+    # the bound can equal v_max itself when the evaluation budget ran out just above it: then say "> v_max"
+    if need > cert["v_max"]:
+        digits = ".6g" if need > cert["v_max"] * (1 + 1e-5) else ".12g"  # never print v_max's own digits
+        needs = f"needs v_max >= {need:{digits}}"
+    else:
+        needs = f"needs v_max > {cert['v_max']:.12g}"
+    return (f"infeasible (certified): T*v_max = {cert['reach']:.6g} < {cert.get('distance_name', '|goal - start|')} = "
+            f"{cert['distance']:.6g}; {needs}")
+
+
+def infeasibility_certificate(problem: Problem) -> dict | None:
+    """The straight-line certificate (``T v_max < |goal - start|``), the shortest-path one, the
+    fixed path of ``T = 1``, or the waypoint reach (:func:`waypoint_certificate`)."""
+    cert = straight_line_certificate(problem)
+    if cert is None:
+        return length_certificate(problem) or fixed_path_certificate(problem) or waypoint_certificate(problem)
+    if problem.obstacles:
+        cert["v_max_needed"] = max(cert["v_max_needed"], min_speed_lower_bound(problem))
+    return cert
+
+
+__all__ = [
+    "Disk", "bound_disks", "TangentGraph", "build_tangent_graph", "shortest_path", "shortest_length",
+    "lower_bound", "min_speed_lower_bound", "length_certificate", "infeasibility_certificate",
+    "fixed_path_certificate", "fixed_path_scale", "solver_certificate", "certificate_message",
+    "straight_line_certificate", "waypoint_certificate", "upgrade_with_waypoint_certificate", "waypoint_speed_lower_bound", "mark_certified",
+]

@@ -1,0 +1,135 @@
+"""Turn a method's raw outcome into an honest :class:`Result`."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from scp_planner.model.problem import Problem
+from scp_planner.nlp.program import NLP
+from scp_planner.verify.kkt import KKTReport, certify
+from scp_planner.verify.metrics import compute_metrics
+from scp_planner.verify.result import Result, Status, demoted_message
+
+
+def finalize(
+    problem: Problem,
+    nlp: NLP,
+    z: np.ndarray,
+    *,
+    method: str,
+    raw_status: Status,
+    message: str,
+    iterations: int,
+    elapsed: float,
+    history: list[dict],
+    feas_tol: float,
+    kkt_tol: float,
+    info: dict,
+    lam: np.ndarray | None = None,
+    mu: np.ndarray | None = None,
+    own_report: KKTReport | None = None,
+) -> Result:
+    """Check the point independently and demote the status when it fails.
+
+    A method's ``converged`` stands only if the point's max violation is
+    <= ``feas_tol`` and the KKT residuals (with the method's multipliers when
+    given, else estimated ones) are <= ``kkt_tol`` and the speeds and clearances
+    recomputed by :mod:`scp_planner.verify.metrics` (separate code from the NLP) agree;
+    otherwise it becomes ``not_converged`` with the reason in the message.  A
+    non-finite point is always ``solver_error``.  ``own_report`` is the method's own
+    :func:`~scp_planner.verify.kkt.certify` of exactly ``(z, lam, mu)`` when it already has one (the
+    same deterministic computation, not repeated); the estimated-multiplier check and the
+    metrics cross-check are always computed here.
+    """
+    z = np.asarray(z, dtype=float)
+    P = problem.unpack(z)
+    status = raw_status
+    if not np.all(np.isfinite(z)):
+        # a method handed back NaN/inf: never a result to stand on
+        status = Status.SOLVER_ERROR
+        message += " -- the returned point is not finite"
+    with np.errstate(all="ignore"):
+        est = _certify_or_none(nlp, z, None, None)
+        if lam is None or mu is None:
+            own = None
+        elif own_report is not None:
+            own = own_report
+        else:
+            own = _certify_or_none(nlp, z, lam, mu)
+        metrics = compute_metrics(problem, P)
+        objective = float(nlp.objective(z))
+    if est is None:
+        est = _failed_report(nlp)
+        if status == Status.CONVERGED:
+            status = Status.NOT_CONVERGED
+            message = demoted_message(message, "the KKT certificate could not be evaluated")
+    kkt = own if own is not None else est
+    if status == Status.CONVERGED:
+        cross = _cross_check(problem, metrics, feas_tol)
+        if cross:
+            status = Status.NOT_CONVERGED
+            message = demoted_message(message, cross)
+    if status == Status.CONVERGED:
+        # the best certificate available: the method's multipliers or the estimate
+        best = min((r for r in (own, est) if r is not None), key=lambda r: r.max_residual)
+        if est.primal_feasibility > feas_tol:
+            status = Status.NOT_CONVERGED
+            message = demoted_message(message, f"max constraint violation {est.primal_feasibility:.3e} > {feas_tol:.1e}")
+        elif not best.satisfied(kkt_tol, feas_tol):
+            status = Status.NOT_CONVERGED
+            message = demoted_message(message, (
+                f"KKT residuals (stationarity {best.stationarity:.3e}, dual "
+                f"{best.dual_feasibility:.3e}, complementarity {best.complementarity:.3e}) exceed {kkt_tol:.1e} x gradient scale {best.grad_scale:.3g}"
+            ))
+        else:
+            kkt = best
+    return Result(
+        method=method,
+        status=status,
+        message=message,
+        objective=objective,
+        trajectory=P,
+        metrics=metrics,
+        kkt=kkt,
+        kkt_estimate=est,
+        iterations=iterations,
+        solve_time=elapsed,
+        problem=problem,
+        history=history,
+        tolerances={"feasibility": feas_tol, "kkt": kkt_tol},
+        info=info,
+    )
+
+
+def _certify_or_none(nlp: NLP, z: np.ndarray, lam: np.ndarray | None, mu: np.ndarray | None) -> KKTReport | None:
+    """:func:`certify`, or ``None`` when the certificate itself fails (non-finite point, linear algebra)."""
+    if not np.all(np.isfinite(z)):
+        return None
+    try:
+        return certify(nlp, z, lam, mu)
+    except (ValueError, ArithmeticError, np.linalg.LinAlgError):
+        return None
+
+
+def _failed_report(nlp: NLP) -> KKTReport:
+    """A report that satisfies nothing (used when the certificate cannot be computed)."""
+    inf = float("inf")
+    return KKTReport(inf, inf, inf, inf, [], "unavailable (certificate failed)",
+                     np.full(nlp.eq_jac().shape[0], np.nan), np.full(nlp.m, np.nan))
+
+
+def _cross_check(problem: Problem, metrics: dict, feas_tol: float) -> str | None:
+    """Feasibility re-checked from :mod:`scp_planner.verify.metrics` (code independent of :mod:`nlp`).
+
+    Returns the reason the point fails, or ``None`` when it passes.
+    """
+    scale = 1.0 + max(abs(c) for c in (*problem.start, *problem.goal))
+    tol = feas_tol + 1e-12 * scale
+    excess = metrics.get("max_speed_violation")
+    if excess is None or not np.isfinite(excess) or excess > tol:
+        return f"independent speed check: max speed exceeds v_max by {excess!r}"
+    clear = metrics.get("min_clearance_checked")
+    if clear is not None and (not np.isfinite(clear) or clear < problem.collision.margin - tol):
+        return (f"independent clearance check: min clearance {clear!r} < margin "
+                f"{problem.collision.margin!r} - {tol:.1e}")
+    return None

@@ -1,0 +1,179 @@
+"""One result type for every method."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from enum import Enum
+from typing import Any
+
+import numpy as np
+
+from scp_planner.model.problem import Problem
+from scp_planner.verify.kkt import KKTReport
+
+
+class Status(str, Enum):
+    """Outcome of a solve.  ``CONVERGED`` is only used for points that pass the
+    independent feasibility and KKT checks at the tolerances stated in the result."""
+
+    CONVERGED = "converged"
+    INFEASIBLE = "infeasible"
+    ITERATION_LIMIT = "iteration_limit"
+    NOT_CONVERGED = "not_converged"
+    SOLVER_ERROR = "solver_error"
+
+    def __str__(self) -> str:  # pragma: no cover - trivial
+        return self.value
+
+
+
+
+def exit_code(status: Status | str) -> int:
+    """CLI exit code of a status: 0 converged, 1 any other result."""
+    return 0 if Status(status) == Status.CONVERGED else 1
+
+
+def demoted_message(message: str, why: str) -> str:
+    """The message of a ``converged`` claim the independent check rejected: it starts with what the
+    result *is* (never with the method's "converged: ..."), then says why and what the method reported."""
+    return f"not converged: rejected by the independent check: {why} (the method reported: {message})"
+
+
+def _jsonable(x: Any) -> Any:
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _jsonable(x.tolist())
+    if isinstance(x, (np.floating, float)):
+        v = float(x)
+        return v if np.isfinite(v) else None
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.bool_,)):
+        return bool(x)
+    if isinstance(x, Enum):
+        return x.value
+    return x
+
+
+@dataclass
+class Result:
+    """Outcome of :func:`scp_planner.solve`.
+
+    Attributes
+    ----------
+    method : str
+        ``'slsqp'`` or ``'scp'`` (or another registered method).
+    status : Status
+        See :class:`Status`.
+    message : str
+        Human-readable explanation of the status.
+    objective : float
+        ``J(z)`` at the returned trajectory (NaN when there is none).
+    trajectory : ndarray, shape (T+1, 2)
+        Returned waypoints (the last iterate when not converged).
+    metrics : dict
+        :func:`scp_planner.verify.metrics.compute_metrics` of the trajectory.
+    kkt : KKTReport or None
+        Certificate with the method's own multipliers when it has them, else estimated; for a
+        ``converged`` result, the better (smaller ``max_residual``) of that and ``kkt_estimate``
+        (``kkt.multiplier_source`` says which).
+    kkt_estimate : KKTReport or None
+        Certificate with independently estimated multipliers.
+    iterations : int
+        Outer iterations (SLSQP: major iterations).
+    solve_time : float
+        Wall time in seconds.
+    history : list of dict
+        Per-iteration records (documented by each method).
+    tolerances : dict
+        The tolerances the status was judged against.
+    info : dict
+        Method-specific details (solver, settings, approximation notes, certificates).
+    problem : Problem
+        The problem that was solved.
+
+    ``success`` is ``status == converged``; ``exit_code`` is the CLI's (0 converged, else 1).
+    """
+
+    method: str
+    status: Status
+    message: str
+    objective: float
+    trajectory: np.ndarray
+    metrics: dict
+    kkt: KKTReport | None
+    iterations: int
+    solve_time: float
+    problem: Problem
+    kkt_estimate: KKTReport | None = None
+    history: list[dict] = field(default_factory=list)
+    tolerances: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.status == Status.CONVERGED
+
+    @property
+    def exit_code(self) -> int:
+        return exit_code(self.status)
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict (the result schema)."""
+        d = {
+            "method": self.method,
+            "status": self.status.value,
+            "success": self.success,
+            "message": self.message,
+            "objective": self.objective,
+            "trajectory": self.trajectory,
+            "metrics": self.metrics,
+            "kkt": self.kkt.to_dict() if self.kkt else None,
+            "kkt_estimate": self.kkt_estimate.to_dict() if self.kkt_estimate else None,
+            "iterations": self.iterations,
+            "solve_time_s": self.solve_time,
+            "history": self.history,
+            "tolerances": self.tolerances,
+            "info": self.info,
+            "problem": self.problem.to_dict(),
+        }
+        return _jsonable(d)
+
+    def to_json(self, **kw: Any) -> str:
+        return json.dumps(self.to_dict(), **kw)
+
+    def summary(self) -> str:
+        """A few lines for humans."""
+        m = self.metrics
+        k = self.kkt
+
+        def f(v: Any, fmt: str = ".6g") -> str:
+            return "n/a" if v is None else format(v, fmt)
+
+        lines = [f"method {self.method}: {self.status.value} -- {self.message}"]
+        if not self.success:  # the numbers below are of a trajectory that is no solution: say which
+            what = "the initial guess (no iteration ran)" if self.iterations == 0 else "the last iterate"
+            lines.append(f"  not a solution: the numbers below are of {what}")
+        lines += [
+            f"  objective {f(self.objective, '.10g')}   path {f(m.get('path_length'), '.6f')} m   "
+            f"peak accel {f(m.get('peak_acceleration'), '.4f')}   max speed {f(m.get('max_speed'), '.4f')}",
+            f"  clearance: waypoints {f(m.get('min_clearance_waypoints'), '.4f')}  checked "
+            f"{f(m.get('min_clearance_checked'), '.4f')}  continuous {f(m.get('min_clearance_continuous'), '.4f')} m",
+        ]
+        if k is not None:
+            lines.append(
+                f"  KKT: stationarity {k.stationarity:.2e}  primal {k.primal_feasibility:.2e}  "
+                f"dual {k.dual_feasibility:.2e}  compl {k.complementarity:.2e}  ({k.multiplier_source})"
+            )
+        lines.append(f"  iterations {self.iterations}   time {self.solve_time * 1e3:.1f} ms")
+        return "\n".join(lines)
+
+    def __repr__(self) -> str:
+        return (
+            f"Result(method={self.method!r}, status={self.status.value!r}, objective={self.objective:.10g}, "
+            f"iterations={self.iterations})"
+        )

@@ -1,0 +1,192 @@
+"""Result of a multi-robot solve: per-robot trajectories and metrics, honest status."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from scp_planner.model.team import MultiProblem
+from scp_planner.verify.kkt import KKTReport, certify
+from scp_planner.verify.metrics import checked_points, compute_metrics
+from scp_planner.verify.result import Status, _jsonable, demoted_message, exit_code
+
+
+def pair_distances(problem: MultiProblem, trajectories: np.ndarray) -> dict[str, Any]:
+    """Independent separation metrics (metres, not minus ``separation``).
+
+    ``min_pair_distance_waypoints`` -- at the waypoints; ``min_pair_distance_checked`` --
+    at every time the collision model checks (interpolation points in ``sampled``
+    mode; the exact segment-pair closest approach in ``continuous`` mode);
+    ``min_pair_distance_continuous`` -- exact closest approach of every segment pair
+    under the two robots' relative motion; ``closest_pair`` -- ``[a, b, time]`` of the
+    continuous minimum.  ``None`` with fewer than two robots.
+    """
+    P = np.asarray(trajectories, dtype=float)
+    R = P.shape[0]
+    out: dict[str, Any] = {"separation": problem.separation, "min_pair_distance_waypoints": None,
+                           "min_pair_distance_checked": None, "min_pair_distance_continuous": None,
+                           "closest_pair": None}
+    if R < 2:
+        return out
+    rp = problem.robot_problems()[0]
+    best_w = best_c = best_k = np.inf
+    closest = None
+    for a in range(R):
+        for b in range(a + 1, R):
+            best_w = min(best_w, float(np.min(np.hypot(*(P[a] - P[b]).T))))
+            pa, _ = checked_points(rp, P[a])
+            pb, _ = checked_points(rp, P[b])
+            best_k = min(best_k, float(np.min(np.hypot(*(pa - pb).T))))
+            w = P[a, :-1] - P[b, :-1]
+            e = np.diff(P[a], axis=0) - np.diff(P[b], axis=0)
+            ee = np.einsum("ij,ij->i", e, e)
+            with np.errstate(divide="ignore", invalid="ignore"):
+                s = np.clip(np.where(ee > 0, -np.einsum("ij,ij->i", w, e) / ee, 0.0), 0.0, 1.0)
+            d = np.hypot(*(w + s[:, None] * e).T)
+            i = int(np.argmin(d))
+            if d[i] < best_c:
+                best_c, closest = float(d[i]), [a, b, float(i + s[i])]
+    out.update({
+        "min_pair_distance_waypoints": best_w,
+        "min_pair_distance_checked": best_c if problem.collision.mode == "continuous" else best_k,
+        "min_pair_distance_continuous": best_c,
+        "closest_pair": closest,
+    })
+    return out
+
+
+def multi_metrics(problem: MultiProblem, trajectories: np.ndarray) -> dict[str, Any]:
+    """Per-robot :func:`~scp_planner.verify.metrics.compute_metrics` plus separation and totals."""
+    P = np.asarray(trajectories, dtype=float)
+    per = [compute_metrics(p, P[r]) for r, p in enumerate(problem.robot_problems())]
+    out: dict[str, Any] = {"robots": per}
+    out.update(pair_distances(problem, P))
+    out["path_length_total"] = float(sum(m["path_length"] for m in per))
+    out["max_speed_violation"] = float(max(m["max_speed_violation"] for m in per))
+    return out
+
+
+@dataclass
+class MultiResult:
+    """Outcome of :func:`scp_planner.teams.solve_multi` (fields as in
+    :class:`scp_planner.verify.result.Result`, with ``trajectories`` of shape ``(R, T+1, 2)``
+    and ``metrics = {"robots": [per-robot metrics], separation metrics, totals}``)."""
+
+    method: str
+    status: Status
+    message: str
+    objective: float
+    trajectories: np.ndarray
+    metrics: dict
+    kkt: KKTReport | None
+    iterations: int
+    solve_time: float
+    problem: MultiProblem
+    kkt_estimate: KKTReport | None = None
+    history: list[dict] = field(default_factory=list)
+    tolerances: dict = field(default_factory=dict)
+    info: dict = field(default_factory=dict)
+
+    @property
+    def success(self) -> bool:
+        return self.status == Status.CONVERGED
+
+    @property
+    def exit_code(self) -> int:
+        return exit_code(self.status)
+
+    def to_dict(self) -> dict:
+        """JSON-ready dict: the single-robot schema with ``trajectories`` instead of ``trajectory``."""
+        return _jsonable({
+            "method": self.method,
+            "status": self.status.value,
+            "success": self.success,
+            "message": self.message,
+            "objective": self.objective,
+            "trajectories": self.trajectories,
+            "metrics": self.metrics,
+            "kkt": self.kkt.to_dict() if self.kkt else None,
+            "kkt_estimate": self.kkt_estimate.to_dict() if self.kkt_estimate else None,
+            "iterations": self.iterations,
+            "solve_time_s": self.solve_time,
+            "history": self.history,
+            "tolerances": self.tolerances,
+            "info": self.info,
+            "problem": self.problem.to_dict(),
+        })
+
+    def to_json(self, **kw: Any) -> str:
+        return json.dumps(self.to_dict(), **kw)
+
+    def __repr__(self) -> str:
+        return (f"MultiResult(method={self.method!r}, status={self.status.value!r}, objective={self.objective:.10g}, "
+                f"robots={self.trajectories.shape[0]}, iterations={self.iterations})")
+
+    def summary(self) -> str:
+        """A few lines for humans."""
+        m = self.metrics
+
+        def f(v: Any, fmt: str = ".4f") -> str:
+            return "n/a" if v is None else format(v, fmt)
+
+        lines = [f"method {self.method}: {self.status.value} -- {self.message}",
+                 f"  objective {self.objective:.10g}   total path {m['path_length_total']:.6f} m   "
+                 f"separation >= {self.problem.separation:g} m: min pair distance checked "
+                 f"{f(m['min_pair_distance_checked'])}  continuous {f(m['min_pair_distance_continuous'])} m"]
+        for r, mr in enumerate(m["robots"]):
+            lines.append(f"  robot {r}: path {mr['path_length']:.6f} m  max speed {mr['max_speed']:.4f}  "
+                         f"peak accel {mr['peak_acceleration']:.4f}  clearance checked {f(mr['min_clearance_checked'])} m")
+        if self.kkt is not None:
+            k = self.kkt
+            lines.append(f"  KKT: stationarity {k.stationarity:.2e}  primal {k.primal_feasibility:.2e}  "
+                         f"dual {k.dual_feasibility:.2e}  compl {k.complementarity:.2e}  ({k.multiplier_source})")
+        lines.append(f"  iterations {self.iterations}   time {self.solve_time * 1e3:.1f} ms")
+        return "\n".join(lines)
+
+
+def finalize_multi(
+    problem: MultiProblem,
+    nlp: Any,
+    z: np.ndarray,
+    *,
+    method: str,
+    raw_status: Status,
+    message: str,
+    iterations: int,
+    elapsed: float,
+    history: list[dict],
+    feas_tol: float,
+    kkt_tol: float,
+    info: dict,
+    lam: np.ndarray | None = None,
+    mu: np.ndarray | None = None,
+) -> MultiResult:
+    """Independent check of ``z``; a claimed ``converged`` is demoted to ``not_converged``
+    unless max violation <= ``feas_tol`` and KKT residuals <= ``kkt_tol`` (same rule as
+    :func:`scp_planner.verify.finalize.finalize`)."""
+    est = certify(nlp, z)
+    own = certify(nlp, z, lam, mu) if lam is not None and mu is not None else None
+    kkt = own if own is not None else est
+    status = raw_status
+    if status == Status.CONVERGED:
+        best = min((r for r in (own, est) if r is not None), key=lambda r: r.max_residual)
+        if est.primal_feasibility > feas_tol:
+            status = Status.NOT_CONVERGED
+            worst = int(np.argmax(np.concatenate([np.abs(nlp.eq(z)), nlp.ineq(z)])))
+            labels = [f"endpoint[{i}]" for i in range(nlp.eq(z).size)] + nlp.constraint_labels()
+            message = demoted_message(message, f"max constraint violation {est.primal_feasibility:.3e} > {feas_tol:.1e} ({labels[worst]})")
+        elif not best.satisfied(kkt_tol, feas_tol):
+            status = Status.NOT_CONVERGED
+            message = demoted_message(message, (f"KKT residuals (stationarity {best.stationarity:.3e}, dual "
+                                                f"{best.dual_feasibility:.3e}, complementarity {best.complementarity:.3e}) exceed {kkt_tol:.1e}"))
+        else:
+            kkt = best
+    P = problem.unpack(z)
+    return MultiResult(
+        method=method, status=status, message=message, objective=float(nlp.objective(z)), trajectories=P,
+        metrics=multi_metrics(problem, P), kkt=kkt, kkt_estimate=est, iterations=iterations, solve_time=elapsed,
+        problem=problem, history=history, tolerances={"feasibility": feas_tol, "kkt": kkt_tol}, info=info,
+    )
