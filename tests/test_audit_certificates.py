@@ -6,10 +6,10 @@ import math
 import numpy as np
 
 from scp_planner import api
+from scp_planner.geometry.tangent import shortest_length
 from scp_planner.lab.global_bench import random_scene
 from scp_planner.lab.soak import random_problem
 from scp_planner.verify.audit import audit, certificate_holds, path_length_lower_bound
-from scp_planner.verify.bounds import shortest_length
 
 
 def test_polygon_lower_bound_is_below_and_close_to_the_tangent_graph_length():

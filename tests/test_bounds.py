@@ -8,20 +8,22 @@ import pytest
 
 from scp_planner import api
 from scp_planner.cli.main import main
-from scp_planner.lab.global_bench import random_scene
-from scp_planner.model.problem import Collision, Obstacle, Problem
-from scp_planner.model.scenarios import scenario
-from scp_planner.verify.bounds import (
+from scp_planner.geometry.tangent import (
     Disk,
     bound_disks,
     build_tangent_graph,
     detour_length,
+    shortest_length,
+    shortest_path,
+)
+from scp_planner.lab.global_bench import random_scene
+from scp_planner.model.problem import Collision, Obstacle, Problem
+from scp_planner.model.scenarios import scenario
+from scp_planner.verify.bounds import (
     infeasibility_certificate,
     length_certificate,
     lower_bound,
     min_speed_lower_bound,
-    shortest_length,
-    shortest_path,
 )
 
 

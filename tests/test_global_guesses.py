@@ -13,8 +13,8 @@ import pytest
 
 from scp_planner import api
 from scp_planner.geometry.homotopy import guess_from_class, k_shortest_classes, obstacle_disks, project_outside
+from scp_planner.geometry.tangent import bound_disks
 from scp_planner.lab.global_bench import multistart_guesses, random_scene
-from scp_planner.verify.bounds import bound_disks
 
 
 def _multistart_best(pb, starts, seed):

@@ -6,12 +6,13 @@ import pytest
 from scp_planner import api
 from scp_planner.geometry.guesses import initial_guess, shortest_path_guess, straight_guess
 from scp_planner.geometry.homotopy import k_shortest_classes, obstacle_disks, shortest_class
+from scp_planner.geometry.tangent import Disk
 from scp_planner.lab.global_bench import random_scene
 from scp_planner.lab.scenes import make_scene
 from scp_planner.model.problem import Obstacle, Problem
 from scp_planner.model.scenarios import scenario
 from scp_planner.nlp.program import NLP
-from scp_planner.verify.bounds import Disk, lower_bound
+from scp_planner.verify.bounds import lower_bound
 
 
 def _path_clear(cls, disks, tol=1e-9):

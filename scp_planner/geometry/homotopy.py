@@ -38,8 +38,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scp_planner.geometry.tangent import (
+    Disk,
+    Piece,
+    TangentGraph,
+    build_tangent_graph,
+    shortest_path,
+    winding_increments,
+)
 from scp_planner.model.problem import Problem
-from scp_planner.verify.bounds import Disk, TangentGraph, _Piece, _winding_increments, build_tangent_graph
 
 
 def _side_index(theta: float, start: np.ndarray, goal: np.ndarray, c: np.ndarray) -> int:
@@ -70,11 +77,11 @@ def trajectory_label(problem: Problem, P: np.ndarray) -> str:
         if o.moving:
             c = o.center_at(np.arange(T + 1, dtype=float))
             rel = P - c
-            theta = float(_winding_increments(rel, np.zeros((1, 2)))[0])
+            theta = float(winding_increments(rel, np.zeros((1, 2)))[0])
             idx.append(_side_index(theta, rel[0], rel[-1], np.zeros(2)))
         else:
             c = np.asarray(o.center)
-            theta = float(_winding_increments(P, c[None])[0])
+            theta = float(winding_increments(P, c[None])[0])
             idx.append(_side_index(theta, P[0], P[-1], c))
     return _label_from_indices(idx)
 
@@ -85,7 +92,7 @@ class PathClass:
 
     label: str
     length: float
-    pieces: list[_Piece]
+    pieces: list[Piece]
     key: tuple[int, ...]
     sides: tuple[int, ...] = ()
 
@@ -175,7 +182,6 @@ def shortest_class(problem: Problem, disks: list[Disk] | None = None) -> PathCla
     disks = obstacle_disks(problem) if disks is None else disks
     if not disks:
         return None
-    from scp_planner.verify.bounds import shortest_path
 
     G = build_tangent_graph(problem.start, problem.goal, disks, label_centers=np.zeros((0, 2)))
     L, pieces = shortest_path(G)
@@ -184,7 +190,7 @@ def shortest_class(problem: Problem, disks: list[Disk] | None = None) -> PathCla
     return PathClass("", float(L), pieces, ())
 
 
-def resample(pieces: list[_Piece], n_steps: int) -> np.ndarray:
+def resample(pieces: list[Piece], n_steps: int) -> np.ndarray:
     """``n_steps + 1`` points equally spaced in arc length along the path."""
     lengths = np.array([p.length for p in pieces])
     total = float(lengths.sum())

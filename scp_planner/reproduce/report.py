@@ -8,12 +8,12 @@ from typing import Any
 
 import numpy as np
 
+from scp_planner.geometry.tangent import shortest_length
 from scp_planner.model.scenarios import PRESETS, SCENARIOS, scenario
 from scp_planner.reproduce import paper
 from scp_planner.reproduce.context import Context
 from scp_planner.reproduce.stages import ensure_analysis, versions
 from scp_planner.reproduce.tables import Table, table
-from scp_planner.verify.bounds import shortest_length
 from scp_planner.verify.result import Result, Status
 
 

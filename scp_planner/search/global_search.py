@@ -49,8 +49,10 @@ import numpy as np
 
 from scp_planner.geometry.guesses import shortest_path_guess, sine_guess, straight_guess
 from scp_planner.geometry.homotopy import guess_from_class, k_shortest_classes, obstacle_disks, trajectory_label
+from scp_planner.geometry.tangent import bound_disks
+from scp_planner.methods import local_solve, method_options
 from scp_planner.model.problem import Problem
-from scp_planner.verify.bounds import bound_disks, certificate_message, infeasibility_certificate, lower_bound
+from scp_planner.verify.bounds import certificate_message, infeasibility_certificate, lower_bound
 from scp_planner.verify.result import Result, Status
 
 #: the largest class cap a caller may ask for (each class costs a k-shortest-path extraction and up to two
@@ -74,9 +76,8 @@ def default_max_classes(n_obstacles: int) -> int:
 
 
 def _solve_one(problem: Problem, method: str, guess: np.ndarray, options: dict) -> Result:
-    from scp_planner.api import solve
 
-    return solve(problem, method=method, guess=guess, **options)
+    return local_solve(problem, method=method, guess=guess, **options)
 
 
 def _certificate_result(problem: Problem, method: str, cert: dict, elapsed: float) -> Result:
@@ -100,7 +101,6 @@ GLOBAL_OPTIONS = ("max_classes", "workers", "max_pops", "extra_guesses", "refine
 def _check_local_options(method: str, options: dict) -> None:
     """``ValueError`` naming an option that neither the search nor its local ``method`` takes (the message lists
     both, without ``guess``, which the search sets itself)."""
-    from scp_planner.api import method_options
 
     local = method_options(method) - {"guess"}
     unknown = sorted(set(options) - local)
@@ -421,14 +421,13 @@ def refine_point(problem: Problem, res: Result, method: str = "scp") -> Result:
     active-set Newton polish of :mod:`scp_planner.scp.polish`; the point is certified
     independently by :func:`~scp_planner.verify.finalize.finalize` (``converged`` only if it
     passes at feasibility 1e-9 and KKT 1e-8).  Returns ``res`` when that fails."""
-    from scp_planner.api import solve
     from scp_planner.nlp.program import NLP
     from scp_planner.scp.polish import polish
     from scp_planner.verify.finalize import finalize
     from scp_planner.verify.kkt import estimate_multipliers
 
     t0 = time.perf_counter()
-    r = solve(problem, method="slsqp", guess=res.trajectory, maxiter=500)
+    r = local_solve(problem, method="slsqp", guess=res.trajectory, maxiter=500)
     nlp = NLP(problem)
     z = problem.pack(r.trajectory)
     lam, mu = estimate_multipliers(nlp, z, active_tol=1e-7)
@@ -452,7 +451,6 @@ def _late_starts(problem: Problem, method: str, options: dict, locally_infeasibl
     ``locally_infeasible()`` says whether some candidate so far ended locally infeasible without a certificate
     (the SLSQP start, as in the plain chain, only follows such a claim -- whatever the best unconverged
     result, which is the one with the smallest violation)."""
-    from scp_planner.api import solve
     from scp_planner.model.problem import Collision
     from scp_planner.scp.loop import (
         RANDOM_STARTS,
@@ -473,7 +471,7 @@ def _late_starts(problem: Problem, method: str, options: dict, locally_infeasibl
     if problem.collision.mode == "continuous":
         relaxed = replace(problem, collision=Collision("sampled", SAMPLED_START_POINTS, problem.collision.margin))
         # with its own restart chain but no random starts, as in the plain solve's chain (those run below)
-        rel = solve(relaxed, method=method, **({**options, "random_starts": False} if method == "scp" else options))
+        rel = local_solve(relaxed, method=method, **({**options, "random_starts": False} if method == "scp" else options))
         if rel.status == Status.CONVERGED:
             yield row("sampled relaxation", rel.trajectory,
                       f"no class certified a point; from the solution of the sampled relaxation ({SAMPLED_START_POINTS} points)")

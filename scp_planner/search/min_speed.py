@@ -34,11 +34,12 @@ from scipy.optimize import minimize
 
 from scp_planner.geometry.guesses import sine_guess, straight_guess
 from scp_planner.geometry.homotopy import guess_from_class, k_shortest_classes, trajectory_label
+from scp_planner.geometry.tangent import Disk
 from scp_planner.model.problem import Problem
 from scp_planner.nlp.program import NLP
 from scp_planner.reference.blas import one_blas_thread
 from scp_planner.search.global_search import check_max_classes, default_max_classes
-from scp_planner.verify.bounds import Disk, min_speed_lower_bound, waypoint_speed_lower_bound
+from scp_planner.verify.bounds import min_speed_lower_bound, waypoint_speed_lower_bound
 
 
 def _epigraph_slsqp(nlp: NLP, P0: np.ndarray, *, ftol: float = 1e-14, maxiter: int = 1000) -> tuple[np.ndarray, float, bool]:
