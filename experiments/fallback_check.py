@@ -19,7 +19,7 @@ import numpy as np
 
 from scp_planner.lab.global_bench import random_scene
 from scp_planner.lab.scenes import make_scene
-from scp_planner.scp.loop import solve_scp
+from scp_planner.scp.restarts import solve_scp
 from scp_planner.verify.audit import audit
 
 

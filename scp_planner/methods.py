@@ -21,7 +21,7 @@ def method_function(method: str):
 
         return solve_slsqp
     if method == "scp":
-        from scp_planner.scp.loop import solve_scp
+        from scp_planner.scp.restarts import solve_scp
 
         return solve_scp
     raise ValueError(f"method: unknown {method!r} (choose from {', '.join(METHODS)})")

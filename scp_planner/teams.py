@@ -24,21 +24,25 @@ from scp_planner.geometry.guesses import guess_values, sine_guess, straight_gues
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.team import MultiNLP
 from scp_planner.reference.blas import one_blas_thread
-from scp_planner.reference.slsqp import _MODE4_NOTE, _MODE_STATUS
-from scp_planner.scp.loop import (
+from scp_planner.reference.slsqp import MODE4_NOTE, MODE_STATUS
+from scp_planner.scp.loop import SCPSettings, penalty_cap_ending
+from scp_planner.scp.restarts import (
     RANDOM_START_MAX_SIZE,
     RANDOM_START_MAX_STEPS,
     RANDOM_STARTS,
-    SCPSettings,
-    _rank,
-    _try_polish,
-    _worth_a_fallback,
     random_start_guess,
-    straight_line_certificate,
+    rank,
+    worth_a_restart,
 )
 from scp_planner.scp.subproblem import installed_solvers, solve_with_retries
 from scp_planner.scp.team_subproblem import MultiSubproblem
-from scp_planner.verify.bounds import certificate_message, length_certificate, mark_certified, waypoint_certificate
+from scp_planner.verify.bounds import (
+    certificate_message,
+    length_certificate,
+    mark_certified,
+    straight_line_certificate,
+    waypoint_certificate,
+)
 from scp_planner.verify.kkt import certify, estimate_multipliers
 from scp_planner.verify.result import Status
 from scp_planner.verify.team_result import MultiResult, finalize_multi
@@ -159,7 +163,7 @@ def solve_multi_scp(
 ) -> MultiResult:
     """Plan all robots together by sequential convex programming.
 
-    Parameters are those of :func:`scp_planner.scp.loop.solve_scp` (a conic ``solver`` is
+    Parameters are those of :func:`scp_planner.scp.restarts.solve_scp` (a conic ``solver`` is
     required); ``guess`` is resolved by :func:`multi_guess`.  ``converged`` means
     the independent check passed: max violation <= ``feas_tol`` over speed, keep-out
     and separation rows, and KKT residuals <= ``kkt_tol``.
@@ -181,7 +185,7 @@ def solve_multi_scp(
                     penalty_max=penalty_max, feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt)
     run = dict(solver=solver, solver_options=solver_options, verbose=verbose)
     res = _upgrade_multi(problem, _solve_multi_scp_once(problem, guess, S, **run))
-    if not (fallback and isinstance(guess, str) and guess in ("sine", "straight") and _worth_a_fallback(res)):
+    if not (fallback and isinstance(guess, str) and guess in ("sine", "straight") and worth_a_restart(res)):
         return res
     runs = [{"guess": guess, "status": res.status.value, "objective": res.objective, "iterations": res.iterations,
              "message": res.message}]
@@ -191,7 +195,7 @@ def solve_multi_scp(
     def restarts():
         """(name, guess) of each restart, in order; read lazily, so the random starts see the best result so far."""
         yield from ((g, g) for g in MULTI_RESTARTS if g != guess)
-        if _worth_a_fallback(best) and _multi_random_starts_affordable(problem, solver):
+        if worth_a_restart(best) and _multi_random_starts_affordable(problem, solver):
             # as for one robot (scp.RANDOM_STARTS): seeded perturbations of every robot's straight line (found by
             # the fourth adversarial sweep: 2 of 320 random scenes ended locally infeasible after the named
             # restarts, both feasible; these starts certify a point on one of them, random start 1)
@@ -207,7 +211,7 @@ def solve_multi_scp(
         build += float(nxt.info.get("model_build_time_s", 0.0))
         runs.append({"guess": name, "status": nxt.status.value, "objective": nxt.objective,
                      "iterations": nxt.iterations, "message": nxt.message})
-        if _rank(nxt) < _rank(best):
+        if rank(nxt) < rank(best):
             best, chosen = nxt, name
         if best.status == Status.CONVERGED:
             break
@@ -303,7 +307,7 @@ def _solve_multi_scp_once(problem: MultiProblem, guess: Any, S: SCPSettings, *, 
         # the single-robot polish step, on the stacked NLP (its own duplicate-row filter first)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # a singular KKT matrix is handled (and reported) by polish
-            return _try_polish(nlp, z, mu_sub, nlp.dedupe_active(z, act), S, merit, w, phi, scale, events)
+            return try_polish(nlp, z, mu_sub, nlp.dedupe_active(z, act), S, merit, w, phi, scale, events)
 
     for it in range(1, S.max_iterations + 1):
         sub.update(z, delta, w)
@@ -350,12 +354,12 @@ def _solve_multi_scp_once(problem: MultiProblem, guess: Any, S: SCPSettings, *, 
                 events.append(f"penalty raised to {w:.1e}")
                 delta = max(delta, 1e-3 * scale)
             elif stalled:
+                feasible = viol <= S.feas_tol
                 rec.update({"wall_time_s": time.perf_counter() - t0,
-                            "event": "; ".join(events + ["stalled with positive slack at the penalty cap"])})
+                            "event": "; ".join(events + ["stalled at the penalty cap with a feasible iterate" if feasible
+                                                         else "stalled with positive slack at the penalty cap"])})
                 history.append(rec)
-                status = Status.INFEASIBLE
-                message = (f"locally infeasible: SCP stalled at the penalty cap {w_max:.1e} with violation {viol:.3e} "
-                           f"(slack {slack:.3e}); a local certificate only")
+                status, message = penalty_cap_ending(nlp, z, viol, slack, w_max, S.feas_tol)
                 break
         done = None
         # polish may also start from a slightly infeasible iterate (continuous-mode linearizations
@@ -449,9 +453,9 @@ def solve_multi_slsqp(
     mode = int(res.status)
     # mode 4 ("inequality constraints incompatible") is the linearized subproblem at one iterate: a local
     # failure, not a proof (found by the fourth adversarial sweep: a feasible 3-robot scene was reported
-    # infeasible), as for one robot (slsqp._MODE_STATUS)
-    raw = _MODE_STATUS.get(mode, Status.SOLVER_ERROR)
-    note = _MODE4_NOTE if mode == 4 else ""
+    # infeasible), as for one robot (slsqp.MODE_STATUS)
+    raw = MODE_STATUS.get(mode, Status.SOLVER_ERROR)
+    note = MODE4_NOTE if mode == 4 else ""
     z = np.asarray(res.x, dtype=float)
     if not np.all(np.isfinite(z)):
         raw, z = Status.SOLVER_ERROR, z0
@@ -468,7 +472,7 @@ def solve_independent(problem: MultiProblem, *, method: str = "scp", guess: Any 
     only if the combined plan passes the full check -- separation included -- so a
     plan whose robots collide comes back ``not_converged`` with the violated row named.
     """
-    from scp_planner.api import solve
+    from scp_planner.methods import local_solve as solve
 
     t0 = time.perf_counter()
     nlp = MultiNLP(problem)
@@ -510,7 +514,7 @@ def solve_multi(problem: MultiProblem, method: str = "scp", **options: Any) -> M
     if method != "independent":
         allowed = set(inspect.signature(fn).parameters) - {"problem"}
     else:  # the options go to each robot's own SCP solve
-        from scp_planner.scp.loop import solve_scp
+        from scp_planner.scp.restarts import solve_scp
 
         allowed = (set(inspect.signature(solve_scp).parameters) - {"problem"}) | {"guess"}
     unknown = set(options) - allowed

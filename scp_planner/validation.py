@@ -119,9 +119,10 @@ def check_solver_options(solver: str, options: Any) -> None:
 
 
 def check_scp_options(problem: Any, options: dict) -> None:
-    """Validate the keyword options of :func:`scp_planner.scp.loop.solve_scp`."""
+    """Validate the keyword options of :func:`scp_planner.scp.restarts.solve_scp`."""
     from scp_planner.geometry.guesses import check_guess
     from scp_planner.scp.loop import SCPSettings
+    from scp_planner.scp.restarts import SETTINGS_KEYWORDS
 
     solver = check_solver(options.get("solver", "CLARABEL"))
     check_solver_options(solver, options.get("solver_options"))
@@ -139,6 +140,10 @@ def check_scp_options(problem: Any, options: dict) -> None:
         integer_in("polygon_sides", options["polygon_sides"], 3, 1000)
     s = options.get("settings")
     if s is not None:
+        both = sorted(set(options) & set(SETTINGS_KEYWORDS))
+        if both:  # keywords and settings= would otherwise have to be merged by a silent rule
+            raise ValueError(f"{both[0]}: given together with settings=; set "
+                             f"settings.{SETTINGS_KEYWORDS[both[0]][0]} instead (or drop settings=)")
         if not isinstance(s, SCPSettings):
             raise ValueError(f"settings: expected an SCPSettings, got {type(s).__name__}")
         SCPSettings(**{f: getattr(s, f) for f in s.__dataclass_fields__})  # re-validate edited fields

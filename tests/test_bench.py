@@ -53,7 +53,7 @@ def test_bench_guess_is_the_start_of_every_method(tmp_path):
         rows = {r["method"]: r for r in csv.DictReader(fh)}
     pb, _ = make_scene(25, 10)
     from scp_planner.reference.slsqp import solve_slsqp
-    from scp_planner.scp.loop import solve_scp
+    from scp_planner.scp.restarts import solve_scp
 
     ref = solve_scp(pb, guess="shortest")
     assert float(rows["scp-clarabel"]["objective"]) == pytest.approx(ref.objective, rel=1e-9)

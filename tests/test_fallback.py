@@ -4,11 +4,12 @@ import numpy as np
 import pytest
 
 from scp_planner import Problem, api
+from scp_planner.geometry.guesses import shortest_path_guess
 from scp_planner.lab.global_bench import random_scene
 from scp_planner.model.scenarios import scenario
 from scp_planner.nlp.program import NLP
 from scp_planner.reference.slsqp import solve_slsqp
-from scp_planner.scp.loop import shortest_path_guess, solve_scp
+from scp_planner.scp.restarts import solve_scp
 from scp_planner.verify.audit import audit, gradient_scale
 
 
@@ -178,7 +179,7 @@ def test_seeded_random_starts_after_every_other_start():
 
 
 def test_random_starts_only_for_named_guesses_small_problems_and_with_fallback():
-    from scp_planner.scp import loop as scp
+    from scp_planner.scp import restarts as scp
 
     p = Problem.from_dict(MOVING_T2)
     assert "random_starts" not in api.solve(p, fallback=False).info
@@ -201,16 +202,16 @@ def test_random_starts_only_for_named_guesses_small_problems_and_with_fallback()
 def test_random_starts_run_without_the_fallback_solvers(monkeypatch):
     # a last-ditch start whose subproblems Clarabel cannot solve is not worth SCS's rounds (measured: the baseline
     # translated by 1e9 took 60 s with them, 5.5 s without); the earlier starts keep the whole solver chain
-    from scp_planner.scp import loop as scp
+    from scp_planner.scp import restarts as scp
 
     calls = []
-    original = scp._solve_scp
+    original = scp.loop.run_scp
 
     def spy(problem, guess, settings, **kw):
         calls.append(kw.get("solver_fallbacks", True))
         return original(problem, guess, settings, **kw)
 
-    monkeypatch.setattr(scp, "_solve_scp", spy)
+    monkeypatch.setattr(scp.loop, "run_scp", spy)
     res = api.solve(Problem.from_dict(MOVING_T2))
     n_random = len(res.info["random_starts"]["tried"])
     assert n_random >= 1 and calls[-n_random:] == [False] * n_random
@@ -236,7 +237,7 @@ MOVING_SLSQP = {
 def test_slsqp_start_last_in_the_chain_and_in_the_global_search():
     from independent import assert_feasible_independently
 
-    from scp_planner.scp import loop as scp
+    from scp_planner.scp import restarts as scp
 
     p = Problem.from_dict(MOVING_SLSQP)
     ref = solve_slsqp(p)

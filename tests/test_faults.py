@@ -358,8 +358,9 @@ def test_a_huge_penalty_weight_is_retried_scaled_not_re_posed_for_scs():
     # it. From the shortest-path start the penalty reaches its cap (3.1e8) and Clarabel calls every subproblem
     # dual infeasible; each round then re-posed the model for SCS (~0.7 s a round, 9.4 s for the run; 54 s with
     # 251 disks). The same objective divided by the weight is well scaled: Clarabel solves it, no SCS.
+    from scp_planner.geometry.guesses import shortest_path_guess
     from scp_planner.model.problem import Problem
-    from scp_planner.scp.loop import shortest_path_guess, solve_scp
+    from scp_planner.scp.restarts import solve_scp
 
     pb = Problem.load(str(Path(__file__).parent / "data" / "hopwall_126.json"))
     res = solve_scp(pb, guess=shortest_path_guess(pb), fallback=False)

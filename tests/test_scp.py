@@ -158,7 +158,8 @@ def test_unknown_solver_and_option_are_value_errors():
 
 
 def test_verbose_prints_the_history_table_and_the_message(capsys):
-    from scp_planner.scp.loop import format_history, solve_scp
+    from scp_planner.scp.loop import format_history
+    from scp_planner.scp.restarts import solve_scp
 
     res = solve_scp(scenario("baseline", "tables2-5"), verbose=True)
     out = capsys.readouterr().out

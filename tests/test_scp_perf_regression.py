@@ -17,7 +17,7 @@ import pytest
 from scp_planner.model.scenarios import scenario
 from scp_planner.nlp.program import NLP
 from scp_planner.reference.slsqp import solve_slsqp
-from scp_planner.scp.loop import solve_scp
+from scp_planner.scp.restarts import solve_scp
 from scp_planner.scp.subproblem import ConvexSubproblem
 
 CASES = [(p, b) for p in ("table1", "paper-text", "tables2-5") for b in (0.01, 0.1, 1.0)]

@@ -8,8 +8,8 @@ from scp_planner import certify, scenario
 from scp_planner.lab.scenes import make_scene
 from scp_planner.nlp.program import NLP
 from scp_planner.scp.curvature import keepout_curvature
-from scp_planner.scp.loop import solve_scp
 from scp_planner.scp.polish import polish, solve_kkt
+from scp_planner.scp.restarts import solve_scp
 from scp_planner.scp.subproblem import ConvexSubproblem
 
 

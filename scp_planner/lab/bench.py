@@ -123,9 +123,9 @@ def _run_method(case: Case, timeout: float = float("inf")) -> dict:
 
 def _restart_note(info: dict, rounds: int) -> str:
     """Say when the returned run is a restart's: ``iter`` is that run's rounds, the times are every run's."""
-    from scp_planner.scp.loop import _RESTART_NOTES
+    from scp_planner.scp.restarts import RESTART_NOTES
 
-    ran = [k for k in _RESTART_NOTES if k in info]
+    ran = [k for k in RESTART_NOTES if k in info]
     if not ran:
         return ""
     total = f", {rounds} rounds in all runs" if "rounds_all_runs" in info else ""
@@ -247,11 +247,11 @@ def _run_method_on(pb, method: str, judged: bool = False, guess: str = "sine"):
     that a ``converged`` row always passes the common check; timings are unaffected."""
     ref_tols = {"feas_tol": CHECK_FEAS, "kkt_tol": CHECK_STAT} if judged else {}
     if method == "scp-clarabel":
-        from scp_planner.scp.loop import solve_scp
+        from scp_planner.scp.restarts import solve_scp
 
         return solve_scp(pb, solver="CLARABEL", guess=guess)
     if method == "scp-osqp":
-        from scp_planner.scp.loop import solve_scp
+        from scp_planner.scp.restarts import solve_scp
 
         return solve_scp(pb, solver="OSQP", guess=guess)
     if method == "slsqp":

@@ -32,7 +32,7 @@ from typing import Any
 
 import numpy as np
 
-from scp_planner.api import METHODS
+from scp_planner.methods import METHODS
 from scp_planner.model.problem import Problem
 from scp_planner.model.scenarios import DEFAULT_PRESET, PRESETS, SCENARIOS, scenario
 
@@ -175,7 +175,7 @@ def _result_columns(res: Any) -> dict[str, Any]:
 def _check_options(method: str, options: Mapping[str, Any]) -> dict[str, Any]:
     """Validate the options as :func:`scp_planner.solve` would (``global_search=True`` included: then the
     search's own options too); returns the local method's options (the ones its value checks apply to)."""
-    from scp_planner.api import method_options
+    from scp_planner.methods import method_options
 
     options = dict(options)
     gs = options.pop("global_search", False)

@@ -38,7 +38,7 @@ _COLLISION_KEYS = {"mode", "points_per_segment", "margin"}
 MAX_MAGNITUDE = 1e100
 
 
-def _number(value: Any, name: str, *, allow_inf: bool = False) -> float:
+def number_field(value: Any, name: str, *, allow_inf: bool = False) -> float:
     """Return ``value`` as a finite float of magnitude <= :data:`MAX_MAGNITUDE` or raise ``ValueError`` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f"{name}: expected a number, got {type(value).__name__} {_short(value)}")
@@ -53,12 +53,12 @@ def _number(value: Any, name: str, *, allow_inf: bool = False) -> float:
     return v
 
 
-def _point(value: Any, name: str) -> tuple[float, float]:
+def point_field(value: Any, name: str) -> tuple[float, float]:
     if isinstance(value, np.ndarray):
         value = value.tolist()
     if not isinstance(value, (list, tuple)) or len(value) != 2:
         raise ValueError(f"{name}: expected a pair [x, y], got {_short(value)}")
-    return (_number(value[0], f"{name}[0]"), _number(value[1], f"{name}[1]"))
+    return (number_field(value[0], f"{name}[0]"), number_field(value[1], f"{name}[1]"))
 
 
 def _integer(value: Any, name: str) -> int:
@@ -84,7 +84,7 @@ def _cut(text: str, limit: int = 120) -> str:
     return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
-def _key(k: Any) -> str:
+def key_text(k: Any) -> str:
     """A key as it appears in an error message (plain when it is a simple name)."""
     if isinstance(k, str) and k and len(k) <= 40 and all(ch.isalnum() or ch in "_-." for ch in k):
         return k
@@ -93,7 +93,7 @@ def _key(k: Any) -> str:
 
 def _first_unknown(keys: Any, allowed: set[str]) -> str | None:
     unknown = [k for k in keys if k not in allowed]
-    return _key(sorted(unknown, key=repr)[0]) if unknown else None
+    return key_text(sorted(unknown, key=repr)[0]) if unknown else None
 
 
 @dataclass(frozen=True)
@@ -115,9 +115,9 @@ class Obstacle:
     velocity: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "center", _point(self.center, "center"))
-        object.__setattr__(self, "velocity", _point(self.velocity, "velocity"))
-        r = _number(self.radius, "radius")
+        object.__setattr__(self, "center", point_field(self.center, "center"))
+        object.__setattr__(self, "velocity", point_field(self.velocity, "velocity"))
+        r = number_field(self.radius, "radius")
         if r <= 0:
             raise ValueError(f"radius: must be > 0, got {r}")
         object.__setattr__(self, "radius", r)
@@ -170,7 +170,7 @@ class Collision:
         if k < 0 or k > 1000:
             raise ValueError(f"collision.points_per_segment: must be in [0, 1000], got {k}")
         object.__setattr__(self, "points_per_segment", k)
-        m = _number(self.margin, "collision.margin")
+        m = number_field(self.margin, "collision.margin")
         if m < 0:
             raise ValueError(f"collision.margin: must be >= 0, got {m}")
         object.__setattr__(self, "margin", m)
@@ -202,19 +202,19 @@ class Problem:
     collision: Collision = field(default_factory=Collision)
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "start", _point(self.start, "start"))
-        object.__setattr__(self, "goal", _point(self.goal, "goal"))
+        object.__setattr__(self, "start", point_field(self.start, "start"))
+        object.__setattr__(self, "goal", point_field(self.goal, "goal"))
         T = _integer(self.steps, "steps")
         if T < 1:
             raise ValueError(f"steps: must be >= 1, got {T}")
         if T > MAX_STEPS:
             raise ValueError(f"steps: must be <= {MAX_STEPS}, got {_short(T)}")
         object.__setattr__(self, "steps", T)
-        b = _number(self.beta, "beta")
+        b = number_field(self.beta, "beta")
         if b < 0:
             raise ValueError(f"beta: must be >= 0, got {b}")
         object.__setattr__(self, "beta", b)
-        v = _number(self.v_max, "v_max")
+        v = number_field(self.v_max, "v_max")
         if v <= 0:
             raise ValueError(f"v_max: must be > 0, got {v}")
         object.__setattr__(self, "v_max", v)
@@ -223,14 +223,14 @@ class Problem:
         obs = []
         for i, o in enumerate(self.obstacles):
             if isinstance(o, dict):
-                o = _obstacle_from_dict(o, f"obstacles[{i}]")
+                o = obstacle_from_dict(o, f"obstacles[{i}]")
             if not isinstance(o, Obstacle):
                 raise ValueError(f"obstacles[{i}]: expected an obstacle, got {_short(o)}")
             obs.append(o)
         object.__setattr__(self, "obstacles", tuple(obs))
         col = self.collision
         if isinstance(col, dict):
-            col = _collision_from_dict(col)
+            col = collision_from_dict(col)
         if not isinstance(col, Collision):
             raise ValueError(f"collision: expected a collision model, got {_short(col)}")
         object.__setattr__(self, "collision", col)
@@ -318,8 +318,8 @@ class Problem:
         obstacles = d.get("obstacles", [])
         if not isinstance(obstacles, list):
             raise ValueError(f"obstacles: expected a list, got {type(obstacles).__name__}")
-        obs = tuple(_obstacle_from_dict(o, f"obstacles[{i}]") for i, o in enumerate(obstacles))
-        col = _collision_from_dict(d.get("collision", {}))
+        obs = tuple(obstacle_from_dict(o, f"obstacles[{i}]") for i, o in enumerate(obstacles))
+        col = collision_from_dict(d.get("collision", {}))
         return cls(
             start=d["start"],
             goal=d["goal"],
@@ -351,7 +351,7 @@ def reject_duplicate_keys(pairs: list[tuple[str, Any]]) -> dict:
     out: dict = {}
     for k, v in pairs:
         if k in out:
-            raise ValueError(f"{_key(k)}: duplicate key in a JSON object (given more than once)")
+            raise ValueError(f"{key_text(k)}: duplicate key in a JSON object (given more than once)")
         out[k] = v
     return out
 
@@ -413,7 +413,7 @@ def read_json_file(path: str | os.PathLike) -> str:
         raise ValueError(f"problem: {_short(str(path))} is not UTF-8 text") from None
 
 
-def _obstacle_from_dict(o: Any, name: str) -> Obstacle:
+def obstacle_from_dict(o: Any, name: str) -> Obstacle:
     if not isinstance(o, dict):
         raise ValueError(f"{name}: expected an object, got {type(o).__name__}")
     unknown = _first_unknown(o, _OBSTACLE_KEYS)
@@ -428,7 +428,7 @@ def _obstacle_from_dict(o: Any, name: str) -> Obstacle:
         raise ValueError(f"{name}.{exc}") from None
 
 
-def _collision_from_dict(c: Any) -> Collision:
+def collision_from_dict(c: Any) -> Collision:
     if isinstance(c, Collision):
         return c
     if not isinstance(c, dict):

@@ -30,12 +30,12 @@ from scp_planner.model.problem import (
     Collision,
     Obstacle,
     Problem,
-    _collision_from_dict,
-    _key,
-    _number,
-    _obstacle_from_dict,
-    _point,
+    collision_from_dict,
+    key_text,
+    number_field,
+    obstacle_from_dict,
     parse_json_text,
+    point_field,
     read_json_file,
 )
 
@@ -53,10 +53,10 @@ class Robot:
     v_max: float | None = None
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "start", _point(self.start, "start"))
-        object.__setattr__(self, "goal", _point(self.goal, "goal"))
+        object.__setattr__(self, "start", point_field(self.start, "start"))
+        object.__setattr__(self, "goal", point_field(self.goal, "goal"))
         if self.v_max is not None:
-            v = _number(self.v_max, "v_max")
+            v = number_field(self.v_max, "v_max")
             if v <= 0:
                 raise ValueError(f"v_max: must be > 0, got {v}")
             object.__setattr__(self, "v_max", v)
@@ -103,11 +103,11 @@ class MultiProblem:
                 raise ValueError(f"robots[{i}]: expected a robot, got {r!r}")
             rs.append(r)
         object.__setattr__(self, "robots", tuple(rs))
-        d = _number(self.separation, "separation")
+        d = number_field(self.separation, "separation")
         if d <= 0:
             raise ValueError(f"separation: must be > 0, got {d}")
         object.__setattr__(self, "separation", d)
-        v = _number(self.v_max, "v_max")
+        v = number_field(self.v_max, "v_max")
         if v <= 0:
             raise ValueError(f"v_max: must be > 0, got {v}")
         object.__setattr__(self, "v_max", v)
@@ -209,7 +209,7 @@ class MultiProblem:
             raise ValueError(f"problem: expected a JSON object, got {type(d).__name__}")
         unknown = set(d) - _MULTI_KEYS
         if unknown:
-            key = _key(sorted(unknown, key=repr)[0])  # one printable line, whatever the key holds
+            key = key_text(sorted(unknown, key=repr)[0])  # one printable line, whatever the key holds
             hint = " (a multi-robot problem gives robots[i].start instead)" if key in ("start", "goal") else ""
             raise ValueError(f"{key}: unknown key{hint} (allowed: {', '.join(sorted(_MULTI_KEYS))})")
         for key in ("robots", "steps", "separation"):
@@ -227,8 +227,8 @@ class MultiProblem:
             steps=d["steps"],
             beta=d.get("beta", 0.1),
             v_max=d.get("v_max", 3.0),
-            obstacles=tuple(_obstacle_from_dict(o, f"obstacles[{i}]") for i, o in enumerate(obstacles)),
-            collision=_collision_from_dict(d.get("collision", {})),
+            obstacles=tuple(obstacle_from_dict(o, f"obstacles[{i}]") for i, o in enumerate(obstacles)),
+            collision=collision_from_dict(d.get("collision", {})),
         )
 
     @classmethod
@@ -247,7 +247,7 @@ def _robot_from_dict(r: Any, name: str) -> Robot:
         raise ValueError(f"{name}: expected an object with start and goal, got {type(r).__name__}")
     unknown = set(r) - _ROBOT_KEYS
     if unknown:
-        raise ValueError(f"{name}.{_key(sorted(unknown, key=repr)[0])}: unknown key (allowed: {', '.join(sorted(_ROBOT_KEYS))})")
+        raise ValueError(f"{name}.{key_text(sorted(unknown, key=repr)[0])}: unknown key (allowed: {', '.join(sorted(_ROBOT_KEYS))})")
     for key in ("start", "goal"):
         if key not in r:
             raise ValueError(f"{name}.{key}: missing required key")

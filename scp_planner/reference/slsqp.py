@@ -17,14 +17,14 @@ from scp_planner.verify.finalize import finalize
 from scp_planner.verify.result import Result, Status
 
 # scipy SLSQP exit modes -> our statuses (anything else is a solver error)
-_MODE_STATUS = {
+MODE_STATUS = {
     0: Status.CONVERGED,  # provisional: still checked independently
     4: Status.NOT_CONVERGED,  # linearized constraints incompatible at an iterate: a local failure, not a proof
     8: Status.NOT_CONVERGED,  # positive directional derivative in line search
     9: Status.ITERATION_LIMIT,
 }
 #: the message suffix of mode 4
-_MODE4_NOTE = " (a local failure of the linearized subproblem, not a proof of infeasibility)"
+MODE4_NOTE = " (a local failure of the linearized subproblem, not a proof of infeasibility)"
 
 
 def solve_slsqp(
@@ -111,8 +111,8 @@ def solve_slsqp(
         mode = int(res.status)
     except (TypeError, ValueError, AttributeError):
         mode = -1
-    raw = _MODE_STATUS.get(mode, Status.SOLVER_ERROR)
-    note = _MODE4_NOTE if mode == 4 else ""
+    raw = MODE_STATUS.get(mode, Status.SOLVER_ERROR)
+    note = MODE4_NOTE if mode == 4 else ""
     try:
         z = np.asarray(res.x, dtype=float).reshape(z0.shape)
     except (TypeError, ValueError, AttributeError):

@@ -54,13 +54,12 @@ from typing import Any
 
 import numpy as np
 
-from scp_planner.geometry.guesses import initial_guess, shortest_path_guess
+from scp_planner.geometry.guesses import initial_guess
 from scp_planner.model.problem import Problem
 from scp_planner.nlp.program import NLP
 from scp_planner.scp.curvature import keepout_curvature
 from scp_planner.scp.polish import equality_multipliers, polish
 from scp_planner.scp.subproblem import (
-    QP_ONLY_SOLVERS,
     ConvexSubproblem,
     SubproblemSolution,
     installed_solvers,
@@ -69,8 +68,6 @@ from scp_planner.scp.subproblem import (
 from scp_planner.verify.bounds import (
     certificate_message,
     solver_certificate,
-    straight_line_certificate,
-    upgrade_with_waypoint_certificate,
 )
 from scp_planner.verify.finalize import finalize
 from scp_planner.verify.kkt import certify
@@ -163,351 +160,8 @@ def _fallback_chain(primary: str) -> list[str]:
     return chain
 
 
-def solve_scp(
-    problem: Problem,
-    *,
-    solver: str = "CLARABEL",
-    guess: Any = "sine",
-    max_iterations: int = 100,
-    trust_radius: float | None = None,
-    penalty: float = 1e2,
-    penalty_max: float = 1e6,
-    feas_tol: float = 1e-9,
-    kkt_tol: float = 1e-8,
-    polish_kkt: bool = True,
-    polygon_sides: int = 16,
-    second_order: bool = True,
-    solver_options: dict | None = None,
-    verbose: bool = False,
-    settings: SCPSettings | None = None,
-    store_iterates: bool = False,
-    fallback: bool = True,
-    random_starts: bool = True,
-) -> Result:
-    """Solve ``problem`` by sequential convex programming.
-
-    Parameters
-    ----------
-    problem : Problem
-    solver : str
-        CVXPY solver for the subproblems: ``'CLARABEL'`` (default, SOCP),
-        ``'OSQP'`` (QP form: speed cone -> inscribed ``polygon_sides``-gon, a
-        conservative approximation stated in ``result.info``), or any other
-        installed CVXPY solver.
-    guess : 'sine' | 'straight' | 'shortest' | array (T+1, 2)
-        Initial guess (default: the paper's sine wave; ``'shortest'``: the shortest
-        collision-free path, :func:`shortest_path_guess`).
-    max_iterations : int
-        Cap on SCP rounds; reaching it gives ``iteration_limit`` (never ``converged``).
-    trust_radius : float, optional
-        Initial box half-width (default ``max(|goal - start| / T, 1e-3)``).
-    penalty, penalty_max : float
-        Initial and largest l1 penalty weight, in units of the cost-gradient scale
-        ``max(1, ||grad J(z0)||_inf)`` (an exact penalty needs ``w`` above the largest multiplier).
-    feas_tol, kkt_tol : float
-        ``converged`` requires max violation <= ``feas_tol`` and KKT residuals <= ``kkt_tol``.
-    polish_kkt : bool
-        Try the active-set Newton polish (recommended: SCP alone converges linearly).
-    polygon_sides : int
-        Sides of the inscribed speed polygon for QP-only solvers.
-    second_order : bool
-        Add the keep-out rows' Lagrangian curvature (multipliers of the last accepted round),
-        convexified, to the subproblem: an SQP step that removes SCP's linear tail
-        (:mod:`scp_planner.scp.curvature`; Clarabel direct path, waypoint/sampled checks only).
-    solver_options : dict, optional
-        Extra options for the CVXPY solver.
-    verbose : bool
-        Print the per-iteration table and the final message after the solve.
-    settings : SCPSettings, optional
-        Full settings (the keyword arguments above override nothing when given).
-    store_iterates : bool
-        Put the iterate after each round, ``iterate`` (list of ``[x, y]``), into
-        its history record (for plots and animations).
-    fallback : bool
-        When the run from the guess ``'sine'`` or ``'straight'`` ends without a
-        certified point -- locally infeasible (not certified), not converged, or at the
-        iteration limit -- run once more from the shortest collision-free path's guess
-        (:func:`shortest_path_guess`) and return the better result; ``info['fallback']``
-        says what the first run ended with.  Each run has its own ``max_iterations``.
-        Measured on 160 seeded random scenes (``experiments/fallback_check.py``): the sine
-        guess ended uncertified on 37, the fallback converged on all 37 (median 18 ms).
-        A run still uncertified after that (and not started from the straight line) runs once
-        more from the straight line (``info['straight_start']``): the shortest path goes round
-        every static disk, which a short ``T v_max`` cannot afford where the checked points could
-        step over an overlap, and there is none among moving disks only.
-        In ``'continuous'`` mode a run still uncertified after that restarts once more from the
-        solution of the sampled relaxation (:data:`SAMPLED_START_POINTS` points per segment;
-        ``info['sampled_start']``).  Then, on small problems with Clarabel (:data:`RANDOM_START_MAX_SIZE`), up to
-        :data:`RANDOM_STARTS` seeded perturbations of the straight line (``info['random_starts']``;
-        the same guesses every run).  Last, a run still *locally infeasible* where SLSQP is cheap
-        (:data:`SLSQP_START_MAX_WORK`) runs SCP from the point of an SLSQP solve from the sine
-        (``info['slsqp_start']``).  Arrays given as ``guess`` are used as they are.
-    random_starts : bool
-        Allow the last-ditch starts at the end of the ``fallback`` chain: the seeded random starts and the
-        SLSQP start (default True).
-    """
-    if settings is None:
-        settings = SCPSettings(
-            max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty, penalty_max=penalty_max,
-            feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt, polygon_sides=polygon_sides,
-            second_order=second_order,
-        )
-    kwargs = dict(solver=solver, solver_options=solver_options, store_iterates=store_iterates)
-    res = _solve_with_restarts(problem, guess, settings, kwargs, fallback, random_starts=random_starts)
-    if verbose:
-        print(format_history(res.history))
-        print(res.message)
-    return res
-
-
-def _solve_with_restarts(problem: Problem, guess: Any, settings: SCPSettings, kwargs: dict, fallback: bool,
-                         random_starts: bool = True) -> Result:
-    """The run from ``guess`` and, with ``fallback``, the restart chain (see :func:`solve_scp`)."""
-    res = _solve_scp(problem, guess, settings, **kwargs)
-    # a run that did not converge: is some waypoint provably without a place?  (cheap next to the restarts it spares:
-    # 16 of 22 uncertified infeasible endings of 4000 soak scenes, all with moving obstacles, which the
-    # shortest-path certificate leaves out)
-    res = upgrade_with_waypoint_certificate(problem, res)
-    named = guess is None or (isinstance(guess, str) and guess != "shortest")  # 'shortest' is the fallback's own start
-    first_guess = "sine" if guess is None else guess
-    if fallback and named and _worth_a_fallback(res):
-        res = _with_fallback(problem, res, first_guess, settings, kwargs)
-    if fallback and named and first_guess != "straight" and _worth_a_fallback(res):
-        res = _with_straight_start(problem, res, settings, kwargs)
-    if fallback and named and problem.collision.mode == "continuous" and _worth_a_fallback(res):
-        res = _with_sampled_start(problem, res, settings, kwargs)
-    if (fallback and named and random_starts and _worth_a_fallback(res)
-            and random_starts_affordable(problem, kwargs.get("solver", "CLARABEL"))):
-        res = _with_random_starts(problem, res, settings, kwargs)
-    if (fallback and named and random_starts and res.status == Status.INFEASIBLE and _worth_a_fallback(res)
-            and slsqp_start_affordable(problem)):
-        # only a claim of local infeasibility is put to the other method: an iteration limit (often the caller's
-        # own cap) or an inaccurate stall stays what it is
-        res = _with_slsqp_start(problem, res, settings, kwargs)
-    return res
-
-
-def _with_fallback(problem: Problem, first: Result, first_guess: str, settings: SCPSettings, kwargs: dict) -> Result:
-    """Run again from :func:`shortest_path_guess`; the better of the two results, with ``info['fallback']``."""
-    t0 = time.perf_counter()
-    g = shortest_path_guess(problem)
-    if g is None:
-        return first
-    second = _solve_scp(problem, g, settings, **kwargs)
-    note = {"first_guess": first_guess, "first_status": first.status.value,
-            "first_message": first.message, "first_iterations": first.iterations,
-            "first_objective": first.objective, "guess": "shortest collision-free path",
-            "status": second.status.value, "time_s": time.perf_counter() - t0}
-    return _better_of(first, second, "fallback", note, (f"from the shortest-path guess: the {first_guess} guess "
-                                                        f"ended {first.status.value} after {first.iterations} rounds"))
-
-
-#: the notes of the restarts (in the order they run), carried to a later restart's result when it is returned
-_RESTART_NOTES = ("fallback", "straight_start", "sampled_start", "random_starts", "slsqp_start")
-
-
-#: per-run numbers in ``result.info`` that a returned result sums over every run of its restart chain
-RUN_SUM_KEYS = ("model_build_time_s", "solver_time_s", "cvxpy_wall_time_s", "subproblem_wall_time_s", "rounds_all_runs")
-
-
-def _count_runs(res: Result, runs) -> None:
-    """Add the time of ``runs`` (results not returned) to ``res``: ``solve_time`` and :data:`RUN_SUM_KEYS`
-    (measured: a T=400 OSQP benchmark case that converged through the fallback reported 5.3 s of solver time
-    in a 139 s solve -- only the returned run's)."""
-    for r in runs:
-        res.solve_time += r.solve_time
-        for k in RUN_SUM_KEYS:
-            if k in res.info and k in r.info:
-                res.info[k] = res.info[k] + r.info[k]
-
-
-def _better_of(first: Result, second: Result, key: str, note: dict, why: str, extra=()) -> Result:
-    """The better of an earlier result and a restart's (:func:`_rank`), with the restart's ``note`` under
-    ``info[key]``, the earlier restarts' notes kept, ``why`` appended to the message when the restart wins,
-    and the time of every run counted (``extra``: runs that produced neither result)."""
-    better = second if _rank(second) < _rank(first) else first
-    better.info[key] = note
-    if better is second:
-        better.message = f"{second.message} ({why})"
-        for k in _RESTART_NOTES:
-            if k in first.info and k not in better.info:
-                better.info[k] = first.info[k]
-    _count_runs(better, [first if better is second else second, *extra])
-    return better
-
-
-def _with_straight_start(problem: Problem, first: Result, settings: SCPSettings, kwargs: dict) -> Result:
-    """Still uncertified after the shortest-path fallback: run once more from the straight line; the
-    better of the two results, with ``info['straight_start']``.
-
-    The shortest collision-free path goes around every static disk, and without static disks there is
-    none (only moving ones): measured by an adversarial sweep, two overlapping disks whose overlap the
-    checked points can step over (T v_max too short for the way round) and three disks crossing the line
-    ended locally infeasible from the sine and from the shortest path, and converged from the straight line."""
-    from scp_planner.geometry.guesses import straight_guess
-
-    t0 = time.perf_counter()
-    second = _solve_scp(problem, straight_guess(problem), settings, **kwargs)
-    note = {"guess": "straight line", "first_status": first.status.value, "first_message": first.message,
-            "status": second.status.value, "time_s": time.perf_counter() - t0}
-    before = "the earlier starts" if "fallback" in first.info else "the first start"
-    return _better_of(first, second, "straight_start", note, f"from the straight line: {before} ended {first.status.value}")
-
-
-#: points per segment of the sampled relaxation whose solution restarts an uncertified continuous-mode run
-SAMPLED_START_POINTS = 8
-
-
-def _with_sampled_start(problem: Problem, first: Result, settings: SCPSettings, kwargs: dict) -> Result:
-    """Continuous mode, still uncertified after the fallback: solve the sampled relaxation (every segment checked
-    at :data:`SAMPLED_START_POINTS` points, the same disks and margin; a continuous-feasible path is feasible
-    there) and run the continuous problem once more from its solution; the better of the two results, with
-    ``info['sampled_start']``.
-
-    A continuous-mode row is the distance from a whole segment to a (moving) centre, a minimum over the
-    segment: where the closest fraction jumps, the round's linearization misjudges the violation, and the
-    trust region can shrink to nothing at a violated point (measured: soak scene 779, violation 0.17 after 100
-    rounds; from the sampled relaxation's solution it converges in 14)."""
-    from dataclasses import replace
-
-    from scp_planner.model.problem import Collision
-
-    t0 = time.perf_counter()
-    relaxed = replace(problem, collision=Collision("sampled", SAMPLED_START_POINTS, problem.collision.margin))
-    # its own restart chain, but no random starts: those run once, on the problem itself
-    start = _solve_with_restarts(relaxed, "sine", settings, kwargs, True, random_starts=False)
-    note = {"relaxation": f"sampled, {SAMPLED_START_POINTS} points per segment", "relaxation_status": start.status.value,
-            "first_status": first.status.value, "first_message": first.message}
-    if start.status != Status.CONVERGED:
-        first.info["sampled_start"] = dict(note, status="not run (the relaxation did not converge)",
-                                           time_s=time.perf_counter() - t0)
-        _count_runs(first, [start])
-        return first
-    second = _solve_scp(problem, start.trajectory, settings, **kwargs)
-    note.update(status=second.status.value, time_s=time.perf_counter() - t0)
-    before = "the earlier starts" if any(k in first.info for k in _RESTART_NOTES) else "the first run"
-    return _better_of(first, second, "sampled_start", note,
-                      f"from the solution of the sampled relaxation: {before} ended {first.status.value}",
-                      extra=[start])
-
-
-#: seeded random starts tried, in order, when every other start ended uncertified (the first that converges wins)
-RANDOM_STARTS = 4
-#: ... only on problems with at most this many steps x obstacles and at most RANDOM_START_MAX_STEPS steps, and
-#: only with Clarabel: each start is a whole SCP run (a review measured an uncertified T = 500 run 1.3 -> 5.0 s
-#: and a T = 40 OSQP run 15 -> 75 s before these limits)
-RANDOM_START_MAX_SIZE = 500
-RANDOM_START_MAX_STEPS = 50
-#: the random starts' waypoint perturbation, as a fraction of max(|goal - start|, largest radius)
-RANDOM_START_SPREAD = 0.25
-
-
-def random_starts_affordable(problem: Problem, solver: str = "CLARABEL") -> bool:
-    """Whether the random starts run for ``problem`` (see :data:`RANDOM_START_MAX_SIZE`)."""
-    return (2 <= problem.steps <= RANDOM_START_MAX_STEPS and str(solver).upper() == "CLARABEL"
-            and problem.steps * max(1, len(problem.obstacles)) <= RANDOM_START_MAX_SIZE)
-
-
-def random_start_guess(problem: Problem, seed: int) -> np.ndarray:
-    """The straight line with every interior waypoint moved by a normal perturbation of standard deviation
-    ``RANDOM_START_SPREAD * max(|goal - start|, largest radius)`` (seeded: the same guess every run)."""
-    from scp_planner.geometry.guesses import straight_guess
-
-    G = straight_guess(problem)
-    dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
-    spread = RANDOM_START_SPREAD * max([dist] + [o.radius for o in problem.obstacles])
-    G[1:-1] += np.random.default_rng(seed).normal(0.0, spread, G[1:-1].shape)
-    return G
-
-
-def _with_random_starts(problem: Problem, first: Result, settings: SCPSettings, kwargs: dict) -> Result:
-    """Still uncertified after every other start (a small problem, :data:`RANDOM_START_MAX_SIZE`): up to
-    :data:`RANDOM_STARTS` runs from seeded perturbations of the straight line (:func:`random_start_guess`),
-    stopping at the first that converges; the better result, with ``info['random_starts']``.
-
-    Measured (fourth adversarial sweep, moving disks, T <= 20): of 30 scenes SCP left uncertified, 3 were
-    feasible; the first four random starts found a certified point on all 3 (seeds 1, 0 and 3), and the 30
-    solves took 7.3 s instead of 4.1 s.  (The sampled relaxation's own solve gets no random starts, and the random
-    starts run without the fallback solvers.)"""
-    t0 = time.perf_counter()
-    tried, failed = [], []
-    for seed in range(RANDOM_STARTS):
-        # without the fallback solvers: a last-ditch start whose subproblems Clarabel cannot solve is not worth
-        # SCS's rounds (measured: the baseline translated by 1e9, 5.0 s for the chain, 14 s per random start)
-        res = _solve_scp(problem, random_start_guess(problem, seed), settings, **kwargs, solver_fallbacks=False)
-        tried.append({"seed": seed, "status": res.status.value, "iterations": res.iterations})
-        if res.status == Status.CONVERGED:
-            note = {"tried": tried, "first_status": first.status.value, "first_message": first.message,
-                    "status": res.status.value, "time_s": time.perf_counter() - t0}
-            before = "the earlier starts" if any(k in first.info for k in _RESTART_NOTES) else "the first run"
-            return _better_of(first, res, "random_starts", note,
-                              f"from seeded random start {seed}, a perturbed straight line: {before} ended {first.status.value}",
-                              extra=failed)
-        failed.append(res)
-    first.info["random_starts"] = {"tried": tried, "status": "none converged", "time_s": time.perf_counter() - t0}
-    _count_runs(first, failed)
-    return first
-
-
-#: the last start: SLSQP from the sine, then SCP from SLSQP's point -- only where SLSQP's dense work per iteration
-#: (rows x variables^2) is at most this (T = 50 with 10 obstacles and 4 sampled points: 2.6e7) and T <= 50
-SLSQP_START_MAX_WORK = 5e7
-SLSQP_START_MAX_STEPS = 50
-
-
-def slsqp_start_affordable(problem: Problem) -> bool:
-    """Whether the SLSQP start runs for ``problem`` (see :data:`SLSQP_START_MAX_WORK`)."""
-    T = problem.steps
-    rows = T + problem.keepout_rows_bound
-    return 2 <= T <= SLSQP_START_MAX_STEPS and rows * (2.0 * (T + 1)) ** 2 <= SLSQP_START_MAX_WORK
-
-
-def slsqp_start(problem: Problem) -> Result:
-    """SLSQP from the sine guess (the reference method), the source of the last start's guess."""
-    from scp_planner.reference.slsqp import solve_slsqp
-
-    return solve_slsqp(problem, guess="sine")
-
-
-def _with_slsqp_start(problem: Problem, first: Result, settings: SCPSettings, kwargs: dict) -> Result:
-    """Still locally infeasible (uncertified) after every other start (a small problem, :data:`SLSQP_START_MAX_WORK`):
-    SLSQP from the sine, then SCP from SLSQP's last point (whatever its status: SCP certifies or not on its
-    own); the better result, with ``info['slsqp_start']``.
-
-    Found by the sixth adversarial sweep: a scene with three moving disks (T = 12) that every SCP start --
-    sine, shortest path, straight line, four random starts, every homotopy class -- ended locally infeasible
-    or at the iteration limit, while SLSQP from the sine converged (J = 9.5324) and SCP from its point
-    certified the same J."""
-    t0 = time.perf_counter()
-    ref = slsqp_start(problem)
-    note = {"slsqp_status": ref.status.value, "slsqp_iterations": ref.iterations, "first_status": first.status.value,
-            "first_message": first.message}
-    if not np.all(np.isfinite(ref.trajectory)):
-        first.info["slsqp_start"] = dict(note, status="not run (SLSQP's point is not finite)", time_s=time.perf_counter() - t0)
-        _count_runs(first, [ref])
-        return first
-    second = _solve_scp(problem, ref.trajectory, settings, **kwargs, solver_fallbacks=False)
-    note.update(status=second.status.value, time_s=time.perf_counter() - t0)
-    before = "the earlier starts" if any(k in first.info for k in _RESTART_NOTES) else "the first run"
-    return _better_of(first, second, "slsqp_start", note,
-                      f"from SLSQP's point (SLSQP from the sine ended {ref.status.value}): {before} ended "
-                      f"{first.status.value}", extra=[ref])
-
-
-def _worth_a_fallback(res: Result) -> bool:
-    """An uncertified ending that another start might fix (a certificate of infeasibility is final)."""
-    if res.status in (Status.NOT_CONVERGED, Status.ITERATION_LIMIT):
-        return True
-    return res.status == Status.INFEASIBLE and "certificate" not in res.info
-
-
-def _rank(res: Result) -> tuple:
-    """Order results: converged first (lower objective first), then everything else as it was."""
-    return (0, res.objective) if res.status == Status.CONVERGED else (1, 0.0)
-
-
-def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: str, solver_options: dict | None,
-               store_iterates: bool, solver_fallbacks: bool = True) -> Result:
+def run_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: str, solver_options: dict | None,
+            store_iterates: bool, solver_fallbacks: bool = True) -> Result:
     """One SCP run from one guess (see :func:`solve_scp`); ``solver_fallbacks=False``: a subproblem the primary
     solver fails (after its retries) ends the run instead of going to the fallback solvers."""
     S = settings
@@ -657,19 +311,7 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
                 if store_iterates:
                     rec["iterate"] = problem.unpack(z).tolist()
                 history.append(rec)
-                if feasible:
-                    status = Status.NOT_CONVERGED
-                    # the endpoints too: at coordinates near 1e9 they come back 1-2 ulp (2.4e-7) off, above feas_tol
-                    # (found by the fourth adversarial sweep: the message said "max violation 0" only)
-                    ends = float(np.max(np.abs(nlp.eq(z))))
-                    off = f", endpoints off by {ends:.1e}" if ends > S.feas_tol else ""
-                    message = (f"not converged: stalled at the penalty cap {w_max:.1e} with a feasible iterate "
-                               f"(max inequality violation {viol:.1e}{off}) but subproblem slack {slack:.3e} "
-                               "(inaccurate subproblem solves)")
-                else:
-                    status = Status.INFEASIBLE
-                    message = (f"locally infeasible: SCP stalled at the penalty cap {w_max:.1e} with constraint "
-                               f"violation {viol:.3e} (slack {slack:.3e}); this is a local certificate only")
+                status, message = penalty_cap_ending(nlp, z, viol, slack, w_max, S.feas_tol)
                 break
         elif accepted and viol <= S.feas_tol and slack <= S.feas_tol and w >= w_max > w0:
             # feasible again with no slack while w sits at the cap: an exact penalty only needs w above the
@@ -696,7 +338,7 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
             key = tuple(act.tolist())
             if (key == prev_active or stalled) and key not in polished_sets:
                 polished_sets.add(key)
-                done = _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events)
+                done = try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events)
             tail = stalled or (accepted and actual <= TAIL_DECREASE * (1.0 + abs(phi)))
             if done is None and tail and TAIL_SIGNIFICANT:
                 # in the tail: the rows whose subproblem multiplier is significant (the tiny ones belong to
@@ -706,7 +348,7 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
                 k3 = tuple(sig.tolist())
                 if sig.size and k3 not in polished_sets:
                     polished_sets.add(k3)
-                    done = _try_polish(nlp, z, mu_sub, sig, S, merit, w, phi, scale, events, rounds=30,
+                    done = try_polish(nlp, z, mu_sub, sig, S, merit, w, phi, scale, events, rounds=30,
                                        budget=TAIL_NEWTON_BUDGET)
             if done is None and tail and (key == prev_active or stalled or not TAIL_NEEDS_REPEAT):
                 # second chance in the tail: geometric active sets (rows within tol of the boundary; the
@@ -717,7 +359,7 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
                     if act2.size == 0 or k2 in polished_sets:
                         continue
                     polished_sets.add(k2)
-                    done = _try_polish(nlp, z, mu_sub, act2, S, merit, w, phi, scale, events, rounds=30)
+                    done = try_polish(nlp, z, mu_sub, act2, S, merit, w, phi, scale, events, rounds=30)
                     break  # at most one new geometric set per round (each failed attempt costs Newton solves)
             prev_active = key
         if done is not None and as_is is not None and nlp.objective(done[0]) > nlp.objective(z) - 1e-12 * (1.0 + abs(nlp.objective(z))):
@@ -771,6 +413,22 @@ def _solve_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: s
     )
 
 
+
+def penalty_cap_ending(nlp: Any, z: np.ndarray, viol: float, slack: float, w_max: float,
+                       feas_tol: float) -> tuple[Status, str]:
+    """The status of a run stalled at the penalty cap with positive subproblem slack, for one robot or a team:
+    a feasible iterate is ``not_converged`` (inaccurate subproblem solves prove nothing), a violated one
+    ``infeasible`` -- a local certificate only."""
+    if viol > feas_tol:
+        return Status.INFEASIBLE, (f"locally infeasible: SCP stalled at the penalty cap {w_max:.1e} with constraint "
+                                   f"violation {viol:.3e} (slack {slack:.3e}); this is a local certificate only")
+    # the endpoints too: at coordinates near 1e9 they come back 1-2 ulp off, above feas_tol
+    ends = float(np.max(np.abs(nlp.eq(z))))
+    off = f", endpoints off by {ends:.1e}" if ends > feas_tol else ""
+    return Status.NOT_CONVERGED, (f"not converged: stalled at the penalty cap {w_max:.1e} with a feasible iterate "
+                                  f"(max inequality violation {viol:.1e}{off}) but subproblem slack {slack:.3e} "
+                                  "(inaccurate subproblem solves)")
+
 def _obstacle_free_radius(nlp: NLP, z: np.ndarray) -> float:
     """Largest box half-width around ``z`` in which no checked point can reach a keep-out disk.
 
@@ -803,7 +461,7 @@ def _no_worse(phi: float, phi_p: float, J: float, J_p: float) -> bool:
     return phi_p <= phi + 1e-9 * (1 + abs(phi)) or J_p < J - 1e-12 * (1 + abs(J))
 
 
-def _try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events, rounds=6, budget=None):
+def try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events, rounds=6, budget=None):
     """Active-set Newton from ``z``; returns (z, phi, lam, mu, report) when it yields a
     certified KKT point that is no worse than ``z`` (:func:`_no_worse`), else None (reason in ``events``)."""
     lam0 = equality_multipliers(nlp, z, mu_sub)
@@ -843,4 +501,4 @@ def format_history(history: list[dict]) -> str:
     return "\n".join(lines)
 
 
-__all__ = ["SCPSettings", "solve_scp", "shortest_path_guess", "format_history", "straight_line_certificate", "QP_ONLY_SOLVERS"]
+__all__ = ["SCPSettings", "run_scp", "format_history"]

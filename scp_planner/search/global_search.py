@@ -52,6 +52,7 @@ from scp_planner.geometry.homotopy import guess_from_class, k_shortest_classes, 
 from scp_planner.geometry.tangent import bound_disks
 from scp_planner.methods import local_solve, method_options
 from scp_planner.model.problem import Problem
+from scp_planner.scp.restarts import late_start_guesses
 from scp_planner.verify.bounds import certificate_message, infeasibility_certificate, lower_bound
 from scp_planner.verify.result import Result, Status
 
@@ -447,44 +448,17 @@ def refine_point(problem: Problem, res: Result, method: str = "scp") -> Result:
 
 
 def _late_starts(problem: Problem, method: str, options: dict, locally_infeasible=lambda: False):
-    """The plain solve's last restarts as search candidates (a generator: each is made only when needed);
-    ``locally_infeasible()`` says whether some candidate so far ended locally infeasible without a certificate
-    (the SLSQP start, as in the plain chain, only follows such a claim -- whatever the best unconverged
-    result, which is the one with the smallest violation)."""
-    from scp_planner.model.problem import Collision
-    from scp_planner.scp.loop import (
-        RANDOM_STARTS,
-        SAMPLED_START_POINTS,
-        random_start_guess,
-        random_starts_affordable,
-        slsqp_start,
-        slsqp_start_affordable,
-    )
+    """The plain solve's last restarts (:func:`scp_planner.scp.restarts.late_start_guesses`) as search candidates,
+    each made only when needed; ``locally_infeasible()`` says whether some candidate so far ended locally
+    infeasible without a certificate."""
 
-    if options.get("fallback", True) is False:  # solve() would run no restarts either
-        return
+    def solve_relaxed(relaxed: Problem) -> Result:
+        # with its own restart chain but no random starts, as in the plain solve's chain (those run after it)
+        return local_solve(relaxed, method=method, **({**options, "random_starts": False} if method == "scp" else options))
 
-    def row(source: str, P: np.ndarray, note: str) -> dict:
-        return {"source": source, "guess_label": trajectory_label(problem, P), "class_length": None,
-                "class_lower_bound": None, "bound_length": None, "guess": P, "note": note}
-
-    if problem.collision.mode == "continuous":
-        relaxed = replace(problem, collision=Collision("sampled", SAMPLED_START_POINTS, problem.collision.margin))
-        # with its own restart chain but no random starts, as in the plain solve's chain (those run below)
-        rel = local_solve(relaxed, method=method, **({**options, "random_starts": False} if method == "scp" else options))
-        if rel.status == Status.CONVERGED:
-            yield row("sampled relaxation", rel.trajectory,
-                      f"no class certified a point; from the solution of the sampled relaxation ({SAMPLED_START_POINTS} points)")
-    if options.get("random_starts", True) and random_starts_affordable(
-            problem, options.get("solver", "CLARABEL") if method == "scp" else "CLARABEL"):
-        for seed in range(RANDOM_STARTS):
-            yield row(f"random start {seed}", random_start_guess(problem, seed), "no class certified a point")
-    if (method == "scp" and options.get("random_starts", True) and locally_infeasible()
-            and slsqp_start_affordable(problem)):
-        ref = slsqp_start(problem)
-        if np.all(np.isfinite(ref.trajectory)):
-            yield row("SLSQP point", ref.trajectory,
-                      f"no class certified a point; from SLSQP's point (SLSQP from the sine ended {ref.status.value})")
+    for source, P, note in late_start_guesses(problem, method, options, solve_relaxed, locally_infeasible):
+        yield {"source": source, "guess_label": trajectory_label(problem, P), "class_length": None,
+               "class_lower_bound": None, "bound_length": None, "guess": P, "note": note}
 
 
 def _promising_unfinished(res: Result, best: Result | None) -> bool:

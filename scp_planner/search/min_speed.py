@@ -136,7 +136,7 @@ def min_speed(problem: Problem, *, max_classes: int | None = None, feas_tol: flo
         # no start reached a feasible point (moving disks are not in the class guesses): the SCP solver with its
         # restarts (shortest path, straight line) at a speed limit that does not bind finds one to start from
         # (measured: T = 2, two moving disks, continuous mode -- null from every start before, 8.70 now)
-        from scp_planner.scp.loop import solve_scp
+        from scp_planner.scp.restarts import solve_scp
 
         ts = time.perf_counter()
         dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))

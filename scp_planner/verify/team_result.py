@@ -9,9 +9,10 @@ from typing import Any
 import numpy as np
 
 from scp_planner.model.team import MultiProblem
-from scp_planner.verify.kkt import KKTReport, certify
+from scp_planner.verify.finalize import cross_check, judge
+from scp_planner.verify.kkt import KKTReport
 from scp_planner.verify.metrics import checked_points, compute_metrics
-from scp_planner.verify.result import Status, _jsonable, demoted_message, exit_code
+from scp_planner.verify.result import Status, _jsonable, exit_code
 
 
 def pair_distances(problem: MultiProblem, trajectories: np.ndarray) -> dict[str, Any]:
@@ -164,29 +165,39 @@ def finalize_multi(
     lam: np.ndarray | None = None,
     mu: np.ndarray | None = None,
 ) -> MultiResult:
-    """Independent check of ``z``; a claimed ``converged`` is demoted to ``not_converged``
-    unless max violation <= ``feas_tol`` and KKT residuals <= ``kkt_tol`` (same rule as
-    :func:`scp_planner.verify.finalize.finalize`)."""
-    est = certify(nlp, z)
-    own = certify(nlp, z, lam, mu) if lam is not None and mu is not None else None
-    kkt = own if own is not None else est
-    status = raw_status
-    if status == Status.CONVERGED:
-        best = min((r for r in (own, est) if r is not None), key=lambda r: r.max_residual)
-        if est.primal_feasibility > feas_tol:
-            status = Status.NOT_CONVERGED
-            worst = int(np.argmax(np.concatenate([np.abs(nlp.eq(z)), nlp.ineq(z)])))
-            labels = [f"endpoint[{i}]" for i in range(nlp.eq(z).size)] + nlp.constraint_labels()
-            message = demoted_message(message, f"max constraint violation {est.primal_feasibility:.3e} > {feas_tol:.1e} ({labels[worst]})")
-        elif not best.satisfied(kkt_tol, feas_tol):
-            status = Status.NOT_CONVERGED
-            message = demoted_message(message, (f"KKT residuals (stationarity {best.stationarity:.3e}, dual "
-                                                f"{best.dual_feasibility:.3e}, complementarity {best.complementarity:.3e}) exceed {kkt_tol:.1e}"))
-        else:
-            kkt = best
+    """The independent check of :func:`scp_planner.verify.finalize.judge` (the one rule for one robot or a team),
+    with each robot's speeds and clearances and the pairwise separation re-checked from the metrics."""
+    z = np.asarray(z, dtype=float)
     P = problem.unpack(z)
+    with np.errstate(all="ignore"):
+        metrics = multi_metrics(problem, P)
+        objective = float(nlp.objective(z))
+
+    def worst_row() -> str:
+        worst = int(np.argmax(np.concatenate([np.abs(nlp.eq(z)), nlp.ineq(z)])))
+        labels = [f"endpoint[{i}]" for i in range(nlp.eq(z).size)] + nlp.constraint_labels()
+        return f" ({labels[worst]})"
+
+    status, message, kkt, est = judge(nlp, z, raw_status, message, feas_tol=feas_tol, kkt_tol=kkt_tol, lam=lam, mu=mu,
+                                      cross=lambda: team_cross_check(problem, metrics, feas_tol), violated_row=worst_row)
     return MultiResult(
-        method=method, status=status, message=message, objective=float(nlp.objective(z)), trajectories=P,
-        metrics=multi_metrics(problem, P), kkt=kkt, kkt_estimate=est, iterations=iterations, solve_time=elapsed,
+        method=method, status=status, message=message, objective=objective, trajectories=P,
+        metrics=metrics, kkt=kkt, kkt_estimate=est, iterations=iterations, solve_time=elapsed,
         problem=problem, history=history, tolerances={"feasibility": feas_tol, "kkt": kkt_tol}, info=info,
     )
+
+
+def team_cross_check(problem: MultiProblem, metrics: dict, feas_tol: float) -> str | None:
+    """Each robot's :func:`~scp_planner.verify.finalize.cross_check` and the separation at the checked times,
+    from the metrics (code independent of the NLP); the reason the plan fails, or ``None``."""
+    for r, (p, m) in enumerate(zip(problem.robot_problems(), metrics["robots"])):
+        reason = cross_check(p, m, feas_tol)
+        if reason:
+            return f"robot {r}: {reason}"
+    d = metrics.get("min_pair_distance_checked")
+    if d is None:
+        return None
+    scale = 1.0 + max(abs(c) for rb in problem.robots for c in (*rb.start, *rb.goal))
+    if not np.isfinite(d) or d < problem.separation - (feas_tol + 1e-12 * scale):
+        return f"independent separation check: closest pair {d!r} < separation {problem.separation!r}"
+    return None

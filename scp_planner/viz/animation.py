@@ -13,7 +13,7 @@ from typing import Any
 import numpy as np
 
 from scp_planner.verify.history import iterates
-from scp_planner.viz.plotting import _dedupe_legend, plot_halfplanes, plot_obstacles
+from scp_planner.viz.plotting import dedupe_legend, plot_halfplanes, plot_obstacles
 
 
 def _limits(problem: Any, Ps: list[np.ndarray]) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -69,7 +69,7 @@ def draw_frame(result: Any, k: int, ax: Any, *, previous: np.ndarray | None = No
         + ("   [polished]" if "polish:" in event and "rejected" not in event else ""),
         fontsize=10,
     )
-    _dedupe_legend(ax)
+    dedupe_legend(ax)
     leg = ax.get_legend()
     if leg is not None:
         handles, labels = leg.legend_handles, [t.get_text() for t in leg.get_texts()]

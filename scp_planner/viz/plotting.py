@@ -111,7 +111,7 @@ def plot_trajectory(
     ax.grid(True, alpha=0.3)
     if title:
         ax.set_title(title)
-    _dedupe_legend(ax)
+    dedupe_legend(ax)
     return ax
 
 
@@ -209,7 +209,7 @@ def plot_tradeoff(
     ax.set_xlabel(x)
     ax.set_ylabel(y)
     ax.grid(True, which="both", alpha=0.3)
-    _dedupe_legend(ax)
+    dedupe_legend(ax)
     return ax
 
 
@@ -269,7 +269,7 @@ def legend(ax: Any, *, outside: bool = False, fontsize: float = 8) -> Any:
     return ax
 
 
-def _dedupe_legend(ax: Any) -> None:
+def dedupe_legend(ax: Any) -> None:
     legend(ax)
 
 
