@@ -405,7 +405,8 @@ def test_multi_scp_random_starts_after_the_named_restarts():
     import json as _json
 
     from scp_planner.model.team import MultiProblem
-    from scp_planner.teams import MULTI_RESTARTS, _multi_random_starts_affordable
+    from scp_planner.scp.team_loop import MULTI_RESTARTS
+    from scp_planner.scp.team_loop import team_random_starts_affordable as _multi_random_starts_affordable
     from scp_planner.teams import solve_multi as _solve
 
     mp = MultiProblem.from_dict(_json.loads(_STUCK_AFTER_NAMED))

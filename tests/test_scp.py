@@ -64,7 +64,7 @@ def test_a_rejected_short_step_shrinks_the_box_to_the_step():
     # step (at most x1000 below the box), not half the box -- one rejection instead of a run of them
     from scp_planner.lab.scenes import make_scene
     from scp_planner.nlp.program import NLP
-    from scp_planner.scp.loop import _obstacle_free_radius
+    from scp_planner.scp.loop import obstacle_free_radius as _obstacle_free_radius
 
     pb, _ = make_scene(6, 50, seed=0)
     nlp = NLP(pb)

@@ -24,17 +24,7 @@ active-set Newton polish on the exact KKT system is attempted; the result is
 ``converged`` only if the independent check passes (max violation <=
 ``feas_tol`` and KKT residuals <= ``kkt_tol``).
 
-History fields (one dict per round): ``iteration``, ``objective`` and
-``merit`` of the iterate after the round, ``merit_before``, ``max_violation``,
-``trust_radius`` (used in the round), ``ratio``, ``accepted``,
-``penalty_weight``, ``predicted`` and ``actual`` reduction, ``step_inf``,
-``subproblem_status``, ``solver``, ``subproblem_solve_time_s`` (solver's own),
-``subproblem_wall_time_s`` (data assembly + solver + unpacking), ``wall_time_s``
-(since start), ``event`` (polish / retry / fallback notes),
-``curvature_theta`` (scale of the keep-out curvature term in the round's model, None
-without one; see :mod:`scp_planner.scp.curvature`), ``keepout_rows_kept`` (keep-out rows handed to the solver after exact screening;
--1 on the ``problem.solve`` path) and ``subproblem_path`` (``"direct"``: compiled
-CVXPY data passed to Clarabel/OSQP; ``"cvxpy"``: ``problem.solve``).
+History: one :class:`~scp_planner.scp.round.Round` per round (every field documented there).
 
 ``result.info`` carries ``model_build_time_s`` (posing + compiling the CVXPY
 model once, or only binding this problem's numbers to a cached compile of the
@@ -59,6 +49,7 @@ from scp_planner.model.problem import Problem
 from scp_planner.nlp.program import NLP
 from scp_planner.scp.curvature import keepout_curvature
 from scp_planner.scp.polish import equality_multipliers, polish
+from scp_planner.scp.round import Round, format_history
 from scp_planner.scp.subproblem import (
     ConvexSubproblem,
     SubproblemSolution,
@@ -70,7 +61,7 @@ from scp_planner.verify.bounds import (
     solver_certificate,
 )
 from scp_planner.verify.finalize import finalize
-from scp_planner.verify.kkt import certify
+from scp_planner.verify.kkt import KKTReport, certify
 from scp_planner.verify.result import Result, Status
 
 #: the linear tail: a round whose merit decrease is below this (relative) tries the geometric polish
@@ -153,265 +144,353 @@ class _Merit:
         return self.nlp.objective(z) + w * (a + b)
 
 
-def _fallback_chain(primary: str) -> list[str]:
-    inst = set(installed_solvers())
-    soc_capable = [s for s in ("CLARABEL", "ECOS", "SCS") if s in inst]
-    chain = [s for s in soc_capable if s != primary]
-    return chain
+@dataclass
+class Step:
+    """The working values of one round between its named steps (its record is :attr:`rec`)."""
+
+    rec: Round
+    sol: SubproblemSolution
+    events: list[str]
+    delta_round: float
+    curv: Any = None
+    pred: float = 0.0
+    actual: float = 0.0
+    step_inf: float = 0.0
+    tiny: float = 0.0
+    ratio: float = 0.0
+    accepted: bool = False
+    slack: float = 0.0
+    stalled: bool = False
+    g: np.ndarray | None = None
+    viol: float = 0.0
+    as_is: Any = None  # (lam, mu, report) when the iterate already passes the KKT check with last round's duals
+
+
+class Run:
+    """The state of one SCP run and its named steps; :func:`iterate` strings them together.
+
+    Subclasses (the team run) override the steps where their model differs; each override says why.
+    """
+
+    polish_violation_scale = False  # a polish may start from violation <= max(feas_tol, 1e-6 [x scene scale])
+    lowers_penalty = True  # feasible again at the cap: lower w back to what the multipliers need
+
+    def __init__(self, nlp: Any, S: SCPSettings, sub: Any, merit: Any, z: np.ndarray, *, scale: float, delta: float,
+                 fallbacks: list[str], relaxed: dict, store_iterates: bool = False):
+        self.nlp, self.S, self.sub, self.merit, self.z = nlp, S, sub, merit, z
+        self.scale, self.delta, self.delta_max = scale, delta, 2.0 * scale + 10.0
+        self.fallbacks, self.relaxed, self.store_iterates = fallbacks, relaxed, store_iterates
+        self.gscale = max(1.0, float(np.max(np.abs(nlp.gradient(z)))))
+        self.w = self.w0 = S.penalty * self.gscale
+        self.w_max = S.penalty_max * self.gscale
+        self.phi = merit(z, self.w)
+        self.t0 = time.perf_counter()
+        self.history: list[dict] = []
+        self.prev_active: tuple | None = None
+        self.polished_sets: set[tuple] = set()
+        self.last_duals: tuple[np.ndarray, np.ndarray] | None = None  # (keep-out, speed) of the last accepted round
+        self.lam = self.mu = self.own_report = None
+        self.solve_time = self.wall_time = 0.0
+        self.plain_rounds = 0  # rounds to run without the curvature term (after a second-order model stalled)
+        self.use_curv = False
+
+    # ---- the round's model and its convex solve
+    def model(self) -> tuple[float, Any]:
+        """The round's box half-width and curvature term; the subproblem is updated with them."""
+        nlp, z = self.nlp, self.z
+        # every keep-out row is screened out of the obstacle-free box and holds exactly inside it, so the model
+        # equals the problem there; the radius itself keeps its own history
+        delta_round = max(self.delta, min(obstacle_free_radius(nlp, z), self.delta_max))
+        curv = (keepout_curvature(nlp, z, self.last_duals[0])
+                if self.use_curv and self.last_duals is not None and self.plain_rounds == 0 else None)
+        self.plain_rounds = max(0, self.plain_rounds - 1)
+        self.sub.update(z, delta_round, self.w, curvature=curv)
+        return delta_round, curv
+
+    def subsolve(self) -> tuple[SubproblemSolution, list[str]]:
+        # a penalty weight far above the cost scale can make Clarabel misjudge the subproblem as dual
+        # infeasible; the same objective divided by the weight is the same problem, well scaled
+        w, gs = self.w, self.gscale
+        return solve_with_retries(self.sub, self.relaxed, self.fallbacks, objective_scale=w / gs if w > gs else None)
+
+    def solve_round(self, it: int) -> Step:
+        delta_round, curv = self.model()
+        sol, events = self.subsolve()
+        self.solve_time += sol.solve_time
+        self.wall_time += sol.wall_time
+        rec = Round(iteration=it, merit_before=self.phi, trust_radius=delta_round, penalty_weight=self.w,
+                    subproblem_status=sol.status, solver=sol.solver, subproblem_solve_time_s=sol.solve_time,
+                    subproblem_wall_time_s=sol.wall_time, keepout_rows_kept=sol.rows_kept, subproblem_path=sol.path,
+                    curvature_theta=None if curv is None else curv.theta)
+        return Step(rec, sol, events, delta_round, curv)
+
+    # ---- the ratio test and the trust region
+    def shrink_base(self, st: Step) -> float:
+        # shrink from the step actually taken (the curvature term or the cost may hold it far inside the box),
+        # not when the predicted decrease is at noise level, and at most x1000 below the box per round
+        return min(self.delta, max(st.step_inf, 1e-3 * self.delta)) if st.pred > st.tiny else self.delta
+
+    def accept(self, st: Step) -> None:
+        self.last_duals = (st.sol.dual_obs, st.sol.dual_spd)
+
+    def ratio_test(self, st: Step) -> None:
+        S, sol, z, phi = self.S, st.sol, self.z, self.phi
+        phi_c = self.merit(sol.z, self.w)
+        st.pred, st.actual = phi - sol.model_value, phi - phi_c
+        st.step_inf = float(np.max(np.abs(sol.z - z)))
+        st.tiny = tiny = 1e-12 * (1.0 + abs(phi))
+        st.ratio = (1.0 if st.actual >= -tiny else -1.0) if st.pred <= tiny else st.actual / st.pred
+        st.accepted = st.ratio > S.eta0 or (st.pred <= tiny and st.actual >= -tiny)
+        st.slack = float(sol.s_obs.sum() + sol.s_spd.sum())
+        if st.accepted:
+            self.z, self.phi = sol.z, phi_c
+            self.accept(st)
+        if st.ratio < S.eta1:
+            self.delta = max(self.shrink_base(st) * S.shrink, S.trust_min * 0.5)
+        elif st.ratio > S.eta2 and st.step_inf >= 0.99 * self.delta:
+            self.delta = min(self.delta * S.grow, self.delta_max)
+        st.stalled = st.step_inf <= S.xtol * self.scale or st.pred <= 1e-12 * (1.0 + abs(self.phi))
+        if st.stalled and st.curv is not None:
+            # the curvature model uses last round's multipliers and holds a row that should leave the active
+            # set: "no predicted progress" is judged again by a plain round
+            st.stalled = False
+            self.plain_rounds = 1
+            st.events.append("second-order model predicts no progress; next round without it")
+        self.after_ratio_test(st)
+        st.g = self.nlp.ineq(self.z)
+        st.viol = float(np.max(st.g, initial=0.0))
+        rec = st.rec
+        rec.objective, rec.merit, rec.max_violation = self.nlp.objective(self.z), self.phi, st.viol
+        rec.ratio, rec.accepted, rec.predicted, rec.actual = st.ratio, bool(st.accepted), st.pred, st.actual
+        rec.step_inf = st.step_inf
+
+    def after_ratio_test(self, st: Step) -> None:
+        """A hook between the ratio test and the feasibility check (the team run uses it)."""
+
+    # ---- the penalty
+    def update_penalty(self, st: Step) -> tuple[Status, str] | None:
+        """Raise ``w`` while slack persists on an unlimited (or stalled) step; stalled at the cap, end the run."""
+        S = self.S
+        limited = st.step_inf >= 0.99 * st.delta_round
+        if (st.slack > S.feas_tol and (st.stalled or not limited)) or (st.stalled and st.viol > S.feas_tol):
+            if self.w < self.w_max:
+                self.w = min(self.w * 10.0, self.w_max)
+                self.phi = self.merit(self.z, self.w)
+                st.events.append(f"penalty raised to {self.w:.1e}")
+                self.delta = max(self.delta, 1e-3 * self.scale)
+            elif st.stalled:
+                feasible = st.viol <= S.feas_tol
+                st.events.append("stalled at the penalty cap with a feasible iterate" if feasible
+                                 else "stalled with positive slack at the penalty cap")
+                return penalty_cap_ending(self.nlp, self.z, st.viol, st.slack, self.w_max, S.feas_tol)
+        elif (self.lowers_penalty and st.accepted and st.viol <= S.feas_tol and st.slack <= S.feas_tol
+              and self.w >= self.w_max > self.w0):
+            self.lower_penalty(st)
+        return None
+
+    def lower_penalty(self, st: Step) -> None:
+        # an exact penalty only needs w above the multipliers; the cap (reached while the guess was infeasible)
+        # scales the subproblem's slack noise into the ratio test
+        sol = st.sol
+        need = 10.0 * float(max(np.max(sol.dual_obs, initial=0.0), np.max(sol.dual_spd, initial=0.0)))
+        w_new = max(self.w0, need)
+        if w_new < self.w:
+            self.w = w_new
+            self.phi = self.merit(self.z, self.w)
+            st.events.append(f"penalty lowered to {self.w:.1e} (feasible, multipliers <= {need / 10:.2e})")
+
+    # ---- the polish and the stop test
+    def polish(self, st: Step) -> tuple | None:
+        """A certified KKT point from an active-set Newton polish, ``(z, phi, lam, mu, report)``, or None."""
+        S, nlp, z = self.S, self.nlp, self.z
+        st.as_is = None
+        if st.stalled and st.viol <= S.feas_tol and st.slack <= S.feas_tol and self.last_duals is not None:
+            st.as_is = certified_as_is(nlp, z, self.last_duals, S)
+        exact = st.as_is is not None and st.as_is[2].stationarity <= 1e-12 * st.as_is[2].grad_scale
+        done = None
+        # the polish restores small violations (continuous mode), so it may start slightly outside
+        if (S.polish and not exact and (st.accepted or st.stalled) and self.last_duals is not None
+                and st.viol <= max(S.feas_tol, 1e-6)):
+            done = self.polish_attempts(st)
+        if (done is not None and st.as_is is not None
+                and nlp.objective(done[0]) > nlp.objective(z) - 1e-12 * (1.0 + abs(nlp.objective(z)))):
+            # the stalled point was already certified and the polish bought nothing (on a flat minimum Newton
+            # slides along the valley): keep the point as it is
+            st.events.append("polish gained nothing over the certified point; kept it")
+            done = None
+        return done
+
+    def try_polish(self, st: Step, mu_sub: np.ndarray, act: np.ndarray, **kw) -> tuple | None:
+        return try_polish(self.nlp, self.z, mu_sub, act, self.S, self.merit, self.w, self.phi, self.scale, st.events, **kw)
+
+    def polish_attempts(self, st: Step) -> tuple | None:
+        """The active sets tried: the repeated multiplier set, then in the tail the significant multipliers and
+        one new geometric set per round (rows within a tolerance of their boundary)."""
+        d_obs, d_spd = self.last_duals
+        mu_sub = np.concatenate([d_spd, d_obs])
+        g, scale, sets = st.g, self.scale, self.polished_sets
+        thr = 1e-9 * max(1.0, float(np.max(mu_sub, initial=0.0)))
+        act = np.flatnonzero((mu_sub > thr) & (g >= -1e-6 * scale))
+        key = tuple(act.tolist())
+        done = None
+        if (key == self.prev_active or st.stalled) and key not in sets:
+            sets.add(key)
+            done = self.try_polish(st, mu_sub, act)
+        tail = st.stalled or (st.accepted and st.actual <= TAIL_DECREASE * (1.0 + abs(self.phi)))
+        if done is None and tail and TAIL_SIGNIFICANT:
+            # the tiny multipliers belong to sampled points next to a binding one (and make the KKT singular)
+            top = float(np.max(mu_sub, initial=0.0))
+            sig = np.flatnonzero((mu_sub > TAIL_SIGNIFICANT * top) & (g >= -TAIL_NEAR * scale)) if top > 0 else act[:0]
+            k3 = tuple(sig.tolist())
+            if sig.size and k3 not in sets:
+                sets.add(k3)
+                done = self.try_polish(st, mu_sub, sig, rounds=30, budget=TAIL_NEWTON_BUDGET)
+        if done is None and tail and (key == self.prev_active or st.stalled or not TAIL_NEEDS_REPEAT):
+            for tol in TAIL_TOLS:
+                act2 = np.flatnonzero(g >= -tol * scale)
+                k2 = tuple(act2.tolist())
+                if act2.size == 0 or k2 in sets:
+                    continue
+                sets.add(k2)
+                done = self.try_polish(st, mu_sub, act2, rounds=30)
+                break  # at most one new geometric set per round (each failed attempt costs Newton solves)
+        self.prev_active = key
+        return done
+
+    def take(self, st: Step, done: tuple) -> KKTReport:
+        """Move to the polished point; its report."""
+        self.z, self.phi, self.lam, self.mu, rep = done
+        self.own_report = rep
+        st.rec.objective, st.rec.merit, st.rec.max_violation = self.nlp.objective(self.z), self.phi, rep.primal_feasibility
+        return rep
+
+    def vanished(self, st: Step) -> None:
+        """The step vanished at a feasible point: keep the multipliers that certify it as it is, if any."""
+        if st.as_is is not None:
+            self.lam, self.mu, self.own_report = st.as_is
+
+    def stop_test(self, st: Step) -> tuple[Status, str] | None:
+        S = self.S
+        if st.stalled and st.viol <= S.feas_tol and st.slack <= S.feas_tol:
+            self.vanished(st)  # no further progress possible: finalize judges the point as it is
+            return Status.CONVERGED, "converged: SCP step vanished"
+        if self.delta < S.trust_min:
+            return Status.NOT_CONVERGED, f"trust radius fell below {S.trust_min:.0e} without a certified KKT point"
+        return None
+
+    # ---- the history
+    def record(self, st: Step, *, ending: bool = False) -> None:
+        rec = st.rec
+        rec.wall_time_s = time.perf_counter() - self.t0
+        rec.event = "; ".join(st.events)
+        if self.store_iterates:
+            rec.iterate = self.nlp.problem.unpack(self.z).tolist()
+        self.history.append(rec.as_dict())
+
+    def fail(self, st: Step) -> None:
+        """Record a round whose subproblem failed (after every retry)."""
+        nlp, rec = self.nlp, st.rec
+        rec.objective, rec.merit = nlp.objective(self.z), self.phi
+        rec.max_violation = float(max(np.max(nlp.ineq(self.z), initial=0.0), 0.0))
+        self.record(st, ending=True)
+
+
+def converged_message(rep: KKTReport, S: SCPSettings) -> str:
+    return (f"converged: KKT point certified (stationarity {rep.stationarity:.1e} <= {S.kkt_tol:.0e} x gradient scale "
+            f"{rep.grad_scale:.3g}, max violation {rep.primal_feasibility:.1e} <= {S.feas_tol:.0e})")
+
+
+def iterate(run: Run) -> tuple[Status, str, int]:
+    """The SCP loop: model and convex solve, ratio test, penalty update, polish, stop test.
+
+    Returns the raw status, its message and the number of rounds; the caller's finalize judges the point.
+    """
+    S, it = run.S, 0
+    for it in range(1, S.max_iterations + 1):
+        st = run.solve_round(it)
+        if not st.sol.ok:
+            run.fail(st)
+            return Status.SOLVER_ERROR, f"subproblem failed in round {it}: {'; '.join(st.events)}", it
+        run.ratio_test(st)
+        ending = run.update_penalty(st)
+        if ending is not None:
+            run.record(st, ending=True)
+            return (*ending, it)
+        done = run.polish(st)
+        if done is not None:
+            rep = run.take(st, done)
+            run.record(st)
+            return Status.CONVERGED, converged_message(rep, S), it
+        run.record(st)
+        ending = run.stop_test(st)
+        if ending is not None:
+            return (*ending, it)
+    return Status.ITERATION_LIMIT, f"iteration limit ({S.max_iterations}) reached", it
 
 
 def run_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: str, solver_options: dict | None,
             store_iterates: bool, solver_fallbacks: bool = True) -> Result:
-    """One SCP run from one guess (see :func:`solve_scp`); ``solver_fallbacks=False``: a subproblem the primary
-    solver fails (after its retries) ends the run instead of going to the fallback solvers."""
-    S = settings
-    nlp = NLP(problem)
-    t0 = time.perf_counter()
-    base_info: dict[str, Any] = {"settings": asdict(S)}
-
-    # straight-line reach, shortest collision-free path reach T*v_max < L (issue 5), the fixed path of T = 1
+    """One SCP run from one guess; ``solver_fallbacks=False``: a subproblem the primary solver fails (after its
+    retries) ends the run instead of going to the fallback solvers."""
+    S, nlp, t0 = settings, NLP(problem), time.perf_counter()
+    info: dict[str, Any] = {"settings": asdict(S)}
+    # straight-line reach, shortest collision-free path reach T*v_max < L, the fixed path of T = 1
     cert = solver_certificate(problem)
     if cert is not None:
-        z = problem.pack(initial_guess(problem, guess))
-        base_info["certificate"] = cert
-        return finalize(
-            problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE, message=certificate_message(cert),
-            iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol,
-            kkt_tol=S.kkt_tol, info=base_info,
-        )
-
+        info["certificate"] = cert
+        return finalize(problem, nlp, problem.pack(initial_guess(problem, guess)), method="scp",
+                        raw_status=Status.INFEASIBLE, message=certificate_message(cert), iterations=0,
+                        elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol, kkt_tol=S.kkt_tol, info=info)
     sub = ConvexSubproblem(nlp, solver=solver, polygon_sides=S.polygon_sides, solver_options=solver_options)
-    base_info.update({
-        "solver": sub.solver,
-        "form": "QP (speed cone -> inscribed polygon)" if sub.qp_form else "SOCP (exact speed cones)",
-        "model_build_time_s": sub.build_time,
-        "model_cache_hit": sub.cache_hit,
-    })
-    if sub.qp_form:
-        base_info["approximation"] = (
-            f"speed limit ||d|| <= v_max replaced by an inscribed regular {S.polygon_sides}-gon "
-            f"(conservative: steps are <= v_max; up to {1 - np.cos(np.pi / S.polygon_sides):.2%} of v_max lost)"
-        )
-    merit = _Merit(nlp, sub.qp_form, S.polygon_sides)
-    fallbacks = _fallback_chain(sub.solver) if not sub.qp_form else [s for s in ("CLARABEL",) if s in installed_solvers() and s != sub.solver]
-    if not solver_fallbacks:
-        fallbacks = []
-
+    info.update(subproblem_info(sub, S))
     z = problem.pack(initial_guess(problem, guess))
     dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
-    scale = max(dist, 1.0)
-    delta = S.trust_radius if S.trust_radius is not None else max(dist / problem.steps, 1e-3)
-    delta_max = 2.0 * scale + 10.0
-    gscale = max(1.0, float(np.max(np.abs(nlp.gradient(z)))))
-    w = w0 = S.penalty * gscale
-    w_max = S.penalty_max * gscale
-    history: list[dict] = []
-    prev_active: tuple | None = None
-    polished_sets: set[tuple] = set()
-    last_duals: tuple[np.ndarray, np.ndarray] | None = None
-    status, message = Status.ITERATION_LIMIT, f"iteration limit ({S.max_iterations}) reached"
-    lam_out = mu_out = None
-    own_report = None  # the certificate of (z, lam_out, mu_out) when one was computed here
-    cvx_solve_time = cvx_wall_time = 0.0
-    it = 0
-
-    relaxed = {"CLARABEL": {"max_iter": 1000, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8},
-               "OSQP": {"max_iter": max(50000, int((solver_options or {}).get("max_iter", 0) or 0)),
-                        "eps_abs": 1e-6, "eps_rel": 1e-6}}.get(sub.solver, {})
-
-    def subsolve() -> tuple[SubproblemSolution, list[str]]:
-        # a penalty weight far above the cost scale (measured: 3e8 on a T = 4 wall of 500 small disks)
-        # can make Clarabel misjudge the subproblem as dual infeasible; the same objective divided by the
-        # weight is the same problem, well scaled -- and far cheaper than re-posing it for SCS each round
-        return solve_with_retries(sub, relaxed, fallbacks, objective_scale=w / gscale if w > gscale else None)
-
-    phi = merit(z, w)
-    # not in continuous mode: there the closest point moves with z and the fixed-point curvature
-    # misleads the model (measured: iteration limit on a moving-obstacle scene that plain SCP solves in 5)
-    plain_rounds = 0  # rounds to run without the curvature term (after a second-order model stalled)
-    use_curv = S.second_order and sub.supports_curvature and nlp.checks.size > 0 and not nlp.checks.continuous
-    for it in range(1, S.max_iterations + 1):
-        # every keep-out row is screened out of a box this wide and holds exactly inside it, so the
-        # round's model equals the problem there: such a step is exact whatever the trust radius.  The
-        # radius itself keeps its own history (a wide box keeps many rows through screening later on).
-        delta_round = max(delta, min(_obstacle_free_radius(nlp, z), delta_max))
-        curv = (keepout_curvature(nlp, z, last_duals[0])
-                if use_curv and last_duals is not None and plain_rounds == 0 else None)
-        plain_rounds = max(0, plain_rounds - 1)
-        sub.update(z, delta_round, w, curvature=curv)
-        sol, events = subsolve()
-        cvx_solve_time += sol.solve_time
-        cvx_wall_time += sol.wall_time
-        rec: dict[str, Any] = {
-            "iteration": it, "merit_before": phi, "trust_radius": delta_round, "penalty_weight": w,
-            "subproblem_status": sol.status, "solver": sol.solver,
-            "subproblem_solve_time_s": sol.solve_time, "subproblem_wall_time_s": sol.wall_time,
-            "keepout_rows_kept": sol.rows_kept, "subproblem_path": sol.path,
-            "curvature_theta": None if curv is None else curv.theta,
-        }
-        if not sol.ok:
-            rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": float(max(np.max(nlp.ineq(z), initial=0.0), 0.0)),
-                        "ratio": None, "accepted": False, "predicted": None, "actual": None, "step_inf": 0.0,
-                        "wall_time_s": time.perf_counter() - t0, "event": "; ".join(events)})
-            if store_iterates:
-                rec["iterate"] = problem.unpack(z).tolist()
-            history.append(rec)
-            status, message = Status.SOLVER_ERROR, f"subproblem failed in round {it}: {'; '.join(events)}"
-            break
-        zc = sol.z
-        phi_c = merit(zc, w)
-        pred = phi - sol.model_value
-        actual = phi - phi_c
-        step_inf = float(np.max(np.abs(zc - z)))
-        tiny = 1e-12 * (1.0 + abs(phi))
-        if pred <= tiny:
-            ratio = 1.0 if actual >= -tiny else -1.0
-        else:
-            ratio = actual / pred
-        accepted = ratio > S.eta0 or (pred <= tiny and actual >= -tiny)
-        slack = float(sol.s_obs.sum() + sol.s_spd.sum())
-        if accepted:
-            z, phi = zc, phi_c
-            last_duals = (sol.dual_obs, sol.dual_spd)
-        if ratio < S.eta1:
-            # shrink from the step actually taken: a step far inside the box (the curvature term or the
-            # cost held it short) would otherwise need several rejected rounds before the box binds.  Not
-            # when the predicted decrease is at noise level (the ratio then says nothing about the step)
-            # and at most x1000 below the box per round.
-            base = min(delta, max(step_inf, 1e-3 * delta)) if pred > tiny else delta
-            delta = max(base * S.shrink, S.trust_min * 0.5)
-        elif ratio > S.eta2 and step_inf >= 0.99 * delta:
-            delta = min(delta * S.grow, delta_max)
-        stalled = step_inf <= S.xtol * scale or pred <= 1e-12 * (1.0 + abs(phi))
-        if stalled and curv is not None:
-            # the curvature model uses last round's multipliers; a row that should leave the active set is
-            # held by its normal term, so "no predicted progress" is not trusted: judge with a plain round
-            stalled = False
-            plain_rounds = 1
-            events.append("second-order model predicts no progress; next round without it")
-        g = nlp.ineq(z)
-        viol = float(np.max(g, initial=0.0))
-        rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": viol, "ratio": ratio,
-                    "accepted": bool(accepted), "predicted": pred, "actual": actual, "step_inf": step_inf})
-        # ---- penalty update: stalled with slack -> raise w, or declare local infeasibility
-        limited = step_inf >= 0.99 * delta_round
-        if (slack > S.feas_tol and (stalled or not limited)) or (stalled and viol > S.feas_tol):
-            if w < w_max:
-                w = min(w * 10.0, w_max)
-                phi = merit(z, w)
-                events.append(f"penalty raised to {w:.1e}")
-                delta = max(delta, 1e-3 * scale)
-            elif stalled:
-                # a feasible iterate whose subproblem keeps a slack (solver inaccuracy) is no infeasibility
-                # certificate of any kind; a violated one is a local certificate only
-                feasible = viol <= S.feas_tol
-                rec["wall_time_s"] = time.perf_counter() - t0
-                rec["event"] = "; ".join(events + ["stalled at the penalty cap with a feasible iterate" if feasible
-                                                   else "stalled with positive slack at the penalty cap"])
-                if store_iterates:
-                    rec["iterate"] = problem.unpack(z).tolist()
-                history.append(rec)
-                status, message = penalty_cap_ending(nlp, z, viol, slack, w_max, S.feas_tol)
-                break
-        elif accepted and viol <= S.feas_tol and slack <= S.feas_tol and w >= w_max > w0:
-            # feasible again with no slack while w sits at the cap: an exact penalty only needs w above the
-            # multipliers, and the cap (reached while the guess was infeasible) scales the subproblem's
-            # slack noise into the ratio test (measured: stalls at T=1000).  Lower it back to that need.
-            need = 10.0 * float(max(np.max(sol.dual_obs, initial=0.0), np.max(sol.dual_spd, initial=0.0)))
-            w_new = max(w0, need)
-            if w_new < w:
-                w = w_new
-                phi = merit(z, w)
-                events.append(f"penalty lowered to {w:.1e} (feasible, multipliers <= {need / 10:.2e})")
-        # ---- polish attempt: active set repeated, or stalled feasibly
-        done = None
-        as_is = None
-        if stalled and viol <= S.feas_tol and slack <= S.feas_tol and last_duals is not None:
-            as_is = _certified_as_is(nlp, z, last_duals, S)
-        exact = as_is is not None and as_is[2].stationarity <= 1e-12 * as_is[2].grad_scale  # nothing to polish
-        if S.polish and not exact and (accepted or stalled) and last_duals is not None and viol <= max(S.feas_tol, 1e-6):  # polish restores small violations (continuous mode)
-            d_obs, d_spd = last_duals
-            mu_sub = np.concatenate([d_spd, d_obs])
-            thr = 1e-9 * max(1.0, float(np.max(mu_sub, initial=0.0)))
-            near = g >= -1e-6 * scale
-            act = np.flatnonzero((mu_sub > thr) & near)
-            key = tuple(act.tolist())
-            if (key == prev_active or stalled) and key not in polished_sets:
-                polished_sets.add(key)
-                done = try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events)
-            tail = stalled or (accepted and actual <= TAIL_DECREASE * (1.0 + abs(phi)))
-            if done is None and tail and TAIL_SIGNIFICANT:
-                # in the tail: the rows whose subproblem multiplier is significant (the tiny ones belong to
-                # sampled points next to a binding one, and five rows on one segment make the KKT singular)
-                top = float(np.max(mu_sub, initial=0.0))
-                sig = np.flatnonzero((mu_sub > TAIL_SIGNIFICANT * top) & (g >= -TAIL_NEAR * scale)) if top > 0 else act[:0]
-                k3 = tuple(sig.tolist())
-                if sig.size and k3 not in polished_sets:
-                    polished_sets.add(k3)
-                    done = try_polish(nlp, z, mu_sub, sig, S, merit, w, phi, scale, events, rounds=30,
-                                       budget=TAIL_NEWTON_BUDGET)
-            if done is None and tail and (key == prev_active or stalled or not TAIL_NEEDS_REPEAT):
-                # second chance in the tail: geometric active sets (rows within tol of the boundary; the
-                # SCP iterates approach it from inside, and sampled rows switch one by one)
-                for tol in TAIL_TOLS:
-                    act2 = np.flatnonzero(g >= -tol * scale)
-                    k2 = tuple(act2.tolist())
-                    if act2.size == 0 or k2 in polished_sets:
-                        continue
-                    polished_sets.add(k2)
-                    done = try_polish(nlp, z, mu_sub, act2, S, merit, w, phi, scale, events, rounds=30)
-                    break  # at most one new geometric set per round (each failed attempt costs Newton solves)
-            prev_active = key
-        if done is not None and as_is is not None and nlp.objective(done[0]) > nlp.objective(z) - 1e-12 * (1.0 + abs(nlp.objective(z))):
-            # the stalled point was already certified and the polish bought nothing (on a flat minimum,
-            # e.g. table1's, Newton slides along the valley): keep the point as it is
-            events.append("polish gained nothing over the certified point; kept it")
-            done = None
-        if done is not None:
-            z, phi, lam_out, mu_out, rep = done
-            own_report = rep
-            rec.update({"objective": nlp.objective(z), "merit": phi, "max_violation": rep.primal_feasibility})
-            status, message = Status.CONVERGED, (
-                f"converged: KKT point certified (stationarity {rep.stationarity:.1e} <= {S.kkt_tol:.0e} x gradient scale {rep.grad_scale:.3g}, "
-                f"max violation {rep.primal_feasibility:.1e} <= {S.feas_tol:.0e})")
-        rec["wall_time_s"] = time.perf_counter() - t0
-        rec["event"] = "; ".join(events)
-        if store_iterates:
-            rec["iterate"] = problem.unpack(z).tolist()
-        history.append(rec)
-        if done is not None:
-            break
-        if stalled and viol <= S.feas_tol and slack <= S.feas_tol:
-            # no further progress possible: judge the point as it is (finalize checks it)
-            if as_is is not None:
-                lam_out, mu_out, own_report = as_is
-            status = Status.CONVERGED
-            message = "converged: SCP step vanished"
-            break
-        if delta < S.trust_min:
-            status, message = Status.NOT_CONVERGED, f"trust radius fell below {S.trust_min:.0e} without a certified KKT point"
-            break
-
-    elapsed = time.perf_counter() - t0
-    info = dict(base_info)
+    run = Run(nlp, S, sub, _Merit(nlp, sub.qp_form, S.polygon_sides), z, scale=max(dist, 1.0),
+              delta=S.trust_radius if S.trust_radius is not None else max(dist / problem.steps, 1e-3),
+              fallbacks=fallback_solvers(sub) if solver_fallbacks else [],
+              relaxed=relaxed_options(sub.solver, solver_options), store_iterates=store_iterates)
+    run.t0 = t0
+    # not in continuous mode: there the closest point moves with z and the fixed-point curvature misleads the model
+    run.use_curv = S.second_order and sub.supports_curvature and nlp.checks.size > 0 and not nlp.checks.continuous
+    status, message, it = iterate(run)
     info.update({
-        "cvxpy_wall_time_s": cvx_wall_time,
-        "subproblem_wall_time_s": cvx_wall_time,
-        "solver_time_s": cvx_solve_time,
+        "cvxpy_wall_time_s": run.wall_time, "subproblem_wall_time_s": run.wall_time, "solver_time_s": run.solve_time,
         "rounds_all_runs": it,  # with restarts: the rounds of every run (``iterations`` is the returned run's)
         "subproblem_path": "direct" if sub.layout is not None and sub.solver in ("CLARABEL", "OSQP") else "cvxpy",
-        "second_order": bool(use_curv),  # the keep-out curvature term was available to the rounds
-        "final_trust_radius": delta,
-        "final_penalty_weight": w,
+        "second_order": bool(run.use_curv),  # the keep-out curvature term was available to the rounds
+        "final_trust_radius": run.delta, "final_penalty_weight": run.w,
     })
     if status == Status.ITERATION_LIMIT:
-        lam_out = mu_out = own_report = None
-    return finalize(
-        problem, nlp, z, method="scp", raw_status=status, message=message, iterations=it if history else 0,
-        elapsed=elapsed, history=history, feas_tol=S.feas_tol, kkt_tol=S.kkt_tol, info=info,
-        lam=lam_out, mu=mu_out, own_report=own_report,
-    )
+        run.lam = run.mu = run.own_report = None
+    return finalize(problem, nlp, run.z, method="scp", raw_status=status, message=message,
+                    iterations=it if run.history else 0, elapsed=time.perf_counter() - t0, history=run.history,
+                    feas_tol=S.feas_tol, kkt_tol=S.kkt_tol, info=info, lam=run.lam, mu=run.mu, own_report=run.own_report)
 
+
+def subproblem_info(sub: ConvexSubproblem, S: SCPSettings) -> dict:
+    """What ``result.info`` says of the subproblem: solver, form, build time, cache hit, approximation."""
+    info = {"solver": sub.solver, "form": "QP (speed cone -> inscribed polygon)" if sub.qp_form else "SOCP (exact speed cones)",
+            "model_build_time_s": sub.build_time, "model_cache_hit": sub.cache_hit}
+    if sub.qp_form:
+        info["approximation"] = (
+            f"speed limit ||d|| <= v_max replaced by an inscribed regular {S.polygon_sides}-gon "
+            f"(conservative: steps are <= v_max; up to {1 - np.cos(np.pi / S.polygon_sides):.2%} of v_max lost)")
+    return info
+
+
+def fallback_solvers(sub: ConvexSubproblem) -> list[str]:
+    """The solvers tried, in order, when the primary fails a round after its retries."""
+    inst = installed_solvers()
+    if sub.qp_form:
+        return [s for s in ("CLARABEL",) if s in inst and s != sub.solver]
+    return [s for s in ("CLARABEL", "ECOS", "SCS") if s in set(inst) and s != sub.solver]
+
+
+def relaxed_options(solver: str, solver_options: dict | None) -> dict:
+    """The primary solver's relaxed settings for a round's second try."""
+    return {"CLARABEL": {"max_iter": 1000, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8},
+            "OSQP": {"max_iter": max(50000, int((solver_options or {}).get("max_iter", 0) or 0)),
+                     "eps_abs": 1e-6, "eps_rel": 1e-6}}.get(solver, {})
 
 
 def penalty_cap_ending(nlp: Any, z: np.ndarray, viol: float, slack: float, w_max: float,
@@ -429,7 +508,7 @@ def penalty_cap_ending(nlp: Any, z: np.ndarray, viol: float, slack: float, w_max
                                   f"(max inequality violation {viol:.1e}{off}) but subproblem slack {slack:.3e} "
                                   "(inaccurate subproblem solves)")
 
-def _obstacle_free_radius(nlp: NLP, z: np.ndarray) -> float:
+def obstacle_free_radius(nlp: NLP, z: np.ndarray) -> float:
     """Largest box half-width around ``z`` in which no checked point can reach a keep-out disk.
 
     Each checked point moves at most ``sqrt(2) * Delta`` within the box, so with the smallest
@@ -443,7 +522,7 @@ def _obstacle_free_radius(nlp: NLP, z: np.ndarray) -> float:
     return max(0.0, clear / np.sqrt(2.0) * (1.0 - 1e-6))
 
 
-def _certified_as_is(nlp, z, last_duals, S):
+def certified_as_is(nlp, z, last_duals, S):
     """(lam, mu, report) when ``z`` with the last accepted round's duals already passes the KKT check, else None."""
     d_obs, d_spd = last_duals
     mu_e = np.concatenate([d_spd, d_obs])
@@ -487,18 +566,6 @@ def try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events, rounds=6, b
     return out.z, phi_p, out.lam, out.mu, rep
 
 
-def format_history(history: list[dict]) -> str:
-    """The per-iteration table printed by ``--verbose``."""
-    head = f"{'it':>3} {'objective':>14} {'merit':>14} {'viol':>9} {'radius':>9} {'ratio':>8} {'acc':>3} {'weight':>8} {'sub':>8} {'t_sub ms':>8}  event"
-    lines = [head, "-" * len(head)]
-    for r in history:
-        ratio = "-" if r.get("ratio") is None else f"{r['ratio']:.3f}"
-        lines.append(
-            f"{r['iteration']:>3} {r['objective']:>14.10g} {r['merit']:>14.10g} {r['max_violation']:>9.2e} "
-            f"{r['trust_radius']:>9.2e} {ratio:>8} {'y' if r.get('accepted') else 'n':>3} {r['penalty_weight']:>8.1e} "
-            f"{str(r['subproblem_status'])[:8]:>8} {1e3 * r['subproblem_wall_time_s']:>8.2f}  {r.get('event', '')}"
-        )
-    return "\n".join(lines)
 
 
-__all__ = ["SCPSettings", "run_scp", "format_history"]
+__all__ = ["SCPSettings", "Round", "Run", "iterate", "run_scp", "format_history"]

@@ -127,13 +127,13 @@ class MultiSubproblem:
         st = float(getattr(stats, "solve_time", None) or 0.0) if stats is not None else 0.0
         ok = status in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) and self.z.value is not None
         if not ok:
-            return SubproblemSolution(False, str(status), None, None, None, np.nan, None, None, st, wall, name)
+            return SubproblemSolution(False, str(status), None, None, None, np.nan, None, None, st, wall, name, path="cvxpy")
         z = np.asarray(self.z.value, dtype=float)
         s_spd = np.maximum(self.s_spd.value, 0.0)
         s_geo = np.maximum(self.s_geo.value, 0.0) if self.s_geo is not None else np.zeros(0)
         model = self.nlp.objective(z) + self.weight.value * (float(s_spd.sum()) + float(s_geo.sum()))
         if not (np.all(np.isfinite(z)) and np.isfinite(model)):
-            return SubproblemSolution(False, "nonfinite", None, None, None, np.nan, None, None, st, wall, name)
+            return SubproblemSolution(False, "nonfinite", None, None, None, np.nan, None, None, st, wall, name, path="cvxpy")
         d_geo = (np.maximum(np.asarray(self.geo_con.dual_value, dtype=float), 0.0)
                  if self.geo_con is not None else np.zeros(0))
         dv = self.speed_con.dual_value
@@ -142,4 +142,4 @@ class MultiSubproblem:
         else:
             t_dual = np.asarray(dv[0] if isinstance(dv, (list, tuple)) else dv, dtype=float).ravel()
             d_spd = np.maximum(t_dual[: self.nlp.n_speed], 0.0)
-        return SubproblemSolution(True, str(status), z, s_geo, s_spd, model, d_geo, d_spd, st, wall, name)
+        return SubproblemSolution(True, str(status), z, s_geo, s_spd, model, d_geo, d_spd, st, wall, name, path="cvxpy")

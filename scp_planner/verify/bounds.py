@@ -34,6 +34,9 @@ import numpy as np
 
 from scp_planner.geometry.tangent import bound_disks, detour_length, shortest_length
 from scp_planner.model.problem import Problem
+from scp_planner.model.team import MultiProblem
+from scp_planner.nlp.program import NLP
+from scp_planner.verify.result import Status
 
 
 def lower_bound(problem: Problem) -> dict:
@@ -169,7 +172,6 @@ def fixed_path_certificate(problem: Problem) -> dict | None:
     below ``feas_tol`` is still an infeasible problem, exactly."""
     if problem.steps != 1 or not problem.obstacles:
         return None
-    from scp_planner.nlp.program import NLP
 
     nlp = NLP(problem)
     z = problem.pack(np.array([problem.start, problem.goal], dtype=float))
@@ -348,7 +350,6 @@ def upgrade_with_waypoint_certificate(problem: Problem, result):
     """``result`` certified infeasible by :func:`waypoint_certificate` when it did not converge and carries no
     certificate yet (its status, message and trajectory as they were otherwise).  The local ending is kept in
     ``info['local_ending']``."""
-    from scp_planner.verify.result import Status
 
     if result.status == Status.CONVERGED or "certificate" in result.info:
         return result
@@ -361,7 +362,6 @@ def upgrade_with_waypoint_certificate(problem: Problem, result):
 def mark_certified(result, cert: dict, message: str):
     """``result`` (a single- or multi-robot result that did not converge) turned ``infeasible`` by ``cert``, its
     message ``message`` plus the ending of the run; that ending is kept in ``info['local_ending']``."""
-    from scp_planner.verify.result import Status
 
     result.info["local_ending"] = {"status": result.status.value, "message": result.message}
     result.info["certificate"] = cert
@@ -411,8 +411,61 @@ def infeasibility_certificate(problem: Problem) -> dict | None:
     return cert
 
 
+
+# ---------------------------------------------------------------- teams
+def robot_message(r: int, cert: dict) -> str:
+    """A single-robot certificate's message, said of robot ``r`` alone."""
+    return certificate_message(cert).replace("infeasible (certified): ", f"infeasible (certified): robot {r} alone: ", 1)
+
+
+def upgrade_team_with_waypoint_certificate(problem: MultiProblem, res):
+    """``res`` certified infeasible when it did not converge and some robot alone has a waypoint with no admissible
+    position (:func:`scp_planner.verify.bounds.waypoint_certificate`: a relaxation of the scene), else ``res``."""
+    if res.status == Status.CONVERGED or "certificate" in res.info:
+        return res
+    for r, p in enumerate(problem.robot_problems()):
+        cert = waypoint_certificate(p)
+        if cert is not None:
+            return mark_certified(res, dict(cert, robot=r), robot_message(r, cert))
+    return res
+
+
+def team_certificate(problem: MultiProblem, nlp) -> tuple[dict, str] | None:
+    """A proof of infeasibility checked before iterating, with its message, or None: some robot's
+    ``T v_max < |goal - start|``, or, with ``T = 1`` (every path is the fixed segment from start to goal),
+    a violated keep-out or separation row of those fixed segments."""
+    for r, p in enumerate(problem.robot_problems()):
+        cert = straight_line_certificate(p)
+        if cert is not None:
+            return dict(cert, robot=r), (f"infeasible (certified): robot {r} needs v_max >= {cert['v_max_needed']:.6g} "
+                                         f"to reach its goal in {p.steps} steps")
+    # each robot alone among the obstacles is a relaxation (the separation rows dropped): its shortest-path
+    # certificate proves the scene infeasible too
+    for r, p in enumerate(problem.robot_problems()):
+        cert = length_certificate(p) if problem.steps != 1 else None
+        if cert is not None:
+            return dict(cert, robot=r), robot_message(r, cert)
+    if problem.steps != 1:
+        return None
+    z = problem.pack(np.array([[rb.start, rb.goal] for rb in problem.robots], dtype=float))
+    g = nlp.ineq(z)[nlp.n_speed:]  # the speed rows are the straight-line certificate's (with its slack)
+    if g.size == 0:
+        return None
+    k = int(np.argmax(g))
+    scale = max(fixed_path_scale(p) for p in problem.robot_problems())
+    if not g[k] > 1e-10 * scale:
+        return None
+    kind = "keep-out" if k < nlp.n_keepout else "separation"
+    cert = {"kind": "fixed path", "statement": ("with T = 1 every robot's path is the fixed segment from its start to "
+                                                 "its goal, and these segments violate a constraint"),
+            "row_kind": kind, "max_violation": float(g[k]), "steps": 1}
+    return cert, (f"infeasible (certified): with T = 1 every path is the fixed segment from start to goal, and a "
+                  f"{kind} row of those segments is violated by {float(g[k]):.6g}")
+
+
 __all__ = [
     "lower_bound", "min_speed_lower_bound", "length_certificate", "infeasibility_certificate",
     "fixed_path_certificate", "fixed_path_scale", "solver_certificate", "certificate_message",
     "straight_line_certificate", "waypoint_certificate", "upgrade_with_waypoint_certificate", "waypoint_speed_lower_bound", "mark_certified",
+    "team_certificate", "upgrade_team_with_waypoint_certificate", "robot_message",
 ]

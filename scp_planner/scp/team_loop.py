@@ -1,0 +1,307 @@
+"""SCP for a team: the one loop of :mod:`scp_planner.scp.loop` on the stacked model of several robots.
+
+:class:`TeamRun` is :class:`~scp_planner.scp.loop.Run` on the stacked program (:mod:`scp_planner.nlp.team`,
+:mod:`scp_planner.scp.team_subproblem`); it overrides only the steps where the team model still differs
+(no obstacle-free box or curvature term, its own polish active sets), each said where it is overridden.
+"""
+
+from __future__ import annotations
+
+import time
+import warnings
+from dataclasses import asdict
+from typing import Any
+
+import numpy as np
+
+from scp_planner.geometry.guesses import guess_values, sine_guess, straight_guess
+from scp_planner.model.team import MultiProblem
+from scp_planner.nlp.team import MultiNLP
+from scp_planner.scp.loop import Run, SCPSettings, Step, iterate
+from scp_planner.scp.restarts import (
+    RANDOM_START_MAX_SIZE,
+    RANDOM_START_MAX_STEPS,
+    RANDOM_STARTS,
+    random_start_guess,
+    rank,
+    solve_scp,
+    worth_a_restart,
+)
+from scp_planner.scp.subproblem import installed_solvers, solve_with_retries
+from scp_planner.scp.team_subproblem import MultiSubproblem
+from scp_planner.verify.bounds import team_certificate, upgrade_team_with_waypoint_certificate
+from scp_planner.verify.kkt import certify, estimate_multipliers
+from scp_planner.verify.result import Status
+from scp_planner.verify.team_result import MultiResult, finalize_multi
+
+MULTI_GUESSES = ("sine", "straight", "independent")
+
+
+def independent_plan(problem: MultiProblem) -> np.ndarray:
+    """Each robot solved alone (SCP from the paper's guess, obstacles only, separation ignored): ``(R, T+1, 2)``."""
+    return np.array([solve_scp(p, guess=sine_guess(p, 3.0)).trajectory for p in problem.robot_problems()])
+
+
+def multi_guess(problem: MultiProblem, guess: Any = "sine") -> np.ndarray:
+    """Initial trajectories ``(R, T+1, 2)``.
+
+    ``'sine'``: the paper's sine guess for every robot with the sign of the
+    amplitude alternating (robot 0: +3 m, robot 1: -3 m, ...), so robots that swap
+    ends do not start on the same curve; ``'straight'``: straight lines;
+    ``'independent'``: each robot solved alone (SCP, obstacles only, separation
+    ignored); or an array of shape ``(R, T+1, 2)`` (endpoints are reset).
+    """
+    probs = problem.robot_problems()
+    if isinstance(guess, str):
+        if guess == "sine":
+            return np.array([sine_guess(p, 3.0 * (-1) ** r) for r, p in enumerate(probs)])
+        if guess == "straight":
+            return np.array([straight_guess(p) for p in probs])
+        if guess == "independent":
+            return independent_plan(problem)
+        raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(MULTI_GUESSES)} or pass an array)")
+    P = guess_values(guess, (problem.n_robots, problem.n_waypoints, 2), "an (R, T+1, 2) array")
+    for r, p in enumerate(probs):
+        P[r, 0], P[r, -1] = p.start, p.goal
+    return P
+
+
+
+class TeamMerit:
+    """``J(z) + w * (sum max(0, ||d|| - v) + sum max(0, g_geo))``."""
+
+    def __init__(self, nlp: MultiNLP):
+        self.nlp = nlp
+
+    def violation(self, z: np.ndarray) -> float:
+        nlp = self.nlp
+        Z = z.reshape(nlp.R, 2, nlp.N)
+        d = np.diff(Z, axis=2)
+        spd = np.maximum(0.0, np.hypot(d[:, 0], d[:, 1]).ravel() - nlp.v_rows)
+        _, _, g = nlp.geometric_rows(z)
+        return float(spd.sum() + np.maximum(g, 0.0).sum())
+
+    def __call__(self, z: np.ndarray, w: float) -> float:
+        return self.nlp.objective(z) + w * self.violation(z)
+
+
+
+def solve_multi_scp(
+    problem: MultiProblem,
+    *,
+    solver: str = "CLARABEL",
+    guess: Any = "sine",
+    max_iterations: int = 100,
+    trust_radius: float | None = None,
+    penalty: float = 1e2,
+    penalty_max: float = 1e6,
+    feas_tol: float = 1e-9,
+    kkt_tol: float = 1e-8,
+    polish_kkt: bool = True,
+    solver_options: dict | None = None,
+    verbose: bool = False,
+    fallback: bool = True,
+) -> MultiResult:
+    """Plan all robots together by sequential convex programming.
+
+    Parameters are those of :func:`scp_planner.scp.restarts.solve_scp` (a conic ``solver`` is
+    required); ``guess`` is resolved by :func:`multi_guess`.  ``converged`` means
+    the independent check passed: max violation <= ``feas_tol`` over speed, keep-out
+    and separation rows, and KKT residuals <= ``kkt_tol``.
+
+    ``fallback``: when the run from a named guess (``'sine'``, ``'straight'``) ends without a certified
+    point (locally infeasible, not converged, iteration limit), run once more from
+    :data:`MULTI_RESTARTS` -- each robot's own plan (``'independent'``, which goes round the obstacles),
+    then the straight lines -- until one is certified, and return the best result
+    (``info['fallback']`` lists the runs; each run's time is counted).  Measured by an adversarial sweep:
+    7 of 109 and 2 of 136 random scenes ended uncertified from the sine while SLSQP or the independent
+    plan found a feasible point; with the restarts a fresh 139-scene seed leaves 1.  Still uncertified after
+    those, a small problem (:func:`team_random_starts_affordable`) tries up to ``scp.RANDOM_STARTS`` seeded
+    perturbations of the straight lines (``'random start k'`` in the runs).
+    """
+    if not isinstance(fallback, (bool, np.bool_)):
+        raise ValueError(f"fallback: expected True or False, got {fallback!r}")
+    S = SCPSettings(max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty,
+                    penalty_max=penalty_max, feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt)
+    run = dict(solver=solver, solver_options=solver_options, verbose=verbose)
+    res = upgrade_team_with_waypoint_certificate(problem, run_team_scp(problem, guess, S, **run))
+    if not (fallback and isinstance(guess, str) and guess in ("sine", "straight") and worth_a_restart(res)):
+        return res
+    runs = [{"guess": guess, "status": res.status.value, "objective": res.objective, "iterations": res.iterations,
+             "message": res.message}]
+    best, chosen, total = res, guess, res.solve_time
+    build = float(res.info.get("model_build_time_s", 0.0))
+
+    def restarts():
+        """(name, guess) of each restart, in order; read lazily, so the random starts see the best result so far."""
+        yield from ((g, g) for g in MULTI_RESTARTS if g != guess)
+        if worth_a_restart(best) and team_random_starts_affordable(problem, solver):
+            # as for one robot (scp.RANDOM_STARTS): seeded perturbations of every robot's straight line (found by
+            # the fourth adversarial sweep: 2 of 320 random scenes ended locally infeasible after the named
+            # restarts, both feasible; these starts certify a point on one of them, random start 1)
+            probs = problem.robot_problems()
+            for seed in range(RANDOM_STARTS):
+                yield (f"random start {seed}",
+                       np.array([random_start_guess(p, seed * len(probs) + r) for r, p in enumerate(probs)]))
+
+    for name, g in restarts():
+        t0 = time.perf_counter()
+        nxt = run_team_scp(problem, g, S, **run, solver_fallbacks=isinstance(g, str))
+        total += max(nxt.solve_time, time.perf_counter() - t0)  # the independent guess's own solves included
+        build += float(nxt.info.get("model_build_time_s", 0.0))
+        runs.append({"guess": name, "status": nxt.status.value, "objective": nxt.objective,
+                     "iterations": nxt.iterations, "message": nxt.message})
+        if rank(nxt) < rank(best):
+            best, chosen = nxt, name
+        if best.status == Status.CONVERGED:
+            break
+    if best is not res:
+        best.message = (f"{best.message} (from the {chosen} guess: the {guess} guess ended {res.status.value} "
+                        f"after {res.iterations} rounds)")
+    best.info["fallback"] = {"runs": runs, "chosen": chosen}
+    best.solve_time = total
+    best.info["model_build_time_s"] = build  # every run's compile, like the time
+    return best
+
+
+
+#: the multi-robot SCP's subproblem is a DPP-parametrized CVXPY problem whose one-off compile needs memory that
+#: grows with (keep-out + separation rows) x (variables incl. slacks): 140-440 bytes per unit, measured at 1.2 GB
+#: (16 robots x 10 steps, 2400 rows), 4.6 GB (16 x 20, 4800 rows), 3.1 / 6.1 GB (2 robots, waypoints, T = 1000 /
+#: 2000), 2.4 / 9.2 GB (2 robots, 4 sampled points, T = 400 / 800), and 64 robots x 10 steps asked for a 100 GiB
+#: array.  At 450 bytes per unit the estimate is above every measured case; models estimated above
+#: MAX_MULTI_SCP_BYTES are refused.
+MAX_MULTI_SCP_BYTES = 4e9
+MULTI_SCP_BYTES_PER_UNIT = 450.0
+
+
+def check_multi_scp_size(problem: MultiProblem, nlp: MultiNLP | None = None) -> None:
+    """``ValueError`` naming the sizes when the multi-robot SCP model would be too large to compile."""
+    nlp = MultiNLP(problem) if nlp is None else nlp
+    est = MULTI_SCP_BYTES_PER_UNIT * nlp.n_geo * (nlp.n + nlp.n_speed + nlp.n_geo)
+    if est > MAX_MULTI_SCP_BYTES:
+        raise ValueError(
+            f"robots: {problem.n_robots} robots x {problem.steps} steps give {nlp.n_sep} separation and "
+            f"{nlp.n_keepout} keep-out rows; compiling the multi-robot SCP's CVXPY model would need about "
+            f"{est / 1e9:.0f} GB (limit {MAX_MULTI_SCP_BYTES / 1e9:.0f} GB): use fewer robots, steps or checked "
+            "points, or method='independent'")
+
+
+#: the restarts of an uncertified multi-robot SCP run, in order (see :func:`solve_multi_scp`), then up to
+#: ``scp.RANDOM_STARTS`` seeded random starts on small problems (:func:`team_random_starts_affordable`)
+MULTI_RESTARTS = ("independent", "straight")
+
+
+def team_random_starts_affordable(problem: MultiProblem, solver: str = "CLARABEL") -> bool:
+    """Random starts only where a run is cheap: Clarabel, at most ``RANDOM_START_MAX_STEPS`` steps and
+    robots x steps x (obstacles + other robots) within the single-robot rule's ``RANDOM_START_MAX_SIZE``
+    (each start is a whole SCP run with its own compile)."""
+    R, T = problem.n_robots, problem.steps
+    return (2 <= T <= RANDOM_START_MAX_STEPS and str(solver).upper() == "CLARABEL"
+            and R * T * max(1, len(problem.obstacles) + R - 1) <= RANDOM_START_MAX_SIZE)
+
+
+class TeamRun(Run):
+    """:class:`~scp_planner.scp.loop.Run` on the stacked team model; the overrides are where it still differs."""
+
+    polish_violation_scale = True
+    lowers_penalty = False  # not yet measured for teams: the cap stays once reached
+
+    def __init__(self, *a, verbose: bool = False, **k):
+        super().__init__(*a, **k)
+        self.verbose = verbose
+        self.tried: set[tuple] = set()
+
+    def model(self) -> tuple[float, Any]:
+        # no obstacle-free box and no curvature term for the stacked model yet
+        self.sub.update(self.z, self.delta, self.w)
+        return self.delta, None
+
+    def subsolve(self):
+        return solve_with_retries(self.sub, self.relaxed, self.fallbacks)
+
+    def shrink_base(self, st: Step) -> float:
+        return self.delta
+
+    def after_ratio_test(self, st: Step) -> None:
+        if st.stalled and self.last_duals is None:
+            # started at (or next to) a KKT point: the rejected step is ~0, so its duals are multipliers of the
+            # current point -- let the polish use them
+            self.accept(st)
+
+    def polish(self, st: Step) -> tuple | None:
+        """Candidate active sets when the binding set repeats or the iterate stalls: binding rows at the boundary,
+        binding rows near it (robots converge at different rates), the geometric set."""
+        S, scale = self.S, self.scale
+        st.as_is = None
+        # the polish may start from a slightly infeasible iterate (continuous-mode linearizations are not
+        # conservative); it returns only points with every row <= feas_tol
+        if not (S.polish and self.last_duals is not None and st.viol <= max(S.feas_tol, 1e-6 * scale)
+                and (st.accepted or st.stalled)):
+            return None
+        mu = np.concatenate([self.last_duals[1], self.last_duals[0]])
+        thr = 1e-9 * max(1.0, float(np.max(mu, initial=0.0)))
+        act = np.flatnonzero((mu > thr) & (st.g >= -1e-6 * scale))
+        key, done = tuple(act.tolist()), None
+        if key == self.prev_active or st.stalled:
+            wide = np.flatnonzero((mu > thr) & (st.g >= -1e-2 * scale))
+            for cand in (act, wide, np.flatnonzero(st.g >= -1e-9 * scale)):
+                ck = tuple(cand.tolist())
+                if done is None and ck not in self.tried:
+                    self.tried.add(ck)
+                    with warnings.catch_warnings():
+                        warnings.simplefilter("ignore")  # a singular KKT matrix is handled (and reported) by polish
+                        done = self.try_polish(st, mu, self.nlp.dedupe_active(self.z, cand))
+        self.prev_active = key
+        return done
+
+    def vanished(self, st: Step) -> None:
+        if self.last_duals is not None:
+            mu = np.concatenate([self.last_duals[1], self.last_duals[0]])
+            lam_e, _ = estimate_multipliers(self.nlp, self.z)
+            if certify(self.nlp, self.z, lam_e, mu).satisfied(self.S.kkt_tol, self.S.feas_tol):
+                self.lam, self.mu = lam_e, mu
+
+    def record(self, st: Step, *, ending: bool = False) -> None:
+        super().record(st, ending=ending)
+        if self.verbose and not ending:
+            r = st.rec
+            print(f"{r.iteration:>3} J={r.objective:.10g} viol={st.viol:.2e} radius={r.trust_radius:.2e} "
+                  f"ratio={st.ratio:.3f} {'acc' if st.accepted else 'rej'} w={r.penalty_weight:.1e} {r.event}")
+
+
+def run_team_scp(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: str, solver_options: dict | None,
+                 verbose: bool, solver_fallbacks: bool = True) -> MultiResult:
+    """One team SCP run from one guess (see :func:`solve_multi_scp`); ``solver_fallbacks=False``: no fallback
+    solvers after the primary's retries (the random starts, as for one robot)."""
+    nlp = MultiNLP(problem)
+    t0 = time.perf_counter()
+    info: dict[str, Any] = {"settings": asdict(S), "n_robots": problem.n_robots, "n_vars": nlp.n,
+                            "rows": {"speed": nlp.n_speed, "keepout": nlp.n_keepout, "separation": nlp.n_sep}}
+    z = problem.pack(multi_guess(problem, guess))
+    found = team_certificate(problem, nlp)
+    if found is not None:
+        info["certificate"], message = found
+        return finalize_multi(problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE, message=message,
+                              iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol,
+                              kkt_tol=S.kkt_tol, info=info)
+    check_multi_scp_size(problem, nlp)  # after the certificates: a provably infeasible scene needs no model
+    sub = MultiSubproblem(nlp, solver=solver, solver_options=solver_options)
+    info.update({"solver": sub.solver, "form": "SOCP (exact speed cones), one program for all robots",
+                 "model_build_time_s": sub.build_time})
+    fallbacks = ([s for s in ("CLARABEL", "ECOS", "SCS") if s in installed_solvers() and s != sub.solver]
+                 if solver_fallbacks else [])
+    dists = [float(np.hypot(*np.subtract(p.goal, p.start))) for p in problem.robot_problems()]
+    relaxed = ({"max_iter": 1000, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8}
+               if sub.solver == "CLARABEL" else {})
+    run = TeamRun(nlp, S, sub, TeamMerit(nlp), z, scale=max(max(dists), 1.0),
+                  delta=S.trust_radius if S.trust_radius is not None else max(max(dists) / problem.steps, 1e-3),
+                  fallbacks=fallbacks, relaxed=relaxed, verbose=verbose)
+    run.t0 = t0
+    status, message, it = iterate(run)
+    info.update({"final_trust_radius": run.delta, "final_penalty_weight": run.w})
+    if status == Status.ITERATION_LIMIT:
+        run.lam = run.mu = None
+    return finalize_multi(problem, nlp, run.z, method="scp", raw_status=status, message=message,
+                          iterations=it if run.history else 0, elapsed=time.perf_counter() - t0, history=run.history,
+                          feas_tol=S.feas_tol, kkt_tol=S.kkt_tol, info=info, lam=run.lam, mu=run.mu)
