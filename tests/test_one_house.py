@@ -104,3 +104,23 @@ def test_settings_and_a_settings_keyword_conflict_loudly():
     same = solve(p, settings=SCPSettings())
     plain = solve(p)
     assert same.status == plain.status and same.objective == plain.objective and same.iterations == plain.iterations
+
+
+def test_every_program_meets_the_written_interface_and_declares_its_layout():
+    # consumers read programs through nlp.interface.Program, never by type: the capabilities are declared
+    from scp_planner.nlp.interface import Program
+    from scp_planner.nlp.program import NLP
+    from scp_planner.nlp.team import MultiNLP
+
+    one, team = NLP(scenario("baseline")), MultiNLP(_team())
+    for prog in (one, team):
+        assert isinstance(prog, Program)
+        z = np.zeros(prog.n)
+        rows = np.arange(prog.m)
+        r, c, v = prog.ineq_jac_triplets(z + 0.1, rows)
+        G = prog.ineq_jac(z + 0.1).toarray()
+        dense = np.zeros((rows.size, prog.n))
+        np.add.at(dense, (r, c), v)
+        assert np.allclose(dense, G, rtol=0, atol=1e-12)
+    assert one.robot_layout and not team.robot_layout and not team.convex
+    assert not one.convex and NLP(_open_field()).convex

@@ -165,7 +165,10 @@ def build_checks(problem: Problem) -> CheckSet:
 
 
 class NLP:
-    """Cost, constraints and derivatives of a problem (analytic, sparse)."""
+    """Cost, constraints and derivatives of a problem (analytic, sparse); a
+    :class:`~scp_planner.nlp.interface.Program` with one robot's row layout."""
+
+    robot_layout = True
 
     def __init__(self, problem: Problem):
         self.problem = problem
@@ -203,6 +206,35 @@ class NLP:
         view._rowc = None
         view.m = self.T + rows.size
         return view
+
+    @property
+    def convex(self) -> bool:
+        """No keep-out rows: a quadratic cost and speed cones."""
+        return self.checks.size == 0
+
+    def dedupe_active(self, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Drop rows whose gradient duplicates another's: in continuous mode the
+        closest point of segments t and t+1 can both be waypoint t+1."""
+        if not self.checks.continuous or rows.size == 0:
+            return rows
+        T = self.T
+        geo = self.check_points(z)
+        tan = self.checks.tangent
+        keep, seen = [], set()
+        for r in rows:
+            if r < T:
+                keep.append(r)
+                continue
+            k = r - T
+            a = geo["alpha"][k]
+            if (a <= 0.0 or a >= 1.0) and (tan is None or not tan[k]):  # a tangent row's normal is its own
+                wp = int(geo["i0"][k] + (1 if a >= 1.0 else 0))
+                key = (wp, int(self.checks.obs[k]))
+                if key in seen:
+                    continue
+                seen.add(key)
+            keep.append(r)
+        return np.array(keep, dtype=int)
 
     # ----------------------------------------------------------- objective
     def objective(self, z: np.ndarray) -> float:

@@ -69,15 +69,6 @@ def build_separation(mp: MultiProblem) -> SeparationSet:
     return SeparationSet(a, b, np.tile(seg1, P).astype(int), np.tile(alpha1, P), mp.separation, col.mode == "continuous")
 
 
-@dataclass(frozen=True)
-class _PolishRowView:
-    """What :func:`scp_planner.scp.polish.polish` reads from ``nlp.checks``.  Its duplicate-row
-    filter assumes the single-robot row layout, so it is switched off here
-    (``continuous=False``) and :meth:`MultiNLP.dedupe_active` is applied instead."""
-
-    continuous: bool = False
-
-
 def _closest(w: np.ndarray, e: np.ndarray) -> np.ndarray:
     ee = np.einsum("ij,ij->i", e, e)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -86,7 +77,11 @@ def _closest(w: np.ndarray, e: np.ndarray) -> np.ndarray:
 
 
 class MultiNLP:
-    """Cost, constraints and derivatives of a multi-robot problem (analytic, sparse)."""
+    """Cost, constraints and derivatives of a multi-robot problem (analytic, sparse); a
+    :class:`~scp_planner.nlp.interface.Program` without one robot's row layout (general sparse paths)."""
+
+    robot_layout = False
+    convex = False  # separation rows are never convex
 
     def __init__(self, problem: MultiProblem):
         self.problem = problem
@@ -108,7 +103,6 @@ class MultiNLP:
         self.n_sep = self.sep.size
         self.n_geo = self.n_keepout + self.n_sep
         self.m = self.n_speed + self.n_geo
-        self.checks = _PolishRowView()
 
     # ----------------------------------------------------------- blocks
     def block(self, z: np.ndarray, r: int) -> np.ndarray:
@@ -311,6 +305,11 @@ class MultiNLP:
         pb1 = vals[:, [5, 7]]
         s = self._sep_geo(pa0, pa1, pb0, pb1)
         return self._sep_local_grad(s["alpha"], s["n"])
+
+    def ineq_jac_triplets(self, z: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(row, col, value)`` of the Jacobian rows ``rows``, from the sparse Jacobian."""
+        G = sp.coo_matrix(self.ineq_jac(z)[rows])
+        return G.row, G.col, G.data
 
     # ----------------------------------------------------------- active-set helper
     def dedupe_active(self, z: np.ndarray, rows: np.ndarray) -> np.ndarray:

@@ -549,7 +549,7 @@ def try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events, rounds=6, b
     # may go as far as it needs (measured: T=20000 without obstacles, Clarabel 'optimal_inaccurate' on the
     # ill-conditioned cost halved the gap per round, Newton "moved too far" from the sine: iteration limit)
     # (the single-robot NLP only: the multi-robot one always has separation rows)
-    max_move = np.inf if type(nlp) is NLP and nlp.checks.size == 0 else 0.1 * scale
+    max_move = np.inf if nlp.convex else 0.1 * scale
     out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=max_move, rounds=rounds, budget=budget)
     if not out.ok:
         events.append(f"polish failed: {out.reason}")

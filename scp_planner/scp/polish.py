@@ -27,6 +27,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
+from scp_planner.nlp.interface import Program
 from scp_planner.nlp.program import NLP, cost_hessian_triplets
 
 
@@ -64,29 +65,9 @@ NEWTON_PATIENCE = 12
 NEWTON_PROGRESS = 1e-3
 
 
-def _dedupe_active(nlp: NLP, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
-    """Drop rows whose gradient duplicates another's: in continuous mode the
-    closest point of segments t and t+1 can both be waypoint t+1."""
-    if not nlp.checks.continuous or rows.size == 0:
-        return rows
-    T = nlp.T
-    geo = nlp.check_points(z)
-    tan = nlp.checks.tangent
-    keep, seen = [], set()
-    for r in rows:
-        if r < T:
-            keep.append(r)
-            continue
-        k = r - T
-        a = geo["alpha"][k]
-        if (a <= 0.0 or a >= 1.0) and (tan is None or not tan[k]):  # a tangent row's normal is its own
-            wp = int(geo["i0"][k] + (1 if a >= 1.0 else 0))
-            key = (wp, int(nlp.checks.obs[k]))
-            if key in seen:
-                continue
-            seen.add(key)
-        keep.append(r)
-    return np.array(keep, dtype=int)
+def _dedupe(nlp: Program, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
+    # only one robot's rows are deduplicated here; a stacked program dedupes its candidate sets before the polish
+    return nlp.dedupe_active(z, rows) if nlp.robot_layout else rows
 
 
 def solve_kkt(K: sp.spmatrix, rhs: np.ndarray, *, max_band: int = 400) -> np.ndarray:
@@ -120,10 +101,10 @@ def solve_kkt(K: sp.spmatrix, rhs: np.ndarray, *, max_band: int = 400) -> np.nda
     return d
 
 
-def equality_multipliers(nlp: NLP, z: np.ndarray, mu: np.ndarray) -> np.ndarray:
+def equality_multipliers(nlp: Program, z: np.ndarray, mu: np.ndarray) -> np.ndarray:
     """Least-squares ``lam`` for given ``mu``: ``min ||grad f + A^T lam + G^T mu||`` (A has 4 rows)."""
     A = nlp.eq_jac()
-    if type(nlp) is NLP:  # A selects the four endpoint coordinates: A A^T = I
+    if nlp.robot_layout:  # A selects the four endpoint coordinates: A A^T = I
         r = nlp.gradient(z) + nlp.ineq_jac_t_dot(z, mu)
         return -r[[0, nlp.N, nlp.T, nlp.N + nlp.T]]
     r = nlp.gradient(z) + nlp.ineq_jac(z).T @ np.asarray(mu, dtype=float)
@@ -293,7 +274,7 @@ def newton_kkt(
     the equality multipliers ``lam`` are recovered from the endpoint rows of the
     stationarity condition at the end (``lam`` on input is not needed).
     """
-    if type(nlp) is not NLP:  # another row layout (the stacked multi-robot NLP): general sparse path
+    if not nlp.robot_layout:  # another row layout (the stacked team program): the general sparse path
         return _newton_generic(nlp, z, active, lam, mu, max_steps=max_steps, tol=tol, max_move=max_move)
     z = np.array(z, dtype=float)
     z_start = z.copy()
@@ -376,8 +357,8 @@ def _newton_generic(
     tol: float = 1e-12,
     max_move: float | None = None,
 ) -> PolishOutcome:
-    """Newton on the KKT equations with a general sparse KKT matrix (any NLP with the
-    :class:`~scp_planner.nlp.program.NLP` interface, e.g. the stacked multi-robot one)."""
+    """Newton on the KKT equations with a general sparse KKT matrix (any
+    :class:`~scp_planner.nlp.interface.Program`, e.g. the stacked team one)."""
     z = np.array(z, dtype=float)
     lam = np.array(lam, dtype=float)
     mu_full = np.zeros(nlp.m)
@@ -387,7 +368,7 @@ def _newton_generic(
     n, ne, na = nlp.n, A.shape[0], active.size
     z_start = z.copy()
     # evaluate only the active rows: a view with the active keep-out rows (all speed rows are cheap)
-    if hasattr(nlp, "restricted") and active.size and np.all(np.diff(active) > 0):
+    if nlp.robot_layout and active.size and np.all(np.diff(active) > 0):
         T = nlp.T
         ko = active[active >= T] - T
         ev = nlp.restricted(ko)
@@ -461,7 +442,7 @@ def polish(
     full = nlp
     T = nlp.T
     restrict = False
-    if hasattr(nlp, "restricted"):  # single-robot row layout (speed rows, then keep-out rows)
+    if nlp.robot_layout:  # speed rows, then keep-out rows: a restricted view of the rows near the boundary
         g0 = nlp.ineq(z)
         near = np.flatnonzero(g0[T:] >= -np.sqrt(2.0) * max_move * (1 + 1e-9))
         restrict = near.size < nlp.checks.size
@@ -493,7 +474,7 @@ def _violated_to_add(nlp: NLP, g: np.ndarray, viol: np.ndarray, active: np.ndarr
     arc the points next to an active one are violated together after a Newton step: adding them all
     makes the KKT matrix singular (five rows on one segment) or Newton wander (three); the distance
     along a segment is convex in the fraction, so one or two neighbouring points bind."""
-    if type(nlp) is not NLP or nlp.checks.continuous or viol.size == 0:
+    if not nlp.robot_layout or nlp.checks.continuous or viol.size == 0:
         return viol
     T = nlp.T
     spd, ko = viol[viol < T], viol[viol >= T] - T
@@ -515,7 +496,7 @@ def _violated_to_add(nlp: NLP, g: np.ndarray, viol: np.ndarray, active: np.ndarr
 
 def _polish(nlp: NLP, z: np.ndarray, lam: np.ndarray, mu: np.ndarray, *, active: np.ndarray, feas_tol: float,
             max_move: float, rounds: int, budget: int = MAX_TOTAL_NEWTON_STEPS) -> PolishOutcome:
-    active = _dedupe_active(nlp, z, np.unique(np.asarray(active, dtype=int)))
+    active = _dedupe(nlp, z, np.unique(np.asarray(active, dtype=int)))
     out = PolishOutcome(False, z, lam, mu, 0, "not run", active)
     total = 0
     for _ in range(rounds):
@@ -543,7 +524,7 @@ def _polish(nlp: NLP, z: np.ndarray, lam: np.ndarray, mu: np.ndarray, *, active:
             active = np.setdiff1d(active, drop)
         if GROUPED_ADDS:
             viol = _violated_to_add(nlp, g, viol, active)
-        active = _dedupe_active(nlp, z, np.union1d(active, viol))
+        active = _dedupe(nlp, z, np.union1d(active, viol))
         if np.array_equal(active, before):  # every violated row sits in a full group: nothing left to try
             break
     out.ok = False

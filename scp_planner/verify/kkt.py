@@ -157,11 +157,7 @@ def estimate_multipliers(nlp: NLP, z: np.ndarray, active_tol: float = 1e-6) -> t
     # only the coordinates some multiplier's column touches: on the others the residual is -grad whatever
     # the multipliers, so the least-squares solution is the same (each row touches <= 4 coordinates, so
     # this is a few hundred rows instead of 2(T+1): 8x less work at T=1000)
-    if hasattr(nlp, "ineq_jac_triplets"):
-        gi, gc, gv = nlp.ineq_jac_triplets(z, active)
-    else:  # any NLP with a sparse Jacobian (the stacked multi-robot one)
-        G = sp.coo_matrix(nlp.ineq_jac(z)[active])
-        gi, gc, gv = G.row, G.col, G.data
+    gi, gc, gv = nlp.ineq_jac_triplets(z, active)
     col = np.concatenate([A.row, n_eq + np.asarray(gi, dtype=np.int64)])  # M's columns: lam, then mu_active
     coord = np.concatenate([A.col, np.asarray(gc, dtype=np.int64)])
     used, where = np.unique(coord, return_inverse=True)
