@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import time
 
+from scp_planner.cli.args import check_out_dir, float_arg, int_arg
 from scp_planner.geometry.guesses import GUESSES
 
 
@@ -25,7 +26,6 @@ _int_list = _int_list_min(2)  # steps: the benchmark scenes need T >= 2
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    from scp_planner.cli import main as cli
     from scp_planner.lab import bench
 
     steps = args.steps or (bench.QUICK_STEPS if args.quick else bench.FULL_STEPS)
@@ -42,7 +42,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     if args.seed < 0:
         raise ValueError(f"--seed: must be >= 0, got {args.seed}")
     timeout = args.timeout if args.timeout is not None else (60.0 if args.quick else 300.0)
-    cli.check_out_dir("--out", args.out)  # before the benchmark, not after it
+    check_out_dir("--out", args.out)  # before the benchmark, not after it
     t0 = time.perf_counter()
     rows = bench.run(steps, obst, methods, quick=args.quick, timeout=timeout, seed=args.seed, guess=args.guess)
     config = {"steps": list(steps), "obstacles": list(obst), "methods": list(methods), "quick": args.quick,
@@ -65,9 +65,9 @@ def register(subparsers, cli) -> None:
     p.add_argument("--steps", type=_int_list, default=None, help="comma-separated T values")
     p.add_argument("--obstacles", type=_int_list_min(1), default=None, help="comma-separated obstacle counts")
     p.add_argument("--methods", default=None, help="comma-separated subset of scp-clarabel,scp-osqp,slsqp,ipopt")
-    p.add_argument("--timeout", type=cli._float_arg("--timeout"), default=None,
+    p.add_argument("--timeout", type=float_arg("--timeout"), default=None,
                    help="seconds per case, > 0 (default 60 quick, 300 full)")
-    p.add_argument("--seed", type=cli._int_arg("--seed"), default=0, help="seed of the random obstacle scenes (default 0)")
+    p.add_argument("--seed", type=int_arg("--seed"), default=0, help="seed of the random obstacle scenes (default 0)")
     p.add_argument("--guess", choices=GUESSES, default="sine",
                    help="the start of every method (default: the paper's sine; shortest: the shortest collision-free path)")
     p.add_argument("--out", default="results", help="output directory (default results)")

@@ -7,13 +7,22 @@ import argparse
 import json
 from typing import Any
 
+from scp_planner.cli.args import (
+    add_problem_arguments,
+    check_out_file,
+    int_arg,
+    max_classes_flag,
+    problem_from_args,
+    write_json,
+)
+
 
 def cmd_min_speed(args: argparse.Namespace, cli: Any) -> int:
     from scp_planner.search.min_speed import min_speed
 
-    pb = cli.problem_from_args(args)
-    cli.check_out_file("--out", args.out)
-    out = min_speed(pb, max_classes=cli.max_classes_flag(args.max_classes))
+    pb = problem_from_args(args)
+    check_out_file("--out", args.out)
+    out = min_speed(pb, max_classes=max_classes_flag(args.max_classes))
     from scp_planner.verify.result import _jsonable
 
     out = _jsonable(out)  # strict JSON: no collision-free path at all gives lower_bound inf -> null
@@ -21,7 +30,7 @@ def cmd_min_speed(args: argparse.Namespace, cli: Any) -> int:
                "homotopy_class": out.get("homotopy_class")}
     print(json.dumps(summary, allow_nan=False))
     if args.out is not None:
-        cli._write_json(args.out, out)
+        write_json(args.out, out)
     return 0 if out["v_max_min"] is not None else 1
 
 
@@ -49,8 +58,8 @@ def print_class_table(args: argparse.Namespace, res: Any) -> None:
 def register(subparsers: Any, cli: Any) -> None:
     p = subparsers.add_parser("min-speed", help="bracket the smallest feasible speed limit: a witness's speed (local search, an upper "
                                 "bound) and a certified lower bound (prints JSON {\"v_max_min\": ..., \"lower_bound\": ...})")
-    cli.add_problem_arguments(p)
-    p.add_argument("--max-classes", dest="max_classes", type=cli._int_arg("--max-classes"), default=None,
+    add_problem_arguments(p)
+    p.add_argument("--max-classes", dest="max_classes", type=int_arg("--max-classes"), default=None,
                    help="homotopy classes tried (0-1000; default min(16, 2 + 2 x obstacles))")
     p.add_argument("--out", default=None, help="write the full record (witness trajectory, classes) here")
     p.set_defaults(func=lambda a: cmd_min_speed(a, cli))

@@ -20,6 +20,8 @@ import contextlib
 from collections.abc import Iterator
 from typing import Any
 
+from scp_planner.cli.args import check_output_path, writing
+
 _PLOT_FORMATS = (".png", ".svg", ".pdf")
 
 
@@ -50,7 +52,7 @@ def solve_hook(args: argparse.Namespace, result: Any) -> None:
     import sys
 
     if getattr(args, "plot", None):
-        with _CLI.writing("--plot", args.plot):
+        with writing("--plot", args.plot):
             write_plot(result, args.plot)
         print(f"wrote {args.plot}", file=sys.stderr)
     if getattr(args, "animate", None) and not result.history:
@@ -61,7 +63,7 @@ def solve_hook(args: argparse.Namespace, result: Any) -> None:
         from scp_planner.viz.animation import animate_scp
 
         opts = _CLI.solver_options_from_args(args, "scp", result.problem) if _CLI else {}
-        with _CLI.writing("--animate", args.animate):
+        with writing("--animate", args.animate):
             n = animate_scp(result, args.animate, initial=initial_guess(result.problem, opts.get("guess", "sine")))
         print(f"wrote {args.animate} ({n} frames, one per SCP iteration)", file=sys.stderr)
 
@@ -100,9 +102,9 @@ def register(subparsers: Any, cli: Any) -> None:
 
     def solve_with_plots(args: argparse.Namespace) -> int:
         if args.plot is not None:
-            cli.check_output_path("--plot", args.plot, _PLOT_FORMATS)
+            check_output_path("--plot", args.plot, _PLOT_FORMATS)
         if args.animate is not None:
-            cli.check_output_path("--animate", args.animate, (".gif",))
+            check_output_path("--animate", args.animate, (".gif",))
             if args.method != "scp":
                 raise ValueError("--animate: needs --method scp (SLSQP does not expose its iterates)")
         if (args.plot or args.animate) and args.method == "scp":

@@ -9,14 +9,16 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from scp_planner.cli.args import check_out_file, int_arg
+
 
 def register(subparsers: Any, cli: Any) -> None:
     p = subparsers.add_parser("soak", help="solve N seeded random scenes (SCP and SLSQP) and audit every result")
-    p.add_argument("--n", type=cli._int_arg("--n"), default=1000, help="number of scenes (default 1000)")
-    p.add_argument("--seed", type=cli._int_arg("--seed"), default=0, help="base seed (default 0)")
-    p.add_argument("--workers", type=cli._int_arg("--workers"), default=1, help="processes (default 1)")
+    p.add_argument("--n", type=int_arg("--n"), default=1000, help="number of scenes (default 1000)")
+    p.add_argument("--seed", type=int_arg("--seed"), default=0, help="base seed (default 0)")
+    p.add_argument("--workers", type=int_arg("--workers"), default=1, help="processes (default 1)")
     p.add_argument("--methods", default="scp,slsqp", help="comma-separated methods (default scp,slsqp)")
-    p.add_argument("--slsqp-every", dest="slsqp_every", type=cli._int_arg("--slsqp-every"), default=1,
+    p.add_argument("--slsqp-every", dest="slsqp_every", type=int_arg("--slsqp-every"), default=1,
                    help="run SLSQP only on every K-th scene (it is the slow dense reference; default 1)")
     p.add_argument("--out", default=None, help="write one CSV row per (scene, method) here")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -24,10 +26,9 @@ def register(subparsers: Any, cli: Any) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from scp_planner.cli import main as cli
     from scp_planner.lab.soak import soak
 
-    cli.check_out_file("--out", args.out)
+    check_out_file("--out", args.out)
     methods = [m.strip() for m in str(args.methods).split(",")]
     if "" in methods:
         raise ValueError(f"--methods: empty method name in {args.methods!r}")

@@ -17,6 +17,14 @@ import sys
 from collections.abc import Iterator
 from typing import Any
 
+from scp_planner.cli.args import (
+    add_problem_arguments,
+    add_solver_arguments,
+    check_out_file,
+    int_arg,
+    problem_from_args,
+    solver_options_from_args,
+)
 from scp_planner.lab.sweep import GRID_KEYS
 
 
@@ -85,11 +93,11 @@ def cmd_sweep(args: argparse.Namespace, cli: Any) -> int:
                 grid[key] = [getattr(args, key)]
         base: Any = args.scenario or "baseline"
         preset = args.preset
-        options = cli.solver_options_from_args(args, args.method, None)
+        options = solver_options_from_args(args, args.method, None)
     else:
-        base = cli.problem_from_args(args)
-        options = cli.solver_options_from_args(args, args.method, base)
-    cli.check_out_file("--out", args.out)
+        base = problem_from_args(args)
+        options = solver_options_from_args(args, args.method, base)
+    check_out_file("--out", args.out)
     with contextlib.ExitStack() as stack:
         executor = stack.enter_context(dask_executor(args.dask)) if args.dask else None
         df = sweep(grid, method=args.method, executor=executor, workers=args.workers,
@@ -119,12 +127,12 @@ def _pandas_display() -> Iterator[None]:
 def register(subparsers: Any, cli: Any) -> None:
     """Add ``sweep`` to the ``scp-planner`` parser."""
     p = subparsers.add_parser("sweep", help="solve a parameter grid (local processes or a Dask cluster) into a CSV")
-    cli.add_problem_arguments(p)
+    add_problem_arguments(p)
     p.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
                    help=f"a grid axis (repeat for more axes; keys: {', '.join(GRID_KEYS)})")
     p.add_argument("--method", choices=("scp", "slsqp"), default="scp")
-    cli.add_solver_arguments(p)
-    p.add_argument("--workers", type=cli._int_arg("--workers"), default=None,
+    add_solver_arguments(p)
+    p.add_argument("--workers", type=int_arg("--workers"), default=None,
                    help="local worker processes (default: one per core; 1 = in this process)")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="run on a Dask cluster: a scheduler address (tcp://host:8786) or 'local' (a 2-worker LocalCluster)")

@@ -10,6 +10,15 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from scp_planner.cli.args import (
+    check_out_file,
+    check_output_path,
+    float_arg,
+    guess_from_arg,
+    int_arg,
+    write_json,
+    writing,
+)
 from scp_planner.model.problem import loads_strict
 from scp_planner.model.team import MULTI_SCENARIOS, MultiProblem, is_multi_dict, multi_scenario
 
@@ -72,7 +81,7 @@ def _options(args: argparse.Namespace) -> dict:
     if g:
         from scp_planner.teams import MULTI_GUESSES
 
-        opts["guess"] = _CLI.guess_from_arg(g, "--guess", MULTI_GUESSES, "JSON trajectories [[[x, y], ...], ...]")
+        opts["guess"] = guess_from_arg(g, "--guess", MULTI_GUESSES, "JSON trajectories [[[x, y], ...], ...]")
     return opts
 
 
@@ -86,10 +95,10 @@ def _check_outputs(args: argparse.Namespace) -> tuple[str | None, str | None]:
     gif = getattr(args, "gif", None)
     gif_flag, gif_path = ("--gif", gif) if gif is not None else ("--animate", getattr(args, "animate", None))
     if plot_path is not None:
-        _CLI.check_output_path("--plot", plot_path, _PLOT_FORMATS, allow_stem=True)
+        check_output_path("--plot", plot_path, _PLOT_FORMATS, allow_stem=True)
     if gif_path is not None:
-        _CLI.check_output_path(gif_flag, gif_path, (".gif",))
-    _CLI.check_out_file("--out", getattr(args, "out", None))
+        check_output_path(gif_flag, gif_path, (".gif",))
+    check_out_file("--out", getattr(args, "out", None))
     return plot_path, gif_path
 
 
@@ -105,7 +114,7 @@ def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
         print(format_history(res.history))
     print(res.summary())
     if getattr(args, "out", None) is not None:
-        _CLI._write_json(args.out, res.to_dict())
+        write_json(args.out, res.to_dict())
     # solve-multi has --plot/--gif; on ``solve`` the plot command's --plot/--animate mean the same here
     # (for several robots the GIF shows the plan in time, not the SCP iterates)
     if plot_path or gif_path:
@@ -114,35 +123,30 @@ def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
         from scp_planner.viz import team_plots as plot_multi
 
         if plot_path:
-            with _CLI.writing("--plot", plot_path):
+            with writing("--plot", plot_path):
                 written = plot_multi.save_plot(res, plot_path)
             print(f"wrote {', '.join(written)}", file=sys.stderr)
         if gif_path:
-            with _CLI.writing("--gif" if getattr(args, "gif", None) else "--animate", gif_path):
+            with writing("--gif" if getattr(args, "gif", None) else "--animate", gif_path):
                 plot_multi.animate(mp, res.trajectories, gif_path)
             print(f"wrote {gif_path}", file=sys.stderr)
     return res.exit_code
 
 
-_CLI: Any = None
-
-
 def register(subparsers: Any, cli: Any) -> None:
     """Add ``solve-multi`` and let ``solve`` accept multi-robot files."""
-    global _CLI
-    _CLI = cli
     p = subparsers.add_parser("solve-multi", help="plan several robots together (problem JSON with \"robots\")")
     p.add_argument("problem", nargs="?", help="multi-robot problem JSON (otherwise --scenario)")
     p.add_argument("--scenario", default=None, help=f"multi-robot scenario ({', '.join(MULTI_SCENARIOS)}; default swap3)")
-    p.add_argument("--beta", type=cli._float_arg("--beta"), default=None, help="smoothness weight beta (every robot)")
-    p.add_argument("--steps", type=cli._int_arg("--steps"), default=None, help="number of steps T (every robot)")
-    p.add_argument("--v-max", dest="v_max", type=cli._float_arg("--v-max"), default=None,
+    p.add_argument("--beta", type=float_arg("--beta"), default=None, help="smoothness weight beta (every robot)")
+    p.add_argument("--steps", type=int_arg("--steps"), default=None, help="number of steps T (every robot)")
+    p.add_argument("--v-max", dest="v_max", type=float_arg("--v-max"), default=None,
                    help="speed limit per step (every robot)")
-    p.add_argument("--separation", type=cli._float_arg("--separation"), default=None, help="minimum pairwise distance (m)")
+    p.add_argument("--separation", type=float_arg("--separation"), default=None, help="minimum pairwise distance (m)")
     p.add_argument("--method", choices=("scp", "slsqp", "independent"), default="scp",
                    help="scp / slsqp (joint), or independent (each robot alone, then checked together)")
     p.add_argument("--solver", default=None, help="conic CVXPY solver for the SCP subproblem (default CLARABEL)")
-    p.add_argument("--max-iterations", dest="max_iterations", type=cli._int_arg("--max-iterations"), default=None,
+    p.add_argument("--max-iterations", dest="max_iterations", type=int_arg("--max-iterations"), default=None,
                    help="cap on SCP rounds (default 100); with --method slsqp, SLSQP iterations")
     p.add_argument("--guess", default=None, help="sine (alternating sign), straight, independent, or a JSON file (R, T+1, 2)")
     p.add_argument("--no-fallback", dest="no_fallback", action="store_true",
