@@ -108,7 +108,7 @@ def test_cli_plot_and_animate(tmp_path, capsys):
     with Image.open(png) as im:
         assert im.format == "PNG" and im.size[0] > 800 and im.size[1] > 400
     # main() rebuilds the parser each call: the hook must not be registered twice
-    from scp_planner.cli import main as cli
+    from scp_planner.cli import hooks as cli
 
     assert sum(h.__name__ == "solve_hook" for h in cli._SOLVE_HOOKS) == 1
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from typing import Any
 
 from scp_planner.cli.args import check_out_dir, float_arg, int_arg
 from scp_planner.geometry.guesses import GUESSES
@@ -59,7 +60,7 @@ def cmd_bench(args: argparse.Namespace) -> int:
     return 1 if bad_rows else 0
 
 
-def register(subparsers, cli) -> None:
+def register(subparsers: Any) -> None:
     p = subparsers.add_parser("bench", help="scaling benchmark: SCP vs SLSQP vs IPOPT, writes results/scaling.*")
     p.add_argument("--quick", action="store_true", help="small grid: T <= 100, 1 and 10 obstacles (about 10 s)")
     p.add_argument("--steps", type=_int_list, default=None, help="comma-separated T values")

@@ -3,8 +3,12 @@
 Exit codes: 0 converged, 1 a result that is not converged (infeasible,
 iteration limit, failure), 2 bad input (one line ``error: ...``).
 
-Further sub-commands live in :mod:`scp_planner.commands`: every module there
-with a ``register(subparsers)`` function is picked up automatically.
+This module holds the parser, the ``solve``, ``problem``, ``scenarios`` and
+``compare`` commands and :func:`main`.  Every further sub-command is a module of
+this package with a ``register(subparsers)`` function, listed in
+:func:`build_parser`; those modules take their argument helpers from
+:mod:`scp_planner.cli.args` and extend ``solve`` through
+:mod:`scp_planner.cli.hooks`, never through this module.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from scp_planner.cli.args import (
     solver_options_from_args,
     write_json,
 )
+from scp_planner.cli.hooks import extra_solve_options, run_solve_hooks
 from scp_planner.model.scenarios import PRESETS, SCENARIOS
 
 
@@ -39,6 +44,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     pb = problem_from_args(args)
     method = args.method
     opts = solver_options_from_args(args, method, pb)
+    opts.update(extra_solve_options(args, method))  # what the options added by sub-command modules ask for
     check_out_file("--out", args.out)
     if getattr(args, "global_search", False):  # homotopy-class global search (issue 5)
         opts.update(global_search=True, max_classes=max_classes_flag(args.max_classes), workers=args.workers)
@@ -50,8 +56,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     print(res.summary())
     if args.out is not None:
         write_json(args.out, res.to_dict())
-    for hook in _SOLVE_HOOKS:
-        hook(args, res)
+    run_solve_hooks(args, res)  # e.g. the class table of --global, the --plot files
     return res.exit_code
 
 
@@ -110,10 +115,6 @@ def _fmt(v: Any, spec: str) -> str:
     return "n/a" if v is None else format(v, spec)
 
 
-#: functions ``hook(args, result)`` run after ``solve`` (plotting options register here)
-_SOLVE_HOOKS: list = []
-
-
 def build_parser() -> argparse.ArgumentParser:
     parser = Parser(prog="scp-planner", description="Trajectory optimization by sequential convex programming.")
     sub = parser.add_subparsers(dest="command", parser_class=Parser)
@@ -143,7 +144,7 @@ def build_parser() -> argparse.ArgumentParser:
     from scp_planner.cli import bench, min_speed, plot, reproduce, soak, sweep, team
 
     for module in (bench, min_speed, team, plot, reproduce, soak, sweep):
-        module.register(sub, sys.modules[__name__])
+        module.register(sub)
     return parser
 
 

@@ -15,9 +15,10 @@ from scp_planner.cli.args import (
     problem_from_args,
     write_json,
 )
+from scp_planner.cli.hooks import add_solve_hook
 
 
-def cmd_min_speed(args: argparse.Namespace, cli: Any) -> int:
+def cmd_min_speed(args: argparse.Namespace) -> int:
     from scp_planner.search.min_speed import min_speed
 
     pb = problem_from_args(args)
@@ -35,7 +36,7 @@ def cmd_min_speed(args: argparse.Namespace, cli: Any) -> int:
 
 
 def print_class_table(args: argparse.Namespace, res: Any) -> None:
-    """After ``solve --global``: one line per class tried."""
+    """After-solve hook: after ``solve --global``, one line per class tried."""
     rows = res.info.get("classes") if isinstance(res.info, dict) else None
     if not getattr(args, "global_search", False) or rows is None:
         return
@@ -55,13 +56,13 @@ def print_class_table(args: argparse.Namespace, res: Any) -> None:
     print(f"class {res.info.get('homotopy_class')}  lower bound {res.info['lower_bound']:.6f}  gap {f(gap, '.3%')}")
 
 
-def register(subparsers: Any, cli: Any) -> None:
+def register(subparsers: Any) -> None:
+    """Add ``min-speed`` and the class table of ``solve --global``."""
     p = subparsers.add_parser("min-speed", help="bracket the smallest feasible speed limit: a witness's speed (local search, an upper "
                                 "bound) and a certified lower bound (prints JSON {\"v_max_min\": ..., \"lower_bound\": ...})")
     add_problem_arguments(p)
     p.add_argument("--max-classes", dest="max_classes", type=int_arg("--max-classes"), default=None,
                    help="homotopy classes tried (0-1000; default min(16, 2 + 2 x obstacles))")
     p.add_argument("--out", default=None, help="write the full record (witness trajectory, classes) here")
-    p.set_defaults(func=lambda a: cmd_min_speed(a, cli))
-    if print_class_table not in cli._SOLVE_HOOKS:
-        cli._SOLVE_HOOKS.append(print_class_table)
+    p.set_defaults(func=cmd_min_speed)
+    add_solve_hook(print_class_table)

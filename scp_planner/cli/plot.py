@@ -1,7 +1,7 @@
 """``scp-planner solve ... --plot out.png --animate out.gif``.
 
-Adds the two options to the existing ``solve`` sub-command and a hook in
-``cli._SOLVE_HOOKS`` that writes the files after the solve:
+Adds the two options to the existing ``solve`` sub-command and, through
+:mod:`scp_planner.cli.hooks`, an after-solve hook that writes the files:
 
 * ``--plot``: the trajectory to scale (obstacles, margin ring, checked points,
   start/goal) next to the convergence history; any format matplotlib writes
@@ -9,18 +9,17 @@ Adds the two options to the existing ``solve`` sub-command and a hook in
 * ``--animate``: a GIF of the SCP iterates, one frame per SCP round, with the
   keep-out constraints linearized at each iterate (``--method scp`` only).
 
-With either option an SCP solve runs with ``store_iterates=True`` (the plot then
-shows the KKT stationarity of every iterate).
+With either option an SCP solve runs with ``store_iterates=True`` (an options
+hook; the plot then shows the KKT stationarity of every iterate).
 """
 
 from __future__ import annotations
 
 import argparse
-import contextlib
-from collections.abc import Iterator
 from typing import Any
 
-from scp_planner.cli.args import check_output_path, writing
+from scp_planner.cli.args import check_output_path, solver_options_from_args, writing
+from scp_planner.cli.hooks import add_options_hook, add_solve_hook
 
 _PLOT_FORMATS = (".png", ".svg", ".pdf")
 
@@ -48,7 +47,7 @@ def write_plot(result: Any, path: str) -> str:
 
 
 def solve_hook(args: argparse.Namespace, result: Any) -> None:
-    """``cli._SOLVE_HOOKS`` entry: write ``--plot`` and ``--animate`` files."""
+    """After-solve hook: write ``--plot`` and ``--animate`` files."""
     import sys
 
     if getattr(args, "plot", None):
@@ -62,37 +61,22 @@ def solve_hook(args: argparse.Namespace, result: Any) -> None:
         from scp_planner.geometry.guesses import initial_guess
         from scp_planner.viz.animation import animate_scp
 
-        opts = _CLI.solver_options_from_args(args, "scp", result.problem) if _CLI else {}
+        opts = solver_options_from_args(args, "scp", result.problem)  # the guess the animation starts from
         with writing("--animate", args.animate):
             n = animate_scp(result, args.animate, initial=initial_guess(result.problem, opts.get("guess", "sine")))
         print(f"wrote {args.animate} ({n} frames, one per SCP iteration)", file=sys.stderr)
 
 
-_CLI: Any = None
+def iterate_options(args: argparse.Namespace, method: str) -> dict:
+    """Options hook: with ``--plot`` or ``--animate`` an SCP solve keeps its iterates
+    (they give the KKT residual per iteration in the plot, and the GIF's frames)."""
+    if (getattr(args, "plot", None) or getattr(args, "animate", None)) and method == "scp":
+        return {"store_iterates": True}
+    return {}
 
 
-@contextlib.contextmanager
-def _with_iterates(cli: Any) -> Iterator[None]:
-    """Make ``cli.cmd_solve`` pass ``store_iterates=True`` (cli.py has no option hook)."""
-    orig = cli.solver_options_from_args
-
-    def patched(args: argparse.Namespace, method: str, problem: Any) -> dict:
-        opts = orig(args, method, problem)
-        if method == "scp":
-            opts["store_iterates"] = True
-        return opts
-
-    cli.solver_options_from_args = patched
-    try:
-        yield
-    finally:
-        cli.solver_options_from_args = orig
-
-
-def register(subparsers: Any, cli: Any) -> None:
-    """Add ``--plot`` and ``--animate`` to ``solve`` and register the hook."""
-    global _CLI
-    _CLI = cli
+def register(subparsers: Any) -> None:
+    """Add ``--plot`` and ``--animate`` to ``solve`` and register the hooks."""
     p = subparsers.choices["solve"]
     p.add_argument("--plot", default=None, metavar="OUT.png",
                    help="write the trajectory and convergence plot (png/svg/pdf)")
@@ -101,17 +85,15 @@ def register(subparsers: Any, cli: Any) -> None:
     solve_func = p.get_default("func")
 
     def solve_with_plots(args: argparse.Namespace) -> int:
+        # the output paths are checked before the multi-robot dispatch and the solve: a bad path costs no solve
         if args.plot is not None:
             check_output_path("--plot", args.plot, _PLOT_FORMATS)
         if args.animate is not None:
             check_output_path("--animate", args.animate, (".gif",))
             if args.method != "scp":
                 raise ValueError("--animate: needs --method scp (SLSQP does not expose its iterates)")
-        if (args.plot or args.animate) and args.method == "scp":
-            with _with_iterates(cli):  # iterates give the KKT residual per iteration in the plot
-                return solve_func(args)
         return solve_func(args)
 
     p.set_defaults(func=solve_with_plots)
-    if solve_hook not in cli._SOLVE_HOOKS:
-        cli._SOLVE_HOOKS.append(solve_hook)
+    add_options_hook(iterate_options)
+    add_solve_hook(solve_hook)

@@ -7,7 +7,7 @@ import os
 from typing import Any
 
 
-def register(subparsers: Any, cli: Any) -> None:
+def register(subparsers: Any) -> None:
     """Add the ``reproduce`` sub-command."""
     from scp_planner.reproduce.stages import ORDER
 

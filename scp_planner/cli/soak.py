@@ -12,7 +12,7 @@ from typing import Any
 from scp_planner.cli.args import check_out_file, int_arg
 
 
-def register(subparsers: Any, cli: Any) -> None:
+def register(subparsers: Any) -> None:
     p = subparsers.add_parser("soak", help="solve N seeded random scenes (SCP and SLSQP) and audit every result")
     p.add_argument("--n", type=int_arg("--n"), default=1000, help="number of scenes (default 1000)")
     p.add_argument("--seed", type=int_arg("--seed"), default=0, help="base seed (default 0)")

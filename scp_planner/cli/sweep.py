@@ -76,7 +76,7 @@ def dask_executor(address: str, n_workers: int = 2) -> Iterator[Any]:
             yield client.get_executor()
 
 
-def cmd_sweep(args: argparse.Namespace, cli: Any) -> int:
+def cmd_sweep(args: argparse.Namespace) -> int:
     from scp_planner.lab.sweep import sweep
 
     grid = parse_grid(args.grid)
@@ -124,7 +124,7 @@ def _pandas_display() -> Iterator[None]:
         yield
 
 
-def register(subparsers: Any, cli: Any) -> None:
+def register(subparsers: Any) -> None:
     """Add ``sweep`` to the ``scp-planner`` parser."""
     p = subparsers.add_parser("sweep", help="solve a parameter grid (local processes or a Dask cluster) into a CSV")
     add_problem_arguments(p)
@@ -138,4 +138,4 @@ def register(subparsers: Any, cli: Any) -> None:
                    help="run on a Dask cluster: a scheduler address (tcp://host:8786) or 'local' (a 2-worker LocalCluster)")
     p.add_argument("--out", default=None, help="write the rows as CSV here")
     p.add_argument("--no-progress", dest="no_progress", action="store_true", help="no progress bar")
-    p.set_defaults(func=lambda args: cmd_sweep(args, cli))
+    p.set_defaults(func=cmd_sweep)

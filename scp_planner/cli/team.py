@@ -133,7 +133,7 @@ def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
     return res.exit_code
 
 
-def register(subparsers: Any, cli: Any) -> None:
+def register(subparsers: Any) -> None:
     """Add ``solve-multi`` and let ``solve`` accept multi-robot files."""
     p = subparsers.add_parser("solve-multi", help="plan several robots together (problem JSON with \"robots\")")
     p.add_argument("problem", nargs="?", help="multi-robot problem JSON (otherwise --scenario)")
