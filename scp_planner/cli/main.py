@@ -143,6 +143,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_compare)
     from scp_planner.cli import bench, min_speed, plot, reproduce, soak, sweep, team
 
+    # the order is behaviour: team and plot wrap solve (plot's path checks run before the multi-robot dispatch),
+    # and min-speed's class table prints before plot writes its files
     for module in (bench, min_speed, team, plot, reproduce, soak, sweep):
         module.register(sub)
     return parser
