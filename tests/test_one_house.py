@@ -124,3 +124,17 @@ def test_every_program_meets_the_written_interface_and_declares_its_layout():
         assert np.allclose(dense, G, rtol=0, atol=1e-12)
     assert one.robot_layout and not team.robot_layout and not team.convex
     assert not one.convex and NLP(_open_field()).convex
+
+
+def test_solve_takes_a_team_as_it_takes_one_robot():
+    from scp_planner.model.team import multi_scenario
+
+    mp = multi_scenario("swap", steps=8)
+    via_solve, direct = solve(mp), solve_multi(mp)
+    assert via_solve.status == direct.status == Status.CONVERGED
+    assert via_solve.objective == direct.objective and via_solve.iterations == direct.iterations
+    assert solve(mp, method="slsqp", maxiter=3).method == "slsqp"
+    with pytest.raises(ValueError, match="^global_search: not available for a team"):
+        solve(mp, global_search=True)
+    with pytest.raises(ValueError, match="^method: unknown"):
+        solve(mp, method="ipopt")
