@@ -73,7 +73,7 @@ class Result:
         Human-readable explanation of the status.
     objective : float
         ``J(z)`` at the returned trajectory (NaN when there is none).
-    trajectory : ndarray, shape (T+1, 2)
+    trajectory : ndarray, shape (T+1, 2) -- a team: (R, T+1, 2)
         Returned waypoints (the last iterate when not converged).
     metrics : dict
         :func:`scp_planner.verify.metrics.compute_metrics` of the trajectory.
@@ -122,6 +122,9 @@ class Result:
     def exit_code(self) -> int:
         return exit_code(self.status)
 
+    #: the JSON key of :attr:`trajectory` (a team's result says ``trajectories``)
+    trajectory_key = "trajectory"
+
     def to_dict(self) -> dict:
         """JSON-ready dict (the result schema)."""
         d = {
@@ -130,7 +133,7 @@ class Result:
             "success": self.success,
             "message": self.message,
             "objective": self.objective,
-            "trajectory": self.trajectory,
+            self.trajectory_key: self.trajectory,
             "metrics": self.metrics,
             "kkt": self.kkt.to_dict() if self.kkt else None,
             "kkt_estimate": self.kkt_estimate.to_dict() if self.kkt_estimate else None,

@@ -2,17 +2,14 @@
 
 from __future__ import annotations
 
-import json
-from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from scp_planner.model.team import MultiProblem
 from scp_planner.verify.finalize import cross_check, judge
-from scp_planner.verify.kkt import KKTReport
 from scp_planner.verify.metrics import checked_points, compute_metrics
-from scp_planner.verify.result import Status, _jsonable, exit_code
+from scp_planner.verify.result import Result, Status
 
 
 def pair_distances(problem: MultiProblem, trajectories: np.ndarray) -> dict[str, Any]:
@@ -70,61 +67,20 @@ def multi_metrics(problem: MultiProblem, trajectories: np.ndarray) -> dict[str, 
     return out
 
 
-@dataclass
-class MultiResult:
-    """Outcome of :func:`scp_planner.teams.solve_multi` (fields as in
-    :class:`scp_planner.verify.result.Result`, with ``trajectories`` of shape ``(R, T+1, 2)``
-    and ``metrics = {"robots": [per-robot metrics], separation metrics, totals}``)."""
+class MultiResult(Result):
+    """A team's :class:`~scp_planner.verify.result.Result`: ``trajectory`` (also ``trajectories``) has shape
+    ``(R, T+1, 2)``, ``metrics = {"robots": [per-robot metrics], separation metrics, totals}`` and the JSON
+    says ``trajectories``."""
 
-    method: str
-    status: Status
-    message: str
-    objective: float
-    trajectories: np.ndarray
-    metrics: dict
-    kkt: KKTReport | None
-    iterations: int
-    solve_time: float
-    problem: MultiProblem
-    kkt_estimate: KKTReport | None = None
-    history: list[dict] = field(default_factory=list)
-    tolerances: dict = field(default_factory=dict)
-    info: dict = field(default_factory=dict)
+    trajectory_key = "trajectories"
 
     @property
-    def success(self) -> bool:
-        return self.status == Status.CONVERGED
-
-    @property
-    def exit_code(self) -> int:
-        return exit_code(self.status)
-
-    def to_dict(self) -> dict:
-        """JSON-ready dict: the single-robot schema with ``trajectories`` instead of ``trajectory``."""
-        return _jsonable({
-            "method": self.method,
-            "status": self.status.value,
-            "success": self.success,
-            "message": self.message,
-            "objective": self.objective,
-            "trajectories": self.trajectories,
-            "metrics": self.metrics,
-            "kkt": self.kkt.to_dict() if self.kkt else None,
-            "kkt_estimate": self.kkt_estimate.to_dict() if self.kkt_estimate else None,
-            "iterations": self.iterations,
-            "solve_time_s": self.solve_time,
-            "history": self.history,
-            "tolerances": self.tolerances,
-            "info": self.info,
-            "problem": self.problem.to_dict(),
-        })
-
-    def to_json(self, **kw: Any) -> str:
-        return json.dumps(self.to_dict(), **kw)
+    def trajectories(self) -> np.ndarray:
+        return self.trajectory
 
     def __repr__(self) -> str:
         return (f"MultiResult(method={self.method!r}, status={self.status.value!r}, objective={self.objective:.10g}, "
-                f"robots={self.trajectories.shape[0]}, iterations={self.iterations})")
+                f"robots={self.trajectory.shape[0]}, iterations={self.iterations})")
 
     def summary(self) -> str:
         """A few lines for humans."""
@@ -181,7 +137,7 @@ def finalize_multi(
     status, message, kkt, est = judge(nlp, z, raw_status, message, feas_tol=feas_tol, kkt_tol=kkt_tol, lam=lam, mu=mu,
                                       cross=lambda: team_cross_check(problem, metrics, feas_tol), violated_row=worst_row)
     return MultiResult(
-        method=method, status=status, message=message, objective=objective, trajectories=P,
+        method=method, status=status, message=message, objective=objective, trajectory=P,
         metrics=metrics, kkt=kkt, kkt_estimate=est, iterations=iterations, solve_time=elapsed,
         problem=problem, history=history, tolerances={"feasibility": feas_tol, "kkt": kkt_tol}, info=info,
     )
