@@ -67,8 +67,7 @@ def solve_multi_slsqp(
                                   kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP"})
     mode = int(res.status)
     # mode 4 ("inequality constraints incompatible") is the linearized subproblem at one iterate: a local
-    # failure, not a proof (found by the fourth adversarial sweep: a feasible 3-robot scene was reported
-    # infeasible), as for one robot (slsqp.MODE_STATUS)
+    # failure, not a proof, as for one robot (slsqp.MODE_STATUS)
     raw = MODE_STATUS.get(mode, Status.SOLVER_ERROR)
     note = MODE4_NOTE if mode == 4 else ""
     z = np.asarray(res.x, dtype=float)

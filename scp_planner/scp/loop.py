@@ -533,10 +533,8 @@ def certified_as_is(nlp, z, last_duals, S):
 
 def _no_worse(phi: float, phi_p: float, J: float, J_p: float) -> bool:
     """Whether a certified polish point (merit ``phi_p``, cost ``J_p``) may replace the iterate (``phi``, ``J``):
-    its merit is not higher, or its cost is lower.  A certified point may violate rows by up to ``feas_tol``,
-    and the merit charges that at the penalty weight: measured at T=1000 with 10 obstacles, every polish of the
-    tail lowered the cost by 1e-10 - 1e-8 but raised the merit by 1e-7 at the penalty cap, was rejected, and
-    the run ended ``not_converged`` after 35 rounds (now certified in 9)."""
+    its merit is not higher, or its cost is lower (a certified point may violate rows by up to ``feas_tol``,
+    which the merit charges at the penalty weight)."""
     return phi_p <= phi + 1e-9 * (1 + abs(phi)) or J_p < J - 1e-12 * (1 + abs(J))
 
 
@@ -544,11 +542,8 @@ def try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events, rounds=6, b
     """Active-set Newton from ``z``; returns (z, phi, lam, mu, report) when it yields a
     certified KKT point that is no worse than ``z`` (:func:`_no_worse`), else None (reason in ``events``)."""
     lam0 = equality_multipliers(nlp, z, mu_sub)
-    # the move limit keeps Newton in the basin of the iterate's local minimum; without keep-out rows the
-    # problem is convex (quadratic cost, speed cones): every KKT point is the global minimum, and Newton
-    # may go as far as it needs (measured: T=20000 without obstacles, Clarabel 'optimal_inaccurate' on the
-    # ill-conditioned cost halved the gap per round, Newton "moved too far" from the sine: iteration limit)
-    # (the single-robot NLP only: the multi-robot one always has separation rows)
+    # the move limit keeps Newton in the basin of the iterate's local minimum; a convex program has only the
+    # global one, and Newton may go as far as it needs
     max_move = np.inf if nlp.convex else 0.1 * scale
     out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=max_move, rounds=rounds, budget=budget)
     if not out.ok:

@@ -323,41 +323,27 @@ def solve_scp(
 
     Parameters
     ----------
-    problem : Problem
     solver : str
-        CVXPY solver for the subproblems: ``'CLARABEL'`` (default, SOCP), ``'OSQP'`` (QP form: speed cone ->
-        inscribed ``polygon_sides``-gon, a conservative approximation stated in ``result.info``), or any other
-        installed CVXPY solver.
+        CVXPY solver of the subproblems: ``'CLARABEL'`` (SOCP), ``'OSQP'`` (QP form: the speed cone becomes an
+        inscribed ``polygon_sides``-gon, stated in ``result.info``), or another installed CVXPY solver.
     guess : 'sine' | 'straight' | 'shortest' | array (T+1, 2)
-        Initial guess (default: the paper's sine wave; ``'shortest'``: the shortest collision-free path).
-    max_iterations : int
-        Cap on SCP rounds per run; reaching it gives ``iteration_limit`` (never ``converged``).
-    trust_radius : float, optional
-        Initial box half-width (default ``max(|goal - start| / T, 1e-3)``).
+        Initial guess (default: the paper's sine; ``'shortest'``: the shortest collision-free path).
+    max_iterations, trust_radius : int, float
+        Rounds per run (reaching it gives ``iteration_limit``); initial box half-width (default |goal-start| / T).
     penalty, penalty_max : float
-        Initial and largest l1 penalty weight, in units of the cost-gradient scale ``max(1, ||grad J(z0)||_inf)``.
+        Initial and largest l1 penalty weight, in units of ``max(1, ||grad J(z0)||_inf)``.
     feas_tol, kkt_tol : float
         ``converged`` requires max violation <= ``feas_tol`` and KKT residuals <= ``kkt_tol``.
-    polish_kkt : bool
-        Try the active-set Newton polish (SCP alone converges linearly).
-    polygon_sides : int
-        Sides of the inscribed speed polygon for QP-only solvers.
-    second_order : bool
-        Add the keep-out rows' convexified Lagrangian curvature to the subproblem (an SQP step).
-    solver_options : dict, optional
-        Extra options for the CVXPY solver.
-    verbose : bool
-        Print the per-iteration table and the final message after the solve.
+    polish_kkt, second_order : bool
+        The active-set Newton polish; the keep-out rows' convexified curvature in the subproblem (SQP rounds).
+    solver_options, verbose, store_iterates : dict, bool, bool
+        Extra solver options; print the iteration table; keep each round's ``iterate`` in its history record.
     settings : SCPSettings, optional
-        All the settings above at once; passing a settings keyword as well is a ``ValueError``.
-    store_iterates : bool
-        Put each round's iterate (``iterate``, a list of ``[x, y]``) into its history record.
-    fallback : bool
-        From a named guess, an uncertified run is followed by the restart chain :data:`STARTS` (shortest path,
-        straight line, sampled relaxation, seeded random starts, SLSQP's point); the best result is returned,
-        each start that ran leaves its note in ``info``, and the times are sums over every run.
-    random_starts : bool
-        Allow the chain's last-ditch starts: the seeded random starts and the SLSQP start.
+        All the settings above at once; a settings keyword as well is a ``ValueError``.
+    fallback, random_starts : bool
+        From a named guess, an uncertified run is followed by the chain :data:`STARTS` (each start that ran
+        leaves its note in ``info``; times are sums over every run); ``random_starts`` allows its last-ditch
+        starts (seeded random starts, SLSQP's point).
     """
     passed = dict(max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty, penalty_max=penalty_max,
                   feas_tol=feas_tol, kkt_tol=kkt_tol, polish_kkt=polish_kkt, polygon_sides=polygon_sides,

@@ -104,20 +104,11 @@ def solve_multi_scp(
 ) -> MultiResult:
     """Plan all robots together by sequential convex programming.
 
-    Parameters are those of :func:`scp_planner.scp.restarts.solve_scp` (a conic ``solver`` is
-    required); ``guess`` is resolved by :func:`multi_guess`.  ``converged`` means
-    the independent check passed: max violation <= ``feas_tol`` over speed, keep-out
-    and separation rows, and KKT residuals <= ``kkt_tol``.
-
-    ``fallback``: when the run from a named guess (``'sine'``, ``'straight'``) ends without a certified
-    point (locally infeasible, not converged, iteration limit), run once more from
-    :data:`MULTI_RESTARTS` -- each robot's own plan (``'independent'``, which goes round the obstacles),
-    then the straight lines -- until one is certified, and return the best result
-    (``info['fallback']`` lists the runs; each run's time is counted).  Measured by an adversarial sweep:
-    7 of 109 and 2 of 136 random scenes ended uncertified from the sine while SLSQP or the independent
-    plan found a feasible point; with the restarts a fresh 139-scene seed leaves 1.  Still uncertified after
-    those, a small problem (:func:`team_random_starts_affordable`) tries up to ``scp.RANDOM_STARTS`` seeded
-    perturbations of the straight lines (``'random start k'`` in the runs).
+    Parameters are those of :func:`scp_planner.scp.restarts.solve_scp` (a conic ``solver`` is required);
+    ``guess`` is resolved by :func:`multi_guess`.  ``converged`` means the independent check passed over
+    speed, keep-out and separation rows.  ``fallback``: an uncertified run from a named guess is followed by
+    the team's restarts (:func:`team_restart_guesses`) until one is certified; the best result is returned,
+    ``info['fallback']`` lists the runs, and every run's time is counted.
     """
     if not isinstance(fallback, (bool, np.bool_)):
         raise ValueError(f"fallback: expected True or False, got {fallback!r}")
@@ -127,34 +118,41 @@ def solve_multi_scp(
     res = upgrade_team_with_waypoint_certificate(problem, run_team_scp(problem, guess, S, **run))
     if not (fallback and isinstance(guess, str) and guess in ("sine", "straight") and worth_a_restart(res)):
         return res
-    runs = [{"guess": guess, "status": res.status.value, "objective": res.objective, "iterations": res.iterations,
-             "message": res.message}]
-    best, chosen, total = res, guess, res.solve_time
-    build = float(res.info.get("model_build_time_s", 0.0))
+    return _team_chain(problem, guess, S, run, res)
 
-    def restarts():
-        """(name, guess) of each restart, in order; read lazily, so the random starts see the best result so far."""
-        yield from ((g, g) for g in MULTI_RESTARTS if g != guess)
-        if worth_a_restart(best) and team_random_starts_affordable(problem, solver):
-            # as for one robot (scp.RANDOM_STARTS): seeded perturbations of every robot's straight line (found by
-            # the fourth adversarial sweep: 2 of 320 random scenes ended locally infeasible after the named
-            # restarts, both feasible; these starts certify a point on one of them, random start 1)
-            probs = problem.robot_problems()
-            for seed in range(RANDOM_STARTS):
-                yield (f"random start {seed}",
-                       np.array([random_start_guess(p, seed * len(probs) + r) for r, p in enumerate(probs)]))
 
-    for name, g in restarts():
+def team_restart_guesses(problem: MultiProblem, first_guess: str, solver: str, best: Any):
+    """``(name, guess)`` of each team restart, in order: :data:`MULTI_RESTARTS`, then on small problems
+    seeded perturbations of every robot's straight line; lazy, so ``best()`` is the best result so far."""
+    yield from ((g, g) for g in MULTI_RESTARTS if g != first_guess)
+    if worth_a_restart(best()) and team_random_starts_affordable(problem, solver):
+        probs = problem.robot_problems()
+        for seed in range(RANDOM_STARTS):
+            yield (f"random start {seed}",
+                   np.array([random_start_guess(p, seed * len(probs) + r) for r, p in enumerate(probs)]))
+
+
+def _run_note(name: str, res: MultiResult) -> dict:
+    return {"guess": name, "status": res.status.value, "objective": res.objective, "iterations": res.iterations,
+            "message": res.message}
+
+
+def _team_chain(problem: MultiProblem, guess: str, S: SCPSettings, run: dict, res: MultiResult) -> MultiResult:
+    """The team's restarts after the uncertified ``res``; the best result, every run's time counted."""
+    runs = [_run_note(guess, res)]
+    cur = {"best": res, "chosen": guess}  # read by the lazy restart list: the random starts follow the best so far
+    total, build = res.solve_time, float(res.info.get("model_build_time_s", 0.0))
+    for name, g in team_restart_guesses(problem, guess, run["solver"], lambda: cur["best"]):
         t0 = time.perf_counter()
         nxt = run_team_scp(problem, g, S, **run, solver_fallbacks=isinstance(g, str))
         total += max(nxt.solve_time, time.perf_counter() - t0)  # the independent guess's own solves included
         build += float(nxt.info.get("model_build_time_s", 0.0))
-        runs.append({"guess": name, "status": nxt.status.value, "objective": nxt.objective,
-                     "iterations": nxt.iterations, "message": nxt.message})
-        if rank(nxt) < rank(best):
-            best, chosen = nxt, name
-        if best.status == Status.CONVERGED:
+        runs.append(_run_note(name, nxt))
+        if rank(nxt) < rank(cur["best"]):
+            cur.update(best=nxt, chosen=name)
+        if cur["best"].status == Status.CONVERGED:
             break
+    best, chosen = cur["best"], cur["chosen"]
     if best is not res:
         best.message = (f"{best.message} (from the {chosen} guess: the {guess} guess ended {res.status.value} "
                         f"after {res.iterations} rounds)")
@@ -164,13 +162,8 @@ def solve_multi_scp(
     return best
 
 
-
-#: the multi-robot SCP's subproblem is a DPP-parametrized CVXPY problem whose one-off compile needs memory that
-#: grows with (keep-out + separation rows) x (variables incl. slacks): 140-440 bytes per unit, measured at 1.2 GB
-#: (16 robots x 10 steps, 2400 rows), 4.6 GB (16 x 20, 4800 rows), 3.1 / 6.1 GB (2 robots, waypoints, T = 1000 /
-#: 2000), 2.4 / 9.2 GB (2 robots, 4 sampled points, T = 400 / 800), and 64 robots x 10 steps asked for a 100 GiB
-#: array.  At 450 bytes per unit the estimate is above every measured case; models estimated above
-#: MAX_MULTI_SCP_BYTES are refused.
+#: the team subproblem's one-off CVXPY compile needs memory ~ (keep-out + separation rows) x (variables incl.
+#: slacks); 450 bytes per unit lies above every measured case, and models estimated above the limit are refused
 MAX_MULTI_SCP_BYTES = 4e9
 MULTI_SCP_BYTES_PER_UNIT = 450.0
 
