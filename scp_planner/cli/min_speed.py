@@ -14,9 +14,9 @@ def cmd_min_speed(args: argparse.Namespace, cli: Any) -> int:
     pb = cli.problem_from_args(args)
     cli.check_out_file("--out", args.out)
     out = min_speed(pb, max_classes=cli.max_classes_flag(args.max_classes))
-    from scp_planner.verify.result import _jsonable
+    from scp_planner.verify.result import jsonable
 
-    out = _jsonable(out)  # strict JSON: no collision-free path at all gives lower_bound inf -> null
+    out = jsonable(out)  # strict JSON: no collision-free path at all gives lower_bound inf -> null
     summary = {"v_max_min": out["v_max_min"], "lower_bound": out["lower_bound"],
                "homotopy_class": out.get("homotopy_class")}
     print(json.dumps(summary, allow_nan=False))

@@ -372,10 +372,10 @@ def write(rows: list[dict], out_dir: str, *, config: dict) -> dict[str, str]:
                  f"{', '.join(f'{k} {v}' for k, v in mach['versions'].items())}\n\n")
         fh.write(f"Start: every method from the {config.get('guess', 'sine')!r} guess.\n\n")
         fh.write(to_markdown(rows) + "\n")
-    from scp_planner.verify.result import _jsonable
+    from scp_planner.verify.result import jsonable
 
     with open(paths["json"], "w", encoding="utf-8") as fh:
-        json.dump(_jsonable({"config": config, "machine": mach, "rows": rows}), fh, indent=1)
+        json.dump(jsonable({"config": config, "machine": mach, "rows": rows}), fh, indent=1)
     figure(rows, paths["png"], paths["svg"])
     return paths
 

@@ -147,10 +147,10 @@ def versions() -> dict[str, str]:
 
 def record(ctx: Context, config: dict) -> dict:
     """The JSON record: config, versions, stages, analysis and every result's ``to_dict()``."""
-    from scp_planner.verify.result import _jsonable
+    from scp_planner.verify.result import jsonable
 
     analysis_out = {k: v for k, v in ctx.analysis.items() if not k.startswith("_")}
-    return _jsonable({
+    return jsonable({
         "config": config,
         "versions": versions(),
         "stages": ctx.stages,

@@ -40,13 +40,15 @@ def demoted_message(message: str, why: str) -> str:
     return f"not converged: rejected by the independent check: {why} (the method reported: {message})"
 
 
-def _jsonable(x: Any) -> Any:
+def jsonable(x: Any) -> Any:
+    """``x`` as plain JSON types: numpy scalars and arrays to Python, enums to their value, inf/nan to ``None``
+    (strict JSON has no inf)."""
     if isinstance(x, dict):
-        return {str(k): _jsonable(v) for k, v in x.items()}
+        return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
-        return [_jsonable(v) for v in x]
+        return [jsonable(v) for v in x]
     if isinstance(x, np.ndarray):
-        return _jsonable(x.tolist())
+        return jsonable(x.tolist())
     if isinstance(x, (np.floating, float)):
         v = float(x)
         return v if np.isfinite(v) else None
@@ -141,7 +143,7 @@ class Result:
             "info": self.info,
             "problem": self.problem.to_dict(),
         }
-        return _jsonable(d)
+        return jsonable(d)
 
     def to_json(self, **kw: Any) -> str:
         return json.dumps(self.to_dict(), **kw)

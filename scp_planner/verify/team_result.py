@@ -12,7 +12,7 @@ from scp_planner.model.team import MultiProblem
 from scp_planner.verify.finalize import cross_check, judge
 from scp_planner.verify.kkt import KKTReport
 from scp_planner.verify.metrics import checked_points, compute_metrics
-from scp_planner.verify.result import Status, _jsonable, exit_code
+from scp_planner.verify.result import Status, exit_code, jsonable
 
 
 def pair_distances(problem: MultiProblem, trajectories: np.ndarray) -> dict[str, Any]:
@@ -101,7 +101,7 @@ class MultiResult:
 
     def to_dict(self) -> dict:
         """JSON-ready dict: the single-robot schema with ``trajectories`` instead of ``trajectory``."""
-        return _jsonable({
+        return jsonable({
             "method": self.method,
             "status": self.status.value,
             "success": self.success,
