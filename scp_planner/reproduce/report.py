@@ -12,7 +12,8 @@ from scp_planner.geometry.tangent import shortest_length
 from scp_planner.model.scenarios import PRESETS, SCENARIOS, scenario
 from scp_planner.reproduce import paper
 from scp_planner.reproduce.context import Context
-from scp_planner.reproduce.stages import ensure_analysis, versions
+from scp_planner.reproduce.findings import ensure_analysis
+from scp_planner.reproduce.record import versions
 from scp_planner.reproduce.tables import Table, table
 from scp_planner.verify.result import Result, Status
 

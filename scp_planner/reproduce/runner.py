@@ -11,7 +11,8 @@ from pathlib import Path
 from typing import Any
 
 from scp_planner.reproduce.context import Context
-from scp_planner.reproduce.stages import ORDER, STAGES, write_record
+from scp_planner.reproduce.record import write_record
+from scp_planner.reproduce.stages import ORDER, STAGES
 
 
 def experiments_dir() -> Path | None:
