@@ -268,7 +268,7 @@ def test_plot_functions_take_ax_and_animation_writes_a_gif(tmp_path):
 
 @pytest.mark.slow
 def test_future_work_figures(tmp_path):
-    from scp_planner.viz.team_plots import future_work_figures
+    from scp_planner.reproduce.future_work import future_work_figures
 
     out = future_work_figures(str(tmp_path), animations=False)
     for stem in ("fig6_moving_obstacle", "fig7_multi_robot"):

@@ -12,6 +12,7 @@ from collections.abc import Callable
 from scp_planner.reproduce import figures
 from scp_planner.reproduce.context import Context
 from scp_planner.reproduce.findings import ensure_analysis
+from scp_planner.reproduce.future_work import future_work_figures
 from scp_planner.reproduce.report import render
 from scp_planner.reproduce.tables import table
 
@@ -48,8 +49,6 @@ def run_figures(ctx: Context, out: str) -> list[str]:
 
 def run_future_work(ctx: Context, out: str) -> list[str]:
     """The paper's Section 7.2: a moving obstacle (fig6) and three robots planned together (fig7)."""
-    from scp_planner.viz.team_plots import future_work_figures
-
     done = future_work_figures(out, animations=True)
     ctx.analysis["future_work"] = {k: v for k, v in done.items() if k != "files"}
     return list(done["files"])

@@ -4,8 +4,9 @@
   waypoint time (outline coloured by time, fill fading in), separation discs at the
   closest approach of the closest pair;
 * :func:`plot_distances` -- clearance / pair distance against time;
-* :func:`animate` -- GIF of robots and obstacles moving together (PillowWriter);
-* :func:`future_work_figures` -- the two figures the ``reproduce`` step writes.
+* :func:`animate` -- GIF of robots and obstacles moving together (PillowWriter).
+
+Drawing only: the solves behind the paper's fig6/fig7 are in :mod:`scp_planner.reproduce.future_work`.
 """
 
 from __future__ import annotations
@@ -46,7 +47,8 @@ def _robots(problem: Problem | MultiProblem) -> list[tuple[tuple[float, float], 
     return [(problem.start, problem.goal)]
 
 
-def _position(P: np.ndarray, t: float) -> np.ndarray:
+def position_at(P: np.ndarray, t: float) -> np.ndarray:
+    """Position on the polyline ``P`` (one waypoint per time step) at time ``t``, linearly interpolated."""
     s = np.arange(len(P))
     return np.array([np.interp(t, s, P[:, 0]), np.interp(t, s, P[:, 1])])
 
@@ -107,7 +109,7 @@ def plot_plan(
     ``t`` can be matched with the obstacle outline of the same colour.  With several
     robots, discs of diameter ``separation`` mark the closest approach of the closest pair.
     ``legend``: ``'below'`` (outside the axes, never hiding a start or goal), ``'inside'``
-    or ``'none'`` (e.g. for one figure-level legend, see :func:`future_work_figures`).
+    or ``'none'`` (e.g. for one figure-level legend, see :func:`figure_legend`).
     """
     import matplotlib.pyplot as plt
     from matplotlib.patches import Circle
@@ -137,9 +139,9 @@ def plot_plan(
         a, b, t = pdist["closest_pair"]
         d = problem.separation
         for k in (a, b):
-            q = _position(P[k], t)
+            q = position_at(P[k], t)
             ax.add_patch(Circle(q, d / 2, fill=False, ls=":", lw=1.4, edgecolor=ROBOT_COLORS[k % len(ROBOT_COLORS)], zorder=6))
-        qa, qb = _position(P[a], t), _position(P[b], t)
+        qa, qb = position_at(P[a], t), position_at(P[b], t)
         ax.plot([qa[0], qb[0]], [qa[1], qb[1]], "k-", lw=0.8, zorder=6)
         ax.plot([], [], "o", mfc="none", mec="0.3", ms=9, ls="none",
                 label=f"closest approach (exact): robots {a}-{b}, {pdist['min_pair_distance_continuous']:.2f} m "
@@ -159,7 +161,7 @@ def plot_plan(
     return ax
 
 
-def _figure_legend(fig: Any, ax: Any, ncol: int = 6) -> None:
+def figure_legend(fig: Any, ax: Any, ncol: int = 6) -> None:
     """One legend for the whole figure from ``ax``'s artists, without the per-panel closest-approach entry."""
     handles, labels = ax.get_legend_handles_labels()
     keep = [(h, lab) for h, lab in zip(handles, labels) if not lab.startswith("closest approach")]
@@ -186,7 +188,7 @@ def plot_distances(problem: Problem | MultiProblem, trajectories: Any, ax: Any =
     problem, P = _as_multi(problem, trajectories)
     T = problem.steps
     tt = np.linspace(0, T, samples * T + 1)
-    pos = np.array([[_position(p, t) for t in tt] for p in P])  # (R, K, 2)
+    pos = np.array([[position_at(p, t) for t in tt] for p in P])  # (R, K, 2)
     m = problem.collision.margin
     for r in range(len(P)):
         for j, o in enumerate(problem.obstacles):
@@ -227,10 +229,10 @@ def plot_frame(problem: Problem | MultiProblem, trajectories: Any, t: float, ax:
     for r, p in enumerate(P):
         col = ROBOT_COLORS[r % len(ROBOT_COLORS)]
         k = int(np.floor(t))
-        trail = np.vstack([p[: k + 1], _position(p, t)[None]])
+        trail = np.vstack([p[: k + 1], position_at(p, t)[None]])
         ax.plot(p[:, 0], p[:, 1], ":", color=col, lw=0.8, alpha=0.5)
         ax.plot(trail[:, 0], trail[:, 1], "-", color=col, lw=2)
-        ax.add_patch(Circle(_position(p, t), d / 2, facecolor=col, alpha=0.8, edgecolor="k", lw=0.8,
+        ax.add_patch(Circle(position_at(p, t), d / 2, facecolor=col, alpha=0.8, edgecolor="k", lw=0.8,
                             label=f"robot {r + 1}" if len(P) > 1 else "robot"))
         ax.plot(*p[-1], marker="*", color=col, ms=12, mec="k", ls="none", label="goal" if r == 0 else None)
     ax.set_aspect("equal")
@@ -285,118 +287,4 @@ def save_plot(result: Any, path: str) -> list[str]:
     stem, ext = os.path.splitext(path)
     out = save(fig, stem, formats=(ext[1:],) if ext else ("png", "svg"))
     plt.close(fig)
-    return out
-
-
-# ---------------------------------------------------------------------- reproduce
-def future_work_figures(out_dir: str, *, animations: bool = True) -> dict[str, Any]:
-    """Write ``fig6_moving_obstacle`` and ``fig7_multi_robot`` (PNG + SVG, and GIFs when
-    ``animations``) into ``out_dir``; returns the paths and the numbers shown.
-
-    fig6: scenario ``crossing`` -- the two time-dependent local optima (pass behind / in
-    front of the mover) found by SCP, and their clearance over time.
-    fig7: scenario ``swap3`` -- each robot planned alone (collides) vs. planned together.
-    """
-    import matplotlib.pyplot as plt
-
-    from scp_planner.api import solve
-    from scp_planner.geometry.moving import timing_guesses
-    from scp_planner.model.scenarios import scenario
-    from scp_planner.model.team import multi_scenario
-    from scp_planner.teams import solve_multi
-    from scp_planner.viz.plotting import save
-
-    os.makedirs(out_dir, exist_ok=True)
-    out: dict[str, Any] = {"files": []}
-
-    # ---- fig6: moving obstacle
-    pb = scenario("crossing")
-    guesses = timing_guesses(pb)
-    runs = {key: solve(pb, method="scp", guess=guesses[key]) for key in ("ahead", "behind")}
-    best = min(runs, key=lambda k: runs[k].objective)
-    fig, axs = plt.subplots(1, 3, figsize=(17, 5.6), gridspec_kw={"width_ratios": [1, 1, 1.05]})
-    how = {"ahead": "crosses the mover's track before it arrives", "behind": "crosses the track after it passed"}
-    for ax, key in zip(axs[:2], ("ahead", "behind")):
-        r = runs[key]
-        tag = "best" if key == best else "other local optimum"
-        plot_plan(pb, r.trajectory, ax, labels=["robot (SCP; waypoint fill = time)"], legend="none",
-                  title=f"{how[key]}: J = {r.objective:.4f} ({tag})\n{r.status.value}, min clearance "
-                        f"{r.metrics['min_clearance_checked']:.3f} m at checked points, KKT {r.kkt.stationarity:.0e}")
-    add_time_colorbar(axs[1], pb.steps)
-    for key, ls in (("ahead", "-"), ("behind", "--")):
-        P = runs[key].trajectory
-        tt = np.linspace(0, pb.steps, 40 * pb.steps + 1)
-        o = pb.obstacles[0]
-        d = np.array([np.linalg.norm(_position(P, t) - o.center_at(t)) for t in tt]) - o.radius - pb.collision.margin
-        (ln,) = axs[2].plot(tt, d, ls, lw=1.6, label=f"from '{key}' guess (J = {runs[key].objective:.3f})")
-        from scp_planner.verify.metrics import checked_points
-
-        cp_, ct = checked_points(pb, P)
-        dc = np.linalg.norm(cp_ - o.center_at(ct), axis=1) - o.radius - pb.collision.margin
-        axs[2].plot(ct, dc, "o", ms=3.5, color=ln.get_color(), label=f"checked points ('{key}')")
-    axs[2].axhline(0, color="tab:red", lw=1, label="r + margin")
-    axs[2].set_ylim(-0.1, 1.5)
-    for t in range(pb.steps + 1):
-        axs[2].axvline(t, color="0.85", lw=0.6, zorder=0)
-    axs[2].set_xlabel("time step t")
-    axs[2].set_ylabel("distance to moving obstacle - (r + margin) [m]")
-    axs[2].set_title("clearance over time (zoom; dots = the 4 checked points per step)", fontsize=10)
-    axs[2].grid(True, axis="y", alpha=0.3)
-    axs[2].legend(fontsize=8)
-    fig.suptitle("Moving obstacle c(t) = c0 + v t: pass behind it or in front of it (two KKT points)", fontsize=12)
-    _figure_legend(fig, axs[0], ncol=4)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
-    out["files"] += save(fig, os.path.join(out_dir, "fig6_moving_obstacle"))
-    plt.close(fig)
-    out["fig6"] = {k: {"objective": r.objective, "status": r.status.value,
-                       "stationarity": r.kkt.stationarity} for k, r in runs.items()}
-
-    # ---- fig7: three robots
-    mp = multi_scenario("swap3")
-    joint = solve_multi(mp, method="scp")
-    alone = solve_multi(mp, method="independent")
-    fig, axs = plt.subplots(1, 3, figsize=(18, 5.8), gridspec_kw={"width_ratios": [1, 1, 1.05]})
-    def closest(res: Any) -> str:
-        a, b, t = res.metrics["closest_pair"]
-        return (f"dotted discs (diameter d): closest approach, robots {a}-{b} "
-                f"{res.metrics['min_pair_distance_continuous']:.2f} m at t = {t:.2f}")
-
-    plot_plan(mp, alone.trajectories, axs[0], legend="none",
-              title=f"each robot planned alone: J = {alone.objective:.3f}\n"
-                    f"min pair distance {alone.metrics['min_pair_distance_checked']:.3f} m < d = {mp.separation:g} m "
-                    f"(collision)\n{closest(alone)}")
-    plot_plan(mp, joint.trajectories, axs[1], legend="none",
-              title=f"planned together (SCP): {joint.status.value}, J = {joint.objective:.3f}, "
-                    f"KKT {joint.kkt.stationarity:.0e}\nmin pair distance {joint.metrics['min_pair_distance_checked']:.3f} m "
-                    f"at the checked points (sampled model)\n{closest(joint)}")
-    _figure_legend(fig, axs[1])
-    add_time_colorbar(axs[1], mp.steps)
-    tt = np.linspace(0, mp.steps, 40 * mp.steps + 1)
-    for res, ls, name in ((alone, "--", "alone"), (joint, "-", "together")):
-        P = res.trajectories
-        for a in range(mp.n_robots):
-            for b in range(a + 1, mp.n_robots):
-                d = [np.linalg.norm(_position(P[a], t) - _position(P[b], t)) for t in tt]
-                axs[2].plot(tt, d, ls, lw=1.5, color=ROBOT_COLORS[(a + b + 2) % len(ROBOT_COLORS)],
-                            label=f"pair {a}-{b} ({name})")
-    axs[2].axhline(mp.separation, color="tab:red", lw=1, label=f"separation d = {mp.separation:g} m")
-    axs[2].set_ylim(bottom=0)
-    axs[2].set_xlabel("time step t")
-    axs[2].set_ylabel("pair distance [m]")
-    axs[2].set_title("pairwise distance over time", fontsize=10)
-    axs[2].grid(True, alpha=0.3)
-    axs[2].legend(fontsize=7, ncol=2)
-    fig.suptitle("Three robots (swap + crossing) around the baseline obstacle", fontsize=12)
-    fig.tight_layout(rect=(0, 0.06, 1, 1))
-    out["files"] += save(fig, os.path.join(out_dir, "fig7_multi_robot"))
-    plt.close(fig)
-    out["fig7"] = {"joint": {"objective": joint.objective, "status": joint.status.value,
-                             "min_pair_distance_checked": joint.metrics["min_pair_distance_checked"],
-                             "min_pair_distance_continuous": joint.metrics["min_pair_distance_continuous"],
-                             "separation": mp.separation},
-                   "alone": {"objective": alone.objective, "status": alone.status.value,
-                             "min_pair_distance_checked": alone.metrics["min_pair_distance_checked"]}}
-    if animations:
-        out["files"].append(animate(pb, runs[best].trajectory, os.path.join(out_dir, "fig6_moving_obstacle.gif")))
-        out["files"].append(animate(mp, joint.trajectories, os.path.join(out_dir, "fig7_multi_robot.gif")))
     return out
