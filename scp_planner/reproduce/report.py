@@ -89,13 +89,39 @@ def _formulations(ctx: Context) -> tuple[str, dict]:
 
 
 def render(ctx: Context) -> str:
-    """The whole report as Markdown."""
+    """The whole report as Markdown: the sections in order, joined by newlines."""
     A = ensure_analysis(ctx)
     t1, t2, t3, t4 = (table(ctx, n) for n in ("table1_beta", "table2_steps", "table3_scenarios", "table4_speed"))
-    arc = A["tangent_arc"]
-    fam = A["equal_cost_family"]
-    mv = A["min_v_max"]
-    drops = A["accel_drop"]
+    header = _header(ctx)
+    ftxt, found = _formulations(ctx)
+    fam = _flat_family(A)
+    parts = [
+        *header,
+        _summary(A, found, t1, t2, t3, t4),
+        *_section_formulations(ftxt, found),
+        *_section_cut(A, t1),
+        *_section_equal_cost(fam),
+        *_section_table1(t1),
+        *_section_kkt(t1, t2, t3, t4),
+        *_section_iterations(A, t1, fam),
+        *_section_table2(t2),
+        *_section_scenarios(t3),
+        *_section_speed(A, t4),
+        *_section_min_v_max(A, t4),
+        *_section_accel_drop(A),
+        *_section_future_work(A),
+        *_section_figures(),
+    ]
+    return "\n".join(parts)
+
+
+def _flat_family(A: dict) -> dict:
+    """The equal-cost families spanning more than one degree of rotation (the ones the report calls a continuum)."""
+    return {b: F for b, F in A["equal_cost_family"].items() if F["theta_range_deg"][1] - F["theta_range_deg"][0] > 1.0}
+
+
+def _header(ctx: Context) -> list[str]:
+    """Title, and where the numbers come from: solve counts, versions, what *converged* means."""
     L: list[str] = []
     w = L.append
     now = _dt.datetime.now(_dt.UTC).strftime("%Y-%m-%d %H:%M UTC")
@@ -112,9 +138,13 @@ def render(ctx: Context) -> str:
       "with Newton polish; SLSQP = scipy's SLSQP with analytic Jacobians (the paper's method). Both start from the "
       "paper's sine guess unless a row says otherwise. A result is called *converged* only when an independent "
       "check finds it feasible (max violation <= its feasibility tolerance) and a KKT point.\n")
+    return L
 
-    # ---------------------------------------------------------------- Q1
-    ftxt, found = _formulations(ctx)
+
+def _section_formulations(ftxt: str, found: dict) -> list[str]:
+    """Section 1: which preset reproduces Table 1 and which Table 2."""
+    L: list[str] = []
+    w = L.append
     w("## 1. Which formulation produced Table 1 and which produced Table 2\n")
     w("The baseline (T=6, v_max=3) solved under the three formulations (`scp_planner.model.scenarios.PRESETS`):\n")
     w(ftxt)
@@ -133,8 +163,14 @@ def render(ctx: Context) -> str:
         w(f" Reproducing neither: {desc}; the "
           "paper's Section 3.4 describes `paper-text` and never mentions a margin.")
     w("\n")
+    return L
 
-    # ---------------------------------------------------------------- Q2
+
+def _section_cut(A: dict, t1: Table) -> list[str]:
+    """Section 2: Table 1's paths against the collision-free bound, and how deep their segments cut into the circle."""
+    L: list[str] = []
+    w = L.append
+    arc = A["tangent_arc"]
     w("## 2. Table 1's paths cut through the obstacle\n")
     w(f"The shortest path from (0,0) to (10,10) that stays outside the r = {arc['radius']:g} circle everywhere "
       f"is tangent-arc-tangent, of length **{arc['length']:.4f} m** (computed by "
@@ -159,7 +195,13 @@ def render(ctx: Context) -> str:
       f"(path {_form_value(A, 'paper-text', 0.1, 'path_length'):.4f} m); with the extra 0.1 m margin (`tables2-5`) the "
       f"exact clearance is {_form_value(A, 'tables2-5', 0.1, 'min_clearance_continuous'):+.4f} m "
       f"(path {_form_value(A, 'tables2-5', 0.1, 'path_length'):.4f} m >= {arc['length']:.4f}).\n")
-    fam = {b: F for b, F in fam.items() if F["theta_range_deg"][1] - F["theta_range_deg"][0] > 1.0}
+    return L
+
+
+def _section_equal_cost(fam: dict) -> list[str]:
+    """Section 2, continued: the rotations of Table 1's optimum that keep its cost (nothing when there are none)."""
+    L: list[str] = []
+    w = L.append
     if fam:
         f01 = fam.get("0.01") or next(iter(fam.values()))
         w("**Table 1's optimum is not unique.** With only the middle waypoint active (on the straight line that "
@@ -181,13 +223,23 @@ def render(ctx: Context) -> str:
           f"0.01 any path length in [{f01['path_length'][0]:.3f}, {f01['path_length'][1]:.3f}] m is optimal. The sine "
           "guess is symmetric about the anti-diagonal and lands on the symmetric member, which is why both solvers "
           "agree with the paper; the peak acceleration is the same along the whole family.\n")
+    return L
 
-    # ---------------------------------------------------------------- Table 1 reproduction
+
+def _section_table1(t1: Table) -> list[str]:
+    """Section 3: Table 1 against the printed digits."""
+    L: list[str] = []
+    w = L.append
     w("## 3. Table 1 (beta) -- what reproduces\n")
     w(t1.markdown())
     w("\n" + _agreement(t1, ("path_length", "peak_acceleration", "max_speed")) + "\n")
+    return L
 
-    # ---------------------------------------------------------------- KKT
+
+def _section_kkt(t1: Table, t2: Table, t3: Table, t4: Table) -> list[str]:
+    """Section 4: Table 1's KKT and iteration columns, and the 1e-9 claim over every converged row."""
+    L: list[str] = []
+    w = L.append
     w("## 4. The \"KKT residual 1e-9\" claim and the iteration counts\n")
     rows = []
     for case, meth, res in t1.results:
@@ -199,13 +251,7 @@ def render(ctx: Context) -> str:
                      f"{res.kkt.stationarity:.1e}" if ok(res) else res.status.value, str(res.iterations)])
     w(_md(rows, ["beta", "paper KKT", "paper iterations", "SLSQP stationarity", "SLSQP iterations",
                  "SCP stationarity", "SCP iterations"]))
-    stat: dict[str, list[float]] = {"scp": [], "slsqp": []}
-    its: dict[str, list[int]] = {"scp": [], "slsqp": []}
-    for T in (t1, t2, t3, t4):
-        for _, meth, res in T.results:
-            if ok(res):
-                stat[meth].append(res.kkt_estimate.stationarity if meth == "slsqp" else res.kkt.stationarity)
-                its[meth].append(res.iterations)
+    stat, its = _converged_kkt(t1, t2, t3, t4)
     tol = paper.CLAIMS["kkt_tolerance"]
     w("\nOver every converged row of the four tables (stationarity = max |grad L|, multipliers estimated "
       "independently for SLSQP; for SCP the better of its own multipliers and the independent estimate):\n")
@@ -225,6 +271,13 @@ def render(ctx: Context) -> str:
          f"{sl_t25.max():.1e})") +
       "; scipy's SLSQP stops on a change of the objective (`ftol`), not on a KKT test. "
       + (f"SCP's polished points reach {sc_all.max():.1e} or better on every converged row. " if sc_all.size else ""))
+    return L
+
+
+def _section_iterations(A: dict, t1: Table, fam: dict) -> list[str]:
+    """Section 4, continued: why our SLSQP iteration counts differ from the paper's."""
+    L: list[str] = []
+    w = L.append
     its_t1 = {str(c.value): (c.paper["iterations"], t1.result(c.value, "slsqp").iterations) for c, mm, _ in t1.results
               if mm == "scp"}
     w("From the paper's guess on Table 1's formulation our SLSQP needs "
@@ -244,8 +297,13 @@ def render(ctx: Context) -> str:
           "family of Section 2, so the reduced Hessian is singular along the rotation and the quasi-Newton "
           "model cannot be accurate there.")
     w("\n")
+    return L
 
-    # ---------------------------------------------------------------- Table 2
+
+def _section_table2(t2: Table) -> list[str]:
+    """Section 5: Table 2, the infeasible T = 4 row and what the paper's clearance column measures."""
+    L: list[str] = []
+    w = L.append
     w("## 5. Table 2 (number of steps T)\n")
     w(t2.markdown())
     r4s, r4l = t2.result(4, "scp"), t2.result(4, "slsqp")
@@ -288,8 +346,13 @@ def render(ctx: Context) -> str:
           f"The paper's \"variance of 0.015%\" is not even its own table's spread, which is {pspread:.3f}% "
           f"({min(pp):.3f} .. {max(pp):.3f} m).\n")
     w(_agreement(t2, ("path_length", "peak_acceleration", "max_speed")) + "\n")
+    return L
 
-    # ---------------------------------------------------------------- scenarios
+
+def _section_scenarios(t3: Table) -> list[str]:
+    """Section 6: the four scenarios, and scenario 3's straight line between the circles."""
+    L: list[str] = []
+    w = L.append
     w("## 6. The four scenarios (Section 5.3)\n")
     dg = SCENARIOS["diagonal"]
     (dc, _dr), = dg["obstacles"]
@@ -320,8 +383,14 @@ def render(ctx: Context) -> str:
           "is a local minimum, not the optimum, and its explanation (threading between the obstacles would need sharp "
           "turns) is wrong: the thread is straight.")
     w("\n")
+    return L
 
-    # ---------------------------------------------------------------- speed
+
+def _section_speed(A: dict, t4: Table) -> list[str]:
+    """Section 7: Table 4 and its infeasible v_max = 2.4 row."""
+    L: list[str] = []
+    w = L.append
+    mv = A["min_v_max"]
     w("## 7. Speed limit (Table 4) and the smallest feasible v_max\n")
     w(t4.markdown())
     r24s, r24l = t4.result(2.4, "scp"), t4.result(2.4, "slsqp")
@@ -343,6 +412,15 @@ def render(ctx: Context) -> str:
           f"{r3.metrics['min_clearance_waypoints']:.4f} (waypoints) and {r3.metrics['min_clearance_checked']:.4f} "
           "(checked points).")
     w("\n")
+    return L
+
+
+def _section_min_v_max(A: dict, t4: Table) -> list[str]:
+    """Section 7, continued: the bracket on the smallest feasible v_max per preset."""
+    L: list[str] = []
+    w = L.append
+    mv = A["min_v_max"]
+    tb = mv.get("tables2-5")
     rows = []
     for p, B in mv.items():
         rows.append([f"`{p}`", f"{B['lower']:.4f}", B["lower_reason"], f"{B['upper']:.4f}",
@@ -363,8 +441,14 @@ def render(ctx: Context) -> str:
       if tb["upper"] < claim else f"\nThe paper's 2.5 m/s minimum is consistent with our bracket [{tb['lower']:.4f}, "
       f"{tb['upper']:.4f}].\n")
     w(_agreement(t4, ("path_length", "max_speed")) + "\n")
+    return L
 
-    # ---------------------------------------------------------------- 36%
+
+def _section_accel_drop(A: dict) -> list[str]:
+    """Section 8: the 36% acceleration drop, under the max-norm and the sum of norms."""
+    L: list[str] = []
+    w = L.append
+    drops = A["accel_drop"]
     w("## 8. \"Acceleration drops 36%\" (beta 0.01 -> 1.0)\n")
     rows = []
     for k, D in drops.items():
@@ -383,8 +467,13 @@ def render(ctx: Context) -> str:
           + (f"the total *rises* by {-sd:.1f}%: a larger beta spreads the turn over more waypoints, lowering the "
              "peak but not the total bending." if sd < 0 else f"the drop is {sd:.1f}%.")
           + f" The path-length cost is {d1['path_increase_percent']:.2f}% (paper {paper.CLAIMS['path_increase_percent']}%).\n")
+    return L
 
-    # ---------------------------------------------------------------- future work
+
+def _section_future_work(A: dict) -> list[str]:
+    """Section 9: the moving obstacle and the three robots (nothing when that stage did not run)."""
+    L: list[str] = []
+    w = L.append
     fw = A.get("future_work")
     if fw:
         w("## 9. The paper's future work (Section 7.2), done\n")
@@ -405,8 +494,13 @@ def render(ctx: Context) -> str:
           + ".\n")
         w("![Figure 6 -- moving obstacle](fig6_moving_obstacle.png)\n")
         w("![Figure 7 -- three robots](fig7_multi_robot.png)\n")
+    return L
 
-    # ---------------------------------------------------------------- figures
+
+def _section_figures() -> list[str]:
+    """Links to the five figures of the paper."""
+    L: list[str] = []
+    w = L.append
     w("## Figures\n")
     for name, cap in (("fig1_trajectories_beta", "Figure 1 -- trajectories across beta, with the equal-cost rotations"),
                       ("fig2_metrics_beta", "Figure 2 -- metrics across beta"),
@@ -414,8 +508,7 @@ def render(ctx: Context) -> str:
                       ("fig4_scenarios", "Figure 4 -- the four scenarios"),
                       ("fig5_speed", "Figure 5 -- speed limit")):
         w(f"![{cap}]({name}.png)\n")
-    L.insert(2, _summary(A, found, t1, t2, t3, t4))
-    return "\n".join(L)
+    return L
 
 
 def _summary(A: dict, found: dict, t1: Table, t2: Table, t3: Table, t4: Table) -> str:
@@ -427,11 +520,7 @@ def _summary(A: dict, found: dict, t1: Table, t2: Table, t3: Table, t4: Table) -
     cert = s4.info.get("certificate", {})
     sine, straight = t3.result("two-obstacles", "scp", "sine"), t3.result("two-obstacles", "scp", "straight")
     r24s, r24l = t4.result(2.4, "scp"), t4.result(2.4, "slsqp")
-    stat = {k: [] for k in ("scp", "slsqp")}
-    for T in (t1, t2, t3, t4):
-        for _, mm, r in T.results:
-            if ok(r):
-                stat[mm].append(r.kkt_estimate.stationarity if mm == "slsqp" else r.kkt.stationarity)
+    stat, _ = _converged_kkt(t1, t2, t3, t4)
     tol = paper.CLAIMS["kkt_tolerance"]
     d1 = A["accel_drop"].get("table1/scp", {})
     lines = ["## Answers in brief\n"]
@@ -468,6 +557,19 @@ def _summary(A: dict, found: dict, t1: Table, t2: Table, t3: Table, t4: Table) -
         lines.append(f"- **36% acceleration drop**: max-norm {d1['peak_drop_percent']:.1f}%; sum of norms "
                      f"{-d1['sum_drop_percent']:+.1f}% change (section 8).")
     return "\n".join(lines) + "\n"
+
+
+def _converged_kkt(*tables: Table) -> tuple[dict[str, list[float]], dict[str, list[int]]]:
+    """Stationarity and iteration count of every converged row, per method: SLSQP's stationarity from the
+    independently estimated multipliers, SCP's the better of its own and the estimate (as section 4 says)."""
+    stat: dict[str, list[float]] = {"scp": [], "slsqp": []}
+    its: dict[str, list[int]] = {"scp": [], "slsqp": []}
+    for T in tables:
+        for _, meth, res in T.results:
+            if ok(res):
+                stat[meth].append(res.kkt_estimate.stationarity if meth == "slsqp" else res.kkt.stationarity)
+                its[meth].append(res.iterations)
+    return stat, its
 
 
 def _form_value(A: dict, preset: str, beta: float, key: str) -> float:
