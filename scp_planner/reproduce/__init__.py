@@ -4,6 +4,10 @@
 (each also runnable alone: ``python experiments/table1_beta.py --out DIR``);
 they call the stages of :mod:`scp_planner.reproduce.stages`, which share one
 :class:`~scp_planner.reproduce.context.Context` (solve cache + progress bar).
+
+Imports go one way, lower to higher: ``context``, ``paper`` -> ``tables``,
+``analysis`` -> ``findings``, ``record`` -> ``report``, ``figures``,
+``future_work`` -> ``stages`` -> ``runner``.
 """
 
 from __future__ import annotations

@@ -117,9 +117,9 @@ def speed_lower_bound(problem: Problem, samples: int = 7200) -> dict:
 def certified_speed_bound(problem: Problem) -> dict:
     """The larger of two certified lower bounds on the speed limit: :func:`speed_lower_bound` (one waypoint
     must clear the disks and stay within reach of both ends) and :func:`~scp_planner.verify.bounds.min_speed_lower_bound`
-    (the shortest collision-free path must fit in ``T`` steps: ``T v >= L(v)``).  Neither dominates: on the
-    paper's baseline the first is tighter for waypoint checks (``table1``: 2.4495 vs 2.4171), the second with
-    interpolation points (``tables2-5``: 2.4603 vs 2.4588)."""
+    (the shortest collision-free path must fit in ``T`` steps: ``T v >= L(v)``).  Neither dominates, so both
+    are computed: on the paper's baseline the first is tighter with waypoint checks (``table1``), the second
+    with interpolation points (``tables2-5``)."""
     best = speed_lower_bound(problem)
     sp = float(min_speed_lower_bound(problem))
     if sp > best["bound"]:

@@ -30,7 +30,8 @@ def ensure_analysis(ctx: Context) -> dict[str, Any]:
         if m == "scp" and res.status == Status.CONVERGED:
             A["equal_cost_family"][str(case.value)] = analysis.equal_cost_family(case.problem, res.trajectory)
     A["min_v_max"] = {p: analysis.min_feasible_v_max(ctx, p) for p in PRESETS}
-    # Table 1's iteration counts with the published script's own SLSQP setup (finite differences, squared rows)
+    # the published script's SLSQP setup (finite differences, squared rows): section 4 shows Table 1's
+    # iteration counts come from that setup, not from the problem
     A["published_slsqp"] = {str(case.value): analysis.published_style_slsqp(case.problem)
                             for case, m, _ in t1.results if m == "scp"}
     A["accel_drop"] = accel_drops(ctx)
