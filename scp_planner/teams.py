@@ -21,8 +21,9 @@ from scp_planner.scp.restarts import solve_scp
 from scp_planner.scp.team_loop import MULTI_GUESSES, check_multi_scp_size, multi_guess, solve_multi_scp
 from scp_planner.validation import check_solver, integer_in, positive_number
 from scp_planner.verify.bounds import team_certificate, upgrade_team_with_waypoint_certificate
+from scp_planner.verify.finalize import finalize
 from scp_planner.verify.result import Status
-from scp_planner.verify.team_result import MultiResult, finalize_multi
+from scp_planner.verify.team_result import MultiResult
 
 MULTI_METHODS = ("scp", "slsqp", "independent")
 
@@ -48,7 +49,7 @@ def solve_multi_slsqp(
     t0 = time.perf_counter()
     found = team_certificate(problem, nlp)
     if found is not None:  # the same proofs the SCP checks
-        return finalize_multi(problem, nlp, z0, method="slsqp", raw_status=Status.INFEASIBLE, message=found[1],
+        return finalize(problem, nlp, z0, method="slsqp", raw_status=Status.INFEASIBLE, message=found[1],
                               iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=feas_tol,
                               kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP", "certificate": found[0]})
     A = nlp.eq_jac().toarray()
@@ -61,7 +62,7 @@ def solve_multi_slsqp(
                 res = minimize(nlp.objective, z0, jac=nlp.gradient, method="SLSQP", constraints=cons,
                                options={"ftol": ftol, "maxiter": maxiter})
         except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            return finalize_multi(problem, nlp, z0, method="slsqp", raw_status=Status.SOLVER_ERROR,
+            return finalize(problem, nlp, z0, method="slsqp", raw_status=Status.SOLVER_ERROR,
                                   message=f"SLSQP raised {type(exc).__name__}: {exc}", iterations=0,
                                   elapsed=time.perf_counter() - t0, history=[], feas_tol=feas_tol,
                                   kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP"})
@@ -73,7 +74,7 @@ def solve_multi_slsqp(
     z = np.asarray(res.x, dtype=float)
     if not np.all(np.isfinite(z)):
         raw, z = Status.SOLVER_ERROR, z0
-    return upgrade_team_with_waypoint_certificate(problem, finalize_multi(
+    return upgrade_team_with_waypoint_certificate(problem, finalize(
         problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {res.message}{note}",
         iterations=int(getattr(res, "nit", 0)), elapsed=time.perf_counter() - t0, history=[], feas_tol=feas_tol,
         kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP", "scipy_status": mode, "nfev": int(getattr(res, "nfev", 0))}))
@@ -103,7 +104,7 @@ def solve_independent(problem: MultiProblem, *, method: str = "scp", guess: Any 
     all_ok = all(x["status"] == "converged" for x in per)
     feas_tol = options.get("feas_tol", 1e-9 if method == "scp" else 1e-8)
     kkt_tol = options.get("kkt_tol", 1e-8 if method == "scp" else 1e-5)
-    return finalize_multi(
+    return finalize(
         problem, nlp, z, method=f"independent-{method}",
         raw_status=Status.CONVERGED if all_ok else Status.NOT_CONVERGED,
         message="each robot planned alone" + ("" if all_ok else " (some robot did not converge)"),

@@ -64,7 +64,7 @@ def test_a_feasible_iterate_stalled_at_the_penalty_cap_is_not_converged_for_one_
 def test_a_team_result_with_a_non_finite_point_is_a_solver_error():
     # the team finalize had no non-finite guard: the certificate raised instead of the result saying so
     from scp_planner.nlp.team import MultiNLP
-    from scp_planner.verify.team_result import finalize_multi
+    from scp_planner.verify.finalize import finalize as finalize_multi
 
     mp = _team()
     nlp = MultiNLP(mp)

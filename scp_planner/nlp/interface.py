@@ -54,3 +54,21 @@ class Program(Protocol):
 
     def dedupe_active(self, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """``rows`` without the rows whose gradient duplicates another's (continuous mode)."""
+
+
+class QuadraticCostWithEnds:
+    """What every program here shares: the constant cost Hessian ``H_f`` and the endpoint equalities
+    ``A_eq z = b_eq``."""
+
+    H_f: sp.csr_matrix
+    A_eq: sp.csr_matrix
+    b_eq: np.ndarray
+
+    def hessian(self) -> sp.csr_matrix:
+        return self.H_f
+
+    def eq(self, z: np.ndarray) -> np.ndarray:
+        return self.A_eq @ z - self.b_eq
+
+    def eq_jac(self) -> sp.csr_matrix:
+        return self.A_eq

@@ -45,6 +45,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from scp_planner.model.problem import Problem
+from scp_planner.nlp.interface import QuadraticCostWithEnds
 
 
 def difference_matrices(T: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
@@ -164,7 +165,7 @@ def build_checks(problem: Problem) -> CheckSet:
     return CheckSet(seg.astype(int), alpha, obs.astype(int), radii[obs], col.mode == "continuous")
 
 
-class NLP:
+class NLP(QuadraticCostWithEnds):
     """Cost, constraints and derivatives of a problem (analytic, sparse); a
     :class:`~scp_planner.nlp.interface.Program` with one robot's row layout."""
 
@@ -260,16 +261,6 @@ class NLP:
             a = e2[:, 1:] - e2[:, :-1]
             g += float(self.problem.beta) * (a[:, 1:] - a[:, :-1])
         return 2.0 * g.ravel()
-
-    def hessian(self) -> sp.csr_matrix:
-        return self.H_f
-
-    # ----------------------------------------------------------- equalities
-    def eq(self, z: np.ndarray) -> np.ndarray:
-        return self.A_eq @ z - self.b_eq
-
-    def eq_jac(self) -> sp.csr_matrix:
-        return self.A_eq
 
     # ----------------------------------------------------------- keep-out geometry
     def check_points(self, z: np.ndarray) -> dict[str, np.ndarray]:

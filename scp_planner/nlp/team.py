@@ -28,6 +28,7 @@ import numpy as np
 import scipy.sparse as sp
 
 from scp_planner.model.team import MultiProblem
+from scp_planner.nlp.interface import QuadraticCostWithEnds
 from scp_planner.nlp.program import NLP
 
 
@@ -76,7 +77,7 @@ def _closest(w: np.ndarray, e: np.ndarray) -> np.ndarray:
     return np.clip(s, 0.0, 1.0)
 
 
-class MultiNLP:
+class MultiNLP(QuadraticCostWithEnds):
     """Cost, constraints and derivatives of a multi-robot problem (analytic, sparse); a
     :class:`~scp_planner.nlp.interface.Program` without one robot's row layout (general sparse paths)."""
 
@@ -114,16 +115,6 @@ class MultiNLP:
 
     def gradient(self, z: np.ndarray) -> np.ndarray:
         return np.concatenate([q.gradient(self.block(z, r)) for r, q in enumerate(self.robot_nlps)])
-
-    def hessian(self) -> sp.csr_matrix:
-        return self.H_f
-
-    # ----------------------------------------------------------- equalities
-    def eq(self, z: np.ndarray) -> np.ndarray:
-        return self.A_eq @ z - self.b_eq
-
-    def eq_jac(self) -> sp.csr_matrix:
-        return self.A_eq
 
     # ----------------------------------------------------------- geometry
     def separation_points(self, z: np.ndarray) -> dict[str, np.ndarray]:

@@ -30,9 +30,10 @@ from scp_planner.scp.restarts import (
 from scp_planner.scp.subproblem import installed_solvers, solve_with_retries
 from scp_planner.scp.team_subproblem import MultiSubproblem
 from scp_planner.verify.bounds import team_certificate, upgrade_team_with_waypoint_certificate
+from scp_planner.verify.finalize import finalize
 from scp_planner.verify.kkt import certify, estimate_multipliers
 from scp_planner.verify.result import Status
-from scp_planner.verify.team_result import MultiResult, finalize_multi
+from scp_planner.verify.team_result import MultiResult
 
 MULTI_GUESSES = ("sine", "straight", "independent")
 
@@ -275,7 +276,7 @@ def run_team_scp(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: s
     found = team_certificate(problem, nlp)
     if found is not None:
         info["certificate"], message = found
-        return finalize_multi(problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE, message=message,
+        return finalize(problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE, message=message,
                               iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol,
                               kkt_tol=S.kkt_tol, info=info)
     check_multi_scp_size(problem, nlp)  # after the certificates: a provably infeasible scene needs no model
@@ -295,6 +296,6 @@ def run_team_scp(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: s
     info.update({"final_trust_radius": run.delta, "final_penalty_weight": run.w})
     if status == Status.ITERATION_LIMIT:
         run.lam = run.mu = None
-    return finalize_multi(problem, nlp, run.z, method="scp", raw_status=status, message=message,
+    return finalize(problem, nlp, run.z, method="scp", raw_status=status, message=message,
                           iterations=it if run.history else 0, elapsed=time.perf_counter() - t0, history=run.history,
                           feas_tol=S.feas_tol, kkt_tol=S.kkt_tol, info=info, lam=run.lam, mu=run.mu)

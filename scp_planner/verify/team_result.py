@@ -7,9 +7,9 @@ from typing import Any
 import numpy as np
 
 from scp_planner.model.team import MultiProblem
-from scp_planner.verify.finalize import cross_check, judge
+from scp_planner.verify.judge import cross_check
 from scp_planner.verify.metrics import checked_points, compute_metrics
-from scp_planner.verify.result import Result, Status
+from scp_planner.verify.result import Result
 
 
 def pair_distances(problem: MultiProblem, trajectories: np.ndarray) -> dict[str, Any]:
@@ -102,45 +102,6 @@ class MultiResult(Result):
                          f"dual {k.dual_feasibility:.2e}  compl {k.complementarity:.2e}  ({k.multiplier_source})")
         lines.append(f"  iterations {self.iterations}   time {self.solve_time * 1e3:.1f} ms")
         return "\n".join(lines)
-
-
-def finalize_multi(
-    problem: MultiProblem,
-    nlp: Any,
-    z: np.ndarray,
-    *,
-    method: str,
-    raw_status: Status,
-    message: str,
-    iterations: int,
-    elapsed: float,
-    history: list[dict],
-    feas_tol: float,
-    kkt_tol: float,
-    info: dict,
-    lam: np.ndarray | None = None,
-    mu: np.ndarray | None = None,
-) -> MultiResult:
-    """The independent check of :func:`scp_planner.verify.finalize.judge` (the one rule for one robot or a team),
-    with each robot's speeds and clearances and the pairwise separation re-checked from the metrics."""
-    z = np.asarray(z, dtype=float)
-    P = problem.unpack(z)
-    with np.errstate(all="ignore"):
-        metrics = multi_metrics(problem, P)
-        objective = float(nlp.objective(z))
-
-    def worst_row() -> str:
-        worst = int(np.argmax(np.concatenate([np.abs(nlp.eq(z)), nlp.ineq(z)])))
-        labels = [f"endpoint[{i}]" for i in range(nlp.eq(z).size)] + nlp.constraint_labels()
-        return f" ({labels[worst]})"
-
-    status, message, kkt, est = judge(nlp, z, raw_status, message, feas_tol=feas_tol, kkt_tol=kkt_tol, lam=lam, mu=mu,
-                                      cross=lambda: team_cross_check(problem, metrics, feas_tol), violated_row=worst_row)
-    return MultiResult(
-        method=method, status=status, message=message, objective=objective, trajectory=P,
-        metrics=metrics, kkt=kkt, kkt_estimate=est, iterations=iterations, solve_time=elapsed,
-        problem=problem, history=history, tolerances={"feasibility": feas_tol, "kkt": kkt_tol}, info=info,
-    )
 
 
 def team_cross_check(problem: MultiProblem, metrics: dict, feas_tol: float) -> str | None:
