@@ -19,6 +19,8 @@ import numpy as np
 
 from scp_planner.model.problem import Problem
 from scp_planner.model.team import MultiProblem
+from scp_planner.verify.team_result import pair_distances
+from scp_planner.viz.plotting import save
 
 ROBOT_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
 ROBOT_STYLES = ("-", "--", "-.", ":")
@@ -112,40 +114,18 @@ def plot_plan(
     or ``'none'`` (e.g. for one figure-level legend, see :func:`figure_legend`).
     """
     import matplotlib.pyplot as plt
-    from matplotlib.patches import Circle
 
     ax = _axes(ax)
     problem, P = _as_multi(problem, trajectories)
-    T = problem.steps
     plot_obstacles_over_time(problem, ax)
     cmap = plt.get_cmap(TIME_CMAP)
     for r, p in enumerate(P):
-        col = ROBOT_COLORS[r % len(ROBOT_COLORS)]
         lab = labels[r] if labels is not None else (f"robot {r}" if len(P) > 1 else "robot")
         # coinciding paths (e.g. a swap planned one robot at a time) stay visible: widths and dashes differ
         ls = linestyle if len(P) == 1 else ROBOT_STYLES[r % len(ROBOT_STYLES)]
-        ax.plot(p[:, 0], p[:, 1], ls=ls, color=col, lw=max(3.4 - 0.9 * r, 1.2), label=lab, zorder=3)
-        if time_colored_waypoints:
-            ax.scatter(p[:, 0], p[:, 1], c=np.arange(T + 1), cmap=cmap, vmin=0, vmax=T, s=34,
-                       edgecolors=col, linewidths=1.2, zorder=4)
-        else:
-            ax.plot(p[:, 0], p[:, 1], "o", color=col, ms=4, zorder=4)
-        ax.plot(*p[0], marker="s", color=col, ms=9, mec="k", ls="none", zorder=5)
-        ax.plot(*p[-1], marker="*", color=col, ms=14, mec="k", ls="none", zorder=5)
+        _robot_path(ax, p, r, lab, ls, cmap if time_colored_waypoints else None, problem.steps)
     if show_separation and isinstance(problem, MultiProblem) and len(P) > 1:
-        from scp_planner.verify.team_result import pair_distances
-
-        pdist = pair_distances(problem, P)
-        a, b, t = pdist["closest_pair"]
-        d = problem.separation
-        for k in (a, b):
-            q = position_at(P[k], t)
-            ax.add_patch(Circle(q, d / 2, fill=False, ls=":", lw=1.4, edgecolor=ROBOT_COLORS[k % len(ROBOT_COLORS)], zorder=6))
-        qa, qb = position_at(P[a], t), position_at(P[b], t)
-        ax.plot([qa[0], qb[0]], [qa[1], qb[1]], "k-", lw=0.8, zorder=6)
-        ax.plot([], [], "o", mfc="none", mec="0.3", ms=9, ls="none",
-                label=f"closest approach (exact): robots {a}-{b}, {pdist['min_pair_distance_continuous']:.2f} m "
-                      f"at t = {t:.2f}; discs of diameter d = {d:g} m")
+        _closest_approach(ax, problem, P)
     ax.plot([], [], "s", color="0.4", mec="k", label="start")
     ax.plot([], [], "*", color="0.4", mec="k", ms=11, label="goal")
     ax.set_aspect("equal", adjustable="datalim")
@@ -159,6 +139,36 @@ def plot_plan(
     elif legend == "inside":
         ax.legend(fontsize=8, loc="best", framealpha=0.9)
     return ax
+
+
+def _robot_path(ax: Any, p: np.ndarray, r: int, label: str, ls: str, cmap: Any, T: int) -> None:
+    """One robot's path, its waypoints (time-coloured with ``cmap``, else plain), start and goal."""
+    col = ROBOT_COLORS[r % len(ROBOT_COLORS)]
+    ax.plot(p[:, 0], p[:, 1], ls=ls, color=col, lw=max(3.4 - 0.9 * r, 1.2), label=label, zorder=3)
+    if cmap is not None:
+        ax.scatter(p[:, 0], p[:, 1], c=np.arange(T + 1), cmap=cmap, vmin=0, vmax=T, s=34,
+                   edgecolors=col, linewidths=1.2, zorder=4)
+    else:
+        ax.plot(p[:, 0], p[:, 1], "o", color=col, ms=4, zorder=4)
+    ax.plot(*p[0], marker="s", color=col, ms=9, mec="k", ls="none", zorder=5)
+    ax.plot(*p[-1], marker="*", color=col, ms=14, mec="k", ls="none", zorder=5)
+
+
+def _closest_approach(ax: Any, problem: MultiProblem, P: np.ndarray) -> None:
+    """Discs of diameter ``separation`` around the closest pair at its exact closest approach."""
+    from matplotlib.patches import Circle
+
+    pdist = pair_distances(problem, P)
+    a, b, t = pdist["closest_pair"]
+    d = problem.separation
+    for k in (a, b):
+        q = position_at(P[k], t)
+        ax.add_patch(Circle(q, d / 2, fill=False, ls=":", lw=1.4, edgecolor=ROBOT_COLORS[k % len(ROBOT_COLORS)], zorder=6))
+    qa, qb = position_at(P[a], t), position_at(P[b], t)
+    ax.plot([qa[0], qb[0]], [qa[1], qb[1]], "k-", lw=0.8, zorder=6)
+    ax.plot([], [], "o", mfc="none", mec="0.3", ms=9, ls="none",
+            label=f"closest approach (exact): robots {a}-{b}, {pdist['min_pair_distance_continuous']:.2f} m "
+                  f"at t = {t:.2f}; discs of diameter d = {d:g} m")
 
 
 def figure_legend(fig: Any, ax: Any, ncol: int = 6) -> None:
@@ -276,8 +286,6 @@ def animate(problem: Problem | MultiProblem, trajectories: Any, path: str, *, fr
 def save_plot(result: Any, path: str) -> list[str]:
     """Plan and distance panels of a multi-robot result; ``path`` with .png/.svg (or a stem: both)."""
     import matplotlib.pyplot as plt
-
-    from scp_planner.viz.plotting import save
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(13, 5.5), gridspec_kw={"width_ratios": [1.1, 1]})
     plot_plan(result.problem, result.trajectories, a1,
