@@ -42,7 +42,7 @@ from __future__ import annotations
 import math
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -178,30 +178,66 @@ def global_solve(
     if cert is not None:
         return _certificate_result(problem, method, cert, time.perf_counter() - t0)
     K = default_max_classes(len(problem.obstacles)) if max_classes is None else max_classes
-    T, vmax = problem.steps, problem.v_max
+    lb, cands, enum = _candidates(problem, K, max_pops, extra_guesses, workers, t0)
+    search = _Search(problem, method, options, K, refine)
+    search.run(cands, workers)
+    search.finish()
+    return _global_result(problem, search, lb, enum, t0)
+
+
+def _candidates(problem: Problem, K: int, max_pops: int, extra_guesses: bool, workers: int,
+                t0: float) -> tuple[dict, list[dict], _Enumeration]:
+    """The certified lower bound and the candidates: the classes (:func:`class_candidates`), then the extra guesses."""
     lb = lower_bound(problem)
     disks = bound_disks(problem)
     classes, stats = k_shortest_classes(problem, disks, K, max_pops=max_pops) if K > 0 else ([], {"pops": 0})
     t_enum = time.perf_counter() - t0
 
     cands = class_candidates(problem, disks, classes, K, max_pops=max_pops, lb_length=lb["length"])
-    n_class_cands = len(cands)
+    enum = _Enumeration(K, len(classes), len(cands), t_enum, workers, stats)
     if extra_guesses:
-        extra = [("straight", straight_guess(problem)), ("sine", sine_guess(problem))]
-        if n_class_cands == 0:  # the class enumeration ran out of budget (many obstacles): plain Dijkstra still finds the shortest path
-            P = shortest_path_guess(problem)
-            if P is not None:
-                extra.insert(0, ("shortest path", P))
-        for name, P in extra:
-            cands.append({"source": name, "guess_label": trajectory_label(problem, P), "class_length": None,
-                          "class_lower_bound": None, "bound_length": None, "guess": P})
+        cands += _extra_candidates(problem, no_class_candidate=not cands)
+    return lb, cands, enum
 
-    rows: list[dict] = []
-    results: list[Result] = []
-    best: Result | None = None
 
-    def consider(cand: dict, res: Result | None, note: str, t: float) -> None:
-        nonlocal best
+def _plain_candidate(problem: Problem, source: str, P: np.ndarray) -> dict:
+    """A candidate that is no tangent-graph class: no class length, no bound, never pruned."""
+    return {"source": source, "guess_label": trajectory_label(problem, P), "class_length": None,
+            "class_lower_bound": None, "bound_length": None, "guess": P}
+
+
+def _extra_candidates(problem: Problem, no_class_candidate: bool) -> list[dict]:
+    """The straight line and the sine (and the plain shortest path when no class came out)."""
+    extra = [("straight", straight_guess(problem)), ("sine", sine_guess(problem))]
+    if no_class_candidate:  # the class enumeration ran out of budget (many obstacles): plain Dijkstra still finds the shortest path
+        P = shortest_path_guess(problem)
+        if P is not None:
+            extra.insert(0, ("shortest path", P))
+    return [_plain_candidate(problem, name, P) for name, P in extra]
+
+
+def _retries(cand: dict) -> list[dict]:
+    """The retry attempts of ``cand`` as candidates of their own, in order."""
+    return [{**cand, "source": f"{cand['source']} ({name})", "guess": P, "retry_note": note}
+            for name, P, note in cand.get("retries", [])]
+
+
+class _Search:
+    """The state one search shares between its steps: the class table, every result, the best result
+    so far (pruning reads it) and the count of class solves (the work cap)."""
+
+    def __init__(self, problem: Problem, method: str, options: dict, K: int, refine: bool) -> None:
+        self.problem, self.method, self.options, self.refine = problem, method, options, refine
+        self.T, self.vmax = problem.steps, problem.v_max
+        self.cap = 2 * K
+        self.rows: list[dict] = []
+        self.results: list[Result] = []
+        self.best: Result | None = None
+        self.class_solves = 0
+        self.seen: list[np.ndarray] = []
+
+    def consider(self, cand: dict, res: Result | None, note: str, t: float) -> None:
+        """Add the table row of ``cand`` (``res`` None: pruned) and keep the best result."""
         row = {k: cand[k] for k in ("source", "guess_label", "class_length", "class_lower_bound")}
         if cand.get("bound_length") is not None:
             row["class_bound_length"] = cand["bound_length"]
@@ -209,24 +245,24 @@ def global_solve(
             row.update({"label": None, "status": "pruned", "objective": None, "path_length": None, "time_s": 0.0,
                         "note": note})
         else:
-            row.update({"label": trajectory_label(problem, res.trajectory), "status": res.status.value,
+            row.update({"label": trajectory_label(self.problem, res.trajectory), "status": res.status.value,
                         "objective": res.objective, "path_length": res.metrics["path_length"], "time_s": t,
                         "iterations": res.iterations, "note": note})
-            results.append(res)
+            self.results.append(res)
+            best = self.best
             if res.status == Status.CONVERGED and (best is None or best.status != Status.CONVERGED
                                                    or res.objective < best.objective):
-                best = res
+                self.best = res
             elif best is None or (best.status != Status.CONVERGED and _worse(best, res)):
-                best = res
-        rows.append(row)
+                self.best = res
+        self.rows.append(row)
 
-    class_solves = 0
-    cap = 2 * K
-
-    def prune_reason(cand: dict) -> str | None:
+    def prune_reason(self, cand: dict) -> str | None:
+        """Why ``cand`` need not be solved (its table note), or None."""
         Lc = cand["bound_length"]
         if Lc is None:
             return None
+        T, vmax, best = self.T, self.vmax, self.best
         if cand.get("full_disk") and cand["class_length"] > T * vmax * (1 + 1e-12):
             return (f"skipped (heuristic): full-disk path {cand['class_length']:.6g} > T*v_max = {T * vmax:.6g}, "
                     "its guess breaks the speed limit")
@@ -234,84 +270,115 @@ def global_solve(
             return f"cannot be feasible: L_c = {Lc:.6g} > T*v_max = {T * vmax:.6g}"
         if best is not None and best.status == Status.CONVERGED and Lc**2 / T >= best.objective:
             return f"cannot beat best: L_c^2/T = {Lc**2 / T:.6g} >= {best.objective:.6g}"
-        if class_solves >= cap:
-            return f"work cap: {cap} class solves done (2 * max_classes)"
+        if self.class_solves >= self.cap:
+            return f"work cap: {self.cap} class solves done (2 * max_classes)"
         return None
 
-    seen: list[np.ndarray] = []
-
-    def duplicate(P: np.ndarray) -> bool:
-        for Q in seen:
+    def duplicate(self, P: np.ndarray) -> bool:
+        """True when guess ``P`` was solved before (else it is remembered)."""
+        for Q in self.seen:
             if np.max(np.abs(P - Q)) <= 1e-9:
                 return True
-        seen.append(P)
+        self.seen.append(P)
         return False
 
-    def admit(cand: dict) -> bool:
+    def admit(self, cand: dict) -> bool:
         """Prune or count the solve of ``cand`` (a pruned one gets its table row here)."""
-        nonlocal class_solves
-        why = prune_reason(cand)
-        if why is None and duplicate(cand["guess"]):
+        why = self.prune_reason(cand)
+        if why is None and self.duplicate(cand["guess"]):
             why = "duplicate guess"
         if why is not None:
-            consider(cand, None, why, 0.0)
+            self.consider(cand, None, why, 0.0)
             return False
-        class_solves += cand["bound_length"] is not None
+        self.class_solves += cand["bound_length"] is not None
         return True
 
-    def retries(cand: dict) -> list[dict]:
-        return [{**cand, "source": f"{cand['source']} ({name})", "guess": P, "retry_note": note}
-                for name, P, note in cand.get("retries", [])]
+    def run(self, cands: list[dict], workers: int) -> None:
+        """Solve the candidates: serially (pruning against the latest best) or by ``workers`` processes."""
+        if workers == 1:
+            self._run_serial(cands)
+        else:
+            self._run_parallel(cands, workers)
 
-    if workers == 1:
+    def _run_serial(self, cands: list[dict]) -> None:
         for cand in cands:
-            for attempt in [cand, *retries(cand)]:
-                if not admit(attempt):
+            for attempt in [cand, *_retries(cand)]:
+                if not self.admit(attempt):
                     break  # a retry has the first guess's class bound: pruned too
-                ts = time.perf_counter()
-                res = _solve_one(problem, method, attempt["guess"], options)
-                note = attempt.get("retry_note", "")
-                if refine and _promising_unfinished(res, best):
-                    # SCP's linear tail (e.g. continuous mode sliding along a circle): refine the iterate
-                    res2 = refine_point(problem, res, method)
-                    note = f"{note}{'; ' if note else ''}{res.status.value} after {res.iterations} iterations; refined: {res2.message}"
-                    res = res2
-                consider(attempt, res, note, time.perf_counter() - ts)
-                if res.status == Status.CONVERGED:
+                if self._solve_attempt(attempt).status == Status.CONVERGED:
                     break
-    else:
+
+    def _solve_attempt(self, attempt: dict) -> Result:
+        """Solve one attempt (refining a promising unfinished result) and record it."""
+        ts = time.perf_counter()
+        res = _solve_one(self.problem, self.method, attempt["guess"], self.options)
+        note = attempt.get("retry_note", "")
+        if self.refine and _promising_unfinished(res, self.best):
+            # SCP's linear tail (e.g. continuous mode sliding along a circle): refine the iterate
+            res2 = refine_point(self.problem, res, self.method)
+            note = f"{note}{'; ' if note else ''}{res.status.value} after {res.iterations} iterations; refined: {res2.message}"
+            res = res2
+        self.consider(attempt, res, note, time.perf_counter() - ts)
+        return res
+
+    def _run_parallel(self, cands: list[dict], workers: int) -> None:
         with ProcessPoolExecutor(max_workers=workers) as ex:
-            level = [{**c, "pending": retries(c)} for c in cands]
+            level = [{**c, "pending": _retries(c)} for c in cands]
             while level:  # first guesses, then the retries of the classes that did not converge
                 failed = []
                 for i in range(0, len(level), workers):
-                    live = [c for c in level[i : i + workers] if admit(c)]
-                    futs = [(c, ex.submit(_solve_one, problem, method, c["guess"], options)) for c in live]
-                    for c, f in futs:
-                        res = f.result()
-                        consider(c, res, c.get("retry_note", ""), res.solve_time)
-                        if res.status != Status.CONVERGED and c.get("pending"):
-                            failed.append(c)
-                level = []
-                for c in failed:
-                    nxt = c["pending"][0]
-                    level.append({**nxt, "pending": c["pending"][1:]})
+                    failed += self._solve_batch(ex, level[i : i + workers])
+                level = [{**c["pending"][0], "pending": c["pending"][1:]} for c in failed]
 
-    if best is None or best.status != Status.CONVERGED:
-        # no class certified a point: the starts of the plain solve's restart chain that the search has not
-        # run (the class guesses, the sine and the straight line are arrays here, so they got no restarts):
-        # in continuous mode the sampled relaxation's solution, then the seeded random starts -- so that the
-        # search is never worse than solve() (found by the fourth adversarial sweep: a continuous-mode T = 2
-        # scene the plain solve certifies through the relaxation, every class locally infeasible)
-        for cand in _late_starts(problem, method, options,
-                                 lambda: any(r.status == Status.INFEASIBLE and "certificate" not in r.info for r in results)):
-            ts = time.perf_counter()
-            res = _solve_one(problem, method, cand["guess"], options)
-            consider(cand, res, cand["note"], time.perf_counter() - ts)
-            if res.status == Status.CONVERGED:
-                break
-    if best is None:  # every candidate pruned (no extra guesses) and no late start: the straight line's solve
-        best = _solve_one(problem, method, straight_guess(problem), options)
+    def _solve_batch(self, ex: ProcessPoolExecutor, batch: list[dict]) -> list[dict]:
+        """Admit and solve one batch at once; returns the unconverged ones that have retries left."""
+        live = [c for c in batch if self.admit(c)]
+        futs = [(c, ex.submit(_solve_one, self.problem, self.method, c["guess"], self.options)) for c in live]
+        failed = []
+        for c, f in futs:
+            res = f.result()
+            self.consider(c, res, c.get("retry_note", ""), res.solve_time)
+            if res.status != Status.CONVERGED and c.get("pending"):
+                failed.append(c)
+        return failed
+
+    def finish(self) -> None:
+        """Without a certified point, the plain solve's late restarts; without any result, the straight line."""
+        if self.best is None or self.best.status != Status.CONVERGED:
+            # no class certified a point: the plain solve's remaining restarts, so the search is never worse than solve()
+            for cand in _late_starts(self.problem, self.method, self.options, self._locally_infeasible):
+                ts = time.perf_counter()
+                res = _solve_one(self.problem, self.method, cand["guess"], self.options)
+                self.consider(cand, res, cand["note"], time.perf_counter() - ts)
+                if res.status == Status.CONVERGED:
+                    break
+        if self.best is None:  # every candidate pruned (no extra guesses) and no late start: the straight line's solve
+            self.best = _solve_one(self.problem, self.method, straight_guess(self.problem), self.options)
+
+    def _locally_infeasible(self) -> bool:
+        return any(r.status == Status.INFEASIBLE and "certificate" not in r.info for r in self.results)
+
+
+@dataclass
+class _Enumeration:
+    """What the class enumeration did, for ``info['search']``."""
+
+    max_classes: int
+    classes_found: int
+    class_candidates: int
+    time_s: float
+    workers: int
+    stats: dict
+
+    def info(self, local_solves: int) -> dict:
+        return {"max_classes": self.max_classes, "cap_rule": "min(16, 2 + 2*n_obstacles) unless given",
+                "classes_found": self.classes_found, "class_candidates": self.class_candidates,
+                "local_solves": local_solves, "enumeration_time_s": self.time_s, "workers": self.workers, **self.stats}
+
+
+def _global_result(problem: Problem, search: _Search, lb: dict, enum: _Enumeration, t0: float) -> Result:
+    """The best result with the search's table, lower bound and gap in ``info``, ``metrics`` and message."""
+    best, rows = search.best, search.rows
     elapsed = time.perf_counter() - t0
     LB = lb["lower_bound"]
     J = best.objective
@@ -327,13 +394,10 @@ def global_solve(
         "lower_bound_length": lb["length"],
         "lower_bound_statement": lb["statement"],
         "gap": gap,
-        "search": {"max_classes": K, "cap_rule": "min(16, 2 + 2*n_obstacles) unless given", "classes_found": len(classes),
-                   "class_candidates": n_class_cands,
-                   "local_solves": n_solved, "enumeration_time_s": t_enum, "workers": workers, **stats},
+        "search": enum.info(n_solved),
     })
     metrics = dict(best.metrics)
     metrics.update({"lower_bound": LB, "gap": gap})
-    msg = best.message
     if best.status == Status.CONVERGED:
         msg = (f"global search: best of {n_solved} local solves, class {label}; {best.message}; "
                f"lower bound {LB:.6g}, gap {gap:.3%}")
@@ -369,52 +433,69 @@ def class_candidates(
     (Dijkstra finds classes shortest first).  ``lb_length`` (the global shortest path)
     is the fallback.
     """
-    T = problem.steps
-    bidx = [d.index for d in disks]
     n_static = sum(1 for o in problem.obstacles if not o.moving)
-    if len(disks) == len(problem.obstacles):
-        coarse = classes  # every obstacle has a bound disk: the class labels are already the coarse ones
-    else:
-        lc = np.array([d.center for d in disks], dtype=float).reshape(-1, 2)
-        coarse = k_shortest_classes(problem, disks, max(K, 1), max_pops=max_pops, label_centers=lc)[0] if disks else []
-
-    def bound_length(sides: tuple[int, ...]) -> float:
-        want = tuple(sides[i] for i in bidx)
-        for c in coarse:
-            if c.sides == want:
-                return max(c.length, lb_length)
-        # not among the classes found: Dijkstra finds them shortest first, so it is no shorter than the last one
-        return max(coarse[-1].length, lb_length) if coarse else lb_length
-
-    unwedge_note = ("retry: the first guess had a waypoint wedged between overlapping disks; "
-                    "here it sits at the nearest point outside their union")
-
-    def candidate(source: str, c, Lb: float) -> dict:
-        P = guess_from_class(problem, c)
-        Pu = guess_from_class(problem, c, unwedge=True)
-        tries = [("un-wedged", Pu, unwedge_note)] if np.max(np.abs(Pu - P)) > 1e-12 else []
-        return {"source": source, "guess_label": c.label, "class_length": c.length, "class_lower_bound": Lb**2 / T,
-                "bound_length": Lb, "guess": P, "retries": tries}
-
-    cands = [candidate(f"tangent-graph #{i + 1}", c, bound_length(c.sides)) for i, c in enumerate(classes)]
+    bounds = _ClassBounds(problem, disks, classes, K, max_pops, lb_length)
+    cands = [_class_candidate(problem, f"tangent-graph #{i + 1}", c, bounds.length(c.sides))
+             for i, c in enumerate(classes)]
     if problem.collision.mode != "continuous" and len(disks) < n_static and K > 0:
         # some bound disk vanished: its obstacle's sides are only told apart by the full disks
-        fclasses, _ = k_shortest_classes(problem, obstacle_disks(problem), K, max_pops=max_pops)
-        by_label = {c["guess_label"]: c for c in cands}
-        for i, c in enumerate(fclasses):
-            if any(a not in (0, 1) for a in c.sides):
-                continue  # loops around an obstacle: no new side arrangement, only a longer path
-            cand = {**candidate(f"obstacle-graph #{i + 1}", c, bound_length(c.sides)), "full_disk": True}
-            if c.label in by_label:  # same class: its full-disk path is one more retry
-                prim = by_label[c.label]
-                if not any(name.startswith("full-disk") for name, _, _ in prim["retries"]):
-                    prim["retries"].append(("full-disk path", cand["guess"],
-                                            "retry: the same class along the full keep-out disks"))
-            else:
-                by_label[c.label] = cand
-                cands.append(cand)
+        _add_full_disk_candidates(problem, cands, K, max_pops, bounds)
         cands.sort(key=lambda c: c["class_length"])
     return cands
+
+
+class _ClassBounds:
+    """``bound_length`` of a class by its sides (see :func:`class_candidates`): the classes of the bound
+    disks labelled by their own centres, found shortest first."""
+
+    def __init__(self, problem: Problem, disks: list, classes: list, K: int, max_pops: int, lb_length: float) -> None:
+        self.bidx = [d.index for d in disks]
+        self.lb_length = lb_length
+        if len(disks) == len(problem.obstacles):
+            self.coarse = classes  # every obstacle has a bound disk: the class labels are already the coarse ones
+        else:
+            lc = np.array([d.center for d in disks], dtype=float).reshape(-1, 2)
+            self.coarse = (k_shortest_classes(problem, disks, max(K, 1), max_pops=max_pops, label_centers=lc)[0]
+                           if disks else [])
+
+    def length(self, sides: tuple[int, ...]) -> float:
+        want = tuple(sides[i] for i in self.bidx)
+        for c in self.coarse:
+            if c.sides == want:
+                return max(c.length, self.lb_length)
+        # not among the classes found: Dijkstra finds them shortest first, so it is no shorter than the last one
+        return max(self.coarse[-1].length, self.lb_length) if self.coarse else self.lb_length
+
+
+_UNWEDGE_NOTE = ("retry: the first guess had a waypoint wedged between overlapping disks; "
+                 "here it sits at the nearest point outside their union")
+
+
+def _class_candidate(problem: Problem, source: str, c, Lb: float) -> dict:
+    """The candidate of class ``c`` with bound length ``Lb``; its un-wedged guess is a retry when it differs."""
+    P = guess_from_class(problem, c)
+    Pu = guess_from_class(problem, c, unwedge=True)
+    tries = [("un-wedged", Pu, _UNWEDGE_NOTE)] if np.max(np.abs(Pu - P)) > 1e-12 else []
+    return {"source": source, "guess_label": c.label, "class_length": c.length, "class_lower_bound": Lb**2 / problem.steps,
+            "bound_length": Lb, "guess": P, "retries": tries}
+
+
+def _add_full_disk_candidates(problem: Problem, cands: list[dict], K: int, max_pops: int, bounds: _ClassBounds) -> None:
+    """Append the full-disk classes to ``cands``; one with the label of a candidate becomes its retry."""
+    fclasses, _ = k_shortest_classes(problem, obstacle_disks(problem), K, max_pops=max_pops)
+    by_label = {c["guess_label"]: c for c in cands}
+    for i, c in enumerate(fclasses):
+        if any(a not in (0, 1) for a in c.sides):
+            continue  # loops around an obstacle: no new side arrangement, only a longer path
+        cand = {**_class_candidate(problem, f"obstacle-graph #{i + 1}", c, bounds.length(c.sides)), "full_disk": True}
+        if c.label in by_label:  # same class: its full-disk path is one more retry
+            prim = by_label[c.label]
+            if not any(name.startswith("full-disk") for name, _, _ in prim["retries"]):
+                prim["retries"].append(("full-disk path", cand["guess"],
+                                        "retry: the same class along the full keep-out disks"))
+        else:
+            by_label[c.label] = cand
+            cands.append(cand)
 
 
 def refine_point(problem: Problem, res: Result, method: str = "scp") -> Result:
@@ -457,8 +538,7 @@ def _late_starts(problem: Problem, method: str, options: dict, locally_infeasibl
         return local_solve(relaxed, method=method, **({**options, "random_starts": False} if method == "scp" else options))
 
     for source, P, note in late_start_guesses(problem, method, options, solve_relaxed, locally_infeasible):
-        yield {"source": source, "guess_label": trajectory_label(problem, P), "class_length": None,
-               "class_lower_bound": None, "bound_length": None, "guess": P, "note": note}
+        yield {**_plain_candidate(problem, source, P), "note": note}
 
 
 def _promising_unfinished(res: Result, best: Result | None) -> bool:
