@@ -105,60 +105,91 @@ def min_speed(problem: Problem, *, max_classes: int | None = None, feas_tol: flo
     t0 = time.perf_counter()
     nlp = NLP(problem)
     K = default_max_classes(len(problem.obstacles)) if max_classes is None else max_classes
+    witnesses = _Witnesses(problem, nlp, feas_tol)
+    for src, P0 in _starts(problem, K):
+        ts = time.perf_counter()
+        z, _s, ok = _epigraph_slsqp(nlp, P0)
+        witnesses.judge(src, z, ok, ts)
+    lb = min_speed_lower_bound(problem)
+    if witnesses.best is None and np.isfinite(lb):
+        # no start reached a feasible point (moving disks are not in the class guesses): the SCP solver with its
+        # restarts (shortest path, straight line) at a speed limit that does not bind finds one to start from
+        # (measured: T = 2, two moving disks, continuous mode -- null from every start before, 8.70 now)
+        _scp_witness(problem, nlp, lb, witnesses)
+    lb_w = _waypoint_bound(problem, lb, witnesses.best)
+    return _min_speed_result(lb, lb_w, witnesses, t0)
+
+
+def _starts(problem: Problem, K: int) -> list[tuple[str, np.ndarray]]:
+    """The epigraph SLSQP's starts: the ``K`` shortest classes of the static keep-out disks, the straight line, the sine."""
     m = problem.collision.margin
     disks = [Disk(i, o.center, o.radius + m) for i, o in enumerate(problem.obstacles) if not o.moving]
     classes, _ = k_shortest_classes(problem, disks, K) if (K and disks) else ([], {})
     starts = [(f"tangent-graph #{i + 1}", guess_from_class(problem, c)) for i, c in enumerate(classes)]
     starts += [("straight", straight_guess(problem)), ("sine", sine_guess(problem))]
-    rows: list[dict] = []
-    best = None
+    return starts
 
-    def judge(src: str, z: np.ndarray, ok: bool | None, ts: float) -> None:
+
+class _Witnesses:
+    """Every candidate witness judged (the ``classes`` table) and the best feasible one,
+    ``(v_max, waypoints, violation, label)``."""
+
+    def __init__(self, problem: Problem, nlp: NLP, feas_tol: float) -> None:
+        self.problem, self.nlp, self.feas_tol = problem, nlp, feas_tol
+        self.rows: list[dict] = []
+        self.best: tuple | None = None
+
+    def judge(self, src: str, z: np.ndarray, ok: bool | None, ts: float) -> None:
         """Record one candidate witness ``z`` (``ok``: SLSQP's own success flag, None when not from SLSQP)."""
-        nonlocal best
+        problem, nlp = self.problem, self.nlp
         P = problem.unpack(z)
         d = np.diff(P, axis=0)
         vmax = float(np.max(np.hypot(d[:, 0], d[:, 1])))
         g = nlp.ineq(z)[nlp.T :]
         viol = float(max(np.max(g, initial=0.0), np.max(np.abs(nlp.eq(z)))))
-        feasible = viol <= feas_tol and bool(np.all(np.isfinite(z)))
-        rows.append({"source": src, "label": trajectory_label(problem, P), "v_max": vmax, "feasible": feasible,
-                     "slsqp_success": ok, "max_keepout_violation": viol, "time_s": time.perf_counter() - ts})
-        if feasible and (best is None or vmax < best[0]):
-            best = (vmax, P, viol, rows[-1]["label"])
+        feasible = viol <= self.feas_tol and bool(np.all(np.isfinite(z)))
+        self.rows.append({"source": src, "label": trajectory_label(problem, P), "v_max": vmax, "feasible": feasible,
+                          "slsqp_success": ok, "max_keepout_violation": viol, "time_s": time.perf_counter() - ts})
+        if feasible and (self.best is None or vmax < self.best[0]):
+            self.best = (vmax, P, viol, self.rows[-1]["label"])
 
-    for src, P0 in starts:
-        ts = time.perf_counter()
-        z, _s, ok = _epigraph_slsqp(nlp, P0)
-        judge(src, z, ok, ts)
-    lb = min_speed_lower_bound(problem)
-    if best is None and np.isfinite(lb):
-        # no start reached a feasible point (moving disks are not in the class guesses): the SCP solver with its
-        # restarts (shortest path, straight line) at a speed limit that does not bind finds one to start from
-        # (measured: T = 2, two moving disks, continuous mode -- null from every start before, 8.70 now)
-        from scp_planner.scp.restarts import solve_scp
 
+def _scp_witness(problem: Problem, nlp: NLP, lb: float, witnesses: _Witnesses) -> None:
+    """Judge the SCP solution at a non-binding speed limit, then the epigraph SLSQP from it."""
+    from scp_planner.scp.restarts import solve_scp
+
+    ts = time.perf_counter()
+    dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
+    loose = problem.with_(v_max=float(min(1e99, 10.0 * max(lb, dist / problem.steps, 1e-6))))
+    res = solve_scp(loose)
+    if res.status.value == "converged":
+        witnesses.judge("scp witness", problem.pack(res.trajectory), None, ts)
         ts = time.perf_counter()
-        dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
-        loose = problem.with_(v_max=float(min(1e99, 10.0 * max(lb, dist / problem.steps, 1e-6))))
-        res = solve_scp(loose)
-        if res.status.value == "converged":
-            judge("scp witness", problem.pack(res.trajectory), None, ts)
-            ts = time.perf_counter()
-            z, _s, ok = _epigraph_slsqp(nlp, res.trajectory)
-            judge("scp witness, then the epigraph SLSQP", z, ok, ts)
+        z, _s, ok = _epigraph_slsqp(nlp, res.trajectory)
+        witnesses.judge("scp witness, then the epigraph SLSQP", z, ok, ts)
+
+
+def _waypoint_bound(problem: Problem, lb: float, best: tuple | None) -> float:
+    """The waypoint-reach bound (``lb`` without moving obstacles)."""
     # moving obstacles: a waypoint with no admissible position at its time may prove more than T v >= L(v) does
     lb_w = lb
     if np.isfinite(lb) and lb > 0 and any(o.moving for o in problem.obstacles):
         dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
         upper = best[0] if best is not None else 10.0 * max(lb, dist / problem.steps)
         lb_w = waypoint_speed_lower_bound(problem, lb, upper)
+    return lb_w
+
+
+_STATEMENT = ("v_max_min: largest step of a feasible witness trajectory (local minima over the homotopy-class "
+              "starts, best kept); lower_bound: no v_max below it is feasible (T v >= L(v); with moving "
+              "obstacles also: every v_max up to it leaves some waypoint without an admissible position)")
+
+
+def _min_speed_result(lb: float, lb_w: float, witnesses: _Witnesses, t0: float) -> dict:
+    best = witnesses.best
     out = {"v_max_min": None if best is None else best[0], "lower_bound": max(lb, lb_w),
            "lower_bound_kind": "waypoint reach" if lb_w > lb else "shortest-path reach",
-           "statement": ("v_max_min: largest step of a feasible witness trajectory (local minima over the homotopy-class "
-                         "starts, best kept); lower_bound: no v_max below it is feasible (T v >= L(v); with moving "
-                         "obstacles also: every v_max up to it leaves some waypoint without an admissible position)"),
-           "classes": rows, "time_s": time.perf_counter() - t0}
+           "statement": _STATEMENT, "classes": witnesses.rows, "time_s": time.perf_counter() - t0}
     if best is not None:
         out.update({"homotopy_class": best[3], "trajectory": best[1].tolist(), "max_keepout_violation": best[2]})
     return out
