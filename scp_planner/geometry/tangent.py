@@ -159,7 +159,26 @@ def build_tangent_graph(start, goal, disks: list[Disk], label_centers: np.ndarra
     angles are tracked on every edge (for homotopy classes).
     """
     s, g = np.asarray(start, float), np.asarray(goal, float)
-    # drop disks contained in another disk (they never touch a shortest path)
+    disks = _drop_contained(disks)
+    C = np.array([d.center for d in disks]).reshape(-1, 2)
+    Rr = np.array([d.radius for d in disks])
+    lc = C if label_centers is None else np.asarray(label_centers, float).reshape(-1, 2)
+    G = TangentGraph(s, g, disks, lc)
+    for p in (s, g):
+        G.nodes.append((-1, 0.0, 0))
+        G.pos.append(p)
+        G.adj.append([])
+    build = _GraphBuild(G, C, Rr)
+    if _seg_clear(s, g, C, Rr):
+        G._edge(0, 1, Piece("seg", s, g))
+    build.point_tangents()
+    build.bitangents()
+    build.arcs()
+    return G
+
+
+def _drop_contained(disks: list[Disk]) -> list[Disk]:
+    """``disks`` without those contained in another disk (they never touch a shortest path)."""
     keep = []
     for i, a in enumerate(disks):
         inside = any(
@@ -169,51 +188,17 @@ def build_tangent_graph(start, goal, disks: list[Disk], label_centers: np.ndarra
         )
         if not inside:
             keep.append(a)
-    disks = keep
-    C = np.array([d.center for d in disks]).reshape(-1, 2)
-    Rr = np.array([d.radius for d in disks])
-    lc = C if label_centers is None else np.asarray(label_centers, float).reshape(-1, 2)
-    G = TangentGraph(s, g, disks, lc)
-    for p in (s, g):
-        G.nodes.append((-1, 0.0, 0))
-        G.pos.append(p)
-        G.adj.append([])
-    on_circle: list[list[int]] = [[] for _ in disks]
-    cache: dict[tuple[int, int, int], int] = {}
+    return keep
 
-    def node(j: int, ang: float, dr: int) -> int:
-        ang = ang % _TWO_PI
-        key = (j, int(round(ang * 1e9)), dr)
-        if key not in cache:
-            cache[key] = G._node(j, ang, dr)
-            on_circle[j].append(cache[key])
-        return cache[key]
 
-    def orient(travel: np.ndarray, t: np.ndarray, c: np.ndarray) -> int:
-        cr = travel[0] * (c[1] - t[1]) - travel[1] * (c[0] - t[0])
-        return 1 if cr > 0 else -1
+def _orient(travel: np.ndarray, t: np.ndarray, c: np.ndarray) -> int:
+    """Travel direction round centre ``c`` at tangent point ``t``: +1 counter-clockwise, -1 clockwise."""
+    cr = travel[0] * (c[1] - t[1]) - travel[1] * (c[0] - t[0])
+    return 1 if cr > 0 else -1
 
-    if _seg_clear(s, g, C, Rr):
-        G._edge(0, 1, Piece("seg", s, g))
-    # point <-> circle tangents
-    for j, d in enumerate(disks):
-        c, r = np.array(d.center), d.radius
-        for idx, p in ((0, s), (1, g)):
-            w = p - c
-            dist = float(np.hypot(*w))
-            if dist <= r:
-                continue
-            base = math.atan2(w[1], w[0])
-            beta = math.acos(min(1.0, r / dist))
-            for ang in (base + beta, base - beta):
-                t = c + r * np.array([math.cos(ang), math.sin(ang)])
-                if not _seg_clear(p, t, C, Rr):
-                    continue
-                if idx == 0:  # start -> t
-                    G._edge(0, node(j, ang, orient(t - p, t, c)), Piece("seg", p, t))
-                else:  # t -> goal
-                    G._edge(node(j, ang, orient(p - t, t, c)), 1, Piece("seg", t, p))
-    # circle <-> circle bitangents: all candidates first, their clearance tested in one batch
+
+def _bitangent_candidates(disks: list[Disk]) -> list[tuple[int, int, float, float]]:
+    """Every outer and inner bitangent ``(i, j, angle on i, angle on j)`` of each disk pair, clear or not."""
     cands = []
     for i in range(len(disks)):
         ci, ri = np.array(disks[i].center), disks[i].radius
@@ -227,60 +212,117 @@ def build_tangent_graph(start, goal, disks: list[Disk], label_centers: np.ndarra
             if D > ri + rj:
                 a = math.acos(max(-1.0, min(1.0, (ri + rj) / D)))
                 cands += [(i, j, th + a, th + a + math.pi), (i, j, th - a, th - a + math.pi)]
-    if cands:
-        ci_ = np.array([disks[c[0]].center for c in cands], dtype=float)
-        cj_ = np.array([disks[c[1]].center for c in cands], dtype=float)
-        ri_ = np.array([disks[c[0]].radius for c in cands])
-        rj_ = np.array([disks[c[1]].radius for c in cands])
-        ai_ = np.array([c[2] for c in cands])
-        aj_ = np.array([c[3] for c in cands])
-        TI = ci_ + ri_[:, None] * np.stack([np.cos(ai_), np.sin(ai_)], axis=1)
-        TJ = cj_ + rj_[:, None] * np.stack([np.cos(aj_), np.sin(aj_)], axis=1)
-        clear = _segs_clear(TI, TJ, C, Rr)
-    for e, (i, j, ai, aj) in enumerate(cands):
-        if not clear[e]:
-            continue
-        ci, cj = np.array(disks[i].center), np.array(disks[j].center)
-        ti, tj = TI[e], TJ[e]
-        trav = tj - ti
-        di, dj = orient(trav, ti, ci), orient(trav, tj, cj)
-        G._edge(node(i, ai, di), node(j, aj, dj), Piece("seg", ti, tj))
-        G._edge(node(j, aj, -dj), node(i, ai, -di), Piece("seg", tj, ti))
-    # arcs between consecutive tangent points of the same orientation
-    for j, d in enumerate(disks):
-        c, r = np.array(d.center), d.radius
-        others = [k for k in range(len(disks)) if k != j]
-        Co, Ro = C[others], Rr[others]
-        # angular intervals of circle j that lie inside another disk (shrunk by 1e-6 relative: grazing is allowed)
-        Dv = Co - c
-        D = np.hypot(Dv[:, 0], Dv[:, 1])
-        Rs = Ro * (1 - 1e-6)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            kappa = (r * r + D * D - Rs * Rs) / (2 * r * D)
-        hit = kappa < 1.0
-        b_lo = np.arctan2(Dv[hit, 1], Dv[hit, 0]) - np.arccos(np.clip(kappa[hit], -1.0, 1.0))
-        b_len = 2 * np.arccos(np.clip(kappa[hit], -1.0, 1.0))
-        b_all = bool(np.any(kappa[hit] <= -1.0))  # circle j lies inside another disk entirely
-        for dr in (1, -1):
-            ids = [n for n in on_circle[j] if G.nodes[n][2] == dr]
-            if len(ids) < 2:
-                continue
-            ids.sort(key=lambda n: G.nodes[n][1])
-            if dr < 0:
-                ids = ids[::-1]
-            for a_id, b_id in zip(ids, ids[1:] + ids[:1]):
-                a0, a1 = G.nodes[a_id][1], G.nodes[b_id][1]
-                sweep = (a1 - a0) % _TWO_PI if dr > 0 else -((a0 - a1) % _TWO_PI)
-                piece = Piece("arc", G.pos[a_id], G.pos[b_id], c, r, a0, sweep)
-                if b_all:
+    return cands
+
+
+def _blocked_arcs(c: np.ndarray, r: float, Co: np.ndarray, Ro: np.ndarray) -> tuple[np.ndarray, np.ndarray, bool]:
+    """Angular intervals ``(starts, lengths)`` of circle (c, r) inside the disks (Co, Ro), and whether the
+    whole circle is; the disks shrink by 1e-6 relative, so grazing is allowed."""
+    Dv = Co - c
+    D = np.hypot(Dv[:, 0], Dv[:, 1])
+    Rs = Ro * (1 - 1e-6)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        kappa = (r * r + D * D - Rs * Rs) / (2 * r * D)
+    hit = kappa < 1.0
+    b_lo = np.arctan2(Dv[hit, 1], Dv[hit, 0]) - np.arccos(np.clip(kappa[hit], -1.0, 1.0))
+    b_len = 2 * np.arccos(np.clip(kappa[hit], -1.0, 1.0))
+    b_all = bool(np.any(kappa[hit] <= -1.0))  # circle j lies inside another disk entirely
+    return b_lo, b_len, b_all
+
+
+class _GraphBuild:
+    """The edges of a :class:`TangentGraph` under construction, with the tangent points made so far
+    (one node per disk, angle and direction) and the nodes on each circle."""
+
+    def __init__(self, G: TangentGraph, C: np.ndarray, Rr: np.ndarray) -> None:
+        self.G, self.C, self.Rr = G, C, Rr
+        self.on_circle: list[list[int]] = [[] for _ in G.disks]
+        self.cache: dict[tuple[int, int, int], int] = {}
+
+    def node(self, j: int, ang: float, dr: int) -> int:
+        ang = ang % _TWO_PI
+        key = (j, int(round(ang * 1e9)), dr)
+        if key not in self.cache:
+            self.cache[key] = self.G._node(j, ang, dr)
+            self.on_circle[j].append(self.cache[key])
+        return self.cache[key]
+
+    def point_tangents(self) -> None:
+        """Clear tangents from the start to each circle and from each circle to the goal."""
+        G, C, Rr = self.G, self.C, self.Rr
+        for j, d in enumerate(G.disks):
+            c, r = np.array(d.center), d.radius
+            for idx, p in ((0, G.start), (1, G.goal)):
+                w = p - c
+                dist = float(np.hypot(*w))
+                if dist <= r:
                     continue
-                if b_len.size:
-                    s0, ln = (a0, sweep) if sweep > 0 else (a0 + sweep, -sweep)
-                    # two arcs of a circle overlap iff one's start lies inside the other
-                    if np.any(((b_lo - s0) % _TWO_PI < ln) | ((s0 - b_lo) % _TWO_PI < b_len)):
+                base = math.atan2(w[1], w[0])
+                beta = math.acos(min(1.0, r / dist))
+                for ang in (base + beta, base - beta):
+                    t = c + r * np.array([math.cos(ang), math.sin(ang)])
+                    if not _seg_clear(p, t, C, Rr):
                         continue
-                G._edge(a_id, b_id, piece)
-    return G
+                    if idx == 0:  # start -> t
+                        G._edge(0, self.node(j, ang, _orient(t - p, t, c)), Piece("seg", p, t))
+                    else:  # t -> goal
+                        G._edge(self.node(j, ang, _orient(p - t, t, c)), 1, Piece("seg", t, p))
+
+    def bitangents(self) -> None:
+        """Clear circle <-> circle bitangents, both ways: all candidates first, their clearance tested in one batch."""
+        G, disks = self.G, self.G.disks
+        cands = _bitangent_candidates(disks)
+        if cands:
+            ci_ = np.array([disks[c[0]].center for c in cands], dtype=float)
+            cj_ = np.array([disks[c[1]].center for c in cands], dtype=float)
+            ri_ = np.array([disks[c[0]].radius for c in cands])
+            rj_ = np.array([disks[c[1]].radius for c in cands])
+            ai_ = np.array([c[2] for c in cands])
+            aj_ = np.array([c[3] for c in cands])
+            TI = ci_ + ri_[:, None] * np.stack([np.cos(ai_), np.sin(ai_)], axis=1)
+            TJ = cj_ + rj_[:, None] * np.stack([np.cos(aj_), np.sin(aj_)], axis=1)
+            clear = _segs_clear(TI, TJ, self.C, self.Rr)
+        for e, (i, j, ai, aj) in enumerate(cands):
+            if not clear[e]:
+                continue
+            ci, cj = np.array(disks[i].center), np.array(disks[j].center)
+            ti, tj = TI[e], TJ[e]
+            trav = tj - ti
+            di, dj = _orient(trav, ti, ci), _orient(trav, tj, cj)
+            G._edge(self.node(i, ai, di), self.node(j, aj, dj), Piece("seg", ti, tj))
+            G._edge(self.node(j, aj, -dj), self.node(i, ai, -di), Piece("seg", tj, ti))
+
+    def arcs(self) -> None:
+        """Arcs between consecutive tangent points of the same orientation that no other disk blocks."""
+        G, C, Rr = self.G, self.C, self.Rr
+        for j, d in enumerate(G.disks):
+            c, r = np.array(d.center), d.radius
+            others = [k for k in range(len(G.disks)) if k != j]
+            blocked = _blocked_arcs(c, r, C[others], Rr[others])
+            for dr in (1, -1):
+                self._arcs_on(j, c, r, dr, blocked)
+
+    def _arcs_on(self, j: int, c: np.ndarray, r: float, dr: int, blocked: tuple[np.ndarray, np.ndarray, bool]) -> None:
+        G = self.G
+        b_lo, b_len, b_all = blocked
+        ids = [n for n in self.on_circle[j] if G.nodes[n][2] == dr]
+        if len(ids) < 2:
+            return
+        ids.sort(key=lambda n: G.nodes[n][1])
+        if dr < 0:
+            ids = ids[::-1]
+        for a_id, b_id in zip(ids, ids[1:] + ids[:1]):
+            a0, a1 = G.nodes[a_id][1], G.nodes[b_id][1]
+            sweep = (a1 - a0) % _TWO_PI if dr > 0 else -((a0 - a1) % _TWO_PI)
+            piece = Piece("arc", G.pos[a_id], G.pos[b_id], c, r, a0, sweep)
+            if b_all:
+                continue
+            if b_len.size:
+                s0, ln = (a0, sweep) if sweep > 0 else (a0 + sweep, -sweep)
+                # two arcs of a circle overlap iff one's start lies inside the other
+                if np.any(((b_lo - s0) % _TWO_PI < ln) | ((s0 - b_lo) % _TWO_PI < b_len)):
+                    continue
+            G._edge(a_id, b_id, piece)
 
 
 def shortest_path(G: TangentGraph) -> tuple[float, list[Piece]]:
