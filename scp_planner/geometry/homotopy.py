@@ -121,43 +121,70 @@ def k_shortest_classes(
     else:
         centers = np.array([o.center for o in problem.obstacles], dtype=float).reshape(-1, 2)
     G = graph or build_tangent_graph(start, goal, disks, label_centers=centers)
-    scale = 1e6
-    heap: list = [(0.0, 0, 0, ())]
-    theta_of: dict = {(0, ()): np.zeros(len(centers))}
-    prev: dict = {}
-    best: dict = {(0, ()): 0.0}
-    done = set()
-    found: list[PathClass] = []
-    seen_goal = set()
-    pops = 0
-    counter = 1
-    exhausted = False
-    while heap and len(found) < k:
-        if pops >= max_pops:
-            exhausted = True
-            break
-        d, _, u, key = heapq.heappop(heap)
-        state = (u, key)
-        if state in done:
-            continue
-        done.add(state)
-        pops += 1
+    search = _ClassDijkstra(G, start, goal, centers)
+    search.run(k, max_pops)
+    return search.found, search.stats()
+
+
+#: winding angles are rounded to 1e-6 rad in a state key, so equal windings reached along different edges meet
+_WINDING_SCALE = 1e6
+
+
+class _ClassDijkstra:
+    """Dijkstra on states ``(tangent-graph node, rounded winding vector)``: the first visit of the goal
+    with a new winding vector is the shortest path of a new class."""
+
+    def __init__(self, G: TangentGraph, start: np.ndarray, goal: np.ndarray, centers: np.ndarray) -> None:
+        self.G, self.start, self.goal, self.centers = G, start, goal, centers
+        self.heap: list = [(0.0, 0, 0, ())]
+        self.theta_of: dict = {(0, ()): np.zeros(len(centers))}
+        self.prev: dict = {}
+        self.best: dict = {(0, ()): 0.0}
+        self.done: set = set()
+        self.found: list[PathClass] = []
+        self.seen_goal: set = set()
+        self.pops = 0
+        self.counter = 1  # heap tie-break: insertion order
+        self.exhausted = False
+
+    def run(self, k: int, max_pops: int) -> None:
+        """Pop states until ``k`` classes are found, the heap is empty or ``max_pops`` pops are done."""
+        while self.heap and len(self.found) < k:
+            if self.pops >= max_pops:
+                self.exhausted = True
+                break
+            d, _, u, key = heapq.heappop(self.heap)
+            state = (u, key)
+            if state in self.done:
+                continue
+            self.done.add(state)
+            self.pops += 1
+            if u == 1:
+                self._reach_goal(state, d)
+                continue
+            self._relax(state, d)
+
+    def _reach_goal(self, state: tuple, d: float) -> None:
+        key = state[1]
+        if key in self.seen_goal:
+            return
+        self.seen_goal.add(key)
+        pieces = []
+        s = state
+        while s != (0, ()):
+            s, pc = self.prev[s]
+            pieces.append(pc)
+        pieces.reverse()
+        th, centers = self.theta_of[state], self.centers
+        idx = [_side_index(float(th[i]), self.start, self.goal, centers[i]) for i in range(len(centers))]
+        self.found.append(PathClass(_label_from_indices(idx), d, pieces, key, tuple(idx)))
+
+    def _relax(self, state: tuple, d: float) -> None:
+        done, best, theta_of, prev, heap = self.done, self.best, self.theta_of, self.prev, self.heap
         th = theta_of[state]
-        if u == 1:
-            if key not in seen_goal:
-                seen_goal.add(key)
-                pieces = []
-                s = state
-                while s != (0, ()):
-                    s, pc = prev[s]
-                    pieces.append(pc)
-                pieces.reverse()
-                idx = [_side_index(float(th[i]), start, goal, centers[i]) for i in range(len(centers))]
-                found.append(PathClass(_label_from_indices(idx), d, pieces, key, tuple(idx)))
-            continue
-        for v, w, piece, dth in G.adj[u]:
+        for v, w, piece, dth in self.G.adj[state[0]]:
             nth = th + dth
-            nkey = tuple(np.round(nth * scale).astype(np.int64).tolist())
+            nkey = tuple(np.round(nth * _WINDING_SCALE).astype(np.int64).tolist())
             ns = (v, nkey)
             nd = d + w
             if ns in done or nd >= best.get(ns, math.inf):
@@ -165,10 +192,12 @@ def k_shortest_classes(
             best[ns] = nd
             theta_of[ns] = nth
             prev[ns] = (state, piece)
-            heapq.heappush(heap, (nd, counter, v, nkey))
-            counter += 1
-    return found, {"pops": pops, "budget_exhausted": exhausted, "graph_nodes": len(G.nodes),
-                   "complete": not heap and not exhausted}
+            heapq.heappush(heap, (nd, self.counter, v, nkey))
+            self.counter += 1
+
+    def stats(self) -> dict:
+        return {"pops": self.pops, "budget_exhausted": self.exhausted, "graph_nodes": len(self.G.nodes),
+                "complete": not self.heap and not self.exhausted}
 
 
 def shortest_class(problem: Problem, disks: list[Disk] | None = None) -> PathClass | None:
