@@ -54,8 +54,7 @@ def reject_complex(guess) -> None:
 def guess_values(guess, shape: tuple[int, ...], what: str) -> np.ndarray:
     """A user guess as a float array of ``shape`` (``what`` describes it in the message), or ``ValueError``:
     complex, not numbers, wrong shape, NaN / inf, or an entry of magnitude above
-    :data:`~scp_planner.model.problem.MAX_MAGNITUDE` (the problem's own limit: squares of it must not overflow;
-    measured: a guess at 1e200 ended ``solver_error`` after overflow warnings)."""
+    :data:`~scp_planner.model.problem.MAX_MAGNITUDE` (the problem's own limit: squares of it must not overflow)."""
     reject_complex(guess)
     if np.ma.isMaskedArray(guess) and np.ma.getmaskarray(guess).any():
         raise ValueError("guess: masked entries (give every coordinate)")
@@ -99,8 +98,7 @@ def initial_guess(problem: Problem, guess: str | np.ndarray | list | None = "sin
     """Resolve ``guess`` (``'sine'``, ``'straight'``, ``'shortest'`` or a ``(T+1, 2)`` array) to waypoints.
 
     ``'shortest'`` is :func:`shortest_path_guess`: on scenes with several obstacles it usually starts
-    in a better local minimum's basin than the paper's sine (measured on the benchmark's 10-obstacle
-    scenes: 28-30% lower objectives, 1-2 SCP rounds).  Without static obstacles it is the straight
+    in a better local minimum's basin than the paper's sine.  Without static obstacles it is the straight
     line; when no collision-free path exists at all it is the sine (the solvers then report the
     problem's infeasibility).
 

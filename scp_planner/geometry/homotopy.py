@@ -205,8 +205,7 @@ def shortest_class(problem: Problem, disks: list[Disk] | None = None) -> PathCla
     disks), as a :class:`PathClass` without a label; ``None`` when no path exists.
 
     Plain Dijkstra on the tangent graph: unlike :func:`k_shortest_classes` with ``k = 1`` it does not
-    track winding angles, whose product state space outgrows any search budget with many obstacles
-    (measured: 50 disks exhausted 50 000 pops in 1.2 s without reaching the goal; this takes ~0.1 s).
+    track winding angles, whose product state space outgrows any search budget with many obstacles.
     """
     disks = obstacle_disks(problem) if disks is None else disks
     if not disks:

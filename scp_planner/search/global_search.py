@@ -57,7 +57,7 @@ from scp_planner.verify.bounds import certificate_message, infeasibility_certifi
 from scp_planner.verify.result import Result, Status
 
 #: the largest class cap a caller may ask for (each class costs a k-shortest-path extraction and up to two
-#: local solves; a cap of 10^6 ran for minutes without a word)
+#: local solves)
 MAX_CLASSES = 1000
 
 
@@ -345,7 +345,8 @@ class _Search:
     def finish(self) -> None:
         """Without a certified point, the plain solve's late restarts; without any result, the straight line."""
         if self.best is None or self.best.status != Status.CONVERGED:
-            # no class certified a point: the plain solve's remaining restarts, so the search is never worse than solve()
+            # no class certified a point: the plain solve's restarts not run here (array guesses get none), so
+            # that the search is never worse than solve()
             for cand in _late_starts(self.problem, self.method, self.options, self._locally_infeasible):
                 ts = time.perf_counter()
                 res = _solve_one(self.problem, self.method, cand["guess"], self.options)

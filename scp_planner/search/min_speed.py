@@ -13,8 +13,7 @@ that satisfies every keep-out row to ``1e-9``.  When no start reaches a feasible
 point, an SCP solve at a non-binding speed limit (with its restarts) supplies one.
 
 ``v_max_min`` is therefore an upper bound on the true minimum (the best local
-minimum found), not a proof of minimality: measured against brute force on 150
-T = 2 scenes it was above the true minimum on 2 (by 7.7% and 11.7%).
+minimum found), not a proof of minimality.
 
 What is certified: the returned trajectory is a *witness* -- it is feasible for
 any ``v_max >= v_max_min`` -- and ``lower_bound`` (``T v >= L(v)``, from
@@ -112,9 +111,7 @@ def min_speed(problem: Problem, *, max_classes: int | None = None, feas_tol: flo
         witnesses.judge(src, z, ok, ts)
     lb = min_speed_lower_bound(problem)
     if witnesses.best is None and np.isfinite(lb):
-        # no start reached a feasible point (moving disks are not in the class guesses): the SCP solver with its
-        # restarts (shortest path, straight line) at a speed limit that does not bind finds one to start from
-        # (measured: T = 2, two moving disks, continuous mode -- null from every start before, 8.70 now)
+        # no start reached a feasible point (moving disks are not in the class guesses): SCP at a loose limit finds one
         _scp_witness(problem, nlp, lb, witnesses)
     lb_w = _waypoint_bound(problem, lb, witnesses.best)
     return _min_speed_result(lb, lb_w, witnesses, t0)
