@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from scp_planner.geometry.homotopy import guess_from_class, shortest_class
 from scp_planner.model.problem import MAX_MAGNITUDE, Problem
 
 GUESSES = ("sine", "straight", "shortest")
@@ -34,8 +35,6 @@ def shortest_path_guess(problem: Problem) -> np.ndarray | None:
     (:func:`scp_planner.geometry.homotopy.shortest_class`), resampled at equal arc length and pushed outside
     the disks (:func:`scp_planner.geometry.homotopy.guess_from_class`).  ``None`` without static obstacles or
     when no path exists.  Returns ``(T+1, 2)``."""
-    from scp_planner.geometry.homotopy import guess_from_class, shortest_class
-
     cls = shortest_class(problem)
     return None if cls is None else guess_from_class(problem, cls, unwedge=True)
 

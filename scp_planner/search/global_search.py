@@ -52,8 +52,13 @@ from scp_planner.geometry.homotopy import guess_from_class, k_shortest_classes, 
 from scp_planner.geometry.tangent import bound_disks
 from scp_planner.methods import local_solve, method_options
 from scp_planner.model.problem import Problem
+from scp_planner.nlp.program import NLP
+from scp_planner.scp.polish import polish
 from scp_planner.scp.restarts import late_start_guesses
+from scp_planner.validation import boolean, integer_in
 from scp_planner.verify.bounds import certificate_message, infeasibility_certificate, lower_bound
+from scp_planner.verify.finalize import finalize
+from scp_planner.verify.kkt import estimate_multipliers
 from scp_planner.verify.result import Result, Status
 
 #: the largest class cap a caller may ask for (each class costs a k-shortest-path extraction and up to two
@@ -65,8 +70,6 @@ def check_max_classes(max_classes) -> int | None:
     """``max_classes`` as an int (None stays None), or ``ValueError`` naming the field."""
     if max_classes is None:
         return None
-    from scp_planner.validation import integer_in
-
     integer_in("max_classes", max_classes, 0, MAX_CLASSES)
     return int(max_classes)
 
@@ -82,9 +85,6 @@ def _solve_one(problem: Problem, method: str, guess: np.ndarray, options: dict) 
 
 
 def _certificate_result(problem: Problem, method: str, cert: dict, elapsed: float) -> Result:
-    from scp_planner.nlp.program import NLP
-    from scp_planner.verify.finalize import finalize
-
     z = problem.pack(straight_guess(problem))
     msg = certificate_message(cert).replace("infeasible (certified)", f"infeasible (certified, {cert['kind']})", 1)
     res = finalize(problem, NLP(problem), z, method=method, raw_status=Status.INFEASIBLE, message=msg,
@@ -114,8 +114,6 @@ def check_global_options(method: str, options: dict) -> dict:
     """Validate the options of a global search with local ``method`` (the search's own, in
     :data:`GLOBAL_OPTIONS`, and the local method's, without ``guess``) without solving anything; returns
     the local method's options.  :func:`global_solve` and :func:`scp_planner.lab.sweep.sweep` both use it."""
-    from scp_planner.validation import boolean, integer_in
-
     options = dict(options)
     if "guess" in options:
         raise ValueError("guess: not allowed with global_search (the search generates its guesses)")
@@ -504,11 +502,6 @@ def refine_point(problem: Problem, res: Result, method: str = "scp") -> Result:
     active-set Newton polish of :mod:`scp_planner.scp.polish`; the point is certified
     independently by :func:`~scp_planner.verify.finalize.finalize` (``converged`` only if it
     passes at feasibility 1e-9 and KKT 1e-8).  Returns ``res`` when that fails."""
-    from scp_planner.nlp.program import NLP
-    from scp_planner.scp.polish import polish
-    from scp_planner.verify.finalize import finalize
-    from scp_planner.verify.kkt import estimate_multipliers
-
     t0 = time.perf_counter()
     r = local_solve(problem, method="slsqp", guess=res.trajectory, maxiter=500)
     nlp = NLP(problem)

@@ -37,6 +37,7 @@ from scp_planner.geometry.tangent import Disk
 from scp_planner.model.problem import Problem
 from scp_planner.nlp.program import NLP
 from scp_planner.reference.blas import one_blas_thread
+from scp_planner.scp.restarts import solve_scp
 from scp_planner.search.global_search import check_max_classes, default_max_classes
 from scp_planner.verify.bounds import min_speed_lower_bound, waypoint_speed_lower_bound
 
@@ -153,8 +154,6 @@ class _Witnesses:
 
 def _scp_witness(problem: Problem, nlp: NLP, lb: float, witnesses: _Witnesses) -> None:
     """Judge the SCP solution at a non-binding speed limit, then the epigraph SLSQP from it."""
-    from scp_planner.scp.restarts import solve_scp
-
     ts = time.perf_counter()
     dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
     loose = problem.with_(v_max=float(min(1e99, 10.0 * max(lb, dist / problem.steps, 1e-6))))
