@@ -199,7 +199,7 @@ def _candidates(problem: Problem, K: int, max_pops: int, extra_guesses: bool, wo
 
 
 def _plain_candidate(problem: Problem, source: str, P: np.ndarray) -> dict:
-    """A candidate that is no tangent-graph class: no class length, no bound, never pruned."""
+    """A candidate that is no tangent-graph class: no class length and no bound (pruned only as a duplicate)."""
     return {"source": source, "guess_label": trajectory_label(problem, P), "class_length": None,
             "class_lower_bound": None, "bound_length": None, "guess": P}
 
