@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from scp_planner.geometry.homotopy import guess_from_class, shortest_class
 from scp_planner.model.problem import MAX_MAGNITUDE, Problem
 
 GUESSES = ("sine", "straight", "shortest")
@@ -34,8 +35,6 @@ def shortest_path_guess(problem: Problem) -> np.ndarray | None:
     (:func:`scp_planner.geometry.homotopy.shortest_class`), resampled at equal arc length and pushed outside
     the disks (:func:`scp_planner.geometry.homotopy.guess_from_class`).  ``None`` without static obstacles or
     when no path exists.  Returns ``(T+1, 2)``."""
-    from scp_planner.geometry.homotopy import guess_from_class, shortest_class
-
     cls = shortest_class(problem)
     return None if cls is None else guess_from_class(problem, cls, unwedge=True)
 
@@ -54,8 +53,7 @@ def reject_complex(guess) -> None:
 def guess_values(guess, shape: tuple[int, ...], what: str) -> np.ndarray:
     """A user guess as a float array of ``shape`` (``what`` describes it in the message), or ``ValueError``:
     complex, not numbers, wrong shape, NaN / inf, or an entry of magnitude above
-    :data:`~scp_planner.model.problem.MAX_MAGNITUDE` (the problem's own limit: squares of it must not overflow;
-    measured: a guess at 1e200 ended ``solver_error`` after overflow warnings)."""
+    :data:`~scp_planner.model.problem.MAX_MAGNITUDE` (the problem's own limit: squares of it must not overflow)."""
     reject_complex(guess)
     if np.ma.isMaskedArray(guess) and np.ma.getmaskarray(guess).any():
         raise ValueError("guess: masked entries (give every coordinate)")
@@ -99,8 +97,7 @@ def initial_guess(problem: Problem, guess: str | np.ndarray | list | None = "sin
     """Resolve ``guess`` (``'sine'``, ``'straight'``, ``'shortest'`` or a ``(T+1, 2)`` array) to waypoints.
 
     ``'shortest'`` is :func:`shortest_path_guess`: on scenes with several obstacles it usually starts
-    in a better local minimum's basin than the paper's sine (measured on the benchmark's 10-obstacle
-    scenes: 28-30% lower objectives, 1-2 SCP rounds).  Without static obstacles it is the straight
+    in a better local minimum's basin than the paper's sine.  Without static obstacles it is the straight
     line; when no collision-free path exists at all it is the sine (the solvers then report the
     problem's infeasibility).
 
