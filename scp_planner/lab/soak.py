@@ -25,7 +25,9 @@ from typing import Any
 
 import numpy as np
 
+from scp_planner import api
 from scp_planner.model.problem import Obstacle, Problem
+from scp_planner.verify.audit import audit
 
 METHODS = ("scp", "slsqp")
 _MODES = ("waypoints", "sampled", "continuous")
@@ -90,9 +92,6 @@ def run_case(case: dict) -> list[dict]:
     list of dict
         One row per method with the :data:`CSV_FIELDS`.
     """
-    from scp_planner.api import solve
-    from scp_planner.verify.audit import audit
-
     rows = []
     try:
         pb, factor = random_problem(np.random.default_rng(case["seed"]))
@@ -109,7 +108,7 @@ def run_case(case: dict) -> list[dict]:
         row = dict(base, method=method)
         t0 = time.perf_counter()
         try:
-            res = solve(pb, method=method)
+            res = api.solve(pb, method=method)
             row.update(audit(res))
             row.update({
                 "status": res.status.value, "iterations": res.iterations, "objective": res.objective,
@@ -206,6 +205,23 @@ def soak(n: int = 1000, seed: int = 0, *, workers: int = 1, methods: Sequence[st
     -------
     SoakSummary
     """
+    methods = _check_soak_args(n, seed, workers, methods, slsqp_every, out)
+    cases = [{"index": i, "seed": case_seed(seed, i),
+              "methods": [m for m in methods if m != "slsqp" or i % slsqp_every == 0]} for i in range(int(n))]
+    cases = [c for c in cases if c["methods"]]
+    t0 = time.perf_counter()
+    if executor is not None and not isinstance(executor, Executor):
+        raise ValueError(f"executor: expected a concurrent.futures.Executor, got {type(executor).__name__}")
+    rows = _collect(cases, int(workers), executor, progress, methods)
+    summary = SoakSummary(n=int(n), seed=int(seed), rows=rows, wall_time_s=time.perf_counter() - t0)
+    if out:
+        write_csv(out, rows)
+    return summary
+
+
+def _check_soak_args(n: Any, seed: Any, workers: Any, methods: Sequence[str], slsqp_every: Any,
+                     out: str | None) -> list[str]:
+    """The arguments of :func:`soak` checked before anything is solved; returns ``methods`` as a list."""
     if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 1 <= n <= 1_000_000:
         raise ValueError(f"n: must be an integer in [1, 1000000], got {n!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -224,22 +240,19 @@ def soak(n: int = 1000, seed: int = 0, *, workers: int = 1, methods: Sequence[st
         d = os.path.dirname(os.path.abspath(out))
         if not os.path.isdir(d) or not os.access(d, os.W_OK):
             raise ValueError(f"out: directory {d!r} does not exist or is not writable")
-    cases = [{"index": i, "seed": case_seed(seed, i),
-              "methods": [m for m in methods if m != "slsqp" or i % slsqp_every == 0]} for i in range(int(n))]
-    cases = [c for c in cases if c["methods"]]
-    t0 = time.perf_counter()
+    return methods
+
+
+def _collect(cases: list[dict], workers: int, executor: Executor | None, progress: bool,
+             methods: list[str]) -> list[dict]:
+    """Every case's rows, sorted by scene and then by the order of ``methods``."""
     rows: list[dict] = []
-    if executor is not None and not isinstance(executor, Executor):
-        raise ValueError(f"executor: expected a concurrent.futures.Executor, got {type(executor).__name__}")
-    for j, case_rows in enumerate(_map(cases, int(workers), executor)):
+    for j, case_rows in enumerate(_map(cases, workers, executor)):
         rows.extend(case_rows)
         if progress and (j + 1) % 50 == 0:
             print(f"  {j + 1}/{len(cases)} scenes", flush=True)
     rows.sort(key=lambda r: (r["index"], methods.index(r["method"]) if r["method"] in methods else 99))
-    summary = SoakSummary(n=int(n), seed=int(seed), rows=rows, wall_time_s=time.perf_counter() - t0)
-    if out:
-        write_csv(out, rows)
-    return summary
+    return rows
 
 
 def _map(cases: list[dict], workers: int, executor: Executor | None = None) -> Iterable[list[dict]]:

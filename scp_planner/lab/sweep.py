@@ -31,10 +31,13 @@ from dataclasses import replace
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
-from scp_planner.methods import METHODS
+from scp_planner import api
+from scp_planner.methods import METHODS, method_options
 from scp_planner.model.problem import Problem
 from scp_planner.model.scenarios import DEFAULT_PRESET, PRESETS, SCENARIOS, scenario
+from scp_planner.validation import check_scp_options, check_slsqp_options
 
 #: problem parameters a grid may vary, with their types
 PROBLEM_KEYS: dict[str, type] = {
@@ -126,8 +129,6 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
     and either ``problem`` (a :class:`Problem` or its dict) or ``base``/``preset``.
     Module-level so that process pools and Dask workers can pickle it.
     """
-    from scp_planner.api import solve
-
     t0 = time.perf_counter()
     params = dict(case["params"])
     row: dict[str, Any] = {"case": case["index"], **params}
@@ -136,7 +137,7 @@ def run_case(case: dict[str, Any]) -> dict[str, Any]:
     try:
         pb = _case_problem(case)
         row.update(_problem_columns(pb))
-        res = solve(pb, method=method, **case["options"])
+        res = api.solve(pb, method=method, **case["options"])
         row.update(_result_columns(res))
         row["error"] = ""
     except Exception as exc:  # one failing case must not lose the others
@@ -175,14 +176,12 @@ def _result_columns(res: Any) -> dict[str, Any]:
 def _check_options(method: str, options: Mapping[str, Any]) -> dict[str, Any]:
     """Validate the options as :func:`scp_planner.solve` would (``global_search=True`` included: then the
     search's own options too); returns the local method's options (the ones its value checks apply to)."""
-    from scp_planner.methods import method_options
-
     options = dict(options)
     gs = options.pop("global_search", False)
     if not isinstance(gs, (bool, np.bool_)):
         raise ValueError(f"global_search: expected True or False, got {gs!r}")
     if gs:
-        from scp_planner.search.global_search import check_global_options
+        from scp_planner.search.global_search import check_global_options  # heavy (loads cvxpy): only when asked
 
         return check_global_options(method, options)
     allowed = method_options(method)
@@ -202,47 +201,66 @@ def build_cases(
 ) -> list[dict[str, Any]]:
     """The case list of :func:`sweep` (validated before anything is solved)."""
     options = dict(options or {})
+    _check_base(base, preset)
+    entries = _entries(problems_or_grid)
+    cases = []
+    methods = set()
+    for i, e in enumerate(entries):
+        case = _entry_case(i, e, method=method, options=options, base=base, preset=preset)
+        methods.add(case["params"].get("method", method))
+        cases.append(case)
+    local = {m: _check_options(m, options) for m in sorted(methods)}
+    _check_case_values(cases, local)
+    return cases
+
+
+def _check_base(base: Any, preset: str | None) -> None:
     if isinstance(base, str) and base not in SCENARIOS:
         raise ValueError(f"base: unknown scenario {base!r} (choose from {', '.join(SCENARIOS)})")
     if not isinstance(base, (str, Problem)):
         raise ValueError(f"base: expected a Problem or a scenario name, got {type(base).__name__}")
     if preset is not None and preset not in PRESETS:
         raise ValueError(f"preset: unknown name {preset!r} (choose from {', '.join(PRESETS)})")
+
+
+def _entries(problems_or_grid: Any) -> list[Any]:
+    """The grid's combinations, or the explicit list's items."""
     if isinstance(problems_or_grid, Mapping):
-        entries: list[Any] = grid_cases(problems_or_grid)
-    elif isinstance(problems_or_grid, Sequence) and not isinstance(problems_or_grid, (str, bytes)):
+        return grid_cases(problems_or_grid)
+    if isinstance(problems_or_grid, Sequence) and not isinstance(problems_or_grid, (str, bytes)):
         entries = list(problems_or_grid)
         if not entries:
             raise ValueError("problems: empty list")
-    else:
-        raise ValueError("problems_or_grid: expected a grid mapping or a list of problems")
-    cases = []
-    methods = set()
-    for i, e in enumerate(entries):
-        if isinstance(e, Problem):
-            params: dict[str, Any] = {}
-            problem: Any = e
-        elif isinstance(e, Mapping):
-            for k in e:
-                _check_key(k, f"cases[{i}]")
-            params, problem = dict(e), None
-        else:
-            raise ValueError(f"cases[{i}]: expected a Problem or a dict of parameters, got {type(e).__name__}")
-        for k in ("scenario", "preset"):
-            allowed = SCENARIOS if k == "scenario" else PRESETS
-            if k in params and params[k] not in allowed:
-                raise ValueError(f"{k}: unknown name {params[k]!r} (choose from {', '.join(allowed)})")
-        m = params.get("method", method)
-        if m not in METHODS:
-            raise ValueError(f"method: unknown {m!r} (choose from {', '.join(METHODS)})")
-        methods.add(m)
-        cases.append({"index": i, "params": params, "method": method, "options": options,
-                      "problem": problem, "base": base, "preset": preset})
-    local = {m: _check_options(m, options) for m in sorted(methods)}
-    # every case's problem and the options' values, before anything is solved: a bad grid value (beta = -1,
-    # steps = 0) or option value (max_iterations = 0) is bad input, not a failed case
-    from scp_planner.validation import check_scp_options, check_slsqp_options
+        return entries
+    raise ValueError("problems_or_grid: expected a grid mapping or a list of problems")
 
+
+def _entry_case(i: int, e: Any, *, method: str, options: dict[str, Any], base: Problem | str,
+                preset: str | None) -> dict[str, Any]:
+    """Case ``i`` of the list (its keys, names and method checked)."""
+    if isinstance(e, Problem):
+        params: dict[str, Any] = {}
+        problem: Any = e
+    elif isinstance(e, Mapping):
+        for k in e:
+            _check_key(k, f"cases[{i}]")
+        params, problem = dict(e), None
+    else:
+        raise ValueError(f"cases[{i}]: expected a Problem or a dict of parameters, got {type(e).__name__}")
+    for k in ("scenario", "preset"):
+        allowed = SCENARIOS if k == "scenario" else PRESETS
+        if k in params and params[k] not in allowed:
+            raise ValueError(f"{k}: unknown name {params[k]!r} (choose from {', '.join(allowed)})")
+    m = params.get("method", method)
+    if m not in METHODS:
+        raise ValueError(f"method: unknown {m!r} (choose from {', '.join(METHODS)})")
+    return {"index": i, "params": params, "method": method, "options": options,
+            "problem": problem, "base": base, "preset": preset}
+
+
+def _check_case_values(cases: list[dict[str, Any]], local: dict[str, dict[str, Any]]) -> None:
+    """Every case's problem and the options' values: a bad grid value (beta = -1, steps = 0) or option value
+    (max_iterations = 0) is bad input, not a failed case."""
     checked: set[tuple] = set()
     for c in cases:
         try:
@@ -257,19 +275,12 @@ def build_cases(
             except ValueError as exc:
                 raise ValueError(f"{exc} (sweep case {c['index']}: {c['params'] or 'the base problem'})") from None
             checked.add(key)
-    return cases
 
 
 def sweep(
     problems_or_grid: Mapping[str, Sequence[Any]] | Sequence[Problem | Mapping[str, Any]],
-    method: str = "scp",
-    executor: Executor | None = None,
-    workers: int | None = None,
-    progress: bool = True,
-    *,
-    base: Problem | str = "baseline",
-    preset: str | None = None,
-    **solve_options: Any,
+    method: str = "scp", executor: Executor | None = None, workers: int | None = None, progress: bool = True,
+    *, base: Problem | str = "baseline", preset: str | None = None, **solve_options: Any,
 ) -> Any:
     """Solve every case of a grid or list and return one row per case.
 
@@ -311,39 +322,49 @@ def sweep(
     ValueError
         Bad grid, base, preset, method or option (before anything is solved).
     """
-    import pandas as pd
-    from tqdm import tqdm
+    import pandas as pd  # slow to import: only when a sweep runs
 
+    _check_runner(workers, executor)
+    cases = build_cases(problems_or_grid, method=method, base=base, preset=preset, options=solve_options)
+    bar = tqdm(total=len(cases), desc="sweep", unit="case", file=sys.stderr, disable=not progress)
+    try:
+        rows = _run_cases(cases, executor, workers, bar)
+    finally:
+        bar.close()
+    return _frame(pd, rows)
+
+
+def _check_runner(workers: Any, executor: Any) -> None:
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
         raise ValueError(f"workers: must be a positive integer, got {workers!r}")
     if executor is not None and not isinstance(executor, Executor):
         raise ValueError(f"executor: expected a concurrent.futures.Executor, got {type(executor).__name__}")
-    cases = build_cases(problems_or_grid, method=method, base=base, preset=preset, options=solve_options)
+
+
+def _run_cases(cases: list[dict[str, Any]], executor: Executor | None, workers: int | None,
+               bar: Any) -> list[dict[str, Any] | None]:
+    """Every case's row, in case order: in this process, or on ``executor`` / a local process pool."""
     rows: list[dict[str, Any] | None] = [None] * len(cases)
-    bar = tqdm(total=len(cases), desc="sweep", unit="case", file=sys.stderr, disable=not progress)
+    if executor is None and (workers == 1 or len(cases) == 1):
+        for c in cases:
+            rows[c["index"]] = run_case(c)
+            bar.update(1)
+        return rows
+    own = executor is None
+    ex = ProcessPoolExecutor(max_workers=workers or min(os.cpu_count() or 1, len(cases))) if own else executor
     try:
-        if executor is None and (workers == 1 or len(cases) == 1):
-            for c in cases:
-                rows[c["index"]] = run_case(c)
-                bar.update(1)
-        else:
-            own = executor is None
-            ex = ProcessPoolExecutor(max_workers=workers or min(os.cpu_count() or 1, len(cases))) if own else executor
+        futures = {ex.submit(run_case, c): c for c in cases}
+        for fut in as_completed(futures):
+            c = futures[fut]
             try:
-                futures = {ex.submit(run_case, c): c for c in cases}
-                for fut in as_completed(futures):
-                    c = futures[fut]
-                    try:
-                        rows[c["index"]] = fut.result()
-                    except Exception as exc:  # the worker itself failed (crash, pickling, lost worker)
-                        rows[c["index"]] = _failed_row(c, exc)
-                    bar.update(1)
-            finally:
-                if own:
-                    ex.shutdown(wait=True, cancel_futures=True)
+                rows[c["index"]] = fut.result()
+            except Exception as exc:  # the worker itself failed (crash, pickling, lost worker)
+                rows[c["index"]] = _failed_row(c, exc)
+            bar.update(1)
     finally:
-        bar.close()
-    return _frame(pd, rows)
+        if own:
+            ex.shutdown(wait=True, cancel_futures=True)
+    return rows
 
 
 def _failed_row(case: dict[str, Any], exc: BaseException) -> dict[str, Any]:
