@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 
 from scp_planner.model.problem import Problem
+from scp_planner.verify.bounds import fixed_path_scale
 
 #: relative rounding allowance between two formulas for the same distance
 ROUNDING = 1e-11
@@ -102,6 +103,16 @@ def path_length_lower_bound(problem: Problem, sides: int = 32, max_nodes: int = 
     disks = _avoided_disks(problem)
     if not disks:
         return float(np.hypot(*(b - a)))
+    polys, nrm, h = _inscribed_polygons(disks, sides)
+    nodes, eps = _graph_nodes(polys, nrm, h, a, b)
+    if nodes.shape[0] > max_nodes:
+        return None
+    return _shortest_start_goal(_visibility_weights(nodes, polys, nrm, h, eps))
+
+
+def _inscribed_polygons(disks: list[tuple[np.ndarray, float]], sides: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Regular ``sides``-gons inscribed in the disks, ``(n, sides, 2)`` counter-clockwise, with their edges'
+    outward unit normals ``nrm`` and offsets ``h``: the inside of edge ``s`` of polygon ``i`` is ``nrm . x < h``."""
     th = 2 * np.pi * np.arange(sides) / sides
     unit = np.stack([np.cos(th), np.sin(th)], axis=1)
     polys = np.stack([c + r * unit for c, r in disks])  # (n, sides, 2), counter-clockwise
@@ -111,15 +122,24 @@ def path_length_lower_bound(problem: Problem, sides: int = 32, max_nodes: int = 
     nrm = np.stack([d[..., 1], -d[..., 0]], axis=-1)  # outward normals (ccw order)
     nrm /= np.linalg.norm(nrm, axis=-1, keepdims=True)
     h = np.einsum("nsk,nsk->ns", nrm, e0)
+    return polys, nrm, h
+
+
+def _graph_nodes(polys: np.ndarray, nrm: np.ndarray, h: np.ndarray, a: np.ndarray,
+                 b: np.ndarray) -> tuple[np.ndarray, float]:
+    """Start, goal and the polygon vertices not strictly inside another polygon, and the rounding allowance."""
     verts = polys.reshape(-1, 2)
     scale = 1.0 + float(np.max(np.abs(np.concatenate([verts, a[None], b[None]]))))
     eps = 1e-9 * scale
     inside_any = np.zeros(verts.shape[0], dtype=bool)
     for i in range(polys.shape[0]):  # vertices strictly inside another polygon are never on a path
         inside_any |= np.all(verts @ nrm[i].T - h[i][None] < -eps, axis=1)
-    nodes = np.concatenate([a[None], b[None], verts[~inside_any]])
-    if nodes.shape[0] > max_nodes:
-        return None
+    return np.concatenate([a[None], b[None], verts[~inside_any]]), eps
+
+
+def _visibility_weights(nodes: np.ndarray, polys: np.ndarray, nrm: np.ndarray, h: np.ndarray,
+                        eps: float) -> np.ndarray:
+    """Symmetric edge lengths of the visibility graph (``inf`` where a segment passes through a polygon)."""
     V = nodes.shape[0]
     W = np.full((V, V), np.inf)
     iu, ju = np.triu_indices(V, 1)
@@ -143,6 +163,12 @@ def path_length_lower_bound(problem: Problem, sides: int = 32, max_nodes: int = 
         L = np.hypot(*(q - p).T)
         W[ia[~blocked], ja[~blocked]] = L[~blocked]
         W[ja[~blocked], ia[~blocked]] = L[~blocked]
+    return W
+
+
+def _shortest_start_goal(W: np.ndarray) -> float:
+    """Dijkstra from node 0 (start) to node 1 (goal) on the dense weight matrix ``W``."""
+    V = W.shape[0]
     dist = np.full(V, np.inf)
     dist[0] = 0.0
     done = np.zeros(V, dtype=bool)
@@ -228,8 +254,6 @@ def certificate_holds(result: Any) -> bool | None:
     if cert.get("kind") == "fixed path":
         # T = 1: the only path is the fixed segment; recompute its keep-out violation here (own code), with
         # the certificate's rounding allowance (bounds.fixed_path_scale)
-        from scp_planner.verify.bounds import fixed_path_scale
-
         if pb.steps != 1:
             return False
         v = violations(pb, np.array([pb.start, pb.goal], dtype=float))

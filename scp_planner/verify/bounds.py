@@ -137,9 +137,7 @@ def _length_certificate(problem: Problem) -> dict | None:
         "steps": T,
         "v_max": v,
         "reach": reach,
-        # (the bracketing iteration from (v_max, L / T) is a few shortest paths where L(v) is smooth; the plain
-        # bisection was 34 of them, 54 s on a wall of 212 disks at T = 800.  Where L jumps it bisects, one
-        # shortest path a halving, so 40 is the old bisection's cost at worst)
+        # bracketing from (v_max, L / T): a few shortest paths where L(v) is smooth, at most 40 halvings where it jumps
         "v_max_needed": min_speed_lower_bound(problem, tol=1e-9, max_evals=40, start=(v, L / T)),
     }
 
@@ -272,9 +270,8 @@ def _waypoint_certificate(problem: Problem) -> dict | None:
     tested with ``tol`` again for their rounding, and with the points of nearly tangent pairs that miss each
     other by rounding added.  Keep-out disks
     that cannot meet the reach disks' intersection are left out (which only enlarges ``F``).  Returns the
-    certificate of the first such ``k``, or ``None``.  Costs ``O(T * n^2)`` for ``n`` obstacles (0.1-0.5 s at
-    T=1000 x 50), so the solvers call it only after a run that did not converge
-    (:func:`upgrade_with_waypoint_certificate`).
+    certificate of the first such ``k``, or ``None``.  Costs ``O(T * n^2)`` for ``n`` obstacles, so the solvers
+    call it only after a run that did not converge (:func:`upgrade_with_waypoint_certificate`).
     """
     T, v = problem.steps, problem.v_max
     if T < 2 or not problem.obstacles:
@@ -284,47 +281,67 @@ def _waypoint_certificate(problem: Problem) -> dict | None:
     R = np.array([o.radius for o in problem.obstacles], dtype=float) + problem.collision.margin
     C0 = np.array([o.center for o in problem.obstacles], dtype=float)
     V = np.array([o.velocity for o in problem.obstacles], dtype=float)
-    u = np.array([0.6, 0.8])  # any fixed direction
     for k in range(1, T):
         a, b = k * v, (T - k) * v
         C = C0 + k * V
-        ds = np.hypot(*(C - s).T)
-        dg = np.hypot(*(C - g).T)
-        # the disks that can meet the relaxed reach disks (below: the sum of a relaxed reach and keep-out radius
-        # does not depend on the tolerance)
-        keep = (ds < a + R + k * WAYPOINT_STEP_SLACK) & (dg < b + R + (T - k) * WAYPOINT_STEP_SLACK)
-        Q = np.concatenate([s[None], g[None], C[keep]])
-        scale = 1.0 + float(np.max(np.abs(Q))) + max(a, b, float(np.max(R[keep], initial=0.0)))
-        tol = WAYPOINT_TOL * scale
+        keep, tol = _waypoint_disks(k, T, a, b, s, g, C, R)
         # the relaxed region: reach radii widened (tolerance and the speed rows' slack), keep-out radii narrowed
         ar, br = a + tol + k * WAYPOINT_STEP_SLACK, b + tol + (T - k) * WAYPOINT_STEP_SLACK
         keep &= R > tol
         Ck, Rk = C[keep], R[keep] - tol
-        Q = np.concatenate([s[None], g[None], Ck])
-        r = np.concatenate([[ar, br], Rk])
-        # the reach disks' own candidates first (most steps end there), then every pair
-        own = np.concatenate([(s - ar * u)[None], (g - br * u)[None], _circle_pair_points(Q[:2], r[:2], 2 * tol)])
-        if (_any_in_region(own, s, ar, g, br, Ck, Rk, tol)
-                or _any_in_region(_circle_pair_points(Q, r, 2 * tol), s, ar, g, br, Ck, Rk, tol)):
+        if _waypoint_region_nonempty(s, g, ar, br, Ck, Rk, tol):
             continue
-        idx = np.flatnonzero(keep)
-        return {
-            "kind": "waypoint reach",
-            "statement": (f"waypoint {k} must lie within k*v_max of the start and (T-k)*v_max of the goal, and every "
-                          f"such point is inside a keep-out disk at time {k}" if idx.size else
-                          f"waypoint {k} must lie within k*v_max of the start and (T-k)*v_max of the goal, and no point "
-                          f"is within both"),
-            "collision_mode": problem.collision.mode,
-            "step": k,
-            "start_reach": a,
-            "goal_reach": b,
-            "disks": [{"obstacle": int(i), "center": [float(C[i, 0]), float(C[i, 1])], "radius": float(R[i])}
-                      for i in idx],
-            "steps": T,
-            "v_max": v,
-            "tolerance": tol,
-        }
+        return _waypoint_reach_dict(problem, k, a, b, C, R, keep, tol)
     return None
+
+
+def _waypoint_disks(k: int, T: int, a: float, b: float, s: np.ndarray, g: np.ndarray, C: np.ndarray,
+                    R: np.ndarray) -> tuple[np.ndarray, float]:
+    """Which keep-out disks (centres ``C`` at time ``k``) can meet waypoint ``k``'s relaxed reach disks (radii
+    ``a``, ``b``), and the relaxation ``tol`` = :data:`WAYPOINT_TOL` x the magnitude of the scene they form."""
+    ds = np.hypot(*(C - s).T)
+    dg = np.hypot(*(C - g).T)
+    # the disks that can meet the relaxed reach disks (below: the sum of a relaxed reach and keep-out radius
+    # does not depend on the tolerance)
+    keep = (ds < a + R + k * WAYPOINT_STEP_SLACK) & (dg < b + R + (T - k) * WAYPOINT_STEP_SLACK)
+    Q = np.concatenate([s[None], g[None], C[keep]])
+    scale = 1.0 + float(np.max(np.abs(Q))) + max(a, b, float(np.max(R[keep], initial=0.0)))
+    return keep, WAYPOINT_TOL * scale
+
+
+def _waypoint_region_nonempty(s: np.ndarray, g: np.ndarray, ar: float, br: float, Ck: np.ndarray, Rk: np.ndarray,
+                              tol: float) -> bool:
+    """Whether a candidate minimiser (a reach disk's extreme point, or a point of two of the circles) lies in
+    the relaxed region (reach radii ``ar``, ``br``; keep-out disks ``Ck``, ``Rk``)."""
+    u = np.array([0.6, 0.8])  # any fixed direction
+    Q = np.concatenate([s[None], g[None], Ck])
+    r = np.concatenate([[ar, br], Rk])
+    # the reach disks' own candidates first (most steps end there), then every pair
+    own = np.concatenate([(s - ar * u)[None], (g - br * u)[None], _circle_pair_points(Q[:2], r[:2], 2 * tol)])
+    return (_any_in_region(own, s, ar, g, br, Ck, Rk, tol)
+            or _any_in_region(_circle_pair_points(Q, r, 2 * tol), s, ar, g, br, Ck, Rk, tol))
+
+
+def _waypoint_reach_dict(problem: Problem, k: int, a: float, b: float, C: np.ndarray, R: np.ndarray,
+                         keep: np.ndarray, tol: float) -> dict:
+    """The ``waypoint reach`` certificate of step ``k`` (the kept disks at time ``k``)."""
+    idx = np.flatnonzero(keep)
+    return {
+        "kind": "waypoint reach",
+        "statement": (f"waypoint {k} must lie within k*v_max of the start and (T-k)*v_max of the goal, and every "
+                      f"such point is inside a keep-out disk at time {k}" if idx.size else
+                      f"waypoint {k} must lie within k*v_max of the start and (T-k)*v_max of the goal, and no point "
+                      f"is within both"),
+        "collision_mode": problem.collision.mode,
+        "step": k,
+        "start_reach": a,
+        "goal_reach": b,
+        "disks": [{"obstacle": int(i), "center": [float(C[i, 0]), float(C[i, 1])], "radius": float(R[i])}
+                  for i in idx],
+        "steps": problem.steps,
+        "v_max": problem.v_max,
+        "tolerance": tol,
+    }
 
 
 def waypoint_speed_lower_bound(problem: Problem, lower: float, upper: float, *, evals: int = 40) -> float:
