@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 import warnings
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -13,6 +14,7 @@ from scp_planner.geometry.guesses import initial_guess
 from scp_planner.model.problem import Problem
 from scp_planner.nlp.program import NLP
 from scp_planner.reference.blas import one_blas_thread
+from scp_planner.verify.bounds import certificate_message, solver_certificate, upgrade_with_waypoint_certificate
 from scp_planner.verify.finalize import finalize
 from scp_planner.verify.result import Result, Status
 
@@ -53,6 +55,34 @@ def solve_slsqp(
     verbose : bool
         Print SLSQP's own iteration output (scipy's ``disp``).
     """
+    maxiter = _check_args(maxiter, ftol, feas_tol, kkt_tol, verbose)
+    nlp = NLP(problem)
+    z0 = problem.pack(initial_guess(problem, guess))
+    history: list[dict] = []
+    t0 = time.perf_counter()
+    cert = solver_certificate(problem)
+    if cert is not None:  # proven infeasible before any iteration (the same certificates SCP uses)
+        return finalize(
+            problem, nlp, z0, method="slsqp", raw_status=Status.INFEASIBLE, message=certificate_message(cert),
+            iterations=0, elapsed=time.perf_counter() - t0, history=history, feas_tol=feas_tol, kkt_tol=kkt_tol,
+            info={"solver": "scipy-SLSQP", "certificate": cert},
+        )
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            with one_blas_thread():  # reproducible iterates (see scp_planner.reference.blas)
+                res = minimize(nlp.objective, z0, jac=nlp.gradient, method="SLSQP", constraints=_constraints(nlp),
+                               callback=_recorder(nlp, history, t0),
+                               options={"ftol": ftol, "maxiter": maxiter, "disp": verbose})
+        except Exception as exc:  # any failure inside scipy's routine is a solver fault, never a crash
+            return _raised(problem, nlp, z0, exc, t0, history, feas_tol, kkt_tol)
+    elapsed = time.perf_counter() - t0
+    return _judged(problem, nlp, z0, res, elapsed, history, ftol=ftol, maxiter=maxiter, feas_tol=feas_tol,
+                   kkt_tol=kkt_tol)
+
+
+def _check_args(maxiter: Any, ftol: Any, feas_tol: Any, kkt_tol: Any, verbose: Any) -> int:
+    """The options checked (``ValueError`` naming the bad one); returns ``maxiter`` as an int."""
     if isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or not 1 <= maxiter <= 10**7:
         raise ValueError(f"maxiter: must be an integer in [1, 10000000], got {maxiter!r}")
     maxiter = int(maxiter)
@@ -61,19 +91,11 @@ def solve_slsqp(
             raise ValueError(f"{name}: must be a positive number, got {v!r}")
     if not isinstance(verbose, (bool, np.bool_)):
         raise ValueError(f"verbose: must be True or False, got {verbose!r}")
-    nlp = NLP(problem)
-    z0 = problem.pack(initial_guess(problem, guess))
-    history: list[dict] = []
-    t0 = time.perf_counter()
-    from scp_planner.verify.bounds import certificate_message, solver_certificate
+    return maxiter
 
-    cert = solver_certificate(problem)
-    if cert is not None:  # proven infeasible before any iteration (the same certificates SCP uses)
-        return finalize(
-            problem, nlp, z0, method="slsqp", raw_status=Status.INFEASIBLE, message=certificate_message(cert),
-            iterations=0, elapsed=time.perf_counter() - t0, history=history, feas_tol=feas_tol, kkt_tol=kkt_tol,
-            info={"solver": "scipy-SLSQP", "certificate": cert},
-        )
+
+def _recorder(nlp: NLP, history: list[dict], t0: float) -> Callable[[np.ndarray], None]:
+    """SLSQP's callback: one history entry per iteration."""
 
     def record(zk: np.ndarray) -> None:
         g = nlp.ineq(zk)
@@ -86,27 +108,36 @@ def solve_slsqp(
             }
         )
 
+    return record
+
+
+def _constraints(nlp: NLP) -> list[dict]:
+    """The NLP's rows in scipy's form (``ineq`` means ``>= 0`` there, so the signs flip)."""
     cons = [
         {"type": "eq", "fun": nlp.eq, "jac": lambda z: nlp.eq_jac().toarray()},
     ]
     if nlp.m:
         cons.append({"type": "ineq", "fun": lambda z: -nlp.ineq(z), "jac": lambda z: -nlp.ineq_jac(z).toarray()})
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            with one_blas_thread():  # reproducible iterates (see scp_planner.reference.blas)
-                res = minimize(nlp.objective, z0, jac=nlp.gradient, method="SLSQP", constraints=cons, callback=record,
-                               options={"ftol": ftol, "maxiter": maxiter, "disp": verbose})
-        except Exception as exc:  # any failure inside scipy's routine is a solver fault, never a crash
-            elapsed = time.perf_counter() - t0
-            history.append({"iteration": len(history) + 1,
-                            "event": f"SLSQP raised {type(exc).__name__}; reporting the initial guess as solver_error"})
-            return finalize(
-                problem, nlp, z0, method="slsqp", raw_status=Status.SOLVER_ERROR,
-                message=f"SLSQP raised {type(exc).__name__}: {exc}", iterations=0, elapsed=elapsed,
-                history=history, feas_tol=feas_tol, kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP"},
-            )
+    return cons
+
+
+def _raised(problem: Problem, nlp: NLP, z0: np.ndarray, exc: Exception, t0: float, history: list[dict],
+            feas_tol: float, kkt_tol: float) -> Result:
+    """The initial guess as ``solver_error`` when scipy's routine raised."""
     elapsed = time.perf_counter() - t0
+    history.append({"iteration": len(history) + 1,
+                    "event": f"SLSQP raised {type(exc).__name__}; reporting the initial guess as solver_error"})
+    return finalize(
+        problem, nlp, z0, method="slsqp", raw_status=Status.SOLVER_ERROR,
+        message=f"SLSQP raised {type(exc).__name__}: {exc}", iterations=0, elapsed=elapsed,
+        history=history, feas_tol=feas_tol, kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP"},
+    )
+
+
+def _judged(problem: Problem, nlp: NLP, z0: np.ndarray, res: Any, elapsed: float, history: list[dict], *,
+            ftol: float, maxiter: int, feas_tol: float, kkt_tol: float) -> Result:
+    """SLSQP's answer judged independently (exit mode to status, a non-finite point to ``solver_error``), then
+    certified infeasible by a waypoint's reach when it did not converge."""
     try:
         mode = int(res.status)
     except (TypeError, ValueError, AttributeError):
@@ -131,8 +162,6 @@ def solve_slsqp(
         "ftol": ftol,
         "maxiter": maxiter,
     }
-    from scp_planner.verify.bounds import upgrade_with_waypoint_certificate
-
     return upgrade_with_waypoint_certificate(problem, finalize(
         problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {info['scipy_message']}{note}",
         iterations=_int_or(getattr(res, "nit", len(history)), len(history)), elapsed=elapsed, history=history,
