@@ -128,9 +128,9 @@ def test_figure_marks_time_outs(tmp_path, monkeypatch):
 
 
 def test_restart_note_says_which_rounds_iter_counts():
-    from scp_planner.lab.bench import _restart_note
+    from scp_planner.lab.bench import restart_note
 
-    assert _restart_note({"solver_time_s": 1.0}, 5) == ""
-    note = _restart_note({"fallback": {}, "rounds_all_runs": 11}, 11)
+    assert restart_note({"solver_time_s": 1.0}, 5) == ""
+    note = restart_note({"fallback": {}, "rounds_all_runs": 11}, 11)
     assert "fallback" in note and "11 rounds in all runs" in note and "returned run" in note
-    assert "rounds in all runs" not in _restart_note({"fallback": {}}, 3)  # SLSQP / IPOPT: no round count
+    assert "rounds in all runs" not in restart_note({"fallback": {}}, 3)  # SLSQP / IPOPT: no round count

@@ -137,12 +137,12 @@ def test_estimate_with_every_speed_row_at_the_limit_matches_bvls():
 def test_sparse_bounded_lstsq_recovers_an_exact_nonnegative_solution():
     import scipy.sparse as sp
 
-    from scp_planner.verify.kkt import _sparse_bounded_lstsq
+    from scp_planner.verify.kkt import sparse_bounded_lstsq
 
     rng = np.random.default_rng(0)
     M = rng.standard_normal((60, 12))
     x_true = np.concatenate([rng.standard_normal(4), rng.uniform(0.1, 2.0, 8)])  # 4 free, 8 >= 0
-    x = _sparse_bounded_lstsq(sp.csc_matrix(M), M @ x_true, 4)
+    x = sparse_bounded_lstsq(sp.csc_matrix(M), M @ x_true, 4)
     assert np.max(np.abs(x - x_true)) <= 1e-10
 
 
@@ -151,12 +151,12 @@ def test_sparse_bounded_lstsq_drops_negative_entries_like_nnls_on_orthogonal_col
     import scipy.sparse as sp
     from scipy.optimize import nnls
 
-    from scp_planner.verify.kkt import _sparse_bounded_lstsq
+    from scp_planner.verify.kkt import sparse_bounded_lstsq
 
     rng = np.random.default_rng(1)
     Q, _ = np.linalg.qr(rng.standard_normal((40, 10)))
     rhs = Q @ np.array([1.0, -2.0, 0.5, -0.1, 3.0, 0.0, -1.0, 2.0, -4.0, 1.0]) + 0.01 * rng.standard_normal(40)
-    x = _sparse_bounded_lstsq(sp.csc_matrix(Q), rhs, 0)
+    x = sparse_bounded_lstsq(sp.csc_matrix(Q), rhs, 0)
     ref, _ = nnls(Q, rhs)
     assert np.all(x >= 0)
     assert np.max(np.abs(x - ref)) <= 1e-10
@@ -165,13 +165,13 @@ def test_sparse_bounded_lstsq_drops_negative_entries_like_nnls_on_orthogonal_col
 def test_sparse_bounded_lstsq_survives_dependent_columns():
     import scipy.sparse as sp
 
-    from scp_planner.verify.kkt import _sparse_bounded_lstsq
+    from scp_planner.verify.kkt import sparse_bounded_lstsq
 
     rng = np.random.default_rng(2)
     A = rng.standard_normal((30, 5))
     M = np.hstack([A, A[:, [2]]])  # a duplicated constraint gradient (LICQ fails)
     rhs = A @ np.array([0.3, 1.0, 2.0, 0.5, 1.5])
-    x = _sparse_bounded_lstsq(sp.csc_matrix(M), rhs, 0)
+    x = sparse_bounded_lstsq(sp.csc_matrix(M), rhs, 0)
     assert np.all(x >= 0)
     assert np.max(np.abs(M @ x - rhs)) <= 1e-9  # one of the minimisers: the residual is the optimum's (0)
 
@@ -183,8 +183,8 @@ def test_every_speed_row_active_at_large_T_is_certified_by_the_sparse_estimate(T
     from scp_planner.verify import kkt
 
     calls = []
-    real = kkt._sparse_bounded_lstsq
-    monkeypatch.setattr(kkt, "_sparse_bounded_lstsq", lambda *a: calls.append(a[0].shape) or real(*a))
+    real = kkt.sparse_bounded_lstsq
+    monkeypatch.setattr(kkt, "sparse_bounded_lstsq", lambda *a: calls.append(a[0].shape) or real(*a))
     obs = (Obstacle((5.0, 1.5), 1.0),) if obstacle else ()
     pb = Problem(start=(0, 0), goal=(10, 0), steps=T, beta=0.1, v_max=10.0 / T * (1 + 1e-9), obstacles=obs,
                  collision=Collision("sampled", 4, 0.1))
@@ -201,7 +201,7 @@ def test_sparse_bounded_lstsq_finds_the_nonnegative_solution_of_rank_deficient_s
     # nonnegative solution on ~30% of such systems (residual up to 3.4) -- the add-back step finds it
     import scipy.sparse as sp
 
-    from scp_planner.verify.kkt import _sparse_bounded_lstsq
+    from scp_planner.verify.kkt import sparse_bounded_lstsq
 
     rng = np.random.default_rng(0)
     worst = 0.0
@@ -209,7 +209,7 @@ def test_sparse_bounded_lstsq_finds_the_nonnegative_solution_of_rank_deficient_s
         m, k = int(rng.integers(5, 15)), int(rng.integers(8, 25))
         M = rng.standard_normal((m, k))
         x = np.abs(rng.standard_normal(k)) * (rng.random(k) < 0.5)
-        est = _sparse_bounded_lstsq(sp.csc_matrix(M), M @ x, 0)
+        est = sparse_bounded_lstsq(sp.csc_matrix(M), M @ x, 0)
         assert np.all(est >= 0)
         worst = max(worst, float(np.linalg.norm(M @ est - M @ x)))
     assert worst <= 1e-8

@@ -20,6 +20,7 @@ most :data:`WARM_MAX_S` (and well inside the case's time-out).  Peak memory and 
 
 from __future__ import annotations
 
+import csv
 import json
 import multiprocessing as mp
 import os
@@ -27,14 +28,27 @@ import platform
 import resource
 import time
 import traceback
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
+import clarabel
+import cvxpy
 import numpy as np
+import osqp
+import scipy
 
+from scp_planner.geometry.guesses import GUESSES
 from scp_planner.lab.scenes import make_scene
+from scp_planner.model.scenarios import scenario
 from scp_planner.nlp.program import NLP
+from scp_planner.reference import ipopt
+from scp_planner.reference.ipopt import solve_ipopt
+from scp_planner.reference.slsqp import solve_slsqp
+from scp_planner.scp.restarts import RESTART_NOTES, solve_scp
+from scp_planner.scp.subproblem import clear_layout_cache
 from scp_planner.verify.kkt import certify
+from scp_planner.verify.result import jsonable
 
 FULL_STEPS = (6, 25, 100, 400, 1000)
 FULL_OBSTACLES = (1, 10, 50)
@@ -82,8 +96,6 @@ def _rss_mb() -> float:
 
 
 def _run_method(case: Case, timeout: float = float("inf")) -> dict:
-    from scp_planner.scp.subproblem import clear_layout_cache
-
     pb, _info = make_scene(case.steps, case.obstacles, case.seed)
     nlp = NLP(pb)
     clear_layout_cache()  # cold means cold: nothing compiled by the parent's warm-up is reused
@@ -117,14 +129,12 @@ def _run_method(case: Case, timeout: float = float("inf")) -> dict:
         "warm_wall_s": warm, "warm_cache_hit": warm_hit, "build_s": build, "solver_s": solver_s, "overhead_per_iter_ms": overhead, "other_s": other,
         "peak_rss_mb": peak, "delta_rss_mb": max(peak - rss0, 0.0), "stationarity": rep.stationarity,
         "primal": rep.primal_feasibility, "complementarity": rep.complementarity, "n_vars": nlp.n, "n_rows": nlp.m,
-        "note": _restart_note(info, rounds),
+        "note": restart_note(info, rounds),
     }
 
 
-def _restart_note(info: dict, rounds: int) -> str:
+def restart_note(info: dict, rounds: int) -> str:
     """Say when the returned run is a restart's: ``iter`` is that run's rounds, the times are every run's."""
-    from scp_planner.scp.restarts import RESTART_NOTES
-
     ran = [k for k in RESTART_NOTES if k in info]
     if not ran:
         return ""
@@ -177,12 +187,8 @@ def run(steps=FULL_STEPS, obstacles=FULL_OBSTACLES, methods=METHODS, *, quick: b
         slsqp_max_work: float | None = None, seed: int = 0, guess: str = "sine", progress=print) -> list[dict]:
     """Run the grid; returns the rows (with ratios filled in).  Every method starts from the same
     named ``guess`` (default the paper's sine; ``'shortest'``: the shortest collision-free path)."""
-    from scp_planner.geometry.guesses import GUESSES
-
     if guess not in GUESSES:
         raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(GUESSES)})")
-    from scp_planner.reference import ipopt
-
     limit = slsqp_max_work if slsqp_max_work is not None else (SLSQP_WORK_QUICK if quick else SLSQP_WORK_FULL)
     warm_up(methods)
     rows = []
@@ -227,10 +233,6 @@ def run(steps=FULL_STEPS, obstacles=FULL_OBSTACLES, methods=METHODS, *, quick: b
 def warm_up(methods) -> None:
     """Import and run every method once on a tiny problem in the parent, so forked
     children measure solves, not first-time imports (CVXPY loads solver modules lazily)."""
-    import warnings
-
-    from scp_planner.model.scenarios import scenario
-
     pb = scenario("baseline", "table1", steps=4, v_max=4.0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -247,20 +249,12 @@ def _run_method_on(pb, method: str, judged: bool = False, guess: str = "sine"):
     that a ``converged`` row always passes the common check; timings are unaffected."""
     ref_tols = {"feas_tol": CHECK_FEAS, "kkt_tol": CHECK_STAT} if judged else {}
     if method == "scp-clarabel":
-        from scp_planner.scp.restarts import solve_scp
-
         return solve_scp(pb, solver="CLARABEL", guess=guess)
     if method == "scp-osqp":
-        from scp_planner.scp.restarts import solve_scp
-
         return solve_scp(pb, solver="OSQP", guess=guess)
     if method == "slsqp":
-        from scp_planner.reference.slsqp import solve_slsqp
-
         return solve_slsqp(pb, guess=guess, **ref_tols)
     if method == "ipopt":
-        from scp_planner.reference.ipopt import solve_ipopt
-
         return solve_ipopt(pb, guess=guess, **ref_tols)
     raise ValueError(f"method: unknown {method!r}")
 
@@ -291,11 +285,6 @@ def add_ratios(rows: list[dict]) -> None:
 
 
 def machine() -> dict:
-    import clarabel
-    import cvxpy
-    import osqp
-    import scipy
-
     cpu = platform.processor() or ""
     try:
         with open("/proc/cpuinfo") as fh:
@@ -314,7 +303,7 @@ def machine() -> dict:
     versions = {"python": platform.python_version(), "numpy": np.__version__, "scipy": scipy.__version__,
                 "cvxpy": cvxpy.__version__, "clarabel": clarabel.__version__, "osqp": osqp.__version__}
     try:
-        import casadi as ca
+        import casadi as ca  # optional (the bench extra)
 
         versions["casadi"] = ca.__version__
     except ImportError:  # pragma: no cover
@@ -357,8 +346,6 @@ def to_markdown(rows: list[dict]) -> str:
 
 def write(rows: list[dict], out_dir: str, *, config: dict) -> dict[str, str]:
     """Write ``scaling.csv``, ``scaling.md``, ``scaling.json`` and the figure into ``out_dir``."""
-    import csv
-
     os.makedirs(out_dir, exist_ok=True)
     paths = {k: os.path.join(out_dir, f"scaling.{k}") for k in ("csv", "md", "json", "png", "svg")}
     with open(paths["csv"], "w", newline="", encoding="utf-8") as fh:
@@ -372,8 +359,6 @@ def write(rows: list[dict], out_dir: str, *, config: dict) -> dict[str, str]:
                  f"{', '.join(f'{k} {v}' for k, v in mach['versions'].items())}\n\n")
         fh.write(f"Start: every method from the {config.get('guess', 'sine')!r} guess.\n\n")
         fh.write(to_markdown(rows) + "\n")
-    from scp_planner.verify.result import jsonable
-
     with open(paths["json"], "w", encoding="utf-8") as fh:
         json.dump(jsonable({"config": config, "machine": mach, "rows": rows}), fh, indent=1)
     figure(rows, paths["png"], paths["svg"])
@@ -382,14 +367,14 @@ def write(rows: list[dict], out_dir: str, *, config: dict) -> dict[str, str]:
 
 def figure(rows: list[dict], png: str, svg: str | None = None) -> None:
     """Log-log wall time vs T, one panel per obstacle count, one line per method."""
-    import matplotlib
+    import matplotlib  # heavy: only when a figure is drawn
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
     obst = sorted({r["obstacles"] for r in rows})
     fig, axes = plt.subplots(1, len(obst), figsize=(4.2 * len(obst), 3.6), squeeze=False, sharey=True)
-    from matplotlib.lines import Line2D
 
     marks = {"scp-clarabel": "o-", "scp-osqp": "s--", "slsqp": "^-", "ipopt": "d-."}
     # one colour per method in every panel (a method missing from a panel must not shift the others)

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from scp_planner import api
 from scp_planner.geometry.guesses import sine_guess, straight_guess
 from scp_planner.model.problem import Collision, Obstacle, Problem
 
@@ -64,14 +65,12 @@ def multistart_guesses(problem: Problem, starts: int, rng: np.random.Generator) 
 
 def run_scene(problem: Problem, *, starts: int = 50, seed: int = 0, global_options: dict | None = None) -> dict[str, Any]:
     """Run the three methods on one scene and return a JSON-ready record."""
-    from scp_planner.api import solve
-
     rec: dict[str, Any] = {"problem": problem.to_dict()}
     t = time.perf_counter()
-    r_sine = solve(problem, method="scp")
+    r_sine = api.solve(problem, method="scp")
     rec["sine_scp"] = {"status": r_sine.status.value, "objective": r_sine.objective, "time_s": time.perf_counter() - t}
     t = time.perf_counter()
-    r_glob = solve(problem, method="scp", global_search=True, **(global_options or {}))
+    r_glob = api.solve(problem, method="scp", global_search=True, **(global_options or {}))
     rec["global"] = {
         "status": r_glob.status.value, "objective": r_glob.objective, "time_s": time.perf_counter() - t,
         "lower_bound": r_glob.info.get("lower_bound"), "gap": r_glob.info.get("gap"),
@@ -83,7 +82,7 @@ def run_scene(problem: Problem, *, starts: int = 50, seed: int = 0, global_optio
     t = time.perf_counter()
     objs, n_conv = [], 0
     for P in multistart_guesses(problem, starts, rng):
-        r = solve(problem, method="slsqp", guess=P, maxiter=300)
+        r = api.solve(problem, method="slsqp", guess=P, maxiter=300)
         if r.status.value == "converged":
             n_conv += 1
             objs.append(r.objective)

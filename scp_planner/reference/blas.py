@@ -14,6 +14,8 @@ import contextlib
 import os
 import threading
 
+import scipy.linalg  # noqa: F401 - scipy's own BLAS is loaded before _controller's scan
+
 _LOCK = threading.Lock()
 _STATE: dict = {"depth": 0, "limiter": None, "controller": None}
 
@@ -27,8 +29,6 @@ def _controller():
         except ImportError:  # pragma: no cover - a dependency; kept optional for vendored installs
             _STATE["controller"] = False
             return None
-        import scipy.linalg  # noqa: F401 - scipy's own BLAS is loaded before the scan
-
         _STATE["controller"] = ThreadpoolController()
     return _STATE["controller"] or None
 

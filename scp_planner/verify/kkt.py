@@ -93,7 +93,7 @@ def _bounded_lstsq(M: np.ndarray, rhs: np.ndarray, n_free: int, lb: np.ndarray, 
 #: line's need (every speed row active): dense 2.0 s at T=1000 (lstsq, then NNLS), 16 s at T=2000, and a
 #: 65 GiB MemoryError at T=100000
 DENSE_LSTSQ_WORK = 1e9
-#: sparse solves of the sparse path's active-set loop (see :func:`_sparse_bounded_lstsq`)
+#: sparse solves of the sparse path's active-set loop (see :func:`sparse_bounded_lstsq`)
 SPARSE_SIGN_ROUNDS = 60
 
 
@@ -110,7 +110,7 @@ def _sparse_lstsq(M: sp.csc_matrix, rhs: np.ndarray) -> np.ndarray:
     return sol[m:]
 
 
-def _sparse_bounded_lstsq(M: sp.csc_matrix, rhs: np.ndarray, n_free: int) -> np.ndarray:
+def sparse_bounded_lstsq(M: sp.csc_matrix, rhs: np.ndarray, n_free: int) -> np.ndarray:
     """A nonnegative-multiplier least-squares estimate for matrices too large for the dense path, in the manner
     of Lawson-Hanson with sparse solves: solve on the kept columns without bounds; drop the bounded ones that came
     out negative; once none is negative, add back the dropped column that would lower the residual most
@@ -167,7 +167,7 @@ def estimate_multipliers(nlp: NLP, z: np.ndarray, active_tol: float = 1e-6) -> t
     if float(used.size) * k * k > DENSE_LSTSQ_WORK:
         Ms = sp.csc_matrix((vals, (where, col)), shape=(used.size, k))  # duplicates summed, as np.add.at does
         ok = np.all(np.isfinite(Ms.data)) and np.all(np.isfinite(rhs))
-        x = _sparse_bounded_lstsq(Ms, rhs, n_eq) if ok else np.full(k, np.nan)
+        x = sparse_bounded_lstsq(Ms, rhs, n_eq) if ok else np.full(k, np.nan)
         mu = np.zeros(nlp.m)
         mu[active] = x[n_eq:]
         return x[:n_eq], mu

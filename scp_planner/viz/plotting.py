@@ -13,6 +13,8 @@ from typing import Any
 import numpy as np
 
 from scp_planner.model.problem import Problem
+from scp_planner.nlp.program import NLP
+from scp_planner.verify.history import kkt_per_iterate
 from scp_planner.verify.metrics import checked_points
 
 
@@ -153,8 +155,6 @@ def plot_convergence(result: Any, ax: Any = None, *, kkt: bool = True,
     if hist and present:
         plot_history(hist, ax, keys=present)
     if kkt and hist and all("iterate" in h for h in hist):
-        from scp_planner.verify.history import kkt_per_iterate
-
         st = np.array([r.stationarity for r in kkt_per_iterate(result)])
         it = np.array([h["iteration"] for h in hist])
         ax.semilogy(it, np.where(st > 0, st, np.nan), marker="s", ms=3, label="KKT stationarity (est.)")
@@ -227,8 +227,6 @@ def plot_halfplanes(problem: Problem, trajectory: np.ndarray, ax: Any = None, *,
     ``active_color``; rows within ``near`` (default ``0.3 R``) in ``color``; the
     remaining rows are left out to keep the picture readable.
     """
-    from scp_planner.nlp.program import NLP
-
     ax = _axes(ax)
     nlp = NLP(problem)
     if nlp.checks.size == 0:
