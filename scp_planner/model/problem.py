@@ -33,8 +33,7 @@ _COLLISION_KEYS = {"mode", "points_per_segment", "margin"}
 
 #: largest magnitude of any number in a problem (coordinates, radii, margin, velocities, v_max, beta): squares
 #: and beta-weighted squared differences of such numbers, summed over 10^5 steps, stay far from overflow
-#: (measured before this limit: v_max = 1e155 overflowed v_max^2 and SCP reported a collapsed path that
-#: misses the goal as "feasible"; beta = 1e308 gave an infinite objective)
+#: (what overflowed without it: docs/design_notes_lab.md)
 MAX_MAGNITUDE = 1e100
 
 

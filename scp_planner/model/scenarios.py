@@ -1,6 +1,6 @@
 """Named scenarios of the paper (Section 5.3) and the paper's three formulations.
 
-Presets (found by re-running the paper's published code):
+Presets (the formulations the paper's published code ran; how they were found: docs/design_notes_lab.md):
 
 * ``table1``     -- keep-out checked at waypoints only, no margin (produced Table 1);
 * ``paper-text`` -- 4 interpolation points per segment, no margin (what Section 3.4 describes);

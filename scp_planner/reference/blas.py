@@ -1,11 +1,9 @@
 """One BLAS thread around the SLSQP calls, so that the reference solves are reproducible.
 
 SLSQP's iterates depend on the summation order of the dense linear algebra in its subproblem, which
-a threaded BLAS changes with the number of threads: measured, the ``v_max = 2.4`` row of the paper's
-tables took 83 SLSQP iterations on one OpenBLAS thread and 126 on two, and a three-moving-disk scene of
-the sixth adversarial sweep converged (J = 9.5324) on one thread and ended at J = 1.8e10 on two.  Its
-matrices are small (at most a few thousand rows), where threads buy little.  ``threadpoolctl`` sets the
-limit for the BLAS libraries loaded in this process and restores it afterwards.
+a threaded BLAS changes with the number of threads (examples: docs/design_notes_lab.md); its matrices
+are small, where threads buy little.  ``threadpoolctl`` sets the limit for the BLAS libraries loaded in
+this process and restores it afterwards.
 """
 
 from __future__ import annotations
@@ -21,8 +19,8 @@ _STATE: dict = {"depth": 0, "limiter": None, "controller": None}
 
 
 def _controller():
-    """threadpoolctl's view of the loaded BLAS libraries (built once: a fresh scan costs ~2 ms, the limit
-    itself ~20 us); None without threadpoolctl (remembered as False: the import is not retried)."""
+    """threadpoolctl's view of the loaded BLAS libraries (built once: a scan costs far more than the limit);
+    None without threadpoolctl (remembered as False: the import is not retried)."""
     if _STATE["controller"] is None:
         try:
             from threadpoolctl import ThreadpoolController

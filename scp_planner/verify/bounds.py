@@ -137,7 +137,7 @@ def _length_certificate(problem: Problem) -> dict | None:
         "steps": T,
         "v_max": v,
         "reach": reach,
-        # bracketing from (v_max, L / T): a few shortest paths where L(v) is smooth, at most 40 halvings where it jumps
+        # bracketing from (v_max, L / T): a few shortest paths where L(v) is smooth, <= 40 where it jumps (design notes)
         "v_max_needed": min_speed_lower_bound(problem, tol=1e-9, max_evals=40, start=(v, L / T)),
     }
 
@@ -201,14 +201,12 @@ def fixed_path_scale(problem: Problem) -> float:
     return m
 
 
-#: every row of waypoint ``k``'s region is relaxed by this x the scene's magnitude before its emptiness is tested (and
-#: the candidate points are tested with the same slack again): above the solvers' feas_tol (1e-9) and any rounding
-#: of the intersection points, so that the test errs towards "feasible" (no certificate), never towards a false one
+#: relaxation of every row of waypoint ``k``'s region (and of the candidates' test), x the scene's magnitude: above
+#: the solvers' feas_tol (1e-9) and the points' rounding, so the test errs towards "feasible", never a false one
 WAYPOINT_TOL = 1e-8
 
-#: the per-step speed slack of the solvers' default feasibility tolerance: a trajectory they accept has steps up to
-#: ``v_max + 1e-9`` long, so its waypoint ``k`` lies within ``k (v_max + 1e-9)`` of the start -- the reach radii
-#: are widened by that much too
+#: the solvers' default per-step speed slack: an accepted trajectory's steps are up to ``v_max + 1e-9`` long, so the
+#: reach radii of waypoint ``k`` are widened by ``k`` (and ``T - k``) times this
 WAYPOINT_STEP_SLACK = 1e-9
 
 
@@ -270,8 +268,9 @@ def _waypoint_certificate(problem: Problem) -> dict | None:
     tested with ``tol`` again for their rounding, and with the points of nearly tangent pairs that miss each
     other by rounding added.  Keep-out disks
     that cannot meet the reach disks' intersection are left out (which only enlarges ``F``).  Returns the
-    certificate of the first such ``k``, or ``None``.  Costs ``O(T * n^2)`` for ``n`` obstacles, so the solvers
-    call it only after a run that did not converge (:func:`upgrade_with_waypoint_certificate`).
+    certificate of the first such ``k``, or ``None``.  Costs ``O(T * n^2)`` for ``n`` obstacles (timing: see
+    docs/design_notes_lab.md), so the solvers call it only after a run that did not converge
+    (:func:`upgrade_with_waypoint_certificate`).
     """
     T, v = problem.steps, problem.v_max
     if T < 2 or not problem.obstacles:

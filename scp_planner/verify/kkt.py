@@ -76,10 +76,8 @@ def _bounded_lstsq(M: np.ndarray, rhs: np.ndarray, n_free: int, lb: np.ndarray, 
 
     Lawson-Hanson NNLS (``scipy.optimize.nnls``) on ``[M_free, -M_free, M_rest]`` (a free entry is the
     difference of two nonnegative ones); BVLS if NNLS stops at its iteration cap.  The optimal residual
-    ``M x - rhs`` of this convex problem is unique, so both give the same stationarity.  Measured (an
-    adversarial sweep's scene: 150 speed rows all at the limit, 302 x 154): BVLS 0.32 s (152 dense
-    least-squares solves; 22-88 s with BLAS threads fighting over busy cores), NNLS 4 ms, the same
-    residual 1.4e-13."""
+    ``M x - rhs`` of this convex problem is unique, so both give the same stationarity; NNLS is far faster
+    on many active rows (timings: docs/design_notes_lab.md)."""
     F = M[:, :n_free]
     try:
         y, _ = nnls(np.hstack([F, -F, M[:, n_free:]]), rhs, maxiter=50 * M.shape[1] + 100)
@@ -89,9 +87,7 @@ def _bounded_lstsq(M: np.ndarray, rhs: np.ndarray, n_free: int, lb: np.ndarray, 
 
 
 #: the estimate's least squares is dense up to this much work (rows x columns^2 of its matrix); above it a
-#: sparse solve whose cost grows about linearly with T.  Measured on a speed limit 1e-9 above the straight
-#: line's need (every speed row active): dense 2.0 s at T=1000 (lstsq, then NNLS), 16 s at T=2000, and a
-#: 65 GiB MemoryError at T=100000
+#: sparse solve whose cost grows about linearly with T (the dense one's time and memory: docs/design_notes_lab.md)
 DENSE_LSTSQ_WORK = 1e9
 #: sparse solves of the sparse path's active-set loop (see :func:`sparse_bounded_lstsq`)
 SPARSE_SIGN_ROUNDS = 60
@@ -117,8 +113,8 @@ def sparse_bounded_lstsq(M: sp.csc_matrix, rhs: np.ndarray, n_free: int) -> np.n
     (gradient ``M^T r > 0``), and repeat.  A column dropped again right after being added back stays out (no
     cycling).  At a KKT point with positive multipliers it is one solve.  Every value returned is ``>= 0`` on the
     bounded part, and the certificate recomputes the KKT residual from it, so an imperfect estimate (the round
-    cap) can only fail a check, never pass a wrong one.  Measured on 300 random rank-deficient systems with an
-    exact nonnegative solution: without the add-back step 79 missed it, with it none."""
+    cap) can only fail a check, never pass a wrong one.  The add-back step is what finds the nonnegative solution of
+    rank-deficient systems (docs/design_notes_lab.md)."""
     k = M.shape[1]
     keep = np.ones(k, dtype=bool)
     banned = np.zeros(k, dtype=bool)
@@ -155,8 +151,7 @@ def estimate_multipliers(nlp: NLP, z: np.ndarray, active_tol: float = 1e-6) -> t
     A = sp.coo_matrix(nlp.eq_jac())
     n_eq = A.shape[0]
     # only the coordinates some multiplier's column touches: on the others the residual is -grad whatever
-    # the multipliers, so the least-squares solution is the same (each row touches <= 4 coordinates, so
-    # this is a few hundred rows instead of 2(T+1): 8x less work at T=1000)
+    # the multipliers, so the least-squares solution is the same, with far fewer rows
     gi, gc, gv = nlp.ineq_jac_triplets(z, active)
     col = np.concatenate([A.row, n_eq + np.asarray(gi, dtype=np.int64)])  # M's columns: lam, then mu_active
     coord = np.concatenate([A.col, np.asarray(gc, dtype=np.int64)])
@@ -177,8 +172,7 @@ def estimate_multipliers(nlp: NLP, z: np.ndarray, active_tol: float = 1e-6) -> t
     ub = np.full(k, np.inf)
     if M.shape[1] == 0:
         return np.zeros(n_eq), np.zeros(nlp.m)
-    # the unconstrained least-squares solution, when its mu is already >= 0, is the bounded one
-    # (one dense solve instead of BVLS's many; BVLS took seconds at T=400 with ~60 near-active rows)
+    # the unconstrained least-squares solution, when its mu is already >= 0, is the bounded one (one dense solve)
     x = np.linalg.lstsq(M, rhs, rcond=None)[0] if np.all(np.isfinite(M)) and np.all(np.isfinite(rhs)) else None
     if x is None or np.any(x[n_eq:] < 0):
         x = _bounded_lstsq(M, rhs, n_eq, lb, ub)
