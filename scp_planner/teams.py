@@ -5,79 +5,33 @@ from __future__ import annotations
 
 import inspect
 import time
-import warnings
 from typing import Any
 
 import numpy as np
-from scipy.optimize import minimize
 
 from scp_planner.geometry.guesses import sine_guess
 from scp_planner.methods import local_solve
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.team import MultiNLP
-from scp_planner.reference.blas import one_blas_thread
-from scp_planner.reference.slsqp import MODE4_NOTE, MODE_STATUS
+from scp_planner.reference.slsqp import check_args, slsqp_from, solve_slsqp
 from scp_planner.scp.restarts import solve_scp
 from scp_planner.scp.team_loop import MULTI_GUESSES, check_multi_scp_size, multi_guess, solve_multi_scp
-from scp_planner.validation import check_solver, integer_in, positive_number
-from scp_planner.verify.bounds import team_certificate, upgrade_team_with_waypoint_certificate
+from scp_planner.validation import check_solver
 from scp_planner.verify.finalize import finalize
 from scp_planner.verify.result import Status
 from scp_planner.verify.team_result import MultiResult
 
 MULTI_METHODS = ("scp", "slsqp", "independent")
+SLSQP_DEFAULTS = {"maxiter": 500, "ftol": 1e-10, "feas_tol": 1e-8, "kkt_tol": 1e-5, "verbose": False}
 
 
-def solve_multi_slsqp(
-    problem: MultiProblem,
-    *,
-    guess: Any = "sine",
-    ftol: float = 1e-10,
-    maxiter: int = 500,
-    feas_tol: float = 1e-8,
-    kkt_tol: float = 1e-5,
-) -> MultiResult:
-    """Reference: scipy SLSQP on the stacked NLP with analytic Jacobians (tolerances as in
-    :func:`scp_planner.reference.slsqp.solve_slsqp`)."""
-    integer_in("maxiter", maxiter, 1, 10**7)
-    maxiter = int(maxiter)
-    for name, v in (("ftol", ftol), ("feas_tol", feas_tol), ("kkt_tol", kkt_tol)):
-        positive_number(name, v)
-    ftol, feas_tol, kkt_tol = float(ftol), float(feas_tol), float(kkt_tol)
-    nlp = MultiNLP(problem)
-    z0 = problem.pack(multi_guess(problem, guess))
-    t0 = time.perf_counter()
-    found = team_certificate(problem, nlp)
-    if found is not None:  # the same proofs the SCP checks
-        return finalize(problem, nlp, z0, method="slsqp", raw_status=Status.INFEASIBLE, message=found[1],
-                              iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=feas_tol,
-                              kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP", "certificate": found[0]})
-    A = nlp.eq_jac().toarray()
-    cons = [{"type": "eq", "fun": nlp.eq, "jac": lambda z: A},
-            {"type": "ineq", "fun": lambda z: -nlp.ineq(z), "jac": lambda z: -nlp.ineq_jac(z).toarray()}]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        try:
-            with one_blas_thread():  # reproducible iterates (see scp_planner.reference.blas)
-                res = minimize(nlp.objective, z0, jac=nlp.gradient, method="SLSQP", constraints=cons,
-                               options={"ftol": ftol, "maxiter": maxiter})
-        except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
-            return finalize(problem, nlp, z0, method="slsqp", raw_status=Status.SOLVER_ERROR,
-                                  message=f"SLSQP raised {type(exc).__name__}: {exc}", iterations=0,
-                                  elapsed=time.perf_counter() - t0, history=[], feas_tol=feas_tol,
-                                  kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP"})
-    mode = int(res.status)
-    # mode 4 ("inequality constraints incompatible") is the linearized subproblem at one iterate: a local
-    # failure, not a proof, as for one robot (slsqp.MODE_STATUS)
-    raw = MODE_STATUS.get(mode, Status.SOLVER_ERROR)
-    note = MODE4_NOTE if mode == 4 else ""
-    z = np.asarray(res.x, dtype=float)
-    if not np.all(np.isfinite(z)):
-        raw, z = Status.SOLVER_ERROR, z0
-    return upgrade_team_with_waypoint_certificate(problem, finalize(
-        problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {res.message}{note}",
-        iterations=int(getattr(res, "nit", 0)), elapsed=time.perf_counter() - t0, history=[], feas_tol=feas_tol,
-        kkt_tol=kkt_tol, info={"solver": "scipy-SLSQP", "scipy_status": mode, "nfev": int(getattr(res, "nfev", 0))}))
+def solve_multi_slsqp(problem: MultiProblem, *, guess: Any = "sine", **options: Any) -> MultiResult:
+    """Reference: :func:`scp_planner.reference.slsqp.solve_slsqp` on the stacked program (``guess`` also
+    ``'independent'``: each robot's own SCP plan)."""
+    if isinstance(guess, str) and guess == "independent":  # the robots' own plans, used as they are
+        check_args(**{k: options.get(k, v) for k, v in SLSQP_DEFAULTS.items()})
+        return slsqp_from(problem, problem.pack(multi_guess(problem, guess)), **options)
+    return solve_slsqp(problem, guess=guess, **options)
 
 
 def solve_independent(problem: MultiProblem, *, method: str = "scp", guess: Any = "sine", **options: Any) -> MultiResult:
@@ -124,10 +78,9 @@ def solve_multi(problem: MultiProblem, method: str = "scp", **options: Any) -> M
     if method not in fns:
         raise ValueError(f"method: unknown {method!r} (choose from {', '.join(MULTI_METHODS)})")
     fn = fns[method]
-    if method != "independent":
-        allowed = set(inspect.signature(fn).parameters) - {"problem"}
-    else:  # the options go to each robot's own SCP solve
-        allowed = (set(inspect.signature(solve_scp).parameters) - {"problem"}) | {"guess"}
+    # the options a method takes: its solver function's keywords (independent: each robot's own SCP solve)
+    sig = {"scp": solve_multi_scp, "slsqp": solve_slsqp, "independent": solve_scp}[method]
+    allowed = (set(inspect.signature(sig).parameters) - {"problem"}) | {"guess"}
     unknown = set(options) - allowed
     if unknown:
         raise ValueError(f"{sorted(unknown)[0]}: unknown option for method {method!r} "

@@ -310,7 +310,7 @@ def test_multi_robot_slsqp_mode_4_is_not_called_infeasible(monkeypatch):
 
     mp = MultiProblem(robots=(Robot((0, 0), (10, 10)), Robot((10, 0), (0, 10))), steps=10, separation=1.0,
                       v_max=3.0, obstacles=())
-    monkeypatch.setattr("scp_planner.teams.minimize", lambda fun, z0, *a, **k: _FakeResult(
+    monkeypatch.setattr("scp_planner.reference.slsqp.minimize", lambda fun, z0, *a, **k: _FakeResult(
         z0, status=4, success=False, message="Inequality constraints incompatible"))
     res = solve_multi(mp, method="slsqp")
     assert res.status == Status.NOT_CONVERGED and "not a proof" in res.message

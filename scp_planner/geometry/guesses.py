@@ -6,6 +6,7 @@ import numpy as np
 
 from scp_planner.geometry.homotopy import guess_from_class, shortest_class
 from scp_planner.model.problem import MAX_MAGNITUDE, Problem
+from scp_planner.model.team import MultiProblem
 
 GUESSES = ("sine", "straight", "shortest")
 
@@ -117,4 +118,25 @@ def initial_guess(problem: Problem, guess: str | np.ndarray | list | None = "sin
         raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(GUESSES)} or pass an array)")
     P = guess_values(guess, (problem.steps + 1, 2), "a (T+1, 2) array")
     P[0], P[-1] = problem.start, problem.goal
+    return P
+
+
+#: the named team guesses (``'independent'``, each robot solved alone, needs the SCP stack: scp/team_loop.py)
+TEAM_GUESSES = ("sine", "straight", "independent")
+
+
+def team_guess(problem: MultiProblem, guess="sine") -> np.ndarray:
+    """Initial trajectories ``(R, T+1, 2)`` of a team: ``'sine'`` (the paper's guess, amplitude alternating in
+    sign, robot 0: +3 m, robot 1: -3 m, ..., so robots that swap ends do not start on one curve),
+    ``'straight'``, or an array (endpoints are reset)."""
+    probs = problem.robot_problems()
+    if isinstance(guess, str):
+        if guess == "sine":
+            return np.array([sine_guess(p, 3.0 * (-1) ** r) for r, p in enumerate(probs)])
+        if guess == "straight":
+            return np.array([straight_guess(p) for p in probs])
+        raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(TEAM_GUESSES)} or pass an array)")
+    P = guess_values(guess, (problem.n_robots, problem.n_waypoints, 2), "an (R, T+1, 2) array")
+    for r, p in enumerate(probs):
+        P[r, 0], P[r, -1] = p.start, p.goal
     return P

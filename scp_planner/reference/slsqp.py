@@ -1,4 +1,4 @@
-"""Reference solve: scipy's SLSQP with analytic derivatives."""
+"""Reference solve: scipy's SLSQP with analytic derivatives, for one robot or a team."""
 
 from __future__ import annotations
 
@@ -10,11 +10,19 @@ from typing import Any
 import numpy as np
 from scipy.optimize import minimize
 
-from scp_planner.geometry.guesses import initial_guess
+from scp_planner.geometry.guesses import initial_guess, team_guess
 from scp_planner.model.problem import Problem
+from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.program import NLP
+from scp_planner.nlp.team import MultiNLP
 from scp_planner.reference.blas import one_blas_thread
-from scp_planner.verify.bounds import certificate_message, solver_certificate, upgrade_with_waypoint_certificate
+from scp_planner.verify.bounds import (
+    certificate_message,
+    solver_certificate,
+    team_certificate,
+    upgrade_team_with_waypoint_certificate,
+    upgrade_with_waypoint_certificate,
+)
 from scp_planner.verify.finalize import finalize
 from scp_planner.verify.result import Result, Status
 
@@ -30,7 +38,7 @@ MODE4_NOTE = " (a local failure of the linearized subproblem, not a proof of inf
 
 
 def solve_slsqp(
-    problem: Problem,
+    problem: Problem | MultiProblem,
     *,
     guess: Any = "sine",
     ftol: float = 1e-10,
@@ -39,13 +47,13 @@ def solve_slsqp(
     kkt_tol: float = 1e-5,
     verbose: bool = False,
 ) -> Result:
-    """Solve with ``scipy.optimize.minimize(method='SLSQP')`` and analytic Jacobians.
+    """Solve one robot or a team with ``scipy.optimize.minimize(method='SLSQP')`` and analytic Jacobians.
 
     Parameters
     ----------
-    problem : Problem
-    guess : 'sine' | 'straight' | 'shortest' | array (T+1, 2)
-        Initial guess (default: the paper's sine wave).
+    problem : Problem or MultiProblem
+    guess : 'sine' | 'straight' | 'shortest' | array
+        Initial guess (default: the paper's sine; a team: ``'sine'``, ``'straight'`` or an ``(R, T+1, 2)`` array).
     ftol, maxiter
         SLSQP's own stopping tolerance and iteration cap.
     feas_tol, kkt_tol
@@ -55,17 +63,25 @@ def solve_slsqp(
     verbose : bool
         Print SLSQP's own iteration output (scipy's ``disp``).
     """
-    maxiter = _check_args(maxiter, ftol, feas_tol, kkt_tol, verbose)
-    nlp = NLP(problem)
-    z0 = problem.pack(initial_guess(problem, guess))
+    check_args(maxiter, ftol, feas_tol, kkt_tol, verbose)
+    team = isinstance(problem, MultiProblem)
+    z0 = problem.pack(team_guess(problem, guess) if team else initial_guess(problem, guess))
+    return slsqp_from(problem, z0, ftol=ftol, maxiter=maxiter, feas_tol=feas_tol, kkt_tol=kkt_tol, verbose=verbose)
+
+
+def slsqp_from(problem: Problem | MultiProblem, z0: np.ndarray, *, ftol: float = 1e-10, maxiter: int = 500,
+               feas_tol: float = 1e-8, kkt_tol: float = 1e-5, verbose: bool = False) -> Result:
+    """:func:`solve_slsqp` from the packed start ``z0``, used as it is."""
+    maxiter = check_args(maxiter, ftol, feas_tol, kkt_tol, verbose)
+    nlp = MultiNLP(problem) if isinstance(problem, MultiProblem) else NLP(problem)
     history: list[dict] = []
     t0 = time.perf_counter()
-    cert = solver_certificate(problem)
-    if cert is not None:  # proven infeasible before any iteration (the same certificates SCP uses)
+    found = _certificate(problem, nlp)
+    if found is not None:  # proven infeasible before any iteration (the same certificates SCP uses)
         return finalize(
-            problem, nlp, z0, method="slsqp", raw_status=Status.INFEASIBLE, message=certificate_message(cert),
+            problem, nlp, z0, method="slsqp", raw_status=Status.INFEASIBLE, message=found[1],
             iterations=0, elapsed=time.perf_counter() - t0, history=history, feas_tol=feas_tol, kkt_tol=kkt_tol,
-            info={"solver": "scipy-SLSQP", "certificate": cert},
+            info={"solver": "scipy-SLSQP", "certificate": found[0]},
         )
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -81,7 +97,15 @@ def solve_slsqp(
                    kkt_tol=kkt_tol)
 
 
-def _check_args(maxiter: Any, ftol: Any, feas_tol: Any, kkt_tol: Any, verbose: Any) -> int:
+def _certificate(problem: Problem | MultiProblem, nlp: Any) -> tuple[dict, str] | None:
+    """A proof of infeasibility found before iterating, with its message."""
+    if isinstance(problem, MultiProblem):
+        return team_certificate(problem, nlp)
+    cert = solver_certificate(problem)
+    return None if cert is None else (cert, certificate_message(cert))
+
+
+def check_args(maxiter: Any, ftol: Any, feas_tol: Any, kkt_tol: Any, verbose: Any) -> int:
     """The options checked (``ValueError`` naming the bad one); returns ``maxiter`` as an int."""
     if isinstance(maxiter, bool) or not isinstance(maxiter, (int, np.integer)) or not 1 <= maxiter <= 10**7:
         raise ValueError(f"maxiter: must be an integer in [1, 10000000], got {maxiter!r}")
@@ -162,7 +186,9 @@ def _judged(problem: Problem, nlp: NLP, z0: np.ndarray, res: Any, elapsed: float
         "ftol": ftol,
         "maxiter": maxiter,
     }
-    return upgrade_with_waypoint_certificate(problem, finalize(
+    upgrade = (upgrade_team_with_waypoint_certificate if isinstance(problem, MultiProblem)
+               else upgrade_with_waypoint_certificate)
+    return upgrade(problem, finalize(
         problem, nlp, z, method="slsqp", raw_status=raw, message=f"SLSQP: {info['scipy_message']}{note}",
         iterations=_int_or(getattr(res, "nit", len(history)), len(history)), elapsed=elapsed, history=history,
         feas_tol=feas_tol, kkt_tol=kkt_tol, info=info,

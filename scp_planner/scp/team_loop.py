@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from scp_planner.geometry.guesses import guess_values, sine_guess, straight_guess
+from scp_planner.geometry.guesses import TEAM_GUESSES, sine_guess, team_guess
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.team import MultiNLP
 from scp_planner.scp.loop import Run, SCPSettings, Step, iterate
@@ -35,7 +35,7 @@ from scp_planner.verify.kkt import certify, estimate_multipliers
 from scp_planner.verify.result import Status
 from scp_planner.verify.team_result import MultiResult
 
-MULTI_GUESSES = ("sine", "straight", "independent")
+MULTI_GUESSES = TEAM_GUESSES
 
 
 def independent_plan(problem: MultiProblem) -> np.ndarray:
@@ -44,28 +44,11 @@ def independent_plan(problem: MultiProblem) -> np.ndarray:
 
 
 def multi_guess(problem: MultiProblem, guess: Any = "sine") -> np.ndarray:
-    """Initial trajectories ``(R, T+1, 2)``.
-
-    ``'sine'``: the paper's sine guess for every robot with the sign of the
-    amplitude alternating (robot 0: +3 m, robot 1: -3 m, ...), so robots that swap
-    ends do not start on the same curve; ``'straight'``: straight lines;
-    ``'independent'``: each robot solved alone (SCP, obstacles only, separation
-    ignored); or an array of shape ``(R, T+1, 2)`` (endpoints are reset).
-    """
-    probs = problem.robot_problems()
-    if isinstance(guess, str):
-        if guess == "sine":
-            return np.array([sine_guess(p, 3.0 * (-1) ** r) for r, p in enumerate(probs)])
-        if guess == "straight":
-            return np.array([straight_guess(p) for p in probs])
-        if guess == "independent":
-            return independent_plan(problem)
-        raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(MULTI_GUESSES)} or pass an array)")
-    P = guess_values(guess, (problem.n_robots, problem.n_waypoints, 2), "an (R, T+1, 2) array")
-    for r, p in enumerate(probs):
-        P[r, 0], P[r, -1] = p.start, p.goal
-    return P
-
+    """Initial trajectories ``(R, T+1, 2)``: :func:`~scp_planner.geometry.guesses.team_guess`, or
+    ``'independent'``: each robot solved alone (SCP, obstacles only, separation ignored)."""
+    if isinstance(guess, str) and guess == "independent":
+        return independent_plan(problem)
+    return team_guess(problem, guess)
 
 
 class TeamMerit:
