@@ -290,15 +290,7 @@ class Problem:
 
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict:
-        return {
-            "start": list(self.start),
-            "goal": list(self.goal),
-            "steps": self.steps,
-            "beta": self.beta,
-            "v_max": self.v_max,
-            "obstacles": [o.to_dict() for o in self.obstacles],
-            "collision": self.collision.to_dict(),
-        }
+        return {"start": list(self.start), "goal": list(self.goal), **scene_to_dict(self)}
 
     def to_json(self, **kw: Any) -> str:
         return json.dumps(self.to_dict(), **kw)
@@ -314,20 +306,7 @@ class Problem:
         for key in ("start", "goal", "steps"):
             if key not in d:
                 raise ValueError(f"{key}: missing required key")
-        obstacles = d.get("obstacles", [])
-        if not isinstance(obstacles, list):
-            raise ValueError(f"obstacles: expected a list, got {type(obstacles).__name__}")
-        obs = tuple(obstacle_from_dict(o, f"obstacles[{i}]") for i, o in enumerate(obstacles))
-        col = collision_from_dict(d.get("collision", {}))
-        return cls(
-            start=d["start"],
-            goal=d["goal"],
-            steps=d["steps"],
-            beta=d.get("beta", 0.1),
-            v_max=d.get("v_max", 3.0),
-            obstacles=obs,
-            collision=col,
-        )
+        return cls(start=d["start"], goal=d["goal"], **scene_from_dict(d))
 
     @classmethod
     def from_json(cls, text: str) -> Problem:
@@ -439,3 +418,19 @@ def collision_from_dict(c: Any) -> Collision:
     if not isinstance(mode, str):
         raise ValueError(f"collision.mode: expected a string, got {_short(mode)}")
     return Collision(mode=mode, points_per_segment=c.get("points_per_segment", 4), margin=c.get("margin", 0.0))
+
+
+def scene_to_dict(p: Any) -> dict:
+    """The JSON of what one robot and a team share: time grid, cost weight, speed limit, obstacles, collision."""
+    return {"steps": p.steps, "beta": p.beta, "v_max": p.v_max, "obstacles": [o.to_dict() for o in p.obstacles],
+            "collision": p.collision.to_dict()}
+
+
+def scene_from_dict(d: dict) -> dict:
+    """The shared fields of a problem's JSON, parsed (``obstacles`` and ``collision`` checked field by field)."""
+    obstacles = d.get("obstacles", [])
+    if not isinstance(obstacles, list):
+        raise ValueError(f"obstacles: expected a list, got {type(obstacles).__name__}")
+    return {"steps": d["steps"], "beta": d.get("beta", 0.1), "v_max": d.get("v_max", 3.0),
+            "obstacles": tuple(obstacle_from_dict(o, f"obstacles[{i}]") for i, o in enumerate(obstacles)),
+            "collision": collision_from_dict(d.get("collision", {}))}

@@ -30,13 +30,13 @@ from scp_planner.model.problem import (
     Collision,
     Obstacle,
     Problem,
-    collision_from_dict,
     key_text,
     number_field,
-    obstacle_from_dict,
     parse_json_text,
     point_field,
     read_json_file,
+    scene_from_dict,
+    scene_to_dict,
 )
 
 MAX_ROBOTS = 64
@@ -189,15 +189,7 @@ class MultiProblem:
 
     # ------------------------------------------------------------------ JSON
     def to_dict(self) -> dict:
-        return {
-            "robots": [r.to_dict() for r in self.robots],
-            "separation": self.separation,
-            "steps": self.steps,
-            "beta": self.beta,
-            "v_max": self.v_max,
-            "obstacles": [o.to_dict() for o in self.obstacles],
-            "collision": self.collision.to_dict(),
-        }
+        return {"robots": [r.to_dict() for r in self.robots], "separation": self.separation, **scene_to_dict(self)}
 
     def to_json(self, **kw: Any) -> str:
         return json.dumps(self.to_dict(), **kw)
@@ -219,17 +211,10 @@ class MultiProblem:
         if not isinstance(robots, list):
             raise ValueError(f"robots: expected a list, got {type(robots).__name__}")
         obstacles = d.get("obstacles", [])
-        if not isinstance(obstacles, list):
+        if not isinstance(obstacles, list):  # before the robots' own errors, as the schema reads
             raise ValueError(f"obstacles: expected a list, got {type(obstacles).__name__}")
-        return cls(
-            robots=tuple(_robot_from_dict(r, f"robots[{i}]") for i, r in enumerate(robots)),
-            separation=d["separation"],
-            steps=d["steps"],
-            beta=d.get("beta", 0.1),
-            v_max=d.get("v_max", 3.0),
-            obstacles=tuple(obstacle_from_dict(o, f"obstacles[{i}]") for i, o in enumerate(obstacles)),
-            collision=collision_from_dict(d.get("collision", {})),
-        )
+        parsed = tuple(_robot_from_dict(r, f"robots[{i}]") for i, r in enumerate(robots))
+        return cls(robots=parsed, separation=d["separation"], **scene_from_dict(d))
 
     @classmethod
     def from_json(cls, text: str) -> MultiProblem:
