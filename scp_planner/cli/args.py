@@ -214,28 +214,25 @@ def problem_from_args(args: argparse.Namespace) -> Problem:
     return pb.with_(**changes) if changes else pb
 
 
-def solver_options_from_args(args: argparse.Namespace, method: str, problem: Problem | None) -> dict:
-    """The keyword options of ``solve(..., method=method)`` given by the solver flags; a flag that does
-    not apply to ``method`` is an error, not ignored."""
+def solver_options_from_args(args: argparse.Namespace, method: str, problem: Problem | None, *,
+                             guesses: Sequence[str] = GUESSES, guess_what: str = "a JSON trajectory [[x, y], ...]") -> dict:
+    """The keyword options of ``solve(..., method=method)`` given by the solver flags (one robot, or a team with
+    its own guesses); a flag that does not apply to ``method`` is an error, not ignored."""
     opts: dict[str, Any] = {}
-    if getattr(args, "max_iterations", None) is not None:
-        opts["max_iterations" if method == "scp" else "maxiter"] = args.max_iterations
     for flag, dest in (("--solver", "solver"), ("--guess", "guess")):
         if getattr(args, dest, None) == "":
             raise ValueError(f"{flag}: empty (leave the flag out for the default)")
-    if getattr(args, "solver", None):
-        if method != "scp":
-            raise ValueError("--solver: only applies to --method scp")
-        opts["solver"] = args.solver
-    if getattr(args, "first_order", False):
-        if method != "scp":
-            raise ValueError("--first-order: only applies to --method scp")
-        opts["second_order"] = False
-    if getattr(args, "no_fallback", False):
-        if method != "scp":
-            raise ValueError("--no-fallback: only applies to --method scp")
-        opts["fallback"] = False
+    if getattr(args, "max_iterations", None) is not None:
+        if method == "independent":
+            raise ValueError("--max-iterations: not used by --method independent")
+        opts["max_iterations" if method == "scp" else "maxiter"] = args.max_iterations
+    for flag, dest, key, value in (("--solver", "solver", "solver", None), ("--first-order", "first_order", "second_order", False),
+                                   ("--no-fallback", "no_fallback", "fallback", False)):
+        if getattr(args, dest, None):
+            if method != "scp":
+                raise ValueError(f"{flag}: only applies to --method scp")
+            opts[key] = args.solver if value is None else value
     g = getattr(args, "guess", None)
     if g:
-        opts["guess"] = guess_from_arg(g, "--guess", GUESSES, "a JSON trajectory [[x, y], ...]")
+        opts["guess"] = guess_from_arg(g, "--guess", guesses, guess_what)
     return opts

@@ -14,11 +14,12 @@ from scp_planner.cli.args import (
     check_out_file,
     check_output_path,
     float_arg,
-    guess_from_arg,
     int_arg,
+    solver_options_from_args,
     write_json,
     writing,
 )
+from scp_planner.geometry.guesses import TEAM_GUESSES
 from scp_planner.model.problem import loads_strict
 from scp_planner.model.team import MULTI_SCENARIOS, MultiProblem, is_multi_dict, multi_scenario
 
@@ -60,29 +61,8 @@ def _problem(args: argparse.Namespace) -> MultiProblem:
 
 
 def _options(args: argparse.Namespace) -> dict:
-    method = args.method
-    opts: dict[str, Any] = {}
-    for flag, dest in (("--solver", "solver"), ("--guess", "guess")):
-        if getattr(args, dest, None) == "":
-            raise ValueError(f"{flag}: empty (leave the flag out for the default)")
-    if getattr(args, "max_iterations", None) is not None:
-        if method == "independent":
-            raise ValueError("--max-iterations: not used by --method independent")
-        opts["max_iterations" if method == "scp" else "maxiter"] = args.max_iterations
-    if getattr(args, "solver", None):
-        if method != "scp":
-            raise ValueError("--solver: only applies to --method scp")
-        opts["solver"] = args.solver
-    if getattr(args, "no_fallback", False):
-        if method != "scp":
-            raise ValueError("--no-fallback: only applies to --method scp")
-        opts["fallback"] = False
-    g = getattr(args, "guess", None)
-    if g:
-        from scp_planner.teams import MULTI_GUESSES
-
-        opts["guess"] = guess_from_arg(g, "--guess", MULTI_GUESSES, "JSON trajectories [[[x, y], ...], ...]")
-    return opts
+    return solver_options_from_args(args, args.method, None, guesses=TEAM_GUESSES,
+                                    guess_what="JSON trajectories [[[x, y], ...], ...]")
 
 
 #: what ``--plot`` may write for several robots (no extension: both .png and .svg)
