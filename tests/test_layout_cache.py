@@ -104,7 +104,7 @@ def test_subproblem_through_cache_equals_uncached_and_the_shared_layout_is_read_
         # and both equal the model posed with this problem's real numbers, solved by problem.solve()
         # (CVXPY's own Clarabel call stops less tightly: 1e-4 here, a wrongly bound start, goal or
         # v_max would move the solution by O(0.1) or more)
-        c = hit._solve_cvxpy("CLARABEL", dict(hit.options))
+        c = hit.solve_cvxpy("CLARABEL", dict(hit.options))
         assert a.ok and b.ok and c.ok
         assert abs(a.model_value - b.model_value) <= 1e-9 * max(1.0, abs(b.model_value))
         assert np.max(np.abs(a.z - b.z)) <= 1e-7
@@ -114,7 +114,7 @@ def test_subproblem_through_cache_equals_uncached_and_the_shared_layout_is_read_
         speed_active += int(np.max(c.dual_spd) > 1.0)
     assert speed_active >= 1  # the bound v_max matters in at least one of these subproblems
     # rounds write only the subproblem's own copies; the cached arrays refuse writes
-    shared = next(iter(convex._LAYOUT_CACHE.values()))
+    shared = next(iter(convex.LAYOUT_CACHE.values()))
     assert shared.A.data is not first.layout.A_data and shared.b is not first.layout.b
     with pytest.raises(ValueError):
         shared.A.data[0] = 1.0

@@ -225,7 +225,7 @@ def test_osqp_warm_start_across_rounds_changes_no_round_solution(monkeypatch):
     first = warm.solve()
     kept1 = warm.data.keep.copy()
     warm.update(z2, 0.4, 100.0)
-    assert warm._osqp_warm is not None and not np.array_equal(kept1, warm.data.keep)
+    assert warm.osqp_warm is not None and not np.array_equal(kept1, warm.data.keep)
     second = warm.solve()
     cold = ConvexSubproblem(nlp, solver="OSQP")
     cold.update(z2, 0.4, 100.0)

@@ -71,7 +71,7 @@ def test_direct_path_equals_cvxpy_path(preset):
     z[[0, nlp.N, nlp.T, nlp.N + nlp.T]] = [0, 0, 10, 10]
     direct = _sub_solution(sub, z, 0.7, 1e3)
     # the same round data, now posed with the real numbers and solved by problem.solve()
-    via = sub._solve_cvxpy("CLARABEL", dict(sub.options))
+    via = sub.solve_cvxpy("CLARABEL", dict(sub.options))
     assert direct.ok and via.ok and direct.path == "direct" and via.path == "cvxpy"
     assert abs(direct.model_value - via.model_value) <= 1e-7 * (1 + abs(via.model_value))
     assert np.max(np.abs(direct.z - via.z)) <= 1e-5
@@ -117,8 +117,8 @@ def test_screened_assembly_is_the_full_matrix_sliced(steps, n_obs, delta):
     z = pb.pack(initial_guess(pb))
     for sub in (scr, full):
         sub.update(z, delta, 1e3)
-    P, q, A, b, n_nonneg, rows, cols = scr._assemble()
-    Pf, qf, Af, bf, nf, _, _ = full._assemble()
+    P, q, A, b, n_nonneg, rows, cols = scr.assemble()
+    Pf, qf, Af, bf, nf, _, _ = full.assemble()
     n_drop = int((~scr.data.keep).sum())
     assert n_drop > 0 and rows is not None  # every case screens rows (from 29 of 29 to 605 of 1990)
     assert rows.size == Af.shape[0] - 2 * n_drop and cols.size == Af.shape[1] - n_drop

@@ -131,7 +131,7 @@ def test_restricted_view_is_the_row_subset_and_polish_agrees():
 
 
 def test_banded_newton_matches_the_general_sparse_newton():
-    from scp_planner.scp.polish import _newton_generic, newton_kkt
+    from scp_planner.scp.polish import newton_generic, newton_kkt
 
     pb = make_scene(60, 10, 1)[0]
     nlp = NLP(pb)
@@ -140,7 +140,7 @@ def test_banded_newton_matches_the_general_sparse_newton():
     act = np.flatnonzero(nlp.ineq(pb.pack(res.trajectory)) >= -1e-9)
     mu = res.kkt.mu
     a = newton_kkt(nlp, z, act, np.zeros(4), mu, max_move=1.0)
-    b = _newton_generic(nlp, z, act, np.zeros(4), mu, max_move=1.0)
+    b = newton_generic(nlp, z, act, np.zeros(4), mu, max_move=1.0)
     assert a.ok and b.ok
     assert np.max(np.abs(a.z - b.z)) <= 1e-9
     assert np.max(np.abs(a.mu - b.mu)) <= 1e-7 * max(1.0, np.max(np.abs(b.mu)))
@@ -192,7 +192,7 @@ def test_five_rows_on_one_segment_are_rejected_as_singular_before_assembly():
     # every row on segment t touches only x_t, x_t+1, y_t, y_t+1, so five of them are dependent and the KKT
     # matrix is singular whatever z: newton_kkt says so without a Newton step, and the matrix it would have
     # factorized is indeed rank-deficient
-    from scp_planner.scp.polish import DENSE_LSTSQ_MAX, _BandedKKT, newton_kkt
+    from scp_planner.scp.polish import DENSE_LSTSQ_MAX, BandedKKT, newton_kkt
 
     pb = make_scene(100, 1, 0)[0]
     nlp = NLP(pb)
@@ -202,7 +202,7 @@ def test_five_rows_on_one_segment_are_rejected_as_singular_before_assembly():
     rows = nlp.T + np.flatnonzero(ch.seg == seg)
     assert rows.size >= 5
     act = np.sort(np.concatenate([rows[:5], nlp.T + np.flatnonzero(np.abs(ch.seg - seg) == 3)]))
-    kkt = _BandedKKT(nlp, act)
+    kkt = BandedKKT(nlp, act)
     assert kkt.size > DENSE_LSTSQ_MAX and kkt.max_rows_per_segment == 5
     out = newton_kkt(nlp, z, act, np.zeros(4), np.full(nlp.m, 0.1))
     assert not out.ok and out.reason == "singular KKT matrix" and out.newton_steps == 0
@@ -234,7 +234,7 @@ def test_a_restart_adds_one_violated_row_per_segment_and_obstacle():
     g[3] = 1e-6  # a speed row
     active = np.sort(np.concatenate([full[[2, 3]], [0]]))  # two active rows on segment 20 (obstacle 1)
     viol = np.setdiff1d(np.flatnonzero(g > 1e-9), active)
-    added = P._violated_to_add(nlp, g, viol, active)
+    added = P.violated_to_add(nlp, g, viol, active)
     assert sorted(added.tolist()) == sorted([3, int(a[2]), int(b[4])])
     # continuous mode (one row per segment and obstacle) and other NLPs: every violated row
     from dataclasses import replace
@@ -245,7 +245,7 @@ def test_a_restart_adds_one_violated_row_per_segment_and_obstacle():
     gc = np.full(cont.m, -1.0)
     gc[[cont.T + 4, cont.T + 5, 2]] = 1e-4
     vc = np.flatnonzero(gc > 0)
-    assert np.array_equal(P._violated_to_add(cont, gc, vc, np.zeros(0, dtype=int)), vc)
+    assert np.array_equal(P.violated_to_add(cont, gc, vc, np.zeros(0, dtype=int)), vc)
 
 
 @pytest.mark.slow

@@ -10,10 +10,10 @@ steps with quadratic convergence -- this removes the linear tail of SCP and
 brings stationarity to ~1e-12.  The result is accepted only if every
 multiplier is >= 0 and every inactive row stays feasible; otherwise rows
 with negative multipliers are dropped / violated rows added (at most one per
-segment and obstacle, see :func:`_violated_to_add`) and it retries.
+segment and obstacle, see :func:`violated_to_add`) and it retries.
 
 For the single-robot NLP the KKT matrix is assembled straight into LAPACK band
-storage (:class:`_BandedKKT`: unknowns ordered along the path, endpoints fixed,
+storage (:class:`BandedKKT`: unknowns ordered along the path, endpoints fixed,
 no ``scipy.sparse`` per step); other NLPs (the stacked multi-robot one) use a
 general sparse KKT matrix with a reverse Cuthill-McKee banded solve.
 """
@@ -51,7 +51,7 @@ MAX_TOTAL_NEWTON_STEPS = 40
 #: negative one T=400 x 1: 4 -> 10.
 DROP_FRACTION = 0.7
 #: a restart adds at most one violated keep-out row per (segment, obstacle) group, and none to a group with
-#: GROUP_CAP active rows (:func:`_violated_to_add`; False: every violated row, the rule before commit ee6a33b,
+#: GROUP_CAP active rows (:func:`violated_to_add`; False: every violated row, the rule before commit ee6a33b,
 #: kept so that a test can compare the two)
 GROUPED_ADDS = True
 GROUP_CAP = 2
@@ -112,7 +112,7 @@ def equality_multipliers(nlp: Program, z: np.ndarray, mu: np.ndarray) -> np.ndar
     return np.linalg.solve(AAt, -(A @ r))
 
 
-class _BandedKKT:
+class BandedKKT:
     """The KKT matrix of one active set, assembled straight into LAPACK band storage.
 
     Unknowns are the interior waypoints and the active rows' multipliers; the
@@ -270,12 +270,12 @@ def newton_kkt(
     """Newton's method on the KKT equations of the ``active`` rows (equalities kept).
 
     The endpoints are set exactly (the four equality constraints); the unknowns
-    are the interior waypoints and the active multipliers (:class:`_BandedKKT`);
+    are the interior waypoints and the active multipliers (:class:`BandedKKT`);
     the equality multipliers ``lam`` are recovered from the endpoint rows of the
     stationarity condition at the end (``lam`` on input is not needed).
     """
     if not nlp.robot_layout:  # another row layout (the stacked team program): the general sparse path
-        return _newton_generic(nlp, z, active, lam, mu, max_steps=max_steps, tol=tol, max_move=max_move)
+        return newton_generic(nlp, z, active, lam, mu, max_steps=max_steps, tol=tol, max_move=max_move)
     z = np.array(z, dtype=float)
     z_start = z.copy()
     active = np.asarray(active, dtype=int)
@@ -284,7 +284,7 @@ def newton_kkt(
     T, N = nlp.T, nlp.N
     ends = np.array([0, N, T, N + T])  # A_eq's columns, in its row order
     z[ends] = nlp.b_eq
-    kkt = _BandedKKT(nlp, active)
+    kkt = BandedKKT(nlp, active)
     if kkt.size > DENSE_LSTSQ_MAX and kkt.max_rows_per_segment > 4:
         # every active row anchored on segment t (its speed row, its keep-out rows for any obstacle) touches
         # only x_t, x_t+1, y_t, y_t+1: five or more have dependent gradients, so the KKT matrix is singular
@@ -346,7 +346,7 @@ def newton_kkt(
     return PolishOutcome(True, z, lam_out, mu_full, steps, "ok", active)
 
 
-def _newton_generic(
+def newton_generic(
     nlp: NLP,
     z: np.ndarray,
     active: np.ndarray,
@@ -465,7 +465,7 @@ def polish(
     return out
 
 
-def _violated_to_add(nlp: NLP, g: np.ndarray, viol: np.ndarray, active: np.ndarray) -> np.ndarray:
+def violated_to_add(nlp: NLP, g: np.ndarray, viol: np.ndarray, active: np.ndarray) -> np.ndarray:
     """The violated rows a restart adds: every speed row, and of the keep-out rows at most the most
     violated one per (segment, obstacle) group, none to a group that already has
     :data:`GROUP_CAP` active rows (single-robot NLP; other NLPs: all of ``viol``).
@@ -523,7 +523,7 @@ def _polish(nlp: NLP, z: np.ndarray, lam: np.ndarray, mu: np.ndarray, *, active:
             drop = neg[out.mu[neg] <= DROP_FRACTION * float(np.min(out.mu[neg]))]
             active = np.setdiff1d(active, drop)
         if GROUPED_ADDS:
-            viol = _violated_to_add(nlp, g, viol, active)
+            viol = violated_to_add(nlp, g, viol, active)
         active = _dedupe(nlp, z, np.union1d(active, viol))
         if np.array_equal(active, before):  # every violated row sits in a full group: nothing left to try
             break

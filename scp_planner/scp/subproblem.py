@@ -484,7 +484,8 @@ class _Layout:
 # ---------------------------------------------------------------------- the layout cache
 #: compiled layouts kept per process (least recently used dropped first)
 LAYOUT_CACHE_SIZE = 16
-_LAYOUT_CACHE: OrderedDict[tuple, _Layout] = OrderedDict()
+#: the cached (frozen) layouts by :func:`layout_key`, least recently used first; changed only under the lock
+LAYOUT_CACHE: OrderedDict[tuple, _Layout] = OrderedDict()
 _LAYOUT_LOCK = threading.Lock()
 
 
@@ -513,29 +514,29 @@ def cached_layout(nlp: NLP, qp_form: bool, sides: int) -> tuple[_Layout, bool]:
     """The compiled layout for ``nlp``'s structure and whether it came from the cache."""
     key = layout_key(nlp, qp_form, sides)
     with _LAYOUT_LOCK:
-        L = _LAYOUT_CACHE.get(key)
+        L = LAYOUT_CACHE.get(key)
         if L is not None:
-            _LAYOUT_CACHE.move_to_end(key)
+            LAYOUT_CACHE.move_to_end(key)
             return L, True
     L = _freeze(_Layout(nlp, qp_form, sides))  # compile outside the lock
     with _LAYOUT_LOCK:
-        _LAYOUT_CACHE[key] = L
-        _LAYOUT_CACHE.move_to_end(key)
-        while len(_LAYOUT_CACHE) > LAYOUT_CACHE_SIZE:
-            _LAYOUT_CACHE.popitem(last=False)
+        LAYOUT_CACHE[key] = L
+        LAYOUT_CACHE.move_to_end(key)
+        while len(LAYOUT_CACHE) > LAYOUT_CACHE_SIZE:
+            LAYOUT_CACHE.popitem(last=False)
     return L, False
 
 
 def clear_layout_cache() -> None:
     """Forget every compiled layout (the next solve of each structure compiles again)."""
     with _LAYOUT_LOCK:
-        _LAYOUT_CACHE.clear()
+        LAYOUT_CACHE.clear()
 
 
 def layout_cache_size() -> int:
     """Number of compiled layouts currently cached."""
     with _LAYOUT_LOCK:
-        return len(_LAYOUT_CACHE)
+        return len(LAYOUT_CACHE)
 
 
 class ConvexSubproblem:
@@ -590,7 +591,7 @@ class ConvexSubproblem:
         self.last_overhead = 0.0
         self._soc_cones: list | None = None  # Clarabel's speed cone objects (the same every round)
         self._settings: dict[str, object] = {}
-        self._osqp_warm: tuple | None = None  # OSQP's last solution (x, y in the full layout), rho, penalty
+        self.osqp_warm: tuple | None = None  # OSQP's last solution (x, y in the full layout), rho, penalty
 
     # ------------------------------------------------------------------ update
     @property
@@ -652,7 +653,7 @@ class ConvexSubproblem:
             # OSQP warm-starts only the first attempt of a round: a retry (relaxed options) starts cold, so that
             # it is a different attempt, not the same iterations again
             return self._solve_direct(name, opts, objective_scale=float(objective_scale), warm=not options)
-        return self._solve_cvxpy(name, opts)
+        return self.solve_cvxpy(name, opts)
 
     def uses_direct_path(self, solver: str | None = None) -> bool:
         """Whether ``solve(solver)`` calls the solver on the compiled data (not ``problem.solve``).
@@ -662,7 +663,9 @@ class ConvexSubproblem:
         name = solver or self.solver
         return self.layout is not None and name in DIRECT_SOLVERS and (name not in QP_ONLY_SOLVERS or self.qp_form)
 
-    def _assemble(self) -> tuple:
+    def assemble(self) -> tuple:
+        """This round's solver data ``(P, q, A, b, n_nonneg, rows, cols)``; ``rows``/``cols`` index the kept
+        rows and columns of the full layout (None when no row is screened out)."""
         L, d = self.layout, self.data
         A_data = L.A_data
         b = L.b.copy()
@@ -715,7 +718,7 @@ class ConvexSubproblem:
     def _solve_direct(self, name: str, opts: dict, objective_scale: float = 1.0, warm: bool = True) -> SubproblemSolution:
         L, d = self.layout, self.data
         t0 = time.perf_counter()
-        P, q, A, b, n_nonneg, rows, cols = self._assemble()
+        P, q, A, b, n_nonneg, rows, cols = self.assemble()
         if objective_scale != 1.0:
             P, q = P / objective_scale, q / objective_scale
         solve_time = 0.0
@@ -754,7 +757,7 @@ class ConvexSubproblem:
                 solver = osqp.OSQP()
                 o = {k: v for k, v in opts.items()}
                 o.setdefault("verbose", False)
-                warm = self._osqp_warm if warm and objective_scale == 1.0 else None
+                warm = self.osqp_warm if warm and objective_scale == 1.0 else None
                 if warm is not None and warm[2] is not None and warm[3] == self.data.weight:
                     o.setdefault("rho", warm[2])  # the last round's step size (OSQP adapts rho), same penalty only
                 ts = time.perf_counter()
@@ -793,7 +796,7 @@ class ConvexSubproblem:
         if name == "OSQP" and objective_scale == 1.0:
             rho = getattr(res.info, "rho_estimate", None)
             rho = float(rho) if isinstance(rho, (int, float)) and np.isfinite(rho) and rho > 0 else None
-            self._osqp_warm = (xf, zf, rho, self.data.weight)  # fresh arrays: nothing else writes them
+            self.osqp_warm = (xf, zf, rho, self.data.weight)  # fresh arrays: nothing else writes them
         z = np.concatenate([xf[L.xcol], xf[L.ycol]])
         s_spd = np.maximum(xf[L.spd_col], 0.0)
         s_obs = np.maximum(xf[L.obs_col], 0.0) if L.m else np.zeros(0)
@@ -810,7 +813,7 @@ class ConvexSubproblem:
         return SubproblemSolution(True, str(status), z, s_obs, s_spd, model, d_obs, d_spd, solve_time, wall, name,
                                   rows_kept=kept if L.m else 0, path="direct")
 
-    def _solve_cvxpy(self, name: str, opts: dict) -> SubproblemSolution:
+    def solve_cvxpy(self, name: str, opts: dict) -> SubproblemSolution:
         """Pose the model with the round's numbers and call ``problem.solve`` (any CVXPY solver)."""
         d = self.data
         nlp = self.nlp
