@@ -127,6 +127,65 @@ def _is_pd(ab: np.ndarray) -> bool:
     return True
 
 
+def _row_triplets(nlp: NLP, z: np.ndarray, k: np.ndarray, mk: np.ndarray) -> tuple | None:
+    """Triplets ``(rr, cc, mv, gv)`` (4x4 per row ``k``) of ``M = sum mu_k Hess g_k`` and of ``G^T diag(w) G``;
+    None when every curvature entry is zero."""
+    sub = nlp.restricted(k)  # only the rows that contribute
+    idx, Hloc = sub._keepout_local_hessians(z, np.arange(k.size))
+    geo = sub.check_points(z)
+    a, nrm, dist = geo["alpha"], geo["n"], geo["dist"]
+    g = np.stack([-(1 - a) * nrm[:, 0], -a * nrm[:, 0], -(1 - a) * nrm[:, 1], -a * nrm[:, 1]], axis=1)
+    rr = np.repeat(idx, 4, axis=1).ravel()
+    cc = np.tile(idx, (1, 4)).ravel()
+    mv = (mk[:, None, None] * Hloc).ravel()
+    if not np.any(mv != 0):
+        return None
+    # normal-direction weights mu_k / dist_k: the same scale as the row's (tangential) curvature, so a
+    # row about to leave the active set (mu_k -> 0) is not held in place by the term
+    wk = mk / np.maximum(dist, 1e-12)
+    gv = (wk[:, None, None] * g[:, :, None] * g[:, None, :]).ravel()
+    return rr, cc, mv, gv
+
+
+def _convex_scale(nlp: NLP, rr: np.ndarray, cc: np.ndarray, mv: np.ndarray, gv: np.ndarray, min_theta: float,
+                  margin: float) -> tuple[float, float, float] | None:
+    """``(theta, rho, shift)``: the first ``theta`` (halving from 1) and ``rho`` in :data:`RHO_GRID` that make
+    ``H_f + theta M + rho GG`` definite on the free waypoints, with ``shift`` the test's diagonal margin."""
+    bf = _band(nlp.N, True)
+    abH, abM, abG = _cost_band(nlp.T, float(nlp.problem.beta), True).copy(), bf.upper(rr, cc, mv), bf.upper(rr, cc, gv)
+    hscale = float(np.max(np.abs(abH[_Band.U]), initial=1.0))
+    shift = margin * hscale
+    abH[_Band.U] -= shift
+    theta, rho, found = 1.0, 0.0, False
+    while theta >= min_theta and not found:
+        for rho in RHO_GRID:
+            if _is_pd(abH + theta * abM + rho * abG):
+                found = True
+                break
+        else:
+            theta *= 0.5
+    return (theta, rho, shift) if found else None
+
+
+def _endpoint_cap(nlp: NLP, qr: np.ndarray, qc: np.ndarray, qv: np.ndarray, shift: float,
+                  ends: np.ndarray) -> float | None:
+    """The diagonal term on the fixed endpoints that makes ``H_f + Q`` PSD on the whole space (None: none of
+    the tried sizes does).  It vanishes on the feasible set, where the endpoints are fixed."""
+    ba = _band(nlp.N, False)
+    abQ = ba.upper(qr, qc, qv)
+    abF = _cost_band(nlp.T, float(nlp.problem.beta), False) + abQ
+    abF[_Band.U] += shift
+    # H_f is PSD, so its largest |entry| (nlp.hf_absmax) is on its diagonal
+    base = float(max(nlp.hf_absmax, 1.0) + np.max(np.abs(abQ[_Band.U]), initial=0.0))
+    diag_end = ba.pos[ends]
+    for cap in (10.0 * base, 1e3 * base, 1e5 * base):
+        trial = abF.copy()
+        trial[_Band.U, diag_end] += cap
+        if _is_pd(trial):
+            return cap
+    return None
+
+
 def keepout_curvature(nlp: NLP, z: np.ndarray, mu_obs: np.ndarray, *, min_theta: float = 1.0 / 64,
                       margin: float = 1e-6) -> Curvature | None:
     """The convexified keep-out curvature at ``z`` for multipliers ``mu_obs`` (one per keep-out row).
@@ -140,54 +199,18 @@ def keepout_curvature(nlp: NLP, z: np.ndarray, mu_obs: np.ndarray, *, min_theta:
         return None
     T, N, n = nlp.T, nlp.N, nlp.n
     k = np.flatnonzero(mu_obs > 0)
-    sub = nlp.restricted(k)  # only the rows that contribute
-    mk = mu_obs[k]
-    idx, Hloc = sub._keepout_local_hessians(z, np.arange(k.size))
-    geo = sub.check_points(z)
-    a, nrm, dist = geo["alpha"], geo["n"], geo["dist"]
-    g = np.stack([-(1 - a) * nrm[:, 0], -a * nrm[:, 0], -(1 - a) * nrm[:, 1], -a * nrm[:, 1]], axis=1)
-    # triplets (4x4 per row) of M = sum mu_k Hess g_k and of GG = G^T diag(w) G
-    rr = np.repeat(idx, 4, axis=1).ravel()
-    cc = np.tile(idx, (1, 4)).ravel()
-    mv = (mk[:, None, None] * Hloc).ravel()
-    if not np.any(mv != 0):
+    terms = _row_triplets(nlp, z, k, mu_obs[k])
+    if terms is None:
         return None
-    # normal-direction weights mu_k / dist_k: the same scale as the row's (tangential) curvature, so a
-    # row about to leave the active set (mu_k -> 0) is not held in place by the term
-    wk = mk / np.maximum(dist, 1e-12)
-    gv = (wk[:, None, None] * g[:, :, None] * g[:, None, :]).ravel()
-    beta = float(nlp.problem.beta)
-    bf = _band(N, True)
-    abH, abM, abG = _cost_band(T, beta, True).copy(), bf.upper(rr, cc, mv), bf.upper(rr, cc, gv)
-    hscale = float(np.max(np.abs(abH[_Band.U]), initial=1.0))
-    shift = margin * hscale
-    abH[_Band.U] -= shift
-    theta, rho, found = 1.0, 0.0, False
-    while theta >= min_theta and not found:
-        for rho in RHO_GRID:
-            if _is_pd(abH + theta * abM + rho * abG):
-                found = True
-                break
-        else:
-            theta *= 0.5
-    if not found:
+    rr, cc, mv, gv = terms
+    scale = _convex_scale(nlp, rr, cc, mv, gv, min_theta, margin)
+    if scale is None:
         return None
+    theta, rho, shift = scale
     qr, qc, qv = np.concatenate([rr, rr]), np.concatenate([cc, cc]), np.concatenate([theta * mv, rho * gv])
-    # endpoint term: zero on the feasible set, large enough that the full matrix is PSD
     ends = np.array([0, T, N, N + T])
-    ba = _band(N, False)
-    abQ = ba.upper(qr, qc, qv)
-    abF = _cost_band(T, beta, False) + abQ
-    abF[_Band.U] += shift
-    # H_f is PSD, so its largest |entry| (nlp.hf_absmax) is on its diagonal
-    base = float(max(nlp.hf_absmax, 1.0) + np.max(np.abs(abQ[_Band.U]), initial=0.0))
-    diag_end = ba.pos[ends]
-    for cap in (10.0 * base, 1e3 * base, 1e5 * base):
-        trial = abF.copy()
-        trial[_Band.U, diag_end] += cap
-        if _is_pd(trial):
-            break
-    else:
+    cap = _endpoint_cap(nlp, qr, qc, qv, shift, ends)
+    if cap is None:
         return None
     trip = (np.concatenate([qr, ends]), np.concatenate([qc, ends]), np.concatenate([qv, np.full(4, cap)]))
     return Curvature(theta=theta, rows=int(k.size), rho=rho, triplets=trip, n=n)
