@@ -291,28 +291,27 @@ def newton_kkt(
         # whatever z -- known before assembling it (measured: ~10 such tries per run in the 10-obstacle tail,
         # each a wasted assembly and factorization, 5-8 ms at T=400-1000)
         return PolishOutcome(False, z_start, lam, mu_full, 0, "singular KKT matrix", active)
+    tol = max(tol, _roundoff_floor(nlp, z))
+    return _banded_newton(nlp, kkt, z, z_start, np.asarray(lam, dtype=float), mu_full, active, ends,
+                          max_steps=max_steps, tol=tol, max_move=max_move)
+
+
+def _banded_newton(nlp: NLP, kkt: BandedKKT, z: np.ndarray, z_start: np.ndarray, lam: np.ndarray,
+                   mu_full: np.ndarray, active: np.ndarray, ends: np.ndarray, *, max_steps: int, tol: float,
+                   max_move: float | None) -> PolishOutcome:
+    """The Newton steps of :func:`newton_kkt` from ``z`` (endpoints set); ``z`` and ``mu_full`` are updated
+    in place."""
+    T = nlp.T
     # evaluate only the active keep-out rows (a restricted view; speed rows are computed inline)
     ev = nlp.restricted(kkt.ko) if kkt.ko.size else nlp
     free = np.flatnonzero(kkt.zpos >= 0)
-    v = nlp.problem.v_max
     mu_spd = mu_full[kkt.spd]
     mu_ko = mu_full[T + kkt.ko]
     steps = 0
-    lam_out = np.asarray(lam, dtype=float)
-    tol = max(tol, _roundoff_floor(nlp, z))
+    lam_out = lam
     r0 = np.inf  # the first step's KKT residual
     for steps in range(1, max_steps + 1):
-        R, C, V, Gz, Gv = kkt.assemble(nlp, z, mu_spd, mu_ko, ev)
-        mu_a = np.concatenate([mu_spd, mu_ko])
-        grad = nlp.gradient(z) + np.bincount(Gz.ravel(), weights=(Gv * mu_a[:, None]).ravel(), minlength=nlp.n)
-        t = kkt.spd
-        dx, dy = z[t + 1] - z[t], z[N + t + 1] - z[N + t]
-        g_spd = (dx * dx + dy * dy - v * v) / (2 * v)
-        g_ko = nlp.checks.R[kkt.ko] - ev.check_points(z)["dist"] if kkt.ko.size else np.zeros(0)
-        r = np.zeros(kkt.size)
-        r[kkt.zpos[free]] = grad[free]
-        r[kkt.mpos] = np.concatenate([g_spd, g_ko])
-        lam_out = -grad[ends]
+        R, C, V, r, lam_out = _banded_residual(nlp, kkt, ev, z, mu_spd, mu_ko, free, ends)
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(V))):
             return PolishOutcome(False, z_start, lam_out, mu_full, steps, "non-finite KKT data", active)
         rmax = float(np.max(np.abs(r), initial=0.0))
@@ -323,15 +322,9 @@ def newton_kkt(
             r0 = rmax
         elif _stalled(steps, rmax, r0):
             return PolishOutcome(False, z, lam_out, mu_full, steps, "Newton stalled", active)
-        try:
-            d = kkt.solve(R, C, V, -r)
-            Kd = np.bincount(R, weights=V * d[C], minlength=kkt.size)
-            if np.max(np.abs(Kd + r)) > 1e-6 * (1 + np.max(np.abs(r))):
-                raise np.linalg.LinAlgError("singular KKT matrix")
-        except (RuntimeError, np.linalg.LinAlgError, ValueError):
-            if kkt.size > DENSE_LSTSQ_MAX:
-                return PolishOutcome(False, z_start, lam_out, mu_full, steps, "singular KKT matrix", active)
-            d = np.linalg.lstsq(kkt.dense(R, C, V), -r, rcond=None)[0]
+        d = _banded_step(kkt, R, C, V, r)
+        if d is None:
+            return PolishOutcome(False, z_start, lam_out, mu_full, steps, "singular KKT matrix", active)
         z[free] += d[kkt.zpos[free]]
         dm = d[kkt.mpos]
         mu_spd = mu_spd + dm[: kkt.spd.size]
@@ -344,6 +337,38 @@ def newton_kkt(
     else:
         return PolishOutcome(False, z, lam_out, mu_full, steps, "Newton did not converge", active)
     return PolishOutcome(True, z, lam_out, mu_full, steps, "ok", active)
+
+
+def _banded_residual(nlp: NLP, kkt: BandedKKT, ev: NLP, z: np.ndarray, mu_spd: np.ndarray, mu_ko: np.ndarray,
+                     free: np.ndarray, ends: np.ndarray) -> tuple:
+    """``(R, C, V, r, lam)``: the KKT matrix's triplets and residual at ``z``, and the equality multipliers
+    read off the endpoint rows of the gradient."""
+    N, v = nlp.N, nlp.problem.v_max
+    R, C, V, Gz, Gv = kkt.assemble(nlp, z, mu_spd, mu_ko, ev)
+    mu_a = np.concatenate([mu_spd, mu_ko])
+    grad = nlp.gradient(z) + np.bincount(Gz.ravel(), weights=(Gv * mu_a[:, None]).ravel(), minlength=nlp.n)
+    t = kkt.spd
+    dx, dy = z[t + 1] - z[t], z[N + t + 1] - z[N + t]
+    g_spd = (dx * dx + dy * dy - v * v) / (2 * v)
+    g_ko = nlp.checks.R[kkt.ko] - ev.check_points(z)["dist"] if kkt.ko.size else np.zeros(0)
+    r = np.zeros(kkt.size)
+    r[kkt.zpos[free]] = grad[free]
+    r[kkt.mpos] = np.concatenate([g_spd, g_ko])
+    return R, C, V, r, -grad[ends]
+
+
+def _banded_step(kkt: BandedKKT, R: np.ndarray, C: np.ndarray, V: np.ndarray, r: np.ndarray) -> np.ndarray | None:
+    """The Newton step ``K d = -r`` (least squares when ``K`` is singular and small; None when large)."""
+    try:
+        d = kkt.solve(R, C, V, -r)
+        Kd = np.bincount(R, weights=V * d[C], minlength=kkt.size)
+        if np.max(np.abs(Kd + r)) > 1e-6 * (1 + np.max(np.abs(r))):
+            raise np.linalg.LinAlgError("singular KKT matrix")
+    except (RuntimeError, np.linalg.LinAlgError, ValueError):
+        if kkt.size > DENSE_LSTSQ_MAX:
+            return None
+        d = np.linalg.lstsq(kkt.dense(R, C, V), -r, rcond=None)[0]
+    return d
 
 
 def newton_generic(
@@ -365,28 +390,16 @@ def newton_generic(
     active = np.asarray(active, dtype=int)
     mu_full[active] = np.maximum(mu[active], 0.0)
     A = nlp.eq_jac()
-    n, ne, na = nlp.n, A.shape[0], active.size
+    n, ne = nlp.n, A.shape[0]
     z_start = z.copy()
-    # evaluate only the active rows: a view with the active keep-out rows (all speed rows are cheap)
-    if nlp.robot_layout and active.size and np.all(np.diff(active) > 0):
-        T = nlp.T
-        ko = active[active >= T] - T
-        ev = nlp.restricted(ko)
-        vidx = np.concatenate([active[active < T], T + np.arange(ko.size)])
-    else:
-        ev, vidx = nlp, active
+    ev, vidx = _active_view(nlp, active)
     mu_ev = np.zeros(ev.m)
     steps = 0
     tol = max(tol, _roundoff_floor(nlp, z))
     r0 = np.inf  # the first step's KKT residual
     for steps in range(1, max_steps + 1):
         mu_ev[vidx] = mu_full[active]
-        G = ev.ineq_jac(z)[vidx] if na else sp.csr_matrix((0, n))
-        H = ev.lagrangian_hessian(z, mu_ev)
-        r1 = nlp.gradient(z) + A.T @ lam + (G.T @ mu_full[active] if na else 0.0)
-        r2 = nlp.eq(z)
-        r3 = ev.ineq(z)[vidx] if na else np.zeros(0)
-        r = np.concatenate([r1, r2, r3])
+        G, H, r = _generic_residual(nlp, ev, vidx, A, z, lam, mu_full[active], mu_ev)
         rmax = float(np.max(np.abs(r)))
         if rmax <= tol:
             steps -= 1
@@ -398,14 +411,9 @@ def newton_generic(
         K = sp.bmat([[H, A.T, G.T], [A, None, None], [G, None, None]], format="csc")
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(K.data))):
             return PolishOutcome(False, z_start, lam, mu_full, steps, "non-finite KKT data", active)
-        try:
-            d = solve_kkt(K, -r)
-            if not np.all(np.isfinite(d)) or np.max(np.abs(K @ d + r)) > 1e-6 * (1 + np.max(np.abs(r))):
-                raise np.linalg.LinAlgError("singular KKT matrix")
-        except (RuntimeError, np.linalg.LinAlgError):
-            if K.shape[0] > DENSE_LSTSQ_MAX:
-                return PolishOutcome(False, z_start, lam, mu_full, steps, "singular KKT matrix", active)
-            d = np.linalg.lstsq(K.toarray(), -r, rcond=None)[0]
+        d = _generic_step(K, r)
+        if d is None:
+            return PolishOutcome(False, z_start, lam, mu_full, steps, "singular KKT matrix", active)
         z = z + d[:n]
         lam = lam + d[n : n + ne]
         mu_full[active] = mu_full[active] + d[n + ne :]
@@ -415,6 +423,41 @@ def newton_generic(
     else:
         return PolishOutcome(False, z, lam, mu_full, steps, "Newton did not converge", active)
     return PolishOutcome(True, z, lam, mu_full, steps, "ok", active)
+
+
+def _active_view(nlp: Program, active: np.ndarray) -> tuple[Program, np.ndarray]:
+    """The program whose rows :func:`newton_generic` evaluates, and the active rows' indices in it: one
+    robot's NLP restricted to its active keep-out rows (all speed rows are cheap), else ``nlp`` itself."""
+    if nlp.robot_layout and active.size and np.all(np.diff(active) > 0):
+        T = nlp.T
+        ko = active[active >= T] - T
+        return nlp.restricted(ko), np.concatenate([active[active < T], T + np.arange(ko.size)])
+    return nlp, active
+
+
+def _generic_residual(nlp: Program, ev: Program, vidx: np.ndarray, A: sp.spmatrix, z: np.ndarray, lam: np.ndarray,
+                      mu_a: np.ndarray, mu_ev: np.ndarray) -> tuple:
+    """``(G, H, r)``: the active rows' Jacobian, the Lagrangian Hessian and the KKT residual at ``z``."""
+    n, na = nlp.n, vidx.size
+    G = ev.ineq_jac(z)[vidx] if na else sp.csr_matrix((0, n))
+    H = ev.lagrangian_hessian(z, mu_ev)
+    r1 = nlp.gradient(z) + A.T @ lam + (G.T @ mu_a if na else 0.0)
+    r2 = nlp.eq(z)
+    r3 = ev.ineq(z)[vidx] if na else np.zeros(0)
+    return G, H, np.concatenate([r1, r2, r3])
+
+
+def _generic_step(K: sp.spmatrix, r: np.ndarray) -> np.ndarray | None:
+    """The Newton step ``K d = -r`` (least squares when ``K`` is singular and small; None when large)."""
+    try:
+        d = solve_kkt(K, -r)
+        if not np.all(np.isfinite(d)) or np.max(np.abs(K @ d + r)) > 1e-6 * (1 + np.max(np.abs(r))):
+            raise np.linalg.LinAlgError("singular KKT matrix")
+    except (RuntimeError, np.linalg.LinAlgError):
+        if K.shape[0] > DENSE_LSTSQ_MAX:
+            return None
+        d = np.linalg.lstsq(K.toarray(), -r, rcond=None)[0]
+    return d
 
 
 def polish(
