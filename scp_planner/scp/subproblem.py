@@ -345,6 +345,33 @@ def _ragged_range(start: np.ndarray, count: np.ndarray) -> np.ndarray:
     return np.repeat(np.asarray(start, dtype=np.int64), count) + (np.arange(total) - first)
 
 
+def _drop_screened(L: _Layout, A_data: np.ndarray, P: sp.csc_matrix, b: np.ndarray, c: np.ndarray,
+                   kept: np.ndarray) -> tuple:
+    """The solver data without the screened rows (keep-out row + slack bound row) and their slack columns.
+
+    A slack column has entries only in its own two rows (and the cost none), so the kept matrix holds the fixed
+    entries and the kept rows' entries: their CSC positions, merged in order, give the kept matrix in CSC order
+    directly (the kept rows, columns and positions are sorted, so every index is a searchsorted); the work
+    scales with the fixed and kept entries, not with all keep-out rows."""
+    ko_sel = L.ko_csc[_ragged_range(L.ko_ptr[kept], np.diff(L.ko_ptr)[kept])]
+    ko_sel.sort()
+    sel = np.concatenate([L.fixed_csc, ko_sel])
+    sel.sort(kind="stable")  # two sorted runs: a linear merge
+    rows = np.concatenate([L.fixed_rows, L.obs_row[kept], L.lobs_row[kept]])
+    rows.sort()
+    cols = np.concatenate([L.fixed_cols, L.obs_col[kept]])
+    cols.sort()
+    it = L.fixed_rows.dtype  # int32 where the sizes allow (scipy's checks of int64 indices cost ~2x)
+    ent_col = L.csc_col[sel]
+    indptr = np.concatenate([np.searchsorted(ent_col, cols), [sel.size]]).astype(it)
+    As = sp.csc_matrix((A_data[L.csc_perm[sel]], np.searchsorted(rows, L.csc_indices[sel]).astype(it), indptr),
+                       shape=(rows.size, cols.size), copy=False)
+    Ps = sp.csc_matrix((P.data, np.searchsorted(cols, P.indices).astype(it),
+                        np.concatenate([P.indptr[cols], [P.nnz]]).astype(it)), shape=(cols.size, cols.size), copy=False)
+    n_nonneg = L.n_nonneg - 2 * (L.m - kept.size)
+    return Ps, c[cols], As, b[rows], n_nonneg, rows, cols
+
+
 class _Layout:
     """Where CVXPY's canonicalization put every round-dependent number."""
 
@@ -362,6 +389,38 @@ class _Layout:
         # lb must stay below ub only for the model's meaning, not for compiling
         model = pose(nlp, qp_form, sides, coef.reshape(4, m).T, rhs, lb, ub, w_spd, w_obs, l_spd, l_obs,
                      ends=ends, v_rhs=v_rhs)
+        A, b, c, P, z0 = self._compile(model)
+        nrow, ncol = A.shape
+        self.xcol = z0 + np.arange(N)
+        self.ycol = z0 + N + np.arange(N)
+        self.spd_col = z0 + 2 * N + np.arange(T)
+        # problem constants that enter only b: endpoints and speed limit (filled per problem by bind())
+        self.b_ends_pos, self.b_ends_sign = _locate(b, ends, step, "endpoint constraints")
+        self.b_v_pos, self.b_v_sign = _locate(b, v_rhs, step, "speed limit right-hand sides")
+        self.qp_form, self.sides = qp_form, sides
+        # locate placeholders
+        self.c_spd_pos, _ = _locate(c, w_spd, step, "objective weights (speed slack)")
+        self.b_ub_pos, self.b_ub_sign = _locate(b, ub, step, "trust box upper bounds")
+        self.b_lb_pos, self.b_lb_sign = _locate(b, lb, step, "trust box lower bounds")
+        self.b_lspd_pos, self.b_lspd_sign = _locate(b, l_spd, step, "speed slack bounds")
+        self.m = m
+        Acsc = A.tocsc()
+        if m:
+            self.obs_col = z0 + 2 * N + T + np.arange(m)
+            self._locate_keepouts(A, Acsc, b, c, (coef, rhs, w_obs, l_obs), step)
+        else:
+            self.obs_col = np.zeros(0, dtype=int)
+        self._speed_multiplier_rows(Acsc, T)
+        self.A, self.b, self.c, self.P = A, b, c, P
+        self.nrow, self.ncol = nrow, ncol
+        self._csc_view(A, P)
+        self._screening_index(A)
+        if m and np.any(np.diff(P.indptr)[self.obs_col]):
+            raise _LayoutError("the cost touches keep-out slack columns")
+
+    def _compile(self, model: PosedModel) -> tuple:
+        """``(A, b, c, P, z0)`` of the canonicalized model (A in sorted CSR, P its upper triangle in CSC, z0 the
+        first column of ``z``); sets the cone sizes and ``compile_time``."""
         t0 = time.perf_counter()
         data, _chain, _inv = model.prob.get_problem_data(cp.CLARABEL, **_canon_options())
         self.compile_time = time.perf_counter() - t0
@@ -380,92 +439,84 @@ class _Layout:
         self.soc = [int(q) for q in dims.soc]
         if dims.exp or dims.psd or dims.p3d:
             raise _LayoutError("unexpected cone types")
-        nrow, ncol = A.shape
-        z0 = cols[model.z.id]
-        self.xcol = z0 + np.arange(N)
-        self.ycol = z0 + N + np.arange(N)
-        self.spd_col = z0 + 2 * N + np.arange(T)
-        # problem constants that enter only b: endpoints and speed limit (filled per problem by bind())
-        self.b_ends_pos, self.b_ends_sign = _locate(b, ends, step, "endpoint constraints")
-        self.b_v_pos, self.b_v_sign = _locate(b, v_rhs, step, "speed limit right-hand sides")
-        self.qp_form, self.sides = qp_form, sides
-        # locate placeholders
-        self.c_spd_pos, _ = _locate(c, w_spd, step, "objective weights (speed slack)")
-        self.b_ub_pos, self.b_ub_sign = _locate(b, ub, step, "trust box upper bounds")
-        self.b_lb_pos, self.b_lb_sign = _locate(b, lb, step, "trust box lower bounds")
-        self.b_lspd_pos, self.b_lspd_sign = _locate(b, l_spd, step, "speed slack bounds")
-        self.m = m
-        Acsc = A.tocsc()
-        if m:
-            self.obs_col = z0 + 2 * N + T + np.arange(m)
-            self.c_obs_pos, _ = _locate(c, w_obs, step, "objective weights (keep-out slack)")
-            self.a_pos, self.a_sign = _locate(A.data, coef, step, "keep-out coefficients")
-            self.b_rhs_pos, self.b_rhs_sign = _locate(b, rhs, step, "keep-out right-hand sides")
-            self.b_lobs_pos, self.b_lobs_sign = _locate(b, l_obs, step, "keep-out slack bounds")
-            row_of_entry = np.repeat(np.arange(nrow), np.diff(A.indptr))
-            rows = row_of_entry[self.a_pos].reshape(4, m)
-            if not np.all(rows == rows[0]) or not np.array_equal(rows[0], self.b_rhs_pos):
-                raise _LayoutError("keep-out rows are not where expected")
-            self.obs_row = self.b_rhs_pos
-            self.lobs_row = self.b_lobs_pos
-            nonneg = slice(self.n_zero, self.n_zero + self.n_nonneg)
-            rr = np.concatenate([self.obs_row, self.lobs_row])
-            if rr.min() < nonneg.start or rr.max() >= nonneg.stop:
-                raise _LayoutError("keep-out rows outside the nonnegative cone block")
-            # the keep-out slack columns must appear only in their two rows
-            cnt = np.diff(Acsc.indptr)[self.obs_col]
-            if not np.all(cnt == 2):
-                raise _LayoutError("keep-out slack columns touch other rows")
-        else:
-            self.obs_col = np.zeros(0, dtype=int)
-        # speed multiplier rows: rows (other than its bound) touching each speed slack column
+        return A, b, c, P, cols[model.z.id]
+
+    def _locate_keepouts(self, A: sp.csr_matrix, Acsc: sp.csc_matrix, b: np.ndarray, c: np.ndarray,
+                         magic: tuple, step: float) -> None:
+        """Positions of the keep-out rows' placeholders ``magic = (coef, rhs, w_obs, l_obs)``, and checks that
+        each row and its slack sit where screening expects them."""
+        coef, rhs, w_obs, l_obs = magic
+        m = self.m
+        self.c_obs_pos, _ = _locate(c, w_obs, step, "objective weights (keep-out slack)")
+        self.a_pos, self.a_sign = _locate(A.data, coef, step, "keep-out coefficients")
+        self.b_rhs_pos, self.b_rhs_sign = _locate(b, rhs, step, "keep-out right-hand sides")
+        self.b_lobs_pos, self.b_lobs_sign = _locate(b, l_obs, step, "keep-out slack bounds")
+        row_of_entry = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+        rows = row_of_entry[self.a_pos].reshape(4, m)
+        if not np.all(rows == rows[0]) or not np.array_equal(rows[0], self.b_rhs_pos):
+            raise _LayoutError("keep-out rows are not where expected")
+        self.obs_row = self.b_rhs_pos
+        self.lobs_row = self.b_lobs_pos
+        nonneg = slice(self.n_zero, self.n_zero + self.n_nonneg)
+        rr = np.concatenate([self.obs_row, self.lobs_row])
+        if rr.min() < nonneg.start or rr.max() >= nonneg.stop:
+            raise _LayoutError("keep-out rows outside the nonnegative cone block")
+        # the keep-out slack columns must appear only in their two rows
+        cnt = np.diff(Acsc.indptr)[self.obs_col]
+        if not np.all(cnt == 2):
+            raise _LayoutError("keep-out slack columns touch other rows")
+
+    def _speed_multiplier_rows(self, Acsc: sp.csc_matrix, T: int) -> None:
+        """The rows (other than its bound) touching each speed slack column: where the speed multipliers are."""
         lo, hi = Acsc.indptr[self.spd_col], Acsc.indptr[self.spd_col + 1]
         which = np.repeat(np.arange(T), hi - lo)
         rws = Acsc.indices[lo[0] : hi[-1]]  # the speed slack columns are contiguous
         keep = rws != self.b_lspd_pos[which]
         self.spd_rows = rws[keep]
         self.spd_which = which[keep]
-        self.A, self.b, self.c, self.P = A, b, c, P
-        self.nrow, self.ncol = nrow, ncol
-        # CSC view of A's pattern for the solver: csc data = csr data[csc_perm] (Clarabel and OSQP take CSC)
+
+    def _csc_view(self, A: sp.csr_matrix, P: sp.csc_matrix) -> None:
+        """CSC view of A's pattern for the solver: csc data = csr data[csc_perm] (Clarabel and OSQP take CSC)."""
         Pc = P.tocoo()
         self.P_triplets = (Pc.row.astype(np.int64), Pc.col.astype(np.int64), Pc.data.copy())
         probe = sp.csr_matrix((np.arange(A.nnz, dtype=float), A.indices, A.indptr), shape=A.shape).tocsc()
         probe.sort_indices()
         self.csc_perm = probe.data.astype(np.int64)
         self.csc_indices, self.csc_indptr = probe.indices.astype(np.int64), probe.indptr.astype(np.int64)
-        # for rounds that screen rows out: A's entries outside the keep-out rows (fixed), and per keep-out
-        # row k the CSR positions of its row's and its slack-bound row's entries (a ragged list), so that a
-        # round's matrix is gathered from the fixed entries and the kept rows' only -- its cost scales with
-        # the kept rows, not with all T x obstacles x samples rows
+
+    def _screening_index(self, A: sp.csr_matrix) -> None:
+        """Index arrays for rounds that screen rows out, so that a round's matrix is gathered from the fixed
+        entries and the kept rows' only: its cost scales with the kept rows, not with all keep-out rows."""
+        nrow, ncol, m = self.nrow, self.ncol, self.m
         # (int32 where the sizes allow: these are per-entry arrays, ~1.6 M entries at T=1000 x 50 obstacles)
         itype = np.int32 if max(A.nnz, nrow, ncol) < 2**31 - 1 else np.int64
         self.entry_row = np.repeat(np.arange(nrow, dtype=itype), np.diff(A.indptr))
-        if m:
-            is_ko = np.zeros(nrow, dtype=bool)
-            is_ko[self.obs_row] = True
-            is_ko[self.lobs_row] = True
-            self.fixed_pos = np.flatnonzero(~is_ko[self.entry_row]).astype(itype)
-            lo = np.stack([A.indptr[self.obs_row], A.indptr[self.lobs_row]], axis=1).ravel()
-            hi = np.stack([A.indptr[self.obs_row + 1], A.indptr[self.lobs_row + 1]], axis=1).ravel()
-            cnt = (hi - lo).reshape(m, 2).sum(axis=1)
-            self.ko_ptr = np.concatenate([[0], np.cumsum(cnt)])
-            self.ko_pos = _ragged_range(lo, hi - lo).astype(itype)
-            # the same in CSC numbering, so that a screened round's matrix comes out in CSC order from a merge of
-            # two sorted position lists (no COO -> CSC conversion, no sort of the kept matrix): the fixed entries'
-            # CSC positions (sorted), each keep-out row's (ragged, like ko_pos), the column of every CSC entry,
-            # and the rows and columns that are never dropped
-            csr_to_csc = np.empty(A.nnz, dtype=itype)
-            csr_to_csc[self.csc_perm] = np.arange(A.nnz, dtype=itype)
-            self.fixed_csc = np.sort(csr_to_csc[self.fixed_pos])
-            self.ko_csc = csr_to_csc[self.ko_pos]
-            self.csc_col = np.repeat(np.arange(ncol, dtype=itype), np.diff(self.csc_indptr))
-            self.fixed_rows = np.flatnonzero(~is_ko).astype(itype)
-            is_slack = np.zeros(ncol, dtype=bool)
-            is_slack[self.obs_col] = True
-            self.fixed_cols = np.flatnonzero(~is_slack).astype(itype)
-        if m and np.any(np.diff(P.indptr)[self.obs_col]):
-            raise _LayoutError("the cost touches keep-out slack columns")
+        if not m:
+            return
+        # A's entries outside the keep-out rows (fixed), and per keep-out row k the CSR positions of its row's
+        # and its slack-bound row's entries (a ragged list)
+        is_ko = np.zeros(nrow, dtype=bool)
+        is_ko[self.obs_row] = True
+        is_ko[self.lobs_row] = True
+        self.fixed_pos = np.flatnonzero(~is_ko[self.entry_row]).astype(itype)
+        lo = np.stack([A.indptr[self.obs_row], A.indptr[self.lobs_row]], axis=1).ravel()
+        hi = np.stack([A.indptr[self.obs_row + 1], A.indptr[self.lobs_row + 1]], axis=1).ravel()
+        cnt = (hi - lo).reshape(m, 2).sum(axis=1)
+        self.ko_ptr = np.concatenate([[0], np.cumsum(cnt)])
+        self.ko_pos = _ragged_range(lo, hi - lo).astype(itype)
+        # the same in CSC numbering, so that a screened round's matrix comes out in CSC order from a merge of
+        # two sorted position lists (no COO -> CSC conversion, no sort of the kept matrix): the fixed entries'
+        # CSC positions (sorted), each keep-out row's (ragged, like ko_pos), the column of every CSC entry,
+        # and the rows and columns that are never dropped
+        csr_to_csc = np.empty(A.nnz, dtype=itype)
+        csr_to_csc[self.csc_perm] = np.arange(A.nnz, dtype=itype)
+        self.fixed_csc = np.sort(csr_to_csc[self.fixed_pos])
+        self.ko_csc = csr_to_csc[self.ko_pos]
+        self.csc_col = np.repeat(np.arange(ncol, dtype=itype), np.diff(self.csc_indptr))
+        self.fixed_rows = np.flatnonzero(~is_ko).astype(itype)
+        is_slack = np.zeros(ncol, dtype=bool)
+        is_slack[self.obs_col] = True
+        self.fixed_cols = np.flatnonzero(~is_slack).astype(itype)
 
     def bind(self, nlp: NLP) -> _Layout:
         """A per-problem copy: start, goal and ``v_max`` written into its own ``b``,
@@ -679,43 +730,31 @@ class ConvexSubproblem:
             c[d.extra["q_add"]] += d.extra["q_val"]
         dropping = bool(L.m) and not np.all(d.keep)
         if L.m:
-            if dropping:  # only the kept rows' numbers are read below (the others' rows are dropped)
-                kept, coef, rhs = d.kept_rows()
-                a_pos = L.a_pos.reshape(4, L.m)[:, kept].ravel()
-                A_data[a_pos] = L.a_sign.reshape(4, L.m)[:, kept].ravel() * coef.T.ravel()
-                b[L.b_rhs_pos[kept]] = L.b_rhs_sign[kept] * rhs
-            else:
-                A_data[L.a_pos] = L.a_sign * d.coef.T.ravel()
-                b[L.b_rhs_pos] = L.b_rhs_sign * d.rhs
-            b[L.b_lobs_pos] = 0.0
-            c[L.c_obs_pos] = d.weight
+            kept = self._write_keepouts(A_data, b, c, dropping)
         if dropping:
-            # drop the screened rows (keep-out row + slack bound row) and their slack columns.  A slack column
-            # has entries only in its own two rows (and the cost none), so the kept matrix holds the fixed
-            # entries and the kept rows' entries: their CSC positions, merged in order, give the kept matrix in
-            # CSC order directly (the kept rows, columns and positions are sorted, so every index is a
-            # searchsorted); the work scales with the fixed and kept entries, not with all keep-out rows
-            ko_sel = L.ko_csc[_ragged_range(L.ko_ptr[kept], np.diff(L.ko_ptr)[kept])]
-            ko_sel.sort()
-            sel = np.concatenate([L.fixed_csc, ko_sel])
-            sel.sort(kind="stable")  # two sorted runs: a linear merge
-            rows = np.concatenate([L.fixed_rows, L.obs_row[kept], L.lobs_row[kept]])
-            rows.sort()
-            cols = np.concatenate([L.fixed_cols, L.obs_col[kept]])
-            cols.sort()
-            it = L.fixed_rows.dtype  # int32 where the sizes allow (scipy's checks of int64 indices cost ~2x)
-            ent_col = L.csc_col[sel]
-            indptr = np.concatenate([np.searchsorted(ent_col, cols), [sel.size]]).astype(it)
-            As = sp.csc_matrix((A_data[L.csc_perm[sel]], np.searchsorted(rows, L.csc_indices[sel]).astype(it), indptr),
-                               shape=(rows.size, cols.size), copy=False)
-            Ps = sp.csc_matrix((P.data, np.searchsorted(cols, P.indices).astype(it),
-                                np.concatenate([P.indptr[cols], [P.nnz]]).astype(it)), shape=(cols.size, cols.size), copy=False)
-            n_nonneg = L.n_nonneg - 2 * (L.m - kept.size)
-            return Ps, c[cols], As, b[rows], n_nonneg, rows, cols
+            return _drop_screened(L, A_data, P, b, c, kept)
         Af = sp.csc_matrix((A_data[L.csc_perm], L.csc_indices, L.csc_indptr), shape=L.A.shape)
         return P, c, Af, b, L.n_nonneg, None, None
 
+    def _write_keepouts(self, A_data: np.ndarray, b: np.ndarray, c: np.ndarray, dropping: bool) -> np.ndarray | None:
+        """Write the keep-out rows' coefficients, right-hand sides, slack bounds and weights; returns the kept
+        rows when ``dropping`` (then only theirs are written: the others are dropped)."""
+        L, d = self.layout, self.data
+        kept = None
+        if dropping:
+            kept, coef, rhs = d.kept_rows()
+            a_pos = L.a_pos.reshape(4, L.m)[:, kept].ravel()
+            A_data[a_pos] = L.a_sign.reshape(4, L.m)[:, kept].ravel() * coef.T.ravel()
+            b[L.b_rhs_pos[kept]] = L.b_rhs_sign[kept] * rhs
+        else:
+            A_data[L.a_pos] = L.a_sign * d.coef.T.ravel()
+            b[L.b_rhs_pos] = L.b_rhs_sign * d.rhs
+        b[L.b_lobs_pos] = 0.0
+        c[L.c_obs_pos] = d.weight
+        return kept
+
     def _solve_direct(self, name: str, opts: dict, objective_scale: float = 1.0, warm: bool = True) -> SubproblemSolution:
+        """Assemble this round's data, call Clarabel or OSQP on them, and map the solution back."""
         L, d = self.layout, self.data
         t0 = time.perf_counter()
         P, q, A, b, n_nonneg, rows, cols = self.assemble()
@@ -724,56 +763,10 @@ class ConvexSubproblem:
         solve_time = 0.0
         try:
             if name == "CLARABEL":
-                import clarabel
-
-                cones = []
-                if L.n_zero:
-                    cones.append(clarabel.ZeroConeT(L.n_zero))
-                if n_nonneg:
-                    cones.append(clarabel.NonnegativeConeT(n_nonneg))
-                if self._soc_cones is None:
-                    self._soc_cones = [clarabel.SecondOrderConeT(k) for k in L.soc]
-                cones += self._soc_cones
-                st = self._settings.get(name_opts := repr(sorted(opts.items())))
-                if st is None:  # one settings object per option set (the solver only reads it)
-                    st = clarabel.DefaultSettings()
-                    st.verbose = False
-                    for k, v in opts.items():
-                        if k != "verbose":
-                            setattr(st, k, v)
-                    self._settings[name_opts] = st
-                ts = time.perf_counter()
-                res = clarabel.DefaultSolver(P, q, A, b, cones, st).solve()
-                # the solver library's own time: setup (copy, equilibration, symbolic factorization) + solve
-                solve_time = time.perf_counter() - ts
-                raw = str(res.status)
-                status = {"Solved": cp.OPTIMAL, "AlmostSolved": cp.OPTIMAL_INACCURATE}.get(raw, raw)
-                xs, zs = np.asarray(res.x), np.asarray(res.z)
-            else:  # OSQP on the same (zero + nonneg cone) data: A x <= b, equalities on the zero rows
-                import osqp
-
-                lo = np.full(b.size, -np.inf)
-                lo[: L.n_zero] = b[: L.n_zero]
-                solver = osqp.OSQP()
-                o = {k: v for k, v in opts.items()}
-                o.setdefault("verbose", False)
-                warm = self.osqp_warm if warm and objective_scale == 1.0 else None
-                if warm is not None and warm[2] is not None and warm[3] == self.data.weight:
-                    o.setdefault("rho", warm[2])  # the last round's step size (OSQP adapts rho), same penalty only
-                ts = time.perf_counter()
-                solver.setup(P, q, A, lo, b, **o)
-                if warm is not None:
-                    # start from the last round's primal and dual solution, mapped to this round's kept rows and
-                    # columns (a row screened out last round starts at 0).  Same rounds, objectives and statuses
-                    # on the benchmark's OSQP cases; 20-60% fewer OSQP iterations (T=400 x 1: 159800 -> 97750,
-                    # T=100 x 50: 322250 -> 243625)
-                    solver.warm_start(x=warm[0] if cols is None else warm[0][cols],
-                                      y=warm[1] if rows is None else warm[1][rows])
-                res = solver.solve(raise_error=False)
-                solve_time = time.perf_counter() - ts  # setup + solve + polish, as for Clarabel
-                raw = str(res.info.status)
-                status = {"solved": cp.OPTIMAL, "solved inaccurate": cp.OPTIMAL_INACCURATE}.get(raw, raw)
-                xs, zs = np.asarray(res.x), np.asarray(res.y)
+                status, xs, zs, solve_time, res = self._call_clarabel(P, q, A, b, n_nonneg, opts)
+            else:
+                start = self.osqp_warm if warm and objective_scale == 1.0 else None
+                status, xs, zs, solve_time, res = self._call_osqp(P, q, A, b, opts, start, rows, cols)
         except Exception as exc:  # any solver fault (native crash, bad status, bad data) is a failed round, never a crash
             wall = time.perf_counter() - t0
             return SubproblemSolution(False, f"error: {type(exc).__name__}: {exc}", None, None, None, np.nan, None,
@@ -797,6 +790,70 @@ class ConvexSubproblem:
             rho = getattr(res.info, "rho_estimate", None)
             rho = float(rho) if isinstance(rho, (int, float)) and np.isfinite(rho) and rho > 0 else None
             self.osqp_warm = (xf, zf, rho, self.data.weight)  # fresh arrays: nothing else writes them
+        return self._unpack(xf, zf, status, solve_time, t0, name, kept)
+
+    def _call_clarabel(self, P, q, A, b, n_nonneg: int, opts: dict) -> tuple:
+        """``(status, x, z, solve_time, result)`` of Clarabel on the assembled data."""
+        import clarabel
+
+        L = self.layout
+        cones = []
+        if L.n_zero:
+            cones.append(clarabel.ZeroConeT(L.n_zero))
+        if n_nonneg:
+            cones.append(clarabel.NonnegativeConeT(n_nonneg))
+        if self._soc_cones is None:
+            self._soc_cones = [clarabel.SecondOrderConeT(k) for k in L.soc]
+        cones += self._soc_cones
+        st = self._settings.get(name_opts := repr(sorted(opts.items())))
+        if st is None:  # one settings object per option set (the solver only reads it)
+            st = clarabel.DefaultSettings()
+            st.verbose = False
+            for k, v in opts.items():
+                if k != "verbose":
+                    setattr(st, k, v)
+            self._settings[name_opts] = st
+        ts = time.perf_counter()
+        res = clarabel.DefaultSolver(P, q, A, b, cones, st).solve()
+        # the solver library's own time: setup (copy, equilibration, symbolic factorization) + solve
+        solve_time = time.perf_counter() - ts
+        raw = str(res.status)
+        status = {"Solved": cp.OPTIMAL, "AlmostSolved": cp.OPTIMAL_INACCURATE}.get(raw, raw)
+        return status, np.asarray(res.x), np.asarray(res.z), solve_time, res
+
+    def _call_osqp(self, P, q, A, b, opts: dict, warm: tuple | None, rows, cols) -> tuple:
+        """``(status, x, y, solve_time, result)`` of OSQP on the same (zero + nonneg cone) data: ``A x <= b``,
+        equalities on the zero rows; ``warm`` is :attr:`osqp_warm` to start from, or None."""
+        import osqp
+
+        L = self.layout
+        lo = np.full(b.size, -np.inf)
+        lo[: L.n_zero] = b[: L.n_zero]
+        solver = osqp.OSQP()
+        o = {k: v for k, v in opts.items()}
+        o.setdefault("verbose", False)
+        if warm is not None and warm[2] is not None and warm[3] == self.data.weight:
+            o.setdefault("rho", warm[2])  # the last round's step size (OSQP adapts rho), same penalty only
+        ts = time.perf_counter()
+        solver.setup(P, q, A, lo, b, **o)
+        if warm is not None:
+            # start from the last round's primal and dual solution, mapped to this round's kept rows and
+            # columns (a row screened out last round starts at 0).  Same rounds, objectives and statuses
+            # on the benchmark's OSQP cases; 20-60% fewer OSQP iterations (T=400 x 1: 159800 -> 97750,
+            # T=100 x 50: 322250 -> 243625)
+            solver.warm_start(x=warm[0] if cols is None else warm[0][cols],
+                              y=warm[1] if rows is None else warm[1][rows])
+        res = solver.solve(raise_error=False)
+        solve_time = time.perf_counter() - ts  # setup + solve + polish, as for Clarabel
+        raw = str(res.info.status)
+        status = {"solved": cp.OPTIMAL, "solved inaccurate": cp.OPTIMAL_INACCURATE}.get(raw, raw)
+        return status, np.asarray(res.x), np.asarray(res.y), solve_time, res
+
+    def _unpack(self, xf: np.ndarray, zf: np.ndarray, status: str, solve_time: float, t0: float, name: str,
+                kept: int) -> SubproblemSolution:
+        """The solution in the model's terms (waypoints, slacks, multipliers, model value) from the solver's
+        primal ``xf`` and dual ``zf`` in the full layout."""
+        L, d = self.layout, self.data
         z = np.concatenate([xf[L.xcol], xf[L.ycol]])
         s_spd = np.maximum(xf[L.spd_col], 0.0)
         s_obs = np.maximum(xf[L.obs_col], 0.0) if L.m else np.zeros(0)
