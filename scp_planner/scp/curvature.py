@@ -3,8 +3,8 @@
 Linearizing ``R - ||p - c|| <= 0`` drops its curvature.  At a solution where
 the path slides along a circle the cost Hessian and the constraint curvature
 nearly cancel in the tangential direction, so plain SCP contracts only by a
-factor ``~ (mu / rho) / H_f`` per round -- the linear tail (tens of rounds with
-10 obstacles at T >= 100).  Adding the keep-out part of the Lagrangian Hessian ::
+factor ``~ (mu / rho) / H_f`` per round -- the linear tail.  Adding the
+keep-out part of the Lagrangian Hessian ::
 
     M = sum_k mu_k * Hess g_k(z_ref)      (negative semidefinite: g_k is concave in p)
 
@@ -19,9 +19,10 @@ active rows' gradients, rows with a positive multiplier, weighted by
 Finsler's lemma it makes the matrix definite for ``rho`` large enough, and it
 does not change the step along the active rows (only their multiplier shifts
 by ``rho * g``, which vanishes at the solution).  :func:`keepout_curvature`
-tries ``rho`` in :data:`RHO_GRID` and, failing those,
-scales ``M`` by ``theta = 1/2, 1/4, ...`` (Cholesky tests on band storage
-assembled straight from the rows' 4x4 blocks: linear in T); it returns ``None`` when even the smallest ``theta`` fails.  The fixed endpoints get a diagonal term ``E``
+tries ``rho`` in :data:`RHO_GRID` and, failing those, scales ``M`` by
+``theta = 1/2, 1/4, ...`` (Cholesky tests on band storage assembled straight
+from the rows' 4x4 blocks: linear in T); it returns ``None`` when even the
+smallest ``theta`` fails.  The fixed endpoints get a diagonal term ``E``
 that vanishes on the feasible set (``x_0 = start``, ``x_T = goal``) and keeps
 the whole matrix PSD, as Clarabel and OSQP require.
 

@@ -44,23 +44,18 @@ class PolishOutcome:
 
 #: budget of one polish call over all its active-set corrections (each restart costs a Newton solve)
 MAX_TOTAL_NEWTON_STEPS = 40
-#: a restart drops every row whose multiplier is <= this x the most negative one.  Measured against
-#: dropping the single worst row: T=1000 x 10 obstacles 30 -> 18 SCP rounds and T=1000 x 1 9 -> 7, every
-#: other benchmark case, the 29-scene sweep and 160 random scenes unchanged (0.5: the same but 9 rounds at
-#: T=1000 x 1); 0.25 cost rounds (T=400 x 10: 16 -> 17, a T=100 scene 5 -> 11), and dropping every
-#: negative one T=400 x 1: 4 -> 10.
+#: a restart drops every row whose multiplier is <= this x the most negative one: fewer SCP rounds than
+#: dropping only the worst row or every negative one
 DROP_FRACTION = 0.7
 #: a restart adds at most one violated keep-out row per (segment, obstacle) group, and none to a group with
-#: GROUP_CAP active rows (:func:`violated_to_add`; False: every violated row, the rule before commit ee6a33b,
-#: kept so that a test can compare the two)
+#: GROUP_CAP active rows (:func:`violated_to_add`; False: every violated row, kept so that a test can
+#: compare the two rules)
 GROUPED_ADDS = True
 GROUP_CAP = 2
-#: a singular KKT system is solved by dense least squares only up to this size (cost is cubic: ~5 ms at 160)
+#: a singular KKT system is solved by dense least squares only up to this size (its cost is cubic)
 DENSE_LSTSQ_MAX = 160
 #: Newton gives up after NEWTON_PATIENCE steps while its KKT residual is above NEWTON_PROGRESS x the first
-#: one.  Measured over the 789 Newton runs of the 174-run set: 555 of the 556 that converge do so within 11
-#: steps (the other took 23), while 29 runs stalled for all 30 steps at a residual near their first one
-#: (a wrong active set: at T=400 x 1 one such run cost 18 ms of a 110 ms solve).
+#: one: a converging run is done by then, a stalled one has a wrong active set
 NEWTON_PATIENCE = 12
 NEWTON_PROGRESS = 1e-3
 
@@ -76,8 +71,8 @@ def solve_kkt(K: sp.spmatrix, rhs: np.ndarray, *, max_band: int = 400) -> np.nda
     The trajectory structure makes ``K`` banded after a reverse Cuthill-McKee
     ordering (each row couples neighbouring waypoints only), so the solve is a
     banded LU with partial pivoting (LAPACK ``gbsv``): linear in T and robust
-    on rank-deficient matrices (it reports singularity; SuperLU once crashed on
-    one).  Wide bands (many coincident rows) fall back to dense LU.  Raises
+    on rank-deficient matrices (it reports singularity, where SuperLU can
+    crash).  Wide bands (many coincident rows) fall back to dense LU.  Raises
     ``np.linalg.LinAlgError`` when ``K`` is singular.
     """
     K = sp.csr_matrix(K)
@@ -234,8 +229,7 @@ class BandedKKT:
 def _roundoff_floor(nlp: NLP, z: np.ndarray) -> float:
     """The KKT residual that rounding alone leaves: ``16 eps (max|H_f| max|z| + max|grad f| + 1)``.
 
-    A fixed absolute tolerance (1e-12) is out of reach when the cost Hessian is large (beta = 1000 gives
-    entries ~1e4: measured floor ~1e-11), and Newton then reported "did not converge" at a point the
+    A fixed absolute tolerance (1e-12) is out of reach when the cost Hessian is large, at points the
     relative KKT test accepts."""
     return 16.0 * np.finfo(float).eps * (nlp.hf_absmax * float(np.max(np.abs(z), initial=0.0))
                                           + float(np.max(np.abs(nlp.gradient(z)), initial=0.0)) + 1.0)
@@ -286,10 +280,8 @@ def newton_kkt(
     z[ends] = nlp.b_eq
     kkt = BandedKKT(nlp, active)
     if kkt.size > DENSE_LSTSQ_MAX and kkt.max_rows_per_segment > 4:
-        # every active row anchored on segment t (its speed row, its keep-out rows for any obstacle) touches
-        # only x_t, x_t+1, y_t, y_t+1: five or more have dependent gradients, so the KKT matrix is singular
-        # whatever z -- known before assembling it (measured: ~10 such tries per run in the 10-obstacle tail,
-        # each a wasted assembly and factorization, 5-8 ms at T=400-1000)
+        # five or more active rows on one segment touch the same four coordinates: singular whatever z, so
+        # skip the assembly and factorization
         return PolishOutcome(False, z_start, lam, mu_full, 0, "singular KKT matrix", active)
     tol = max(tol, _roundoff_floor(nlp, z))
     return _banded_newton(nlp, kkt, z, z_start, np.asarray(lam, dtype=float), mu_full, active, ends,

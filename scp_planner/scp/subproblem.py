@@ -15,14 +15,13 @@ QP), separable per coordinate, and it bounds the Euclidean motion of every
 checked point by ``sqrt(2) * Delta``, which the screening and the ratio test
 rely on.
 
-How the round data reach the solver (measured, see ``benchmarks/scaling.py``)
------------------------------------------------------------------------------
+How the round data reach the solver
+-----------------------------------
 The model is written once in CVXPY (:func:`pose`).  A DPP formulation with
 ``cp.Parameter`` vectors multiplying the variables compiles in time and memory
-*quadratic* in the number of keep-out rows (CVXPY 1.9 expands each vector
-parameter into one slice per entry: 2.3 GB and 3 s at T=100 with 10
-obstacles, killed at T=400), and ``problem.solve()`` then costs milliseconds
-of Python per round.  So instead:
+*quadratic* in the number of keep-out rows, and ``problem.solve()`` costs
+milliseconds of Python per round (numbers in ``docs/design_notes_scp.md``).
+So instead:
 
 1. the model is posed with *placeholder constants* -- distinct random values
    where the round-dependent numbers go (keep-out coefficients and right-hand
@@ -57,7 +56,7 @@ copy of ``b`` and ``A.data``.
 The model itself uses one stacked variable ``z = [x, y, s_speed, s_obs]`` and
 three constraint objects (endpoints, speed, and one stacked linear inequality
 for the trust box, slack bounds and keep-out rows), which keeps CVXPY's one-off
-canonicalization short (about 5 ms at T=6).
+canonicalization short.
 
 For any other solver (SCS, ECOS, ...) or if the layout check ever fails, the
 model is posed with the real numbers and solved with ``problem.solve()``.
@@ -92,10 +91,8 @@ DEFAULT_SOLVER_OPTIONS: dict[str, dict] = {
 }
 
 
-#: CVXPY's canonicalization backend for our compiles: the SciPy backend builds the same data (entry by
-#: entry identical on the benchmark's structures, CVXPY 1.9) in less time than the default C++ one -- layout
-#: build in a fresh process at T=6: 13 -> 11 ms, T=400 x 10 obstacles: 118 -> 70 ms, T=1000 x 50: 1.80 -> 1.17 s,
-#: the same peak memory.  None (CVXPY's default) where this CVXPY has no such backend.
+#: CVXPY's canonicalization backend for our compiles: the SciPy one builds the same data faster than the
+#: default C++ one.  None (CVXPY's default) where this CVXPY has no such backend.
 CANON_BACKEND: str | None = getattr(cp, "SCIPY_CANON_BACKEND", None)
 
 
@@ -105,7 +102,7 @@ def _canon_options() -> dict:
 
 @functools.lru_cache(maxsize=1)
 def _installed() -> tuple[str, ...]:
-    return tuple(cp.installed_solvers())  # ~4 ms per call in CVXPY: it probes every interface
+    return tuple(cp.installed_solvers())  # slow in CVXPY: it probes every interface
 
 
 def installed_solvers() -> list[str]:
@@ -156,8 +153,7 @@ class RoundData:
     """The numbers that change between rounds (what ``update`` computes).
 
     The keep-out rows' ``coef`` (m, 4: on x_i0, x_i1, y_i0, y_i1) and ``rhs`` (m,) are computed when first
-    asked for; :meth:`kept_rows` gives the kept rows' only (a screened round needs no more: at T=1000
-    with 50 obstacles the full arrays cost 7 ms a round for ~2% of the rows)."""
+    asked for; :meth:`kept_rows` gives the kept rows' only (all a screened round needs)."""
 
     geo: dict | None  # the keep-out geometry at the round's reference point (None without rows)
     R: np.ndarray  # (m,) keep-out radii (obstacle radius + margin)
@@ -250,9 +246,7 @@ def pose(nlp: NLP, qp_form: bool, sides: int, coef: np.ndarray, rhs: np.ndarray,
 
     One stacked variable and three constraint objects (endpoints, speed, and one
     stacked linear inequality for the trust box, the slack bounds and the keep-out
-    rows) keep the CVXPY compile short: CVXPY's cost is per constraint object, and
-    stacking the four inequality families into one cut it from 5.7 to 4.8 ms at T=6
-    and from 8.6 to 6.9 ms at T=100 (one obstacle).  ``ends`` are
+    rows) keep the CVXPY compile short: CVXPY's cost is per constraint object.  ``ends`` are
     ``(x_0, y_0, x_T, y_T)`` (default the problem's start and goal) and ``v_rhs`` the
     right-hand sides of the speed rows (default ``v_max``, SOC: one per step; QP:
     ``v_max cos(pi/sides)`` per polygon row ``j*T + t``); both are placeholders when
@@ -361,7 +355,7 @@ def _drop_screened(L: _Layout, A_data: np.ndarray, P: sp.csc_matrix, b: np.ndarr
     rows.sort()
     cols = np.concatenate([L.fixed_cols, L.obs_col[kept]])
     cols.sort()
-    it = L.fixed_rows.dtype  # int32 where the sizes allow (scipy's checks of int64 indices cost ~2x)
+    it = L.fixed_rows.dtype  # int32 where the sizes allow (scipy checks int64 indices more slowly)
     ent_col = L.csc_col[sel]
     indptr = np.concatenate([np.searchsorted(ent_col, cols), [sel.size]]).astype(it)
     As = sp.csc_matrix((A_data[L.csc_perm[sel]], np.searchsorted(rows, L.csc_indices[sel]).astype(it), indptr),
@@ -488,7 +482,7 @@ class _Layout:
         """Index arrays for rounds that screen rows out, so that a round's matrix is gathered from the fixed
         entries and the kept rows' only: its cost scales with the kept rows, not with all keep-out rows."""
         nrow, ncol, m = self.nrow, self.ncol, self.m
-        # (int32 where the sizes allow: these are per-entry arrays, ~1.6 M entries at T=1000 x 50 obstacles)
+        # int32 where the sizes allow: these are per-entry arrays, large on big scenes
         itype = np.int32 if max(A.nnz, nrow, ncol) < 2**31 - 1 else np.int64
         self.entry_row = np.repeat(np.arange(nrow, dtype=itype), np.diff(A.indptr))
         if not m:
@@ -649,7 +643,7 @@ class ConvexSubproblem:
     def supports_curvature(self) -> bool:
         """Whether :meth:`update` accepts a curvature term: the direct Clarabel path (an
         interior-point solve of the modified P is as accurate as of the plain one; OSQP's
-        first-order iterations on it stalled with spurious slack in our tests)."""
+        first-order iterations on it stall with spurious slack)."""
         return self.layout is not None and self.solver == "CLARABEL"
 
     def update(self, z_ref: np.ndarray, delta: float, weight: float, curvature=None) -> None:
@@ -838,9 +832,7 @@ class ConvexSubproblem:
         solver.setup(P, q, A, lo, b, **o)
         if warm is not None:
             # start from the last round's primal and dual solution, mapped to this round's kept rows and
-            # columns (a row screened out last round starts at 0).  Same rounds, objectives and statuses
-            # on the benchmark's OSQP cases; 20-60% fewer OSQP iterations (T=400 x 1: 159800 -> 97750,
-            # T=100 x 50: 322250 -> 243625)
+            # columns (a row screened out last round starts at 0): fewer OSQP iterations, the same solutions
             solver.warm_start(x=warm[0] if cols is None else warm[0][cols],
                               y=warm[1] if rows is None else warm[1][rows])
         res = solver.solve(raise_error=False)
@@ -917,8 +909,7 @@ def solve_with_retries(sub, relaxed: dict, fallbacks, *, objective_scale: float 
     In order, until one succeeds: ``sub.solve()``; the same with the ``relaxed`` options; with
     ``objective_scale`` (direct path only, when given); each solver in ``fallbacks``.  Returns the last
     solution and the events (one line per retry).  The solution's ``solve_time`` and ``wall_time`` are
-    the sums over *every* attempt (measured: a T=400 OSQP round whose first try hit its iteration limit
-    after 5.4 s used to report only the retry's time, a third of OSQP's time missing from the benchmark).
+    the sums over *every* attempt, so that a failed first try's time is not lost.
     """
     events: list[str] = []
     spent = [0.0, 0.0]
