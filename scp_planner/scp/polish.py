@@ -10,10 +10,10 @@ steps with quadratic convergence -- this removes the linear tail of SCP and
 brings stationarity to ~1e-12.  The result is accepted only if every
 multiplier is >= 0 and every inactive row stays feasible; otherwise rows
 with negative multipliers are dropped / violated rows added (at most one per
-segment and obstacle, see :func:`_violated_to_add`) and it retries.
+segment and obstacle, see :func:`violated_to_add`) and it retries.
 
 For the single-robot NLP the KKT matrix is assembled straight into LAPACK band
-storage (:class:`_BandedKKT`: unknowns ordered along the path, endpoints fixed,
+storage (:class:`BandedKKT`: unknowns ordered along the path, endpoints fixed,
 no ``scipy.sparse`` per step); other NLPs (the stacked multi-robot one) use a
 general sparse KKT matrix with a reverse Cuthill-McKee banded solve.
 """
@@ -44,23 +44,18 @@ class PolishOutcome:
 
 #: budget of one polish call over all its active-set corrections (each restart costs a Newton solve)
 MAX_TOTAL_NEWTON_STEPS = 40
-#: a restart drops every row whose multiplier is <= this x the most negative one.  Measured against
-#: dropping the single worst row: T=1000 x 10 obstacles 30 -> 18 SCP rounds and T=1000 x 1 9 -> 7, every
-#: other benchmark case, the 29-scene sweep and 160 random scenes unchanged (0.5: the same but 9 rounds at
-#: T=1000 x 1); 0.25 cost rounds (T=400 x 10: 16 -> 17, a T=100 scene 5 -> 11), and dropping every
-#: negative one T=400 x 1: 4 -> 10.
+#: a restart drops every row whose multiplier is <= this x the most negative one: fewer SCP rounds than
+#: dropping only the worst row or every negative one
 DROP_FRACTION = 0.7
 #: a restart adds at most one violated keep-out row per (segment, obstacle) group, and none to a group with
-#: GROUP_CAP active rows (:func:`_violated_to_add`; False: every violated row, the rule before commit ee6a33b,
-#: kept so that a test can compare the two)
+#: GROUP_CAP active rows (:func:`violated_to_add`; False: every violated row, kept so that a test can
+#: compare the two rules)
 GROUPED_ADDS = True
 GROUP_CAP = 2
-#: a singular KKT system is solved by dense least squares only up to this size (cost is cubic: ~5 ms at 160)
+#: a singular KKT system is solved by dense least squares only up to this size (its cost is cubic)
 DENSE_LSTSQ_MAX = 160
 #: Newton gives up after NEWTON_PATIENCE steps while its KKT residual is above NEWTON_PROGRESS x the first
-#: one.  Measured over the 789 Newton runs of the 174-run set: 555 of the 556 that converge do so within 11
-#: steps (the other took 23), while 29 runs stalled for all 30 steps at a residual near their first one
-#: (a wrong active set: at T=400 x 1 one such run cost 18 ms of a 110 ms solve).
+#: one: a converging run is done by then, a stalled one has a wrong active set
 NEWTON_PATIENCE = 12
 NEWTON_PROGRESS = 1e-3
 
@@ -76,8 +71,8 @@ def solve_kkt(K: sp.spmatrix, rhs: np.ndarray, *, max_band: int = 400) -> np.nda
     The trajectory structure makes ``K`` banded after a reverse Cuthill-McKee
     ordering (each row couples neighbouring waypoints only), so the solve is a
     banded LU with partial pivoting (LAPACK ``gbsv``): linear in T and robust
-    on rank-deficient matrices (it reports singularity; SuperLU once crashed on
-    one).  Wide bands (many coincident rows) fall back to dense LU.  Raises
+    on rank-deficient matrices (it reports singularity, where SuperLU can
+    crash).  Wide bands (many coincident rows) fall back to dense LU.  Raises
     ``np.linalg.LinAlgError`` when ``K`` is singular.
     """
     K = sp.csr_matrix(K)
@@ -112,7 +107,7 @@ def equality_multipliers(nlp: Program, z: np.ndarray, mu: np.ndarray) -> np.ndar
     return np.linalg.solve(AAt, -(A @ r))
 
 
-class _BandedKKT:
+class BandedKKT:
     """The KKT matrix of one active set, assembled straight into LAPACK band storage.
 
     Unknowns are the interior waypoints and the active rows' multipliers; the
@@ -234,8 +229,7 @@ class _BandedKKT:
 def _roundoff_floor(nlp: NLP, z: np.ndarray) -> float:
     """The KKT residual that rounding alone leaves: ``16 eps (max|H_f| max|z| + max|grad f| + 1)``.
 
-    A fixed absolute tolerance (1e-12) is out of reach when the cost Hessian is large (beta = 1000 gives
-    entries ~1e4: measured floor ~1e-11), and Newton then reported "did not converge" at a point the
+    A fixed absolute tolerance (1e-12) is out of reach when the cost Hessian is large, at points the
     relative KKT test accepts."""
     return 16.0 * np.finfo(float).eps * (nlp.hf_absmax * float(np.max(np.abs(z), initial=0.0))
                                           + float(np.max(np.abs(nlp.gradient(z)), initial=0.0)) + 1.0)
@@ -270,12 +264,12 @@ def newton_kkt(
     """Newton's method on the KKT equations of the ``active`` rows (equalities kept).
 
     The endpoints are set exactly (the four equality constraints); the unknowns
-    are the interior waypoints and the active multipliers (:class:`_BandedKKT`);
+    are the interior waypoints and the active multipliers (:class:`BandedKKT`);
     the equality multipliers ``lam`` are recovered from the endpoint rows of the
     stationarity condition at the end (``lam`` on input is not needed).
     """
     if not nlp.robot_layout:  # another row layout (the stacked team program): the general sparse path
-        return _newton_generic(nlp, z, active, lam, mu, max_steps=max_steps, tol=tol, max_move=max_move)
+        return newton_generic(nlp, z, active, lam, mu, max_steps=max_steps, tol=tol, max_move=max_move)
     z = np.array(z, dtype=float)
     z_start = z.copy()
     active = np.asarray(active, dtype=int)
@@ -284,35 +278,32 @@ def newton_kkt(
     T, N = nlp.T, nlp.N
     ends = np.array([0, N, T, N + T])  # A_eq's columns, in its row order
     z[ends] = nlp.b_eq
-    kkt = _BandedKKT(nlp, active)
+    kkt = BandedKKT(nlp, active)
     if kkt.size > DENSE_LSTSQ_MAX and kkt.max_rows_per_segment > 4:
-        # every active row anchored on segment t (its speed row, its keep-out rows for any obstacle) touches
-        # only x_t, x_t+1, y_t, y_t+1: five or more have dependent gradients, so the KKT matrix is singular
-        # whatever z -- known before assembling it (measured: ~10 such tries per run in the 10-obstacle tail,
-        # each a wasted assembly and factorization, 5-8 ms at T=400-1000)
+        # five or more active rows on one segment touch the same four coordinates: singular whatever z, so
+        # skip the assembly and factorization
         return PolishOutcome(False, z_start, lam, mu_full, 0, "singular KKT matrix", active)
+    tol = max(tol, _roundoff_floor(nlp, z))
+    return _banded_newton(nlp, kkt, z, z_start, np.asarray(lam, dtype=float), mu_full, active, ends,
+                          max_steps=max_steps, tol=tol, max_move=max_move)
+
+
+def _banded_newton(nlp: NLP, kkt: BandedKKT, z: np.ndarray, z_start: np.ndarray, lam: np.ndarray,
+                   mu_full: np.ndarray, active: np.ndarray, ends: np.ndarray, *, max_steps: int, tol: float,
+                   max_move: float | None) -> PolishOutcome:
+    """The Newton steps of :func:`newton_kkt` from ``z`` (endpoints set); ``z`` and ``mu_full`` are updated
+    in place."""
+    T = nlp.T
     # evaluate only the active keep-out rows (a restricted view; speed rows are computed inline)
     ev = nlp.restricted(kkt.ko) if kkt.ko.size else nlp
     free = np.flatnonzero(kkt.zpos >= 0)
-    v = nlp.problem.v_max
     mu_spd = mu_full[kkt.spd]
     mu_ko = mu_full[T + kkt.ko]
     steps = 0
-    lam_out = np.asarray(lam, dtype=float)
-    tol = max(tol, _roundoff_floor(nlp, z))
+    lam_out = lam
     r0 = np.inf  # the first step's KKT residual
     for steps in range(1, max_steps + 1):
-        R, C, V, Gz, Gv = kkt.assemble(nlp, z, mu_spd, mu_ko, ev)
-        mu_a = np.concatenate([mu_spd, mu_ko])
-        grad = nlp.gradient(z) + np.bincount(Gz.ravel(), weights=(Gv * mu_a[:, None]).ravel(), minlength=nlp.n)
-        t = kkt.spd
-        dx, dy = z[t + 1] - z[t], z[N + t + 1] - z[N + t]
-        g_spd = (dx * dx + dy * dy - v * v) / (2 * v)
-        g_ko = nlp.checks.R[kkt.ko] - ev.check_points(z)["dist"] if kkt.ko.size else np.zeros(0)
-        r = np.zeros(kkt.size)
-        r[kkt.zpos[free]] = grad[free]
-        r[kkt.mpos] = np.concatenate([g_spd, g_ko])
-        lam_out = -grad[ends]
+        R, C, V, r, lam_out = _banded_residual(nlp, kkt, ev, z, mu_spd, mu_ko, free, ends)
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(V))):
             return PolishOutcome(False, z_start, lam_out, mu_full, steps, "non-finite KKT data", active)
         rmax = float(np.max(np.abs(r), initial=0.0))
@@ -323,15 +314,9 @@ def newton_kkt(
             r0 = rmax
         elif _stalled(steps, rmax, r0):
             return PolishOutcome(False, z, lam_out, mu_full, steps, "Newton stalled", active)
-        try:
-            d = kkt.solve(R, C, V, -r)
-            Kd = np.bincount(R, weights=V * d[C], minlength=kkt.size)
-            if np.max(np.abs(Kd + r)) > 1e-6 * (1 + np.max(np.abs(r))):
-                raise np.linalg.LinAlgError("singular KKT matrix")
-        except (RuntimeError, np.linalg.LinAlgError, ValueError):
-            if kkt.size > DENSE_LSTSQ_MAX:
-                return PolishOutcome(False, z_start, lam_out, mu_full, steps, "singular KKT matrix", active)
-            d = np.linalg.lstsq(kkt.dense(R, C, V), -r, rcond=None)[0]
+        d = _banded_step(kkt, R, C, V, r)
+        if d is None:
+            return PolishOutcome(False, z_start, lam_out, mu_full, steps, "singular KKT matrix", active)
         z[free] += d[kkt.zpos[free]]
         dm = d[kkt.mpos]
         mu_spd = mu_spd + dm[: kkt.spd.size]
@@ -346,7 +331,39 @@ def newton_kkt(
     return PolishOutcome(True, z, lam_out, mu_full, steps, "ok", active)
 
 
-def _newton_generic(
+def _banded_residual(nlp: NLP, kkt: BandedKKT, ev: NLP, z: np.ndarray, mu_spd: np.ndarray, mu_ko: np.ndarray,
+                     free: np.ndarray, ends: np.ndarray) -> tuple:
+    """``(R, C, V, r, lam)``: the KKT matrix's triplets and residual at ``z``, and the equality multipliers
+    read off the endpoint rows of the gradient."""
+    N, v = nlp.N, nlp.problem.v_max
+    R, C, V, Gz, Gv = kkt.assemble(nlp, z, mu_spd, mu_ko, ev)
+    mu_a = np.concatenate([mu_spd, mu_ko])
+    grad = nlp.gradient(z) + np.bincount(Gz.ravel(), weights=(Gv * mu_a[:, None]).ravel(), minlength=nlp.n)
+    t = kkt.spd
+    dx, dy = z[t + 1] - z[t], z[N + t + 1] - z[N + t]
+    g_spd = (dx * dx + dy * dy - v * v) / (2 * v)
+    g_ko = nlp.checks.R[kkt.ko] - ev.check_points(z)["dist"] if kkt.ko.size else np.zeros(0)
+    r = np.zeros(kkt.size)
+    r[kkt.zpos[free]] = grad[free]
+    r[kkt.mpos] = np.concatenate([g_spd, g_ko])
+    return R, C, V, r, -grad[ends]
+
+
+def _banded_step(kkt: BandedKKT, R: np.ndarray, C: np.ndarray, V: np.ndarray, r: np.ndarray) -> np.ndarray | None:
+    """The Newton step ``K d = -r`` (least squares when ``K`` is singular and small; None when large)."""
+    try:
+        d = kkt.solve(R, C, V, -r)
+        Kd = np.bincount(R, weights=V * d[C], minlength=kkt.size)
+        if np.max(np.abs(Kd + r)) > 1e-6 * (1 + np.max(np.abs(r))):
+            raise np.linalg.LinAlgError("singular KKT matrix")
+    except (RuntimeError, np.linalg.LinAlgError, ValueError):
+        if kkt.size > DENSE_LSTSQ_MAX:
+            return None
+        d = np.linalg.lstsq(kkt.dense(R, C, V), -r, rcond=None)[0]
+    return d
+
+
+def newton_generic(
     nlp: NLP,
     z: np.ndarray,
     active: np.ndarray,
@@ -365,28 +382,16 @@ def _newton_generic(
     active = np.asarray(active, dtype=int)
     mu_full[active] = np.maximum(mu[active], 0.0)
     A = nlp.eq_jac()
-    n, ne, na = nlp.n, A.shape[0], active.size
+    n, ne = nlp.n, A.shape[0]
     z_start = z.copy()
-    # evaluate only the active rows: a view with the active keep-out rows (all speed rows are cheap)
-    if nlp.robot_layout and active.size and np.all(np.diff(active) > 0):
-        T = nlp.T
-        ko = active[active >= T] - T
-        ev = nlp.restricted(ko)
-        vidx = np.concatenate([active[active < T], T + np.arange(ko.size)])
-    else:
-        ev, vidx = nlp, active
+    ev, vidx = _active_view(nlp, active)
     mu_ev = np.zeros(ev.m)
     steps = 0
     tol = max(tol, _roundoff_floor(nlp, z))
     r0 = np.inf  # the first step's KKT residual
     for steps in range(1, max_steps + 1):
         mu_ev[vidx] = mu_full[active]
-        G = ev.ineq_jac(z)[vidx] if na else sp.csr_matrix((0, n))
-        H = ev.lagrangian_hessian(z, mu_ev)
-        r1 = nlp.gradient(z) + A.T @ lam + (G.T @ mu_full[active] if na else 0.0)
-        r2 = nlp.eq(z)
-        r3 = ev.ineq(z)[vidx] if na else np.zeros(0)
-        r = np.concatenate([r1, r2, r3])
+        G, H, r = _generic_residual(nlp, ev, vidx, A, z, lam, mu_full[active], mu_ev)
         rmax = float(np.max(np.abs(r)))
         if rmax <= tol:
             steps -= 1
@@ -398,14 +403,9 @@ def _newton_generic(
         K = sp.bmat([[H, A.T, G.T], [A, None, None], [G, None, None]], format="csc")
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(K.data))):
             return PolishOutcome(False, z_start, lam, mu_full, steps, "non-finite KKT data", active)
-        try:
-            d = solve_kkt(K, -r)
-            if not np.all(np.isfinite(d)) or np.max(np.abs(K @ d + r)) > 1e-6 * (1 + np.max(np.abs(r))):
-                raise np.linalg.LinAlgError("singular KKT matrix")
-        except (RuntimeError, np.linalg.LinAlgError):
-            if K.shape[0] > DENSE_LSTSQ_MAX:
-                return PolishOutcome(False, z_start, lam, mu_full, steps, "singular KKT matrix", active)
-            d = np.linalg.lstsq(K.toarray(), -r, rcond=None)[0]
+        d = _generic_step(K, r)
+        if d is None:
+            return PolishOutcome(False, z_start, lam, mu_full, steps, "singular KKT matrix", active)
         z = z + d[:n]
         lam = lam + d[n : n + ne]
         mu_full[active] = mu_full[active] + d[n + ne :]
@@ -415,6 +415,41 @@ def _newton_generic(
     else:
         return PolishOutcome(False, z, lam, mu_full, steps, "Newton did not converge", active)
     return PolishOutcome(True, z, lam, mu_full, steps, "ok", active)
+
+
+def _active_view(nlp: Program, active: np.ndarray) -> tuple[Program, np.ndarray]:
+    """The program whose rows :func:`newton_generic` evaluates, and the active rows' indices in it: one
+    robot's NLP restricted to its active keep-out rows (all speed rows are cheap), else ``nlp`` itself."""
+    if nlp.robot_layout and active.size and np.all(np.diff(active) > 0):
+        T = nlp.T
+        ko = active[active >= T] - T
+        return nlp.restricted(ko), np.concatenate([active[active < T], T + np.arange(ko.size)])
+    return nlp, active
+
+
+def _generic_residual(nlp: Program, ev: Program, vidx: np.ndarray, A: sp.spmatrix, z: np.ndarray, lam: np.ndarray,
+                      mu_a: np.ndarray, mu_ev: np.ndarray) -> tuple:
+    """``(G, H, r)``: the active rows' Jacobian, the Lagrangian Hessian and the KKT residual at ``z``."""
+    n, na = nlp.n, vidx.size
+    G = ev.ineq_jac(z)[vidx] if na else sp.csr_matrix((0, n))
+    H = ev.lagrangian_hessian(z, mu_ev)
+    r1 = nlp.gradient(z) + A.T @ lam + (G.T @ mu_a if na else 0.0)
+    r2 = nlp.eq(z)
+    r3 = ev.ineq(z)[vidx] if na else np.zeros(0)
+    return G, H, np.concatenate([r1, r2, r3])
+
+
+def _generic_step(K: sp.spmatrix, r: np.ndarray) -> np.ndarray | None:
+    """The Newton step ``K d = -r`` (least squares when ``K`` is singular and small; None when large)."""
+    try:
+        d = solve_kkt(K, -r)
+        if not np.all(np.isfinite(d)) or np.max(np.abs(K @ d + r)) > 1e-6 * (1 + np.max(np.abs(r))):
+            raise np.linalg.LinAlgError("singular KKT matrix")
+    except (RuntimeError, np.linalg.LinAlgError):
+        if K.shape[0] > DENSE_LSTSQ_MAX:
+            return None
+        d = np.linalg.lstsq(K.toarray(), -r, rcond=None)[0]
+    return d
 
 
 def polish(
@@ -465,7 +500,7 @@ def polish(
     return out
 
 
-def _violated_to_add(nlp: NLP, g: np.ndarray, viol: np.ndarray, active: np.ndarray) -> np.ndarray:
+def violated_to_add(nlp: NLP, g: np.ndarray, viol: np.ndarray, active: np.ndarray) -> np.ndarray:
     """The violated rows a restart adds: every speed row, and of the keep-out rows at most the most
     violated one per (segment, obstacle) group, none to a group that already has
     :data:`GROUP_CAP` active rows (single-robot NLP; other NLPs: all of ``viol``).
@@ -523,7 +558,7 @@ def _polish(nlp: NLP, z: np.ndarray, lam: np.ndarray, mu: np.ndarray, *, active:
             drop = neg[out.mu[neg] <= DROP_FRACTION * float(np.min(out.mu[neg]))]
             active = np.setdiff1d(active, drop)
         if GROUPED_ADDS:
-            viol = _violated_to_add(nlp, g, viol, active)
+            viol = violated_to_add(nlp, g, viol, active)
         active = _dedupe(nlp, z, np.union1d(active, viol))
         if np.array_equal(active, before):  # every violated row sits in a full group: nothing left to try
             break

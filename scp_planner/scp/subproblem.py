@@ -15,14 +15,13 @@ QP), separable per coordinate, and it bounds the Euclidean motion of every
 checked point by ``sqrt(2) * Delta``, which the screening and the ratio test
 rely on.
 
-How the round data reach the solver (measured, see ``benchmarks/scaling.py``)
------------------------------------------------------------------------------
+How the round data reach the solver
+-----------------------------------
 The model is written once in CVXPY (:func:`pose`).  A DPP formulation with
 ``cp.Parameter`` vectors multiplying the variables compiles in time and memory
-*quadratic* in the number of keep-out rows (CVXPY 1.9 expands each vector
-parameter into one slice per entry: 2.3 GB and 3 s at T=100 with 10
-obstacles, killed at T=400), and ``problem.solve()`` then costs milliseconds
-of Python per round.  So instead:
+*quadratic* in the number of keep-out rows, and ``problem.solve()`` costs
+milliseconds of Python per round (numbers in ``docs/design_notes_scp.md``).
+So instead:
 
 1. the model is posed with *placeholder constants* -- distinct random values
    where the round-dependent numbers go (keep-out coefficients and right-hand
@@ -57,7 +56,7 @@ copy of ``b`` and ``A.data``.
 The model itself uses one stacked variable ``z = [x, y, s_speed, s_obs]`` and
 three constraint objects (endpoints, speed, and one stacked linear inequality
 for the trust box, slack bounds and keep-out rows), which keeps CVXPY's one-off
-canonicalization short (about 5 ms at T=6).
+canonicalization short.
 
 For any other solver (SCS, ECOS, ...) or if the layout check ever fails, the
 model is posed with the real numbers and solved with ``problem.solve()``.
@@ -92,10 +91,8 @@ DEFAULT_SOLVER_OPTIONS: dict[str, dict] = {
 }
 
 
-#: CVXPY's canonicalization backend for our compiles: the SciPy backend builds the same data (entry by
-#: entry identical on the benchmark's structures, CVXPY 1.9) in less time than the default C++ one -- layout
-#: build in a fresh process at T=6: 13 -> 11 ms, T=400 x 10 obstacles: 118 -> 70 ms, T=1000 x 50: 1.80 -> 1.17 s,
-#: the same peak memory.  None (CVXPY's default) where this CVXPY has no such backend.
+#: CVXPY's canonicalization backend for our compiles: the SciPy one builds the same data faster than the
+#: default C++ one.  None (CVXPY's default) where this CVXPY has no such backend.
 CANON_BACKEND: str | None = getattr(cp, "SCIPY_CANON_BACKEND", None)
 
 
@@ -105,7 +102,7 @@ def _canon_options() -> dict:
 
 @functools.lru_cache(maxsize=1)
 def _installed() -> tuple[str, ...]:
-    return tuple(cp.installed_solvers())  # ~4 ms per call in CVXPY: it probes every interface
+    return tuple(cp.installed_solvers())  # slow in CVXPY: it probes every interface
 
 
 def installed_solvers() -> list[str]:
@@ -156,8 +153,7 @@ class RoundData:
     """The numbers that change between rounds (what ``update`` computes).
 
     The keep-out rows' ``coef`` (m, 4: on x_i0, x_i1, y_i0, y_i1) and ``rhs`` (m,) are computed when first
-    asked for; :meth:`kept_rows` gives the kept rows' only (a screened round needs no more: at T=1000
-    with 50 obstacles the full arrays cost 7 ms a round for ~2% of the rows)."""
+    asked for; :meth:`kept_rows` gives the kept rows' only (all a screened round needs)."""
 
     geo: dict | None  # the keep-out geometry at the round's reference point (None without rows)
     R: np.ndarray  # (m,) keep-out radii (obstacle radius + margin)
@@ -250,9 +246,7 @@ def pose(nlp: NLP, qp_form: bool, sides: int, coef: np.ndarray, rhs: np.ndarray,
 
     One stacked variable and three constraint objects (endpoints, speed, and one
     stacked linear inequality for the trust box, the slack bounds and the keep-out
-    rows) keep the CVXPY compile short: CVXPY's cost is per constraint object, and
-    stacking the four inequality families into one cut it from 5.7 to 4.8 ms at T=6
-    and from 8.6 to 6.9 ms at T=100 (one obstacle).  ``ends`` are
+    rows) keep the CVXPY compile short: CVXPY's cost is per constraint object.  ``ends`` are
     ``(x_0, y_0, x_T, y_T)`` (default the problem's start and goal) and ``v_rhs`` the
     right-hand sides of the speed rows (default ``v_max``, SOC: one per step; QP:
     ``v_max cos(pi/sides)`` per polygon row ``j*T + t``); both are placeholders when
@@ -345,6 +339,33 @@ def _ragged_range(start: np.ndarray, count: np.ndarray) -> np.ndarray:
     return np.repeat(np.asarray(start, dtype=np.int64), count) + (np.arange(total) - first)
 
 
+def _drop_screened(L: _Layout, A_data: np.ndarray, P: sp.csc_matrix, b: np.ndarray, c: np.ndarray,
+                   kept: np.ndarray) -> tuple:
+    """The solver data without the screened rows (keep-out row + slack bound row) and their slack columns.
+
+    A slack column has entries only in its own two rows (and the cost none), so the kept matrix holds the fixed
+    entries and the kept rows' entries: their CSC positions, merged in order, give the kept matrix in CSC order
+    directly (the kept rows, columns and positions are sorted, so every index is a searchsorted); the work
+    scales with the fixed and kept entries, not with all keep-out rows."""
+    ko_sel = L.ko_csc[_ragged_range(L.ko_ptr[kept], np.diff(L.ko_ptr)[kept])]
+    ko_sel.sort()
+    sel = np.concatenate([L.fixed_csc, ko_sel])
+    sel.sort(kind="stable")  # two sorted runs: a linear merge
+    rows = np.concatenate([L.fixed_rows, L.obs_row[kept], L.lobs_row[kept]])
+    rows.sort()
+    cols = np.concatenate([L.fixed_cols, L.obs_col[kept]])
+    cols.sort()
+    it = L.fixed_rows.dtype  # int32 where the sizes allow (scipy checks int64 indices more slowly)
+    ent_col = L.csc_col[sel]
+    indptr = np.concatenate([np.searchsorted(ent_col, cols), [sel.size]]).astype(it)
+    As = sp.csc_matrix((A_data[L.csc_perm[sel]], np.searchsorted(rows, L.csc_indices[sel]).astype(it), indptr),
+                       shape=(rows.size, cols.size), copy=False)
+    Ps = sp.csc_matrix((P.data, np.searchsorted(cols, P.indices).astype(it),
+                        np.concatenate([P.indptr[cols], [P.nnz]]).astype(it)), shape=(cols.size, cols.size), copy=False)
+    n_nonneg = L.n_nonneg - 2 * (L.m - kept.size)
+    return Ps, c[cols], As, b[rows], n_nonneg, rows, cols
+
+
 class _Layout:
     """Where CVXPY's canonicalization put every round-dependent number."""
 
@@ -362,6 +383,38 @@ class _Layout:
         # lb must stay below ub only for the model's meaning, not for compiling
         model = pose(nlp, qp_form, sides, coef.reshape(4, m).T, rhs, lb, ub, w_spd, w_obs, l_spd, l_obs,
                      ends=ends, v_rhs=v_rhs)
+        A, b, c, P, z0 = self._compile(model)
+        nrow, ncol = A.shape
+        self.xcol = z0 + np.arange(N)
+        self.ycol = z0 + N + np.arange(N)
+        self.spd_col = z0 + 2 * N + np.arange(T)
+        # problem constants that enter only b: endpoints and speed limit (filled per problem by bind())
+        self.b_ends_pos, self.b_ends_sign = _locate(b, ends, step, "endpoint constraints")
+        self.b_v_pos, self.b_v_sign = _locate(b, v_rhs, step, "speed limit right-hand sides")
+        self.qp_form, self.sides = qp_form, sides
+        # locate placeholders
+        self.c_spd_pos, _ = _locate(c, w_spd, step, "objective weights (speed slack)")
+        self.b_ub_pos, self.b_ub_sign = _locate(b, ub, step, "trust box upper bounds")
+        self.b_lb_pos, self.b_lb_sign = _locate(b, lb, step, "trust box lower bounds")
+        self.b_lspd_pos, self.b_lspd_sign = _locate(b, l_spd, step, "speed slack bounds")
+        self.m = m
+        Acsc = A.tocsc()
+        if m:
+            self.obs_col = z0 + 2 * N + T + np.arange(m)
+            self._locate_keepouts(A, Acsc, b, c, (coef, rhs, w_obs, l_obs), step)
+        else:
+            self.obs_col = np.zeros(0, dtype=int)
+        self._speed_multiplier_rows(Acsc, T)
+        self.A, self.b, self.c, self.P = A, b, c, P
+        self.nrow, self.ncol = nrow, ncol
+        self._csc_view(A, P)
+        self._screening_index(A)
+        if m and np.any(np.diff(P.indptr)[self.obs_col]):
+            raise _LayoutError("the cost touches keep-out slack columns")
+
+    def _compile(self, model: PosedModel) -> tuple:
+        """``(A, b, c, P, z0)`` of the canonicalized model (A in sorted CSR, P its upper triangle in CSC, z0 the
+        first column of ``z``); sets the cone sizes and ``compile_time``."""
         t0 = time.perf_counter()
         data, _chain, _inv = model.prob.get_problem_data(cp.CLARABEL, **_canon_options())
         self.compile_time = time.perf_counter() - t0
@@ -380,92 +433,84 @@ class _Layout:
         self.soc = [int(q) for q in dims.soc]
         if dims.exp or dims.psd or dims.p3d:
             raise _LayoutError("unexpected cone types")
-        nrow, ncol = A.shape
-        z0 = cols[model.z.id]
-        self.xcol = z0 + np.arange(N)
-        self.ycol = z0 + N + np.arange(N)
-        self.spd_col = z0 + 2 * N + np.arange(T)
-        # problem constants that enter only b: endpoints and speed limit (filled per problem by bind())
-        self.b_ends_pos, self.b_ends_sign = _locate(b, ends, step, "endpoint constraints")
-        self.b_v_pos, self.b_v_sign = _locate(b, v_rhs, step, "speed limit right-hand sides")
-        self.qp_form, self.sides = qp_form, sides
-        # locate placeholders
-        self.c_spd_pos, _ = _locate(c, w_spd, step, "objective weights (speed slack)")
-        self.b_ub_pos, self.b_ub_sign = _locate(b, ub, step, "trust box upper bounds")
-        self.b_lb_pos, self.b_lb_sign = _locate(b, lb, step, "trust box lower bounds")
-        self.b_lspd_pos, self.b_lspd_sign = _locate(b, l_spd, step, "speed slack bounds")
-        self.m = m
-        Acsc = A.tocsc()
-        if m:
-            self.obs_col = z0 + 2 * N + T + np.arange(m)
-            self.c_obs_pos, _ = _locate(c, w_obs, step, "objective weights (keep-out slack)")
-            self.a_pos, self.a_sign = _locate(A.data, coef, step, "keep-out coefficients")
-            self.b_rhs_pos, self.b_rhs_sign = _locate(b, rhs, step, "keep-out right-hand sides")
-            self.b_lobs_pos, self.b_lobs_sign = _locate(b, l_obs, step, "keep-out slack bounds")
-            row_of_entry = np.repeat(np.arange(nrow), np.diff(A.indptr))
-            rows = row_of_entry[self.a_pos].reshape(4, m)
-            if not np.all(rows == rows[0]) or not np.array_equal(rows[0], self.b_rhs_pos):
-                raise _LayoutError("keep-out rows are not where expected")
-            self.obs_row = self.b_rhs_pos
-            self.lobs_row = self.b_lobs_pos
-            nonneg = slice(self.n_zero, self.n_zero + self.n_nonneg)
-            rr = np.concatenate([self.obs_row, self.lobs_row])
-            if rr.min() < nonneg.start or rr.max() >= nonneg.stop:
-                raise _LayoutError("keep-out rows outside the nonnegative cone block")
-            # the keep-out slack columns must appear only in their two rows
-            cnt = np.diff(Acsc.indptr)[self.obs_col]
-            if not np.all(cnt == 2):
-                raise _LayoutError("keep-out slack columns touch other rows")
-        else:
-            self.obs_col = np.zeros(0, dtype=int)
-        # speed multiplier rows: rows (other than its bound) touching each speed slack column
+        return A, b, c, P, cols[model.z.id]
+
+    def _locate_keepouts(self, A: sp.csr_matrix, Acsc: sp.csc_matrix, b: np.ndarray, c: np.ndarray,
+                         magic: tuple, step: float) -> None:
+        """Positions of the keep-out rows' placeholders ``magic = (coef, rhs, w_obs, l_obs)``, and checks that
+        each row and its slack sit where screening expects them."""
+        coef, rhs, w_obs, l_obs = magic
+        m = self.m
+        self.c_obs_pos, _ = _locate(c, w_obs, step, "objective weights (keep-out slack)")
+        self.a_pos, self.a_sign = _locate(A.data, coef, step, "keep-out coefficients")
+        self.b_rhs_pos, self.b_rhs_sign = _locate(b, rhs, step, "keep-out right-hand sides")
+        self.b_lobs_pos, self.b_lobs_sign = _locate(b, l_obs, step, "keep-out slack bounds")
+        row_of_entry = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
+        rows = row_of_entry[self.a_pos].reshape(4, m)
+        if not np.all(rows == rows[0]) or not np.array_equal(rows[0], self.b_rhs_pos):
+            raise _LayoutError("keep-out rows are not where expected")
+        self.obs_row = self.b_rhs_pos
+        self.lobs_row = self.b_lobs_pos
+        nonneg = slice(self.n_zero, self.n_zero + self.n_nonneg)
+        rr = np.concatenate([self.obs_row, self.lobs_row])
+        if rr.min() < nonneg.start or rr.max() >= nonneg.stop:
+            raise _LayoutError("keep-out rows outside the nonnegative cone block")
+        # the keep-out slack columns must appear only in their two rows
+        cnt = np.diff(Acsc.indptr)[self.obs_col]
+        if not np.all(cnt == 2):
+            raise _LayoutError("keep-out slack columns touch other rows")
+
+    def _speed_multiplier_rows(self, Acsc: sp.csc_matrix, T: int) -> None:
+        """The rows (other than its bound) touching each speed slack column: where the speed multipliers are."""
         lo, hi = Acsc.indptr[self.spd_col], Acsc.indptr[self.spd_col + 1]
         which = np.repeat(np.arange(T), hi - lo)
         rws = Acsc.indices[lo[0] : hi[-1]]  # the speed slack columns are contiguous
         keep = rws != self.b_lspd_pos[which]
         self.spd_rows = rws[keep]
         self.spd_which = which[keep]
-        self.A, self.b, self.c, self.P = A, b, c, P
-        self.nrow, self.ncol = nrow, ncol
-        # CSC view of A's pattern for the solver: csc data = csr data[csc_perm] (Clarabel and OSQP take CSC)
+
+    def _csc_view(self, A: sp.csr_matrix, P: sp.csc_matrix) -> None:
+        """CSC view of A's pattern for the solver: csc data = csr data[csc_perm] (Clarabel and OSQP take CSC)."""
         Pc = P.tocoo()
         self.P_triplets = (Pc.row.astype(np.int64), Pc.col.astype(np.int64), Pc.data.copy())
         probe = sp.csr_matrix((np.arange(A.nnz, dtype=float), A.indices, A.indptr), shape=A.shape).tocsc()
         probe.sort_indices()
         self.csc_perm = probe.data.astype(np.int64)
         self.csc_indices, self.csc_indptr = probe.indices.astype(np.int64), probe.indptr.astype(np.int64)
-        # for rounds that screen rows out: A's entries outside the keep-out rows (fixed), and per keep-out
-        # row k the CSR positions of its row's and its slack-bound row's entries (a ragged list), so that a
-        # round's matrix is gathered from the fixed entries and the kept rows' only -- its cost scales with
-        # the kept rows, not with all T x obstacles x samples rows
-        # (int32 where the sizes allow: these are per-entry arrays, ~1.6 M entries at T=1000 x 50 obstacles)
+
+    def _screening_index(self, A: sp.csr_matrix) -> None:
+        """Index arrays for rounds that screen rows out, so that a round's matrix is gathered from the fixed
+        entries and the kept rows' only: its cost scales with the kept rows, not with all keep-out rows."""
+        nrow, ncol, m = self.nrow, self.ncol, self.m
+        # int32 where the sizes allow: these are per-entry arrays, large on big scenes
         itype = np.int32 if max(A.nnz, nrow, ncol) < 2**31 - 1 else np.int64
         self.entry_row = np.repeat(np.arange(nrow, dtype=itype), np.diff(A.indptr))
-        if m:
-            is_ko = np.zeros(nrow, dtype=bool)
-            is_ko[self.obs_row] = True
-            is_ko[self.lobs_row] = True
-            self.fixed_pos = np.flatnonzero(~is_ko[self.entry_row]).astype(itype)
-            lo = np.stack([A.indptr[self.obs_row], A.indptr[self.lobs_row]], axis=1).ravel()
-            hi = np.stack([A.indptr[self.obs_row + 1], A.indptr[self.lobs_row + 1]], axis=1).ravel()
-            cnt = (hi - lo).reshape(m, 2).sum(axis=1)
-            self.ko_ptr = np.concatenate([[0], np.cumsum(cnt)])
-            self.ko_pos = _ragged_range(lo, hi - lo).astype(itype)
-            # the same in CSC numbering, so that a screened round's matrix comes out in CSC order from a merge of
-            # two sorted position lists (no COO -> CSC conversion, no sort of the kept matrix): the fixed entries'
-            # CSC positions (sorted), each keep-out row's (ragged, like ko_pos), the column of every CSC entry,
-            # and the rows and columns that are never dropped
-            csr_to_csc = np.empty(A.nnz, dtype=itype)
-            csr_to_csc[self.csc_perm] = np.arange(A.nnz, dtype=itype)
-            self.fixed_csc = np.sort(csr_to_csc[self.fixed_pos])
-            self.ko_csc = csr_to_csc[self.ko_pos]
-            self.csc_col = np.repeat(np.arange(ncol, dtype=itype), np.diff(self.csc_indptr))
-            self.fixed_rows = np.flatnonzero(~is_ko).astype(itype)
-            is_slack = np.zeros(ncol, dtype=bool)
-            is_slack[self.obs_col] = True
-            self.fixed_cols = np.flatnonzero(~is_slack).astype(itype)
-        if m and np.any(np.diff(P.indptr)[self.obs_col]):
-            raise _LayoutError("the cost touches keep-out slack columns")
+        if not m:
+            return
+        # A's entries outside the keep-out rows (fixed), and per keep-out row k the CSR positions of its row's
+        # and its slack-bound row's entries (a ragged list)
+        is_ko = np.zeros(nrow, dtype=bool)
+        is_ko[self.obs_row] = True
+        is_ko[self.lobs_row] = True
+        self.fixed_pos = np.flatnonzero(~is_ko[self.entry_row]).astype(itype)
+        lo = np.stack([A.indptr[self.obs_row], A.indptr[self.lobs_row]], axis=1).ravel()
+        hi = np.stack([A.indptr[self.obs_row + 1], A.indptr[self.lobs_row + 1]], axis=1).ravel()
+        cnt = (hi - lo).reshape(m, 2).sum(axis=1)
+        self.ko_ptr = np.concatenate([[0], np.cumsum(cnt)])
+        self.ko_pos = _ragged_range(lo, hi - lo).astype(itype)
+        # the same in CSC numbering, so that a screened round's matrix comes out in CSC order from a merge of
+        # two sorted position lists (no COO -> CSC conversion, no sort of the kept matrix): the fixed entries'
+        # CSC positions (sorted), each keep-out row's (ragged, like ko_pos), the column of every CSC entry,
+        # and the rows and columns that are never dropped
+        csr_to_csc = np.empty(A.nnz, dtype=itype)
+        csr_to_csc[self.csc_perm] = np.arange(A.nnz, dtype=itype)
+        self.fixed_csc = np.sort(csr_to_csc[self.fixed_pos])
+        self.ko_csc = csr_to_csc[self.ko_pos]
+        self.csc_col = np.repeat(np.arange(ncol, dtype=itype), np.diff(self.csc_indptr))
+        self.fixed_rows = np.flatnonzero(~is_ko).astype(itype)
+        is_slack = np.zeros(ncol, dtype=bool)
+        is_slack[self.obs_col] = True
+        self.fixed_cols = np.flatnonzero(~is_slack).astype(itype)
 
     def bind(self, nlp: NLP) -> _Layout:
         """A per-problem copy: start, goal and ``v_max`` written into its own ``b``,
@@ -484,7 +529,8 @@ class _Layout:
 # ---------------------------------------------------------------------- the layout cache
 #: compiled layouts kept per process (least recently used dropped first)
 LAYOUT_CACHE_SIZE = 16
-_LAYOUT_CACHE: OrderedDict[tuple, _Layout] = OrderedDict()
+#: the cached (frozen) layouts by :func:`layout_key`, least recently used first; changed only under the lock
+LAYOUT_CACHE: OrderedDict[tuple, _Layout] = OrderedDict()
 _LAYOUT_LOCK = threading.Lock()
 
 
@@ -513,29 +559,29 @@ def cached_layout(nlp: NLP, qp_form: bool, sides: int) -> tuple[_Layout, bool]:
     """The compiled layout for ``nlp``'s structure and whether it came from the cache."""
     key = layout_key(nlp, qp_form, sides)
     with _LAYOUT_LOCK:
-        L = _LAYOUT_CACHE.get(key)
+        L = LAYOUT_CACHE.get(key)
         if L is not None:
-            _LAYOUT_CACHE.move_to_end(key)
+            LAYOUT_CACHE.move_to_end(key)
             return L, True
     L = _freeze(_Layout(nlp, qp_form, sides))  # compile outside the lock
     with _LAYOUT_LOCK:
-        _LAYOUT_CACHE[key] = L
-        _LAYOUT_CACHE.move_to_end(key)
-        while len(_LAYOUT_CACHE) > LAYOUT_CACHE_SIZE:
-            _LAYOUT_CACHE.popitem(last=False)
+        LAYOUT_CACHE[key] = L
+        LAYOUT_CACHE.move_to_end(key)
+        while len(LAYOUT_CACHE) > LAYOUT_CACHE_SIZE:
+            LAYOUT_CACHE.popitem(last=False)
     return L, False
 
 
 def clear_layout_cache() -> None:
     """Forget every compiled layout (the next solve of each structure compiles again)."""
     with _LAYOUT_LOCK:
-        _LAYOUT_CACHE.clear()
+        LAYOUT_CACHE.clear()
 
 
 def layout_cache_size() -> int:
     """Number of compiled layouts currently cached."""
     with _LAYOUT_LOCK:
-        return len(_LAYOUT_CACHE)
+        return len(LAYOUT_CACHE)
 
 
 class ConvexSubproblem:
@@ -590,14 +636,14 @@ class ConvexSubproblem:
         self.last_overhead = 0.0
         self._soc_cones: list | None = None  # Clarabel's speed cone objects (the same every round)
         self._settings: dict[str, object] = {}
-        self._osqp_warm: tuple | None = None  # OSQP's last solution (x, y in the full layout), rho, penalty
+        self.osqp_warm: tuple | None = None  # OSQP's last solution (x, y in the full layout), rho, penalty
 
     # ------------------------------------------------------------------ update
     @property
     def supports_curvature(self) -> bool:
         """Whether :meth:`update` accepts a curvature term: the direct Clarabel path (an
         interior-point solve of the modified P is as accurate as of the plain one; OSQP's
-        first-order iterations on it stalled with spurious slack in our tests)."""
+        first-order iterations on it stall with spurious slack)."""
         return self.layout is not None and self.solver == "CLARABEL"
 
     def update(self, z_ref: np.ndarray, delta: float, weight: float, curvature=None) -> None:
@@ -652,7 +698,7 @@ class ConvexSubproblem:
             # OSQP warm-starts only the first attempt of a round: a retry (relaxed options) starts cold, so that
             # it is a different attempt, not the same iterations again
             return self._solve_direct(name, opts, objective_scale=float(objective_scale), warm=not options)
-        return self._solve_cvxpy(name, opts)
+        return self.solve_cvxpy(name, opts)
 
     def uses_direct_path(self, solver: str | None = None) -> bool:
         """Whether ``solve(solver)`` calls the solver on the compiled data (not ``problem.solve``).
@@ -662,7 +708,9 @@ class ConvexSubproblem:
         name = solver or self.solver
         return self.layout is not None and name in DIRECT_SOLVERS and (name not in QP_ONLY_SOLVERS or self.qp_form)
 
-    def _assemble(self) -> tuple:
+    def assemble(self) -> tuple:
+        """This round's solver data ``(P, q, A, b, n_nonneg, rows, cols)``; ``rows``/``cols`` index the kept
+        rows and columns of the full layout (None when no row is screened out)."""
         L, d = self.layout, self.data
         A_data = L.A_data
         b = L.b.copy()
@@ -676,101 +724,43 @@ class ConvexSubproblem:
             c[d.extra["q_add"]] += d.extra["q_val"]
         dropping = bool(L.m) and not np.all(d.keep)
         if L.m:
-            if dropping:  # only the kept rows' numbers are read below (the others' rows are dropped)
-                kept, coef, rhs = d.kept_rows()
-                a_pos = L.a_pos.reshape(4, L.m)[:, kept].ravel()
-                A_data[a_pos] = L.a_sign.reshape(4, L.m)[:, kept].ravel() * coef.T.ravel()
-                b[L.b_rhs_pos[kept]] = L.b_rhs_sign[kept] * rhs
-            else:
-                A_data[L.a_pos] = L.a_sign * d.coef.T.ravel()
-                b[L.b_rhs_pos] = L.b_rhs_sign * d.rhs
-            b[L.b_lobs_pos] = 0.0
-            c[L.c_obs_pos] = d.weight
+            kept = self._write_keepouts(A_data, b, c, dropping)
         if dropping:
-            # drop the screened rows (keep-out row + slack bound row) and their slack columns.  A slack column
-            # has entries only in its own two rows (and the cost none), so the kept matrix holds the fixed
-            # entries and the kept rows' entries: their CSC positions, merged in order, give the kept matrix in
-            # CSC order directly (the kept rows, columns and positions are sorted, so every index is a
-            # searchsorted); the work scales with the fixed and kept entries, not with all keep-out rows
-            ko_sel = L.ko_csc[_ragged_range(L.ko_ptr[kept], np.diff(L.ko_ptr)[kept])]
-            ko_sel.sort()
-            sel = np.concatenate([L.fixed_csc, ko_sel])
-            sel.sort(kind="stable")  # two sorted runs: a linear merge
-            rows = np.concatenate([L.fixed_rows, L.obs_row[kept], L.lobs_row[kept]])
-            rows.sort()
-            cols = np.concatenate([L.fixed_cols, L.obs_col[kept]])
-            cols.sort()
-            it = L.fixed_rows.dtype  # int32 where the sizes allow (scipy's checks of int64 indices cost ~2x)
-            ent_col = L.csc_col[sel]
-            indptr = np.concatenate([np.searchsorted(ent_col, cols), [sel.size]]).astype(it)
-            As = sp.csc_matrix((A_data[L.csc_perm[sel]], np.searchsorted(rows, L.csc_indices[sel]).astype(it), indptr),
-                               shape=(rows.size, cols.size), copy=False)
-            Ps = sp.csc_matrix((P.data, np.searchsorted(cols, P.indices).astype(it),
-                                np.concatenate([P.indptr[cols], [P.nnz]]).astype(it)), shape=(cols.size, cols.size), copy=False)
-            n_nonneg = L.n_nonneg - 2 * (L.m - kept.size)
-            return Ps, c[cols], As, b[rows], n_nonneg, rows, cols
+            return _drop_screened(L, A_data, P, b, c, kept)
         Af = sp.csc_matrix((A_data[L.csc_perm], L.csc_indices, L.csc_indptr), shape=L.A.shape)
         return P, c, Af, b, L.n_nonneg, None, None
 
+    def _write_keepouts(self, A_data: np.ndarray, b: np.ndarray, c: np.ndarray, dropping: bool) -> np.ndarray | None:
+        """Write the keep-out rows' coefficients, right-hand sides, slack bounds and weights; returns the kept
+        rows when ``dropping`` (then only theirs are written: the others are dropped)."""
+        L, d = self.layout, self.data
+        kept = None
+        if dropping:
+            kept, coef, rhs = d.kept_rows()
+            a_pos = L.a_pos.reshape(4, L.m)[:, kept].ravel()
+            A_data[a_pos] = L.a_sign.reshape(4, L.m)[:, kept].ravel() * coef.T.ravel()
+            b[L.b_rhs_pos[kept]] = L.b_rhs_sign[kept] * rhs
+        else:
+            A_data[L.a_pos] = L.a_sign * d.coef.T.ravel()
+            b[L.b_rhs_pos] = L.b_rhs_sign * d.rhs
+        b[L.b_lobs_pos] = 0.0
+        c[L.c_obs_pos] = d.weight
+        return kept
+
     def _solve_direct(self, name: str, opts: dict, objective_scale: float = 1.0, warm: bool = True) -> SubproblemSolution:
+        """Assemble this round's data, call Clarabel or OSQP on them, and map the solution back."""
         L, d = self.layout, self.data
         t0 = time.perf_counter()
-        P, q, A, b, n_nonneg, rows, cols = self._assemble()
+        P, q, A, b, n_nonneg, rows, cols = self.assemble()
         if objective_scale != 1.0:
             P, q = P / objective_scale, q / objective_scale
         solve_time = 0.0
         try:
             if name == "CLARABEL":
-                import clarabel
-
-                cones = []
-                if L.n_zero:
-                    cones.append(clarabel.ZeroConeT(L.n_zero))
-                if n_nonneg:
-                    cones.append(clarabel.NonnegativeConeT(n_nonneg))
-                if self._soc_cones is None:
-                    self._soc_cones = [clarabel.SecondOrderConeT(k) for k in L.soc]
-                cones += self._soc_cones
-                st = self._settings.get(name_opts := repr(sorted(opts.items())))
-                if st is None:  # one settings object per option set (the solver only reads it)
-                    st = clarabel.DefaultSettings()
-                    st.verbose = False
-                    for k, v in opts.items():
-                        if k != "verbose":
-                            setattr(st, k, v)
-                    self._settings[name_opts] = st
-                ts = time.perf_counter()
-                res = clarabel.DefaultSolver(P, q, A, b, cones, st).solve()
-                # the solver library's own time: setup (copy, equilibration, symbolic factorization) + solve
-                solve_time = time.perf_counter() - ts
-                raw = str(res.status)
-                status = {"Solved": cp.OPTIMAL, "AlmostSolved": cp.OPTIMAL_INACCURATE}.get(raw, raw)
-                xs, zs = np.asarray(res.x), np.asarray(res.z)
-            else:  # OSQP on the same (zero + nonneg cone) data: A x <= b, equalities on the zero rows
-                import osqp
-
-                lo = np.full(b.size, -np.inf)
-                lo[: L.n_zero] = b[: L.n_zero]
-                solver = osqp.OSQP()
-                o = {k: v for k, v in opts.items()}
-                o.setdefault("verbose", False)
-                warm = self._osqp_warm if warm and objective_scale == 1.0 else None
-                if warm is not None and warm[2] is not None and warm[3] == self.data.weight:
-                    o.setdefault("rho", warm[2])  # the last round's step size (OSQP adapts rho), same penalty only
-                ts = time.perf_counter()
-                solver.setup(P, q, A, lo, b, **o)
-                if warm is not None:
-                    # start from the last round's primal and dual solution, mapped to this round's kept rows and
-                    # columns (a row screened out last round starts at 0).  Same rounds, objectives and statuses
-                    # on the benchmark's OSQP cases; 20-60% fewer OSQP iterations (T=400 x 1: 159800 -> 97750,
-                    # T=100 x 50: 322250 -> 243625)
-                    solver.warm_start(x=warm[0] if cols is None else warm[0][cols],
-                                      y=warm[1] if rows is None else warm[1][rows])
-                res = solver.solve(raise_error=False)
-                solve_time = time.perf_counter() - ts  # setup + solve + polish, as for Clarabel
-                raw = str(res.info.status)
-                status = {"solved": cp.OPTIMAL, "solved inaccurate": cp.OPTIMAL_INACCURATE}.get(raw, raw)
-                xs, zs = np.asarray(res.x), np.asarray(res.y)
+                status, xs, zs, solve_time, res = self._call_clarabel(P, q, A, b, n_nonneg, opts)
+            else:
+                start = self.osqp_warm if warm and objective_scale == 1.0 else None
+                status, xs, zs, solve_time, res = self._call_osqp(P, q, A, b, opts, start, rows, cols)
         except Exception as exc:  # any solver fault (native crash, bad status, bad data) is a failed round, never a crash
             wall = time.perf_counter() - t0
             return SubproblemSolution(False, f"error: {type(exc).__name__}: {exc}", None, None, None, np.nan, None,
@@ -793,7 +783,69 @@ class ConvexSubproblem:
         if name == "OSQP" and objective_scale == 1.0:
             rho = getattr(res.info, "rho_estimate", None)
             rho = float(rho) if isinstance(rho, (int, float)) and np.isfinite(rho) and rho > 0 else None
-            self._osqp_warm = (xf, zf, rho, self.data.weight)  # fresh arrays: nothing else writes them
+            self.osqp_warm = (xf, zf, rho, self.data.weight)  # fresh arrays: nothing else writes them
+        return self._unpack(xf, zf, status, solve_time, t0, name, kept)
+
+    def _call_clarabel(self, P, q, A, b, n_nonneg: int, opts: dict) -> tuple:
+        """``(status, x, z, solve_time, result)`` of Clarabel on the assembled data."""
+        import clarabel
+
+        L = self.layout
+        cones = []
+        if L.n_zero:
+            cones.append(clarabel.ZeroConeT(L.n_zero))
+        if n_nonneg:
+            cones.append(clarabel.NonnegativeConeT(n_nonneg))
+        if self._soc_cones is None:
+            self._soc_cones = [clarabel.SecondOrderConeT(k) for k in L.soc]
+        cones += self._soc_cones
+        st = self._settings.get(name_opts := repr(sorted(opts.items())))
+        if st is None:  # one settings object per option set (the solver only reads it)
+            st = clarabel.DefaultSettings()
+            st.verbose = False
+            for k, v in opts.items():
+                if k != "verbose":
+                    setattr(st, k, v)
+            self._settings[name_opts] = st
+        ts = time.perf_counter()
+        res = clarabel.DefaultSolver(P, q, A, b, cones, st).solve()
+        # the solver library's own time: setup (copy, equilibration, symbolic factorization) + solve
+        solve_time = time.perf_counter() - ts
+        raw = str(res.status)
+        status = {"Solved": cp.OPTIMAL, "AlmostSolved": cp.OPTIMAL_INACCURATE}.get(raw, raw)
+        return status, np.asarray(res.x), np.asarray(res.z), solve_time, res
+
+    def _call_osqp(self, P, q, A, b, opts: dict, warm: tuple | None, rows, cols) -> tuple:
+        """``(status, x, y, solve_time, result)`` of OSQP on the same (zero + nonneg cone) data: ``A x <= b``,
+        equalities on the zero rows; ``warm`` is :attr:`osqp_warm` to start from, or None."""
+        import osqp
+
+        L = self.layout
+        lo = np.full(b.size, -np.inf)
+        lo[: L.n_zero] = b[: L.n_zero]
+        solver = osqp.OSQP()
+        o = {k: v for k, v in opts.items()}
+        o.setdefault("verbose", False)
+        if warm is not None and warm[2] is not None and warm[3] == self.data.weight:
+            o.setdefault("rho", warm[2])  # the last round's step size (OSQP adapts rho), same penalty only
+        ts = time.perf_counter()
+        solver.setup(P, q, A, lo, b, **o)
+        if warm is not None:
+            # start from the last round's primal and dual solution, mapped to this round's kept rows and
+            # columns (a row screened out last round starts at 0): fewer OSQP iterations, the same solutions
+            solver.warm_start(x=warm[0] if cols is None else warm[0][cols],
+                              y=warm[1] if rows is None else warm[1][rows])
+        res = solver.solve(raise_error=False)
+        solve_time = time.perf_counter() - ts  # setup + solve + polish, as for Clarabel
+        raw = str(res.info.status)
+        status = {"solved": cp.OPTIMAL, "solved inaccurate": cp.OPTIMAL_INACCURATE}.get(raw, raw)
+        return status, np.asarray(res.x), np.asarray(res.y), solve_time, res
+
+    def _unpack(self, xf: np.ndarray, zf: np.ndarray, status: str, solve_time: float, t0: float, name: str,
+                kept: int) -> SubproblemSolution:
+        """The solution in the model's terms (waypoints, slacks, multipliers, model value) from the solver's
+        primal ``xf`` and dual ``zf`` in the full layout."""
+        L, d = self.layout, self.data
         z = np.concatenate([xf[L.xcol], xf[L.ycol]])
         s_spd = np.maximum(xf[L.spd_col], 0.0)
         s_obs = np.maximum(xf[L.obs_col], 0.0) if L.m else np.zeros(0)
@@ -810,7 +862,7 @@ class ConvexSubproblem:
         return SubproblemSolution(True, str(status), z, s_obs, s_spd, model, d_obs, d_spd, solve_time, wall, name,
                                   rows_kept=kept if L.m else 0, path="direct")
 
-    def _solve_cvxpy(self, name: str, opts: dict) -> SubproblemSolution:
+    def solve_cvxpy(self, name: str, opts: dict) -> SubproblemSolution:
         """Pose the model with the round's numbers and call ``problem.solve`` (any CVXPY solver)."""
         d = self.data
         nlp = self.nlp
@@ -857,8 +909,7 @@ def solve_with_retries(sub, relaxed: dict, fallbacks, *, objective_scale: float 
     In order, until one succeeds: ``sub.solve()``; the same with the ``relaxed`` options; with
     ``objective_scale`` (direct path only, when given); each solver in ``fallbacks``.  Returns the last
     solution and the events (one line per retry).  The solution's ``solve_time`` and ``wall_time`` are
-    the sums over *every* attempt (measured: a T=400 OSQP round whose first try hit its iteration limit
-    after 5.4 s used to report only the retry's time, a third of OSQP's time missing from the benchmark).
+    the sums over *every* attempt, so that a failed first try's time is not lost.
     """
     events: list[str] = []
     spent = [0.0, 0.0]
