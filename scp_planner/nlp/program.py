@@ -466,7 +466,7 @@ class NLP(QuadraticCostWithEnds):
         mk = mu[T:]
         if self.checks.size and np.any(mk != 0):
             nz = np.flatnonzero(mk != 0)  # only rows with a multiplier contribute
-            loc_idx, Hloc = self._keepout_local_hessians(z, nz)
+            loc_idx, Hloc = self.keepout_local_hessians(z, nz)
             for a in range(4):
                 for b in range(4):
                     rows.append(loc_idx[:, a])
@@ -477,7 +477,7 @@ class NLP(QuadraticCostWithEnds):
         )
         return (self.H_f + Hc).tocsr()
 
-    def _keepout_local_hessians(self, z: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def keepout_local_hessians(self, z: np.ndarray, rows: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Per keep-out row (all, or the given ``rows``): its 4 variable indices
         (x_i0, x_i1, y_i0, y_i1) and 4x4 Hessian."""
         N = self.N

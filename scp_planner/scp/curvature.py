@@ -132,7 +132,7 @@ def _row_triplets(nlp: NLP, z: np.ndarray, k: np.ndarray, mk: np.ndarray) -> tup
     """Triplets ``(rr, cc, mv, gv)`` (4x4 per row ``k``) of ``M = sum mu_k Hess g_k`` and of ``G^T diag(w) G``;
     None when every curvature entry is zero."""
     sub = nlp.restricted(k)  # only the rows that contribute
-    idx, Hloc = sub._keepout_local_hessians(z, np.arange(k.size))
+    idx, Hloc = sub.keepout_local_hessians(z, np.arange(k.size))
     geo = sub.check_points(z)
     a, nrm, dist = geo["alpha"], geo["n"], geo["dist"]
     g = np.stack([-(1 - a) * nrm[:, 0], -a * nrm[:, 0], -(1 - a) * nrm[:, 1], -a * nrm[:, 1]], axis=1)

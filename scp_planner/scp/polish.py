@@ -173,7 +173,7 @@ class BandedKKT:
             i0, i1 = geo["i0"], geo["i1"]
             ko_z = np.stack([i0, i1, N + i0, N + i1], axis=1)
             g_ko = np.stack([-(1 - a) * n[:, 0], -a * n[:, 0], -(1 - a) * n[:, 1], -a * n[:, 1]], axis=1)
-            idx_h, Hloc = ev._keepout_local_hessians(z, np.arange(self.ko.size))
+            idx_h, Hloc = ev.keepout_local_hessians(z, np.arange(self.ko.size))
         else:
             ko_z = np.zeros((0, 4), dtype=int)
             g_ko = np.zeros((0, 4))
