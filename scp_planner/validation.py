@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from scp_planner.geometry.guesses import check_guess
+
 #: upper bound on iteration caps: a clear limit instead of a run that never ends
 MAX_ITERATIONS = 10_000_000
 
@@ -120,7 +122,7 @@ def check_solver_options(solver: str, options: Any) -> None:
 
 def check_scp_options(problem: Any, options: dict) -> None:
     """Validate the keyword options of :func:`scp_planner.scp.restarts.solve_scp`."""
-    from scp_planner.geometry.guesses import check_guess
+    # the SCP stack is imported here: cvxpy costs `import scp_planner` and `scp-planner --help` most of a second
     from scp_planner.scp.loop import SCPSettings
     from scp_planner.scp.restarts import SETTINGS_KEYWORDS
 
@@ -155,7 +157,6 @@ def check_scp_options(problem: Any, options: dict) -> None:
 
 def check_slsqp_options(problem: Any, options: dict) -> None:
     """Validate the keyword options of :func:`scp_planner.reference.slsqp.solve_slsqp`."""
-    from scp_planner.geometry.guesses import check_guess
 
     if "maxiter" in options:
         integer_in("maxiter", options["maxiter"], 1, MAX_ITERATIONS)

@@ -20,7 +20,7 @@ from scp_planner.cli.args import (
     writing,
 )
 from scp_planner.geometry.guesses import TEAM_GUESSES
-from scp_planner.model.problem import loads_strict
+from scp_planner.model.problem import Problem, loads_strict
 from scp_planner.model.team import MULTI_SCENARIOS, MultiProblem, is_multi_dict, multi_scenario
 
 
@@ -43,8 +43,6 @@ def _problem(args: argparse.Namespace) -> MultiProblem:
     if path:
         mp = _load_multi_if_any(path)
         if mp is None:
-            from scp_planner.model.problem import Problem
-
             Problem.load(path)  # raises the precise error for unreadable / malformed files
             raise ValueError(f"problem: {path!r} has no \"robots\" key (use scp-planner solve for one robot)")
     else:

@@ -18,6 +18,7 @@ from scp_planner.model.scenarios import PRESETS, scenario
 from scp_planner.nlp.program import NLP
 from scp_planner.reproduce.context import Context
 from scp_planner.verify.bounds import min_speed_lower_bound
+from scp_planner.verify.kkt import certify
 from scp_planner.verify.metrics import compute_metrics
 from scp_planner.verify.result import Status
 
@@ -248,8 +249,6 @@ def equal_cost_family(problem: Problem, P: np.ndarray, n: int = 3601, span: floa
     def rng(key: str) -> list[float]:
         v = [m[key] for m in mets]
         return [float(min(v)), float(max(v))]
-
-    from scp_planner.verify.kkt import certify
 
     i_mid = (i0 + hi) // 2
     mid_cert = certify(nlp, problem.pack(Ps[i_mid]))

@@ -15,7 +15,6 @@ from scp_planner.geometry.moving import timing_guesses
 from scp_planner.model.problem import Problem
 from scp_planner.model.scenarios import scenario
 from scp_planner.model.team import MultiProblem, multi_scenario
-from scp_planner.teams import solve_multi
 from scp_planner.verify.metrics import checked_points
 from scp_planner.verify.result import Result
 from scp_planner.verify.team_result import MultiResult
@@ -43,8 +42,8 @@ def future_work_figures(out_dir: str, *, animations: bool = True) -> dict[str, A
                        "stationarity": r.kkt.stationarity} for k, r in runs.items()}
 
     mp = multi_scenario("swap3")
-    joint = solve_multi(mp, method="scp")
-    alone = solve_multi(mp, method="independent")
+    joint = solve(mp, method="scp")
+    alone = solve(mp, method="independent")
     out["files"] += fig7_multi_robot(mp, joint, alone, out_dir)
     out["fig7"] = {"joint": {"objective": joint.objective, "status": joint.status.value,
                              "min_pair_distance_checked": joint.metrics["min_pair_distance_checked"],
