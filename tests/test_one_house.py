@@ -138,3 +138,18 @@ def test_solve_takes_a_team_as_it_takes_one_robot():
         solve(mp, global_search=True)
     with pytest.raises(ValueError, match="^method: unknown"):
         solve(mp, method="ipopt")
+
+
+def test_the_solve_command_takes_a_team_scenario_as_solve_multi_does(tmp_path, capsys):
+    import json
+
+    from scp_planner.cli.main import main
+
+    a, b = tmp_path / "a.json", tmp_path / "b.json"
+    assert main(["solve", "--scenario", "swap", "--steps", "8", "--out", str(a)]) == 0
+    assert main(["solve-multi", "--scenario", "swap", "--steps", "8", "--out", str(b)]) == 0
+    ra, rb = json.loads(a.read_text()), json.loads(b.read_text())
+    assert ra["status"] == rb["status"] == "converged" and ra["objective"] == rb["objective"]
+    assert len(ra["trajectories"]) == 2
+    assert main(["solve", "--scenario", "swap", "--preset", "table1"]) == 2
+    assert "--preset: only applies to a single-robot --scenario" in capsys.readouterr().err

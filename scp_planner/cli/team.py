@@ -113,7 +113,8 @@ def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
 
 def register(subparsers: Any) -> None:
     """Add ``solve-multi`` and let ``solve`` accept multi-robot files."""
-    p = subparsers.add_parser("solve-multi", help="plan several robots together (problem JSON with \"robots\")")
+    p = subparsers.add_parser("solve-multi", help="plan several robots together (problem JSON with \"robots\"); "
+                              "solve does the same (this name stays for one release)")
     p.add_argument("problem", nargs="?", help="multi-robot problem JSON (otherwise --scenario)")
     p.add_argument("--scenario", default=None, help=f"multi-robot scenario ({', '.join(MULTI_SCENARIOS)}; default swap3)")
     p.add_argument("--beta", type=float_arg("--beta"), default=None, help="smoothness weight beta (every robot)")
@@ -142,13 +143,16 @@ def register(subparsers: Any) -> None:
     original = solve.get_default("func")
 
     def solve_dispatch(args: argparse.Namespace) -> int:
-        mp = _load_multi_if_any(getattr(args, "problem", None))
+        scen = getattr(args, "scenario", None)
+        team_scenario = scen in MULTI_SCENARIOS and not getattr(args, "problem", None)
+        mp = multi_scenario(scen) if team_scenario else _load_multi_if_any(getattr(args, "problem", None))
         if mp is None:
             return original(args)
-        if getattr(args, "scenario", None):
+        if scen and not team_scenario:
             raise ValueError("problem: give either a problem file or --scenario, not both")
         if getattr(args, "preset", None):
-            raise ValueError("--preset: only applies to --scenario")
+            raise ValueError("--preset: only applies to a single-robot --scenario" if team_scenario
+                             else "--preset: only applies to --scenario")
         # options of the single-robot solver that the multi-robot one does not have: an error, not ignored
         for flag, dest, unset in (("--global", "global_search", False), ("--max-classes", "max_classes", None),
                                   ("--workers", "workers", 1), ("--first-order", "first_order", False)):
