@@ -178,8 +178,32 @@ class Collision:
         return {"mode": self.mode, "points_per_segment": self.points_per_segment, "margin": self.margin}
 
 
+class JsonModel:
+    """What one robot's problem and a team share: the waypoint count and the JSON round trip (``to_dict`` /
+    ``from_dict`` are each class's own)."""
+
+    steps: int
+
+    @property
+    def n_waypoints(self) -> int:
+        return self.steps + 1
+
+    def to_json(self, **kw: Any) -> str:
+        return json.dumps(self.to_dict(), **kw)
+
+    @classmethod
+    def from_json(cls, text: str):
+        """Parse JSON text; malformed JSON raises ``ValueError``."""
+        return cls.from_dict(parse_json_text(text))
+
+    @classmethod
+    def load(cls, path: str | os.PathLike):
+        """Read a problem JSON file; unreadable or invalid files raise ``ValueError``."""
+        return cls.from_json(read_json_file(path))
+
+
 @dataclass(frozen=True)
-class Problem:
+class Problem(JsonModel):
     """The trajectory optimization problem.
 
     minimise ``sum_t ||x_{t+1}-x_t||^2 + beta * sum_t ||x_{t+1}-2x_t+x_{t-1}||^2``
@@ -255,10 +279,6 @@ class Problem:
 
     # ------------------------------------------------------------------ helpers
     @property
-    def n_waypoints(self) -> int:
-        return self.steps + 1
-
-    @property
     def keepout_rows_bound(self) -> int:
         """``T x obstacles x`` checked points per segment: the keep-out rows, up to the ``T - 1`` interior
         waypoints that stand for ``T`` in waypoints and sampled mode (what the size limits are judged on)."""
@@ -292,9 +312,6 @@ class Problem:
     def to_dict(self) -> dict:
         return {"start": list(self.start), "goal": list(self.goal), **scene_to_dict(self)}
 
-    def to_json(self, **kw: Any) -> str:
-        return json.dumps(self.to_dict(), **kw)
-
     @classmethod
     def from_dict(cls, d: Any) -> Problem:
         """Build a problem from the JSON schema; unknown keys raise ``ValueError``."""
@@ -307,16 +324,6 @@ class Problem:
             if key not in d:
                 raise ValueError(f"{key}: missing required key")
         return cls(start=d["start"], goal=d["goal"], **scene_from_dict(d))
-
-    @classmethod
-    def from_json(cls, text: str) -> Problem:
-        """Parse JSON text; malformed JSON raises ``ValueError``."""
-        return cls.from_dict(parse_json_text(text))
-
-    @classmethod
-    def load(cls, path: str | os.PathLike) -> Problem:
-        """Read a problem JSON file; unreadable or invalid files raise ``ValueError``."""
-        return cls.from_json(read_json_file(path))
 
 
 class DuplicateKeyError(ValueError):

@@ -19,7 +19,6 @@ robot's block ``z_r = [x_0..x_T, y_0..y_T]`` exactly as in :mod:`scp_planner.mod
 
 from __future__ import annotations
 
-import json
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -28,13 +27,12 @@ import numpy as np
 
 from scp_planner.model.problem import (
     Collision,
+    JsonModel,
     Obstacle,
     Problem,
     key_text,
     number_field,
-    parse_json_text,
     point_field,
-    read_json_file,
     scene_from_dict,
     scene_to_dict,
 )
@@ -69,7 +67,7 @@ class Robot:
 
 
 @dataclass(frozen=True)
-class MultiProblem:
+class MultiProblem(JsonModel):
     """Several robots, one time grid, pairwise separation ``>= separation`` (metres).
 
     Raises
@@ -152,10 +150,6 @@ class MultiProblem:
         return len(self.robots)
 
     @property
-    def n_waypoints(self) -> int:
-        return self.steps + 1
-
-    @property
     def n_vars(self) -> int:
         return 2 * (self.steps + 1) * self.n_robots
 
@@ -191,9 +185,6 @@ class MultiProblem:
     def to_dict(self) -> dict:
         return {"robots": [r.to_dict() for r in self.robots], "separation": self.separation, **scene_to_dict(self)}
 
-    def to_json(self, **kw: Any) -> str:
-        return json.dumps(self.to_dict(), **kw)
-
     @classmethod
     def from_dict(cls, d: Any) -> MultiProblem:
         """Build from the JSON schema; unknown keys raise ``ValueError``."""
@@ -215,16 +206,6 @@ class MultiProblem:
             raise ValueError(f"obstacles: expected a list, got {type(obstacles).__name__}")
         parsed = tuple(_robot_from_dict(r, f"robots[{i}]") for i, r in enumerate(robots))
         return cls(robots=parsed, separation=d["separation"], **scene_from_dict(d))
-
-    @classmethod
-    def from_json(cls, text: str) -> MultiProblem:
-        """Parse JSON text; malformed JSON raises ``ValueError`` (the same checks as :meth:`Problem.from_json`)."""
-        return cls.from_dict(parse_json_text(text))
-
-    @classmethod
-    def load(cls, path: str) -> MultiProblem:
-        """Read a multi-robot problem JSON file; unreadable or invalid files raise ``ValueError``."""
-        return cls.from_json(read_json_file(path))
 
 
 def _robot_from_dict(r: Any, name: str) -> Robot:
