@@ -50,10 +50,7 @@ def solve(problem: Problem | MultiProblem, method: str = "scp", **options: Any) 
     if isinstance(problem, MultiProblem):  # a team: one SCP loop over the stacked robots
         return _solve_team(problem, method, options)
     check_problem_and_method(problem, method)
-    global_search = options.pop("global_search", False)
-    if not isinstance(global_search, (bool, np.bool_)):  # numpy's bool too, as for every other boolean option
-        raise ValueError(f"global_search: expected True or False, got {global_search!r}")
-    if global_search:  # homotopy-class global search
+    if _global_flag(options.pop("global_search", False)):  # homotopy-class global search
         # imported here: the search pulls in the whole SCP stack (cvxpy), which `import scp_planner` need not pay
         from scp_planner.search.global_search import global_solve
 
@@ -61,9 +58,14 @@ def solve(problem: Problem | MultiProblem, method: str = "scp", **options: Any) 
     return local_solve(problem, method, **options)
 
 
+def _global_flag(value: Any) -> bool:
+    if not isinstance(value, (bool, np.bool_)):  # numpy's bool too, as for every other boolean option
+        raise ValueError(f"global_search: expected True or False, got {value!r}")
+    return bool(value)
+
 
 def _solve_team(problem: MultiProblem, method: str, options: dict) -> Any:
-    if options.pop("global_search", False) is not False:
+    if _global_flag(options.pop("global_search", False)):
         raise ValueError("global_search: not available for a team yet (solve each robot's problem globally, or "
                          "solve the team locally)")
     # imported here, like the global search: the team stack pulls in cvxpy

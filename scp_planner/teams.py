@@ -11,6 +11,7 @@ import numpy as np
 
 from scp_planner.geometry.guesses import sine_guess
 from scp_planner.methods import local_solve
+from scp_planner.model.fields import integer_in, positive_number
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.team import MultiNLP
 from scp_planner.reference.slsqp import check_args, slsqp_from, solve_slsqp
@@ -28,6 +29,10 @@ SLSQP_DEFAULTS = {"maxiter": 500, "ftol": 1e-10, "feas_tol": 1e-8, "kkt_tol": 1e
 def solve_multi_slsqp(problem: MultiProblem, *, guess: Any = "sine", **options: Any) -> MultiResult:
     """Reference: :func:`scp_planner.reference.slsqp.solve_slsqp` on the stacked program (``guess`` also
     ``'independent'``: each robot's own SCP plan)."""
+    integer_in("maxiter", options.get("maxiter", 500), 1, 10**7)
+    for name in ("ftol", "feas_tol", "kkt_tol"):
+        if name in options:
+            positive_number(name, options[name])
     if isinstance(guess, str) and guess == "independent":  # the robots' own plans, used as they are
         check_args(**{k: options.get(k, v) for k, v in SLSQP_DEFAULTS.items()})
         return slsqp_from(problem, problem.pack(multi_guess(problem, guess)), **options)
@@ -75,7 +80,7 @@ def solve_multi(problem: MultiProblem, method: str = "scp", **options: Any) -> M
     if not isinstance(problem, MultiProblem):
         raise ValueError(f"problem: expected a MultiProblem, got {type(problem).__name__}")
     fns = {"scp": solve_multi_scp, "slsqp": solve_multi_slsqp, "independent": solve_independent}
-    if method not in fns:
+    if not isinstance(method, str) or method not in fns:
         raise ValueError(f"method: unknown {method!r} (choose from {', '.join(MULTI_METHODS)})")
     fn = fns[method]
     # the options a method takes: its solver function's keywords (independent: each robot's own SCP solve)

@@ -9,46 +9,14 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
-
 from scp_planner.geometry.guesses import check_guess
+from scp_planner.model.fields import boolean, integer_in, positive_number
+from scp_planner.model.fields import short_repr as _short
 
 #: upper bound on iteration caps: a clear limit instead of a run that never ends
 MAX_ITERATIONS = 10_000_000
 
 _probe_cache: dict[tuple[str, str], str | None] = {}
-
-
-def _is_number(v: Any) -> bool:
-    return not isinstance(v, (bool, np.bool_)) and isinstance(v, (int, float, np.integer, np.floating))
-
-
-def positive_number(name: str, v: Any) -> None:
-    """Raise unless ``v`` is a finite number > 0 (bools are not numbers here; an int too large for a float
-    is not finite)."""
-    try:
-        ok = _is_number(v) and bool(np.isfinite(float(v))) and v > 0
-    except OverflowError:
-        ok = False
-    if not ok:
-        raise ValueError(f"{name}: must be a positive finite number, got {_short(v)}")
-
-
-def integer_in(name: str, v: Any, lo: int, hi: int) -> None:
-    """Raise unless ``v`` is an integer (not a bool) in ``[lo, hi]``."""
-    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or not lo <= v <= hi:
-        raise ValueError(f"{name}: must be an integer in [{lo}, {hi}], got {_short(v)}")
-
-
-def boolean(name: str, v: Any) -> None:
-    """Raise unless ``v`` is ``True`` or ``False``."""
-    if not isinstance(v, (bool, np.bool_)):
-        raise ValueError(f"{name}: must be True or False, got {_short(v)}")
-
-
-def _short(v: Any, limit: int = 60) -> str:
-    text = " ".join(repr(v).split())
-    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def check_solver(solver: Any) -> str:
@@ -142,12 +110,12 @@ def check_scp_options(problem: Any, options: dict) -> None:
         integer_in("polygon_sides", options["polygon_sides"], 3, 1000)
     s = options.get("settings")
     if s is not None:
+        if not isinstance(s, SCPSettings):
+            raise ValueError(f"settings: expected an SCPSettings, got {type(s).__name__}")
         both = sorted(set(options) & set(SETTINGS_KEYWORDS))
         if both:  # keywords and settings= would otherwise have to be merged by a silent rule
             raise ValueError(f"{both[0]}: given together with settings=; set "
                              f"settings.{SETTINGS_KEYWORDS[both[0]][0]} instead (or drop settings=)")
-        if not isinstance(s, SCPSettings):
-            raise ValueError(f"settings: expected an SCPSettings, got {type(s).__name__}")
         SCPSettings(**{f: getattr(s, f) for f in s.__dataclass_fields__})  # re-validate edited fields
         integer_in("settings.max_iterations", s.max_iterations, 1, MAX_ITERATIONS)
         integer_in("settings.polygon_sides", s.polygon_sides, 3, 1000)

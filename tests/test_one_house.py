@@ -153,3 +153,21 @@ def test_the_solve_command_takes_a_team_scenario_as_solve_multi_does(tmp_path, c
     assert len(ra["trajectories"]) == 2
     assert main(["solve", "--scenario", "swap", "--preset", "table1"]) == 2
     assert "--preset: only applies to a single-robot --scenario" in capsys.readouterr().err
+
+
+def test_review_fixes_settings_rule_and_team_entry_errors():
+    p = scenario("baseline")
+    # by value: a keyword equal to its default is not a conflict when solve_scp is called directly
+    assert solve_scp(p, settings=SCPSettings(), penalty=100, max_iterations=np.int64(100)).status == Status.CONVERGED
+    with pytest.raises(ValueError, match="^settings: expected an SCPSettings"):
+        solve(p, settings="bad", penalty=5.0)  # the bad settings object is named first
+    from scp_planner.model.team import multi_scenario
+
+    mp = multi_scenario("swap", steps=6)
+    with pytest.raises(ValueError, match="^method: unknown"):
+        solve(mp, method=[1])
+    assert solve(mp, global_search=np.False_).status == Status.CONVERGED
+    with pytest.raises(ValueError, match="^ftol: must be a positive finite number"):
+        solve(mp, method="slsqp", ftol=10**400)
+    with pytest.raises(ValueError, match="^fallback: must be True or False"):
+        solve(mp, fallback=1)

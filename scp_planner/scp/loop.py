@@ -78,7 +78,7 @@ TAIL_NEWTON_BUDGET = 120
 
 @dataclass
 class SCPSettings:
-    """Validated settings of :func:`solve_scp` (see there)."""
+    """Validated settings of :func:`~scp_planner.scp.restarts.solve_scp` (see there)."""
 
     max_iterations: int = 100
     trust_radius: float | None = None
@@ -172,7 +172,6 @@ class Run:
     Subclasses (the team run) override the steps where their model differs; each override says why.
     """
 
-    polish_violation_scale = False  # a polish may start from violation <= max(feas_tol, 1e-6 [x scene scale])
     lowers_penalty = True  # feasible again at the cap: lower w back to what the multipliers need
 
     def __init__(self, nlp: Any, S: SCPSettings, sub: Any, merit: Any, z: np.ndarray, *, scale: float, delta: float,
@@ -498,7 +497,7 @@ def penalty_cap_ending(nlp: Any, z: np.ndarray, viol: float, slack: float, w_max
     """The status of a run stalled at the penalty cap with positive subproblem slack, for one robot or a team:
     a feasible iterate is ``not_converged`` (inaccurate subproblem solves prove nothing), a violated one
     ``infeasible`` -- a local certificate only."""
-    if viol > feas_tol:
+    if not viol <= feas_tol:  # NaN too: only a measured feasible iterate is called feasible
         return Status.INFEASIBLE, (f"locally infeasible: SCP stalled at the penalty cap {w_max:.1e} with constraint "
                                    f"violation {viol:.3e} (slack {slack:.3e}); this is a local certificate only")
     # the endpoints too: at coordinates near 1e9 they come back 1-2 ulp off, above feas_tol

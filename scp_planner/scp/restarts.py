@@ -1,7 +1,7 @@
 """Restarts as data: when a run from a named guess ends uncertified, further starts are tried in order.
 
 A :class:`Start` names itself (its key in ``result.info``), says when it applies, and makes its guesses
-(:meth:`Start.prepare`).  :func:`run_chain` runs the chain for one robot: every start's runs are counted
+(:meth:`Start.prepare`).  :func:`solve_from` runs the chain for one robot: every start's runs are counted
 in the returned result's times, the better result wins (:func:`rank`), and each start that ran leaves a
 note.  The global search reads the same starts' guesses as candidates (:func:`late_start_guesses`).
 Why each start exists, with the scenes that found it: ``docs/design_notes.md``.
@@ -358,4 +358,7 @@ def solve_scp(
 
 
 def _is_default(value: Any, default: Any) -> bool:
-    return value is default or (type(value) is type(default) and value == default)
+    """``value`` is the keyword's default (by value: ``penalty=100`` is the default ``1e2``)."""
+    if default is None or isinstance(default, bool):
+        return value is default or (isinstance(value, np.bool_) and bool(value) is default)
+    return not isinstance(value, (bool, np.bool_)) and value == default

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from scp_planner.geometry.guesses import TEAM_GUESSES, sine_guess, team_guess
+from scp_planner.model.fields import boolean
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.team import MultiNLP
 from scp_planner.scp.loop import Run, SCPSettings, Step, iterate
@@ -94,8 +95,7 @@ def solve_multi_scp(
     the team's restarts (:func:`team_restart_guesses`) until one is certified; the best result is returned,
     ``info['fallback']`` lists the runs, and every run's time is counted.
     """
-    if not isinstance(fallback, (bool, np.bool_)):
-        raise ValueError(f"fallback: expected True or False, got {fallback!r}")
+    boolean("fallback", fallback)
     S = SCPSettings(max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty,
                     penalty_max=penalty_max, feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt)
     run = dict(solver=solver, solver_options=solver_options, verbose=verbose)
@@ -165,7 +165,7 @@ def check_multi_scp_size(problem: MultiProblem, nlp: MultiNLP | None = None) -> 
 
 
 #: the restarts of an uncertified multi-robot SCP run, in order (see :func:`solve_multi_scp`), then up to
-#: ``scp.RANDOM_STARTS`` seeded random starts on small problems (:func:`team_random_starts_affordable`)
+#: ``RANDOM_STARTS`` seeded random starts on small problems (:func:`team_random_starts_affordable`)
 MULTI_RESTARTS = ("independent", "straight")
 
 
@@ -181,7 +181,6 @@ def team_random_starts_affordable(problem: MultiProblem, solver: str = "CLARABEL
 class TeamRun(Run):
     """:class:`~scp_planner.scp.loop.Run` on the stacked team model; the overrides are where it still differs."""
 
-    polish_violation_scale = True
     lowers_penalty = False  # not yet measured for teams: the cap stays once reached
 
     def __init__(self, *a, verbose: bool = False, **k):
@@ -244,7 +243,7 @@ class TeamRun(Run):
         if self.verbose and not ending:
             r = st.rec
             print(f"{r.iteration:>3} J={r.objective:.10g} viol={st.viol:.2e} radius={r.trust_radius:.2e} "
-                  f"ratio={st.ratio:.3f} {'acc' if st.accepted else 'rej'} w={r.penalty_weight:.1e} {r.event}")
+                  f"ratio={st.ratio:.3f} {'acc' if st.accepted else 'rej'} w={self.w:.1e} {r.event}")
 
 
 def run_team_scp(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: str, solver_options: dict | None,

@@ -55,7 +55,8 @@ def finalize(
     recheck = team_cross_check if team else cross_check
     status, message, kkt, est = judge(nlp, z, raw_status, message, feas_tol=feas_tol, kkt_tol=kkt_tol, lam=lam, mu=mu,
                                       own_report=own_report, cross=lambda: recheck(problem, metrics, feas_tol),
-                                      violated_row=(lambda: _worst_row(nlp, z)) if team else (lambda: ""))
+                                      violated_row=(lambda: _worst_row(nlp, z)) if team else (lambda: ""),
+                                      cross_last=team)
     return (MultiResult if team else Result)(
         method=method, status=status, message=message, objective=objective, trajectory=P, metrics=metrics, kkt=kkt,
         kkt_estimate=est, iterations=iterations, solve_time=elapsed, problem=problem, history=history,

@@ -12,14 +12,16 @@ from scp_planner.verify.result import Status, demoted_message
 
 def judge(nlp, z: np.ndarray, raw_status: Status, message: str, *, feas_tol: float, kkt_tol: float,
           lam: np.ndarray | None = None, mu: np.ndarray | None = None, own_report: KKTReport | None = None,
-          cross=lambda: None, violated_row=lambda: "") -> tuple[Status, str, KKTReport, KKTReport]:
+          cross=lambda: None, violated_row=lambda: "", cross_last: bool = False
+          ) -> tuple[Status, str, KKTReport, KKTReport]:
     """The one rule every result passes, for one robot or a team: ``(status, message, kkt, kkt_estimate)``.
 
     A non-finite point is ``solver_error``; a claimed ``converged`` stands only if the certificate can be
     evaluated, ``cross()`` (an independent re-check from separate code: the reason it fails, or ``None``)
     passes, the max violation is <= ``feas_tol`` and the KKT residuals (the method's multipliers or estimated
     ones, whichever is better) are <= ``kkt_tol``; otherwise ``not_converged`` with the reason.
-    ``violated_row()`` may name the worst row for the message.
+    ``violated_row()`` may name the worst row for the message.  ``cross_last``: the re-check runs after the
+    violation and KKT checks (a team: their messages name the row).
     """
     status = raw_status
     if not np.all(np.isfinite(z)):
@@ -40,7 +42,7 @@ def judge(nlp, z: np.ndarray, raw_status: Status, message: str, *, feas_tol: flo
             status = Status.NOT_CONVERGED
             message = demoted_message(message, "the KKT certificate could not be evaluated")
     kkt = own if own is not None else est
-    if status == Status.CONVERGED:
+    if status == Status.CONVERGED and not cross_last:
         reason = cross()
         if reason:
             status = Status.NOT_CONVERGED
@@ -58,6 +60,9 @@ def judge(nlp, z: np.ndarray, raw_status: Status, message: str, *, feas_tol: flo
             f"KKT residuals (stationarity {best.stationarity:.3e}, dual "
             f"{best.dual_feasibility:.3e}, complementarity {best.complementarity:.3e}) exceed {kkt_tol:.1e} x gradient scale {best.grad_scale:.3g}"
         )), kkt, est
+    reason = cross() if cross_last else None
+    if reason:
+        return Status.NOT_CONVERGED, demoted_message(message, reason), kkt, est
     return status, message, best, est
 
 
