@@ -11,10 +11,10 @@ import numpy as np
 
 from scp_planner.geometry.guesses import sine_guess
 from scp_planner.methods import local_solve
-from scp_planner.model.fields import integer_in, positive_number
+from scp_planner.model.fields import boolean, integer_in, positive_number
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.team import MultiNLP
-from scp_planner.reference.slsqp import check_args, slsqp_from, solve_slsqp
+from scp_planner.reference.slsqp import slsqp_from, solve_slsqp
 from scp_planner.scp.restarts import solve_scp
 from scp_planner.scp.team_loop import MULTI_GUESSES, check_multi_scp_size, multi_guess, solve_multi_scp
 from scp_planner.validation import check_solver
@@ -23,7 +23,6 @@ from scp_planner.verify.result import Status
 from scp_planner.verify.team_result import MultiResult
 
 MULTI_METHODS = ("scp", "slsqp", "independent")
-SLSQP_DEFAULTS = {"maxiter": 500, "ftol": 1e-10, "feas_tol": 1e-8, "kkt_tol": 1e-5, "verbose": False}
 
 
 def solve_multi_slsqp(problem: MultiProblem, *, guess: Any = "sine", **options: Any) -> MultiResult:
@@ -33,8 +32,8 @@ def solve_multi_slsqp(problem: MultiProblem, *, guess: Any = "sine", **options: 
     for name in ("ftol", "feas_tol", "kkt_tol"):
         if name in options:
             positive_number(name, options[name])
+    boolean("verbose", options.get("verbose", False))
     if isinstance(guess, str) and guess == "independent":  # the robots' own plans, used as they are
-        check_args(**{k: options.get(k, v) for k, v in SLSQP_DEFAULTS.items()})
         return slsqp_from(problem, problem.pack(multi_guess(problem, guess)), **options)
     return solve_slsqp(problem, guess=guess, **options)
 

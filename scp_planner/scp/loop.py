@@ -175,7 +175,7 @@ class Run:
     lowers_penalty = True  # feasible again at the cap: lower w back to what the multipliers need
 
     def __init__(self, nlp: Any, S: SCPSettings, sub: Any, merit: Any, z: np.ndarray, *, scale: float, delta: float,
-                 fallbacks: list[str], relaxed: dict, store_iterates: bool = False):
+                 fallbacks: list[str], relaxed: dict, store_iterates: bool = False, t0: float | None = None):
         self.nlp, self.S, self.sub, self.merit, self.z = nlp, S, sub, merit, z
         self.scale, self.delta, self.delta_max = scale, delta, 2.0 * scale + 10.0
         self.fallbacks, self.relaxed, self.store_iterates = fallbacks, relaxed, store_iterates
@@ -183,7 +183,7 @@ class Run:
         self.w = self.w0 = S.penalty * self.gscale
         self.w_max = S.penalty_max * self.gscale
         self.phi = merit(z, self.w)
-        self.t0 = time.perf_counter()
+        self.t0 = time.perf_counter() if t0 is None else t0  # the run's clock may start before the model build
         self.history: list[dict] = []
         self.prev_active: tuple | None = None
         self.polished_sets: set[tuple] = set()
@@ -446,9 +446,8 @@ def run_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: str,
     dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
     run = Run(nlp, S, sub, _Merit(nlp, sub.qp_form, S.polygon_sides), z, scale=max(dist, 1.0),
               delta=S.trust_radius if S.trust_radius is not None else max(dist / problem.steps, 1e-3),
-              fallbacks=fallback_solvers(sub) if solver_fallbacks else [],
-              relaxed=relaxed_options(sub.solver, solver_options), store_iterates=store_iterates)
-    run.t0 = t0
+              fallbacks=fallback_solvers(sub.solver, sub.qp_form) if solver_fallbacks else [],
+              relaxed=relaxed_options(sub.solver, solver_options), store_iterates=store_iterates, t0=t0)
     # not in continuous mode: there the closest point moves with z and the fixed-point curvature misleads the model
     run.use_curv = S.second_order and sub.supports_curvature and nlp.checks.size > 0 and not nlp.checks.continuous
     status, message, it = iterate(run)
@@ -477,12 +476,10 @@ def subproblem_info(sub: ConvexSubproblem, S: SCPSettings) -> dict:
     return info
 
 
-def fallback_solvers(sub: ConvexSubproblem) -> list[str]:
-    """The solvers tried, in order, when the primary fails a round after its retries."""
-    inst = installed_solvers()
-    if sub.qp_form:
-        return [s for s in ("CLARABEL",) if s in inst and s != sub.solver]
-    return [s for s in ("CLARABEL", "ECOS", "SCS") if s in set(inst) and s != sub.solver]
+def fallback_solvers(solver: str, qp_form: bool = False) -> list[str]:
+    """The solvers tried, in order, when the primary ``solver`` fails a round after its retries."""
+    inst = set(installed_solvers())
+    return [s for s in (("CLARABEL",) if qp_form else ("CLARABEL", "ECOS", "SCS")) if s in inst and s != solver]
 
 
 def relaxed_options(solver: str, solver_options: dict | None) -> dict:

@@ -18,7 +18,7 @@ from scp_planner.geometry.guesses import TEAM_GUESSES, sine_guess, team_guess
 from scp_planner.model.fields import boolean
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.team import MultiNLP
-from scp_planner.scp.loop import Run, SCPSettings, Step, iterate
+from scp_planner.scp.loop import Run, SCPSettings, Step, fallback_solvers, iterate, relaxed_options
 from scp_planner.scp.restarts import (
     RANDOM_START_MAX_SIZE,
     RANDOM_START_MAX_STEPS,
@@ -28,7 +28,7 @@ from scp_planner.scp.restarts import (
     solve_scp,
     worth_a_restart,
 )
-from scp_planner.scp.subproblem import installed_solvers, solve_with_retries
+from scp_planner.scp.subproblem import solve_with_retries
 from scp_planner.scp.team_subproblem import MultiSubproblem
 from scp_planner.verify.bounds import team_certificate, upgrade_team_with_waypoint_certificate
 from scp_planner.verify.finalize import finalize
@@ -265,19 +265,15 @@ def run_team_scp(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: s
     sub = MultiSubproblem(nlp, solver=solver, solver_options=solver_options)
     info.update({"solver": sub.solver, "form": "SOCP (exact speed cones), one program for all robots",
                  "model_build_time_s": sub.build_time})
-    fallbacks = ([s for s in ("CLARABEL", "ECOS", "SCS") if s in installed_solvers() and s != sub.solver]
-                 if solver_fallbacks else [])
     dists = [float(np.hypot(*np.subtract(p.goal, p.start))) for p in problem.robot_problems()]
-    relaxed = ({"max_iter": 1000, "tol_gap_abs": 1e-8, "tol_gap_rel": 1e-8, "tol_feas": 1e-8}
-               if sub.solver == "CLARABEL" else {})
     run = TeamRun(nlp, S, sub, TeamMerit(nlp), z, scale=max(max(dists), 1.0),
                   delta=S.trust_radius if S.trust_radius is not None else max(max(dists) / problem.steps, 1e-3),
-                  fallbacks=fallbacks, relaxed=relaxed, verbose=verbose)
-    run.t0 = t0
+                  fallbacks=fallback_solvers(sub.solver) if solver_fallbacks else [],
+                  relaxed=relaxed_options(sub.solver, solver_options), verbose=verbose, t0=t0)
     status, message, it = iterate(run)
     info.update({"final_trust_radius": run.delta, "final_penalty_weight": run.w})
     if status == Status.ITERATION_LIMIT:
         run.lam = run.mu = None
     return finalize(problem, nlp, run.z, method="scp", raw_status=status, message=message,
-                          iterations=it if run.history else 0, elapsed=time.perf_counter() - t0, history=run.history,
-                          feas_tol=S.feas_tol, kkt_tol=S.kkt_tol, info=info, lam=run.lam, mu=run.mu)
+                    iterations=it if run.history else 0, elapsed=time.perf_counter() - t0, history=run.history,
+                    feas_tol=S.feas_tol, kkt_tol=S.kkt_tol, info=info, lam=run.lam, mu=run.mu)
