@@ -1,0 +1,41 @@
+"""Constraint families: one module per kind of nonconvex row the programs stack.
+
+A family owns, for its rows: the exact values and gradients (the programs read them), and its convex model
+for one SCP round -- the linearization at the iterate and the exact screening rule -- which the subproblem
+(:mod:`scp_planner.scp.subproblem`) reads through :class:`RowFamily` only.  A new obstacle shape is one new
+module here that offers this protocol, plus its registration in the program that stacks it.
+
+Row form of a linearization: ``coef_k . z[cols_k] >= rhs_k`` (one row per family row, ``width`` entries).
+Screening: a row whose distance ``dist_k`` at the reference point exceeds its clearance ``R_k`` by more than
+``motion * Delta`` holds for every point of the trust box of half-width ``Delta`` and is dropped.
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+
+
+@runtime_checkable
+class Linearization(Protocol):
+    """A family's rows linearized at one reference point."""
+
+    dist: np.ndarray  # (m,) distance of each row's checked point (or pair) at the reference point
+    R: np.ndarray  # (m,) the clearance each row needs
+
+    def rows(self, idx=slice(None)) -> tuple[np.ndarray, np.ndarray]:
+        """``(coef (k, width), rhs (k,))`` of the rows ``idx``: ``coef . z[cols] >= rhs``."""
+
+
+@runtime_checkable
+class RowFamily(Protocol):
+    """A block of nonconvex inequality rows, linearized each round."""
+
+    size: int
+    #: (size, width) variable indices of each row (fixed: the compiled layout is built from them)
+    cols: np.ndarray
+    #: a trust box of half-width Delta moves a row's checked point (relative point for a pair) at most motion*Delta
+    motion: float
+
+    def linearize(self, z: np.ndarray) -> Linearization: ...
