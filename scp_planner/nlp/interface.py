@@ -9,6 +9,7 @@ general sparse paths, which are correct for any row layout.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -55,6 +56,14 @@ class Program(Protocol):
     def dedupe_active(self, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
         """``rows`` without the rows whose gradient duplicates another's (continuous mode)."""
 
+    # ---- what the convex subproblem reads: the exact convex parts and the linearized families
+    #: per-coordinate cost matrix: ``f = sum over coordinate blocks of u^T Q u`` (blocks of N = T + 1 entries)
+    Q: sp.csr_matrix
+    speed_pattern: SpeedPattern
+
+    def families(self) -> list:
+        """The :class:`~scp_planner.nlp.families.RowFamily` objects, in row order after the speed rows."""
+
 
 class QuadraticCostWithEnds:
     """What every program here shares: the constant cost Hessian ``H_f`` and the endpoint equalities
@@ -72,3 +81,24 @@ class QuadraticCostWithEnds:
 
     def eq_jac(self) -> sp.csr_matrix:
         return self.A_eq
+
+
+@dataclass(frozen=True)
+class SpeedPattern:
+    """Speed row ``s`` bounds ``||(z[px] - z[mx], z[py] - z[my])|| <= v[s]`` (the subproblem poses it as a cone)."""
+
+    px: np.ndarray
+    mx: np.ndarray
+    py: np.ndarray
+    my: np.ndarray
+    v: np.ndarray
+
+    @staticmethod
+    def of_robots(N: int, v_max: np.ndarray) -> SpeedPattern:
+        """Robots stacked block after block (``[x_0..x_T, y_0..y_T]`` each), speed limit ``v_max[r]``."""
+        T = N - 1
+        t = np.arange(T)
+        off = 2 * N * np.repeat(np.arange(len(v_max)), T)
+        tt = np.tile(t, len(v_max))
+        return SpeedPattern(off + tt + 1, off + tt, off + N + tt + 1, off + N + tt,
+                            np.repeat(np.asarray(v_max, dtype=float), T))

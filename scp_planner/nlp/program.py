@@ -24,7 +24,7 @@ import scipy.sparse as sp
 
 from scp_planner.model.problem import Problem
 from scp_planner.nlp.families.circle import CheckSet, CircleKeepout
-from scp_planner.nlp.interface import QuadraticCostWithEnds
+from scp_planner.nlp.interface import QuadraticCostWithEnds, SpeedPattern
 
 
 def difference_matrices(T: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
@@ -95,6 +95,7 @@ class NLP(QuadraticCostWithEnds):
         self.b_eq = np.array([problem.start[0], problem.start[1], problem.goal[0], problem.goal[1]])
         self.n_speed = T
         self.m = T + self.checks.size
+        self.speed_pattern = SpeedPattern.of_robots(self.N, [problem.v_max])
 
     @property
     def checks(self) -> CheckSet:

@@ -119,24 +119,26 @@ class SCPSettings:
             raise ValueError("penalty_max: must be >= penalty")
 
 
-class _Merit:
-    def __init__(self, nlp: NLP, qp_form: bool, sides: int):
+class Merit:
+    """``J(z) + w * (speed excess + positive part of every linearized row)``, for one robot or a team; with the
+    QP form the speed excess is measured against the inscribed polygon the subproblem poses."""
+
+    def __init__(self, nlp: Any, qp_form: bool, sides: int):
         self.nlp = nlp
         self.qp_form = qp_form
         if qp_form:
             th = 2 * np.pi * np.arange(sides) / sides
             self.faces = np.stack([np.cos(th), np.sin(th)], axis=1)
-            self.v_face = nlp.problem.v_max * np.cos(np.pi / sides)
+            self.v_face = nlp.speed_pattern.v * np.cos(np.pi / sides)
 
     def violation_terms(self, z: np.ndarray) -> tuple[float, float]:
-        nlp = self.nlp
-        N = nlp.N
-        d = np.stack([z[1:N] - z[: N - 1], z[N + 1 :] - z[N:-1]], axis=1)
+        nlp, sp_ = self.nlp, self.nlp.speed_pattern
+        d = np.stack([z[sp_.px] - z[sp_.mx], z[sp_.py] - z[sp_.my]], axis=1)
         if self.qp_form:
             spd = np.maximum(0.0, (d @ self.faces.T).max(axis=1) - self.v_face)
         else:
-            spd = np.maximum(0.0, np.hypot(d[:, 0], d[:, 1]) - nlp.problem.v_max)
-        g = nlp.ineq(z)[nlp.T :]
+            spd = np.maximum(0.0, np.hypot(d[:, 0], d[:, 1]) - sp_.v)
+        g = nlp.ineq(z)[nlp.n_speed :]
         return float(spd.sum()), float(np.maximum(g, 0.0).sum())
 
     def __call__(self, z: np.ndarray, w: float) -> float:
@@ -444,7 +446,7 @@ def run_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: str,
     info.update(subproblem_info(sub, S))
     z = problem.pack(initial_guess(problem, guess))
     dist = float(np.hypot(problem.goal[0] - problem.start[0], problem.goal[1] - problem.start[1]))
-    run = Run(nlp, S, sub, _Merit(nlp, sub.qp_form, S.polygon_sides), z, scale=max(dist, 1.0),
+    run = Run(nlp, S, sub, Merit(nlp, sub.qp_form, S.polygon_sides), z, scale=max(dist, 1.0),
               delta=S.trust_radius if S.trust_radius is not None else max(dist / problem.steps, 1e-3),
               fallbacks=fallback_solvers(sub.solver, sub.qp_form) if solver_fallbacks else [],
               relaxed=relaxed_options(sub.solver, solver_options), store_iterates=store_iterates, t0=t0)

@@ -76,7 +76,7 @@ import cvxpy as cp
 import numpy as np
 import scipy.sparse as sp
 
-from scp_planner.nlp.program import NLP
+from scp_planner.nlp.interface import SpeedPattern
 
 #: solvers that take only QPs: the speed cone is replaced by an inscribed polygon
 QP_ONLY_SOLVERS = {"OSQP", "PIQP", "PROXQP", "DAQP", "QPALM", "HIGHS", "CVXOPT_QP"}
@@ -140,153 +140,159 @@ class SubproblemSolution:
     path: str = "direct"  # "direct" (compiled data) or "cvxpy" (problem.solve)
 
 
-def _row_coefficients(geo: dict, R: np.ndarray, rows=slice(None)) -> tuple[np.ndarray, np.ndarray]:
-    """The linearized keep-out rows ``coef . (x_i0, x_i1, y_i0, y_i1) >= rhs`` (of ``rows``) at a geometry."""
-    a, n, c = geo["alpha"][rows], geo["n"][rows], geo["c"][rows]
-    coef = np.stack([(1 - a) * n[:, 0], a * n[:, 0], (1 - a) * n[:, 1], a * n[:, 1]], axis=1)
-    # n.(p - c) >= R  <=>  n.p >= R + n.c
-    return coef, R[rows] + np.einsum("ij,ij->i", n, c)
-
-
 @dataclass
 class RoundData:
     """The numbers that change between rounds (what ``update`` computes).
 
-    The keep-out rows' ``coef`` (m, 4: on x_i0, x_i1, y_i0, y_i1) and ``rhs`` (m,) are computed when first
-    asked for; :meth:`kept_rows` gives the kept rows' only (all a screened round needs)."""
+    Each family's rows ``coef . z[cols] >= rhs`` are computed when first asked for; :meth:`kept_rows` gives
+    the kept rows' only (all a screened round needs)."""
 
-    geo: dict | None  # the keep-out geometry at the round's reference point (None without rows)
-    R: np.ndarray  # (m,) keep-out radii (obstacle radius + margin)
-    lb: np.ndarray  # (2N,) trust-box lower bounds on z
-    ub: np.ndarray  # (2N,)
+    lins: list  # each family's Linearization at the round's reference point (the program's row order)
+    lb: np.ndarray  # (n,) trust-box lower bounds on z
+    ub: np.ndarray  # (n,)
     weight: float
-    keep: np.ndarray  # (m,) bool: keep-out rows not screened out
+    keep: np.ndarray  # (m,) bool: linearized rows not screened out
     extra: dict = field(default_factory=dict)
 
     @functools.cached_property
-    def _full(self) -> tuple[np.ndarray, np.ndarray]:
-        if self.geo is None:
-            return np.zeros((0, 4)), np.zeros(0)
-        return _row_coefficients(self.geo, self.R)
-
-    @property
-    def coef(self) -> np.ndarray:
-        return self._full[0]
+    def full(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """``(coef, rhs)`` of every row, per family."""
+        return [lin.rows() for lin in self.lins]
 
     @property
     def rhs(self) -> np.ndarray:
-        return self._full[1]
+        return np.concatenate([r for _, r in self.full]) if self.lins else np.zeros(0)
 
-    def kept_rows(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(indices, coef, rhs)`` of the kept rows."""
+    def kept_rows(self) -> tuple[np.ndarray, list[tuple[np.ndarray, np.ndarray, np.ndarray]]]:
+        """The kept rows' indices (in all rows) and, per family, ``(local indices, coef, rhs)`` of its kept rows."""
         kept = np.flatnonzero(self.keep)
-        if "_full" in self.__dict__ or self.geo is None:
-            return kept, self.coef[kept], self.rhs[kept]
-        return (kept, *_row_coefficients(self.geo, self.R, kept))
+        out, k0 = [], 0
+        for i, lin in enumerate(self.lins):
+            m = lin.dist.shape[0]
+            loc = kept[(kept >= k0) & (kept < k0 + m)] - k0
+            if "full" in self.__dict__:
+                c, r = self.full[i]
+                out.append((loc, c[loc], r[loc]))
+            else:
+                out.append((loc, *lin.rows(loc)))
+            k0 += m
+        return kept, out
 
 
 # ---------------------------------------------------------------------- the model
 @dataclass
 class PosedModel:
-    """The CVXPY model: one stacked variable ``z = [x, y, s_speed, s_obs]``.
+    """The CVXPY model: one stacked variable ``z = [positions, s_speed, s_rows]``.
 
     ``ineq_con`` is the one linear inequality ``G z <= h`` holding, in this order, the
-    trust box (upper, then lower bounds on ``x, y``), the slack bounds and the keep-out
-    rows; the keep-out rows' duals are its last ``m`` entries."""
+    trust box (upper, then lower bounds on the positions), the slack bounds and the linearized
+    rows; those rows' duals are its last ``m`` entries."""
 
     prob: cp.Problem
     z: cp.Variable
-    N: int
-    T: int
-    m: int
+    n: int  # position variables
+    S: int  # speed rows
+    m: int  # linearized rows
     ineq_con: cp.Constraint
     speed_con: cp.Constraint
 
     def values(self) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-        """``(z_xy, s_speed, s_obs)`` after a solve, or None."""
+        """``(positions, s_speed, s_rows)`` after a solve, or None."""
         v = self.z.value
         if v is None:
             return None
-        n = 2 * self.N
-        return v[:n], v[n : n + self.T], v[n + self.T :]
+        n = self.n
+        return v[:n], v[n : n + self.S], v[n + self.S :]
 
     def obs_duals(self) -> np.ndarray:
-        """The keep-out rows' multipliers after a solve (zeros when there are none or no duals)."""
+        """The linearized rows' multipliers after a solve (zeros when there are none or no duals)."""
         dv = self.ineq_con.dual_value
         if not self.m or dv is None:
             return np.zeros(self.m)
         return np.asarray(dv, dtype=float).ravel()[-self.m :]
 
 
-def _speed_rows(N: int, T: int, n_var: int, qp_form: bool, sides: int) -> sp.csr_matrix:
+def _speed_rows(sp_: SpeedPattern, n_xy: int, n_var: int, qp_form: bool, sides: int) -> sp.csr_matrix:
     """Speed constraint matrix on ``z``: SOC form ``[s_t; dx_t; dy_t]`` blocks as three
-    stacked T-blocks; QP form the rows ``C_j dx_t + S_j dy_t - s_t`` (row ``j*T + t``)."""
-    t = np.arange(T)
+    stacked S-blocks; QP form the rows ``C_j dx_t + S_j dy_t - s_t`` (row ``j*S + t``)."""
+    S = sp_.v.size
+    t = np.arange(S)
     if not qp_form:
-        # rows 0..T-1: s_t ; rows T..2T-1: dx_t ; rows 2T..3T-1: dy_t
-        r = np.concatenate([t, T + t, T + t, 2 * T + t, 2 * T + t])
-        c = np.concatenate([2 * N + t, t + 1, t, N + t + 1, N + t])
-        v = np.concatenate([np.ones(T), np.ones(T), -np.ones(T), np.ones(T), -np.ones(T)])
-        return sp.csr_matrix((v, (r, c)), shape=(3 * T, n_var))
+        # rows 0..S-1: s_t ; rows S..2S-1: dx_t ; rows 2S..3S-1: dy_t
+        r = np.concatenate([t, S + t, S + t, 2 * S + t, 2 * S + t])
+        c = np.concatenate([n_xy + t, sp_.px, sp_.mx, sp_.py, sp_.my])
+        v = np.concatenate([np.ones(S), np.ones(S), -np.ones(S), np.ones(S), -np.ones(S)])
+        return sp.csr_matrix((v, (r, c)), shape=(3 * S, n_var))
     th = 2 * np.pi * np.arange(sides) / sides
-    C, S = np.cos(th), np.sin(th)
-    j = np.repeat(np.arange(sides), T)
+    C, Sn = np.cos(th), np.sin(th)
+    j = np.repeat(np.arange(sides), S)
     tt = np.tile(t, sides)
-    row = j * T + tt
+    row = j * S + tt
     r = np.concatenate([row, row, row, row, row])
-    c = np.concatenate([tt + 1, tt, N + tt + 1, N + tt, 2 * N + tt])
-    v = np.concatenate([C[j], -C[j], S[j], -S[j], -np.ones(sides * T)])
-    return sp.csr_matrix((v, (r, c)), shape=(sides * T, n_var))
+    c = np.concatenate([sp_.px[tt], sp_.mx[tt], sp_.py[tt], sp_.my[tt], n_xy + tt])
+    v = np.concatenate([C[j], -C[j], Sn[j], -Sn[j], -np.ones(sides * S)])
+    return sp.csr_matrix((v, (r, c)), shape=(sides * S, n_var))
 
 
-def pose(nlp: NLP, qp_form: bool, sides: int, coef: np.ndarray, rhs: np.ndarray, lb: np.ndarray, ub: np.ndarray,
+def speed_rhs(nlp, qp_form: bool, sides: int) -> np.ndarray:
+    """The speed rows' right-hand sides: ``v`` per row (SOC), ``v cos(pi/sides)`` per polygon row ``j*S + s``."""
+    v = nlp.speed_pattern.v
+    return np.tile(v * np.cos(np.pi / sides), sides) if qp_form else v.copy()
+
+
+def pose(nlp, qp_form: bool, sides: int, coefs: list[np.ndarray], rhs: np.ndarray, lb: np.ndarray, ub: np.ndarray,
          w_spd: np.ndarray, w_obs: np.ndarray, l_spd: np.ndarray, l_obs: np.ndarray,
          ends: np.ndarray | None = None, v_rhs: np.ndarray | None = None) -> PosedModel:
     """The subproblem in CVXPY with the given numbers (see the module docstring).
 
     One stacked variable and three constraint objects (endpoints, speed, and one
-    stacked linear inequality for the trust box, the slack bounds and the keep-out
-    rows) keep the CVXPY compile short: CVXPY's cost is per constraint object.  ``ends`` are
-    ``(x_0, y_0, x_T, y_T)`` (default the problem's start and goal) and ``v_rhs`` the
-    right-hand sides of the speed rows (default ``v_max``, SOC: one per step; QP:
-    ``v_max cos(pi/sides)`` per polygon row ``j*T + t``); both are placeholders when
-    the layout is compiled.
+    stacked linear inequality for the trust box, the slack bounds and the linearized
+    rows) keep the CVXPY compile short: CVXPY's cost is per constraint object.  ``coefs``
+    are each family's ``(m_f, width_f)`` row coefficients, ``ends`` the endpoint values
+    (default the problem's) and ``v_rhs`` the speed rows' right-hand sides (default
+    :func:`speed_rhs`); both are placeholders when the layout is compiled.
     """
-    pb = nlp.problem
-    N, T = nlp.N, nlp.T
-    m = nlp.checks.size
-    n_var = 2 * N + T + m
+    fams = nlp.families()
+    n_xy, N, S = nlp.n, nlp.N, nlp.n_speed
+    m = int(sum(f.size for f in fams))
+    n_var = n_xy + S + m
     if ends is None:
         ends = nlp.b_eq
     if v_rhs is None:
-        v_rhs = np.full(sides * T if qp_form else T, pb.v_max * (np.cos(np.pi / sides) if qp_form else 1.0))
+        v_rhs = speed_rhs(nlp, qp_form, sides)
     z = cp.Variable(n_var, name="z")
-    # cost: x'Qx + y'Qy with Q = D1'D1 + beta D2'D2 (the NLP's own matrix)
-    Pq = sp.block_diag([nlp.Q, nlp.Q, sp.csr_matrix((T + m, T + m))], format="csr")
-    c_lin = np.concatenate([np.zeros(2 * N), w_spd, w_obs])
+    # cost: u'Qu for every coordinate block (the NLP's own matrix)
+    Pq = sp.block_diag([nlp.Q] * (n_xy // N) + [sp.csr_matrix((S + m, S + m))], format="csr")
+    c_lin = np.concatenate([np.zeros(n_xy), w_spd, w_obs])
     objective = cp.quad_form(z, Pq, assume_PSD=True) + c_lin @ z
-    E = sp.hstack([nlp.A_eq, sp.csr_matrix((4, T + m))], format="csr")
-    # G z <= h: x,y <= ub; -x,-y <= -lb; -s <= -l (slack bounds); -(keep-out row) <= -rhs
-    nxy, ns = 2 * N, T + m
-    i0 = nlp.checks.seg
-    i1 = np.minimum(i0 + 1, T)
+    E = sp.hstack([nlp.A_eq, sp.csr_matrix((nlp.A_eq.shape[0], S + m))], format="csr")
+    # G z <= h: z <= ub; -z <= -lb; -s <= -l (slack bounds); -(linearized row) <= -rhs
+    ns = S + m
     k = np.arange(m)
-    r = np.concatenate([np.arange(nxy), nxy + np.arange(nxy), 2 * nxy + np.arange(ns),
-                        np.tile(2 * nxy + ns + k, 5)])
-    c = np.concatenate([np.arange(nxy), np.arange(nxy), nxy + np.arange(ns),
-                        i0, i1, N + i0, N + i1, 2 * N + T + k])
-    v = np.concatenate([np.ones(nxy), -np.ones(nxy), -np.ones(ns), -coef.T.ravel(), -np.ones(m)])
-    G = sp.csr_matrix((v, (r, c)), shape=(2 * nxy + ns + m, n_var))
+    r0 = 2 * n_xy + ns
+    r = [np.arange(n_xy), n_xy + np.arange(n_xy), 2 * n_xy + np.arange(ns)]
+    c = [np.arange(n_xy), np.arange(n_xy), n_xy + np.arange(ns)]
+    v = [np.ones(n_xy), -np.ones(n_xy), -np.ones(ns)]
+    k0 = 0
+    for f, coef in zip(fams, coefs):
+        r.append(np.tile(r0 + k0 + np.arange(f.size), f.cols.shape[1]))
+        c.append(f.cols.T.ravel())
+        v.append(-coef.T.ravel())
+        k0 += f.size
+    r.append(r0 + k)
+    c.append(n_xy + S + k)
+    v.append(-np.ones(m))
+    G = sp.csr_matrix((np.concatenate(v), (np.concatenate(r), np.concatenate(c))), shape=(r0 + m, n_var))
     h = np.concatenate([ub, -lb, -l_spd, -l_obs, -rhs])
     ineq_con = G @ z <= h
-    Gs = _speed_rows(N, T, n_var, qp_form, sides)
+    Gs = _speed_rows(nlp.speed_pattern, n_xy, n_var, qp_form, sides)
     if qp_form:
         speed_con = Gs @ z <= v_rhs
     else:
         u = Gs @ z
-        speed_con = cp.SOC(u[:T] + v_rhs, cp.reshape(u[T:], (2, T), order="C"), axis=0)
+        speed_con = cp.SOC(u[:S] + v_rhs, cp.reshape(u[S:], (2, S), order="C"), axis=0)
     prob = cp.Problem(cp.Minimize(objective), [E @ z == ends, ineq_con, speed_con])
-    return PosedModel(prob, z, N, T, m, ineq_con, speed_con)
+    return PosedModel(prob, z, n_xy, S, m, ineq_con, speed_con)
 
 
 class _LayoutError(RuntimeError):
@@ -369,26 +375,33 @@ def _drop_screened(L: _Layout, A_data: np.ndarray, P: sp.csc_matrix, b: np.ndarr
 class _Layout:
     """Where CVXPY's canonicalization put every round-dependent number."""
 
-    def __init__(self, nlp: NLP, qp_form: bool, sides: int):
-        N, T, m = nlp.N, nlp.T, nlp.checks.size
-        n_v = sides * T if qp_form else T
+    def __init__(self, nlp, qp_form: bool, sides: int):
+        fams = nlp.families()
+        n_xy, S, n_eq = nlp.n, nlp.n_speed, nlp.A_eq.shape[0]
+        m = int(sum(f.size for f in fams))
+        n_v = sides * S if qp_form else S
+        #: per family: (width, rows, first row, first coefficient placeholder)
+        self.fams, k0, c0 = [], 0, 0
+        for f in fams:
+            w = int(f.cols.shape[1])
+            self.fams.append((w, f.size, k0, c0))
+            k0, c0 = k0 + f.size, c0 + w * f.size
         # distinct placeholders, one block per role, on an exact grid
-        sizes = [4 * m, m, 2 * N, 2 * N, T, m, T, m, 4, n_v]
+        sizes = [c0, m, n_xy, n_xy, S, m, S, m, n_eq, n_v]
         total = int(np.sum(sizes))
         step = _magic_step(total)
         if step < 2.0 ** -30:  # pragma: no cover - ~10^12 placeholders
             raise _LayoutError("too many placeholders")
         mag = _MAGIC_LO + step * np.arange(total)
         coef, rhs, ub, lb, w_spd, w_obs, l_spd, l_obs, ends, v_rhs = np.split(mag, np.cumsum(sizes)[:-1])
+        coefs = [coef[c0 : c0 + w * mf].reshape(w, mf).T for w, mf, _, c0 in self.fams]
         # lb must stay below ub only for the model's meaning, not for compiling
-        model = pose(nlp, qp_form, sides, coef.reshape(4, m).T, rhs, lb, ub, w_spd, w_obs, l_spd, l_obs,
-                     ends=ends, v_rhs=v_rhs)
+        model = pose(nlp, qp_form, sides, coefs, rhs, lb, ub, w_spd, w_obs, l_spd, l_obs, ends=ends, v_rhs=v_rhs)
         A, b, c, P, z0 = self._compile(model)
         nrow, ncol = A.shape
-        self.xcol = z0 + np.arange(N)
-        self.ycol = z0 + N + np.arange(N)
-        self.spd_col = z0 + 2 * N + np.arange(T)
-        # problem constants that enter only b: endpoints and speed limit (filled per problem by bind())
+        self.zcol = z0 + np.arange(n_xy)
+        self.spd_col = z0 + n_xy + np.arange(S)
+        # problem constants that enter only b: endpoints and speed limits (filled per problem by bind())
         self.b_ends_pos, self.b_ends_sign = _locate(b, ends, step, "endpoint constraints")
         self.b_v_pos, self.b_v_sign = _locate(b, v_rhs, step, "speed limit right-hand sides")
         self.qp_form, self.sides = qp_form, sides
@@ -400,11 +413,11 @@ class _Layout:
         self.m = m
         Acsc = A.tocsc()
         if m:
-            self.obs_col = z0 + 2 * N + T + np.arange(m)
+            self.obs_col = z0 + n_xy + S + np.arange(m)
             self._locate_keepouts(A, Acsc, b, c, (coef, rhs, w_obs, l_obs), step)
         else:
             self.obs_col = np.zeros(0, dtype=int)
-        self._speed_multiplier_rows(Acsc, T)
+        self._speed_multiplier_rows(Acsc, S)
         self.A, self.b, self.c, self.P = A, b, c, P
         self.nrow, self.ncol = nrow, ncol
         self._csc_view(A, P)
@@ -446,9 +459,10 @@ class _Layout:
         self.b_rhs_pos, self.b_rhs_sign = _locate(b, rhs, step, "keep-out right-hand sides")
         self.b_lobs_pos, self.b_lobs_sign = _locate(b, l_obs, step, "keep-out slack bounds")
         row_of_entry = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
-        rows = row_of_entry[self.a_pos].reshape(4, m)
-        if not np.all(rows == rows[0]) or not np.array_equal(rows[0], self.b_rhs_pos):
-            raise _LayoutError("keep-out rows are not where expected")
+        for w, mf, k0, c0 in self.fams:
+            rows = row_of_entry[self.a_pos[c0 : c0 + w * mf]].reshape(w, mf)
+            if not np.all(rows == rows[0]) or not np.array_equal(rows[0], self.b_rhs_pos[k0 : k0 + mf]):
+                raise _LayoutError("linearized rows are not where expected")
         self.obs_row = self.b_rhs_pos
         self.lobs_row = self.b_lobs_pos
         nonneg = slice(self.n_zero, self.n_zero + self.n_nonneg)
@@ -512,15 +526,14 @@ class _Layout:
         is_slack[self.obs_col] = True
         self.fixed_cols = np.flatnonzero(~is_slack).astype(itype)
 
-    def bind(self, nlp: NLP) -> _Layout:
+    def bind(self, nlp) -> _Layout:
         """A per-problem copy: start, goal and ``v_max`` written into its own ``b``,
         and its own ``A.data`` (rounds write the keep-out coefficients there).  All
         other arrays are shared with ``self``, which is never written."""
         out = copy.copy(self)
         b = self.b.copy()
         b[self.b_ends_pos] = self.b_ends_sign * nlp.b_eq
-        v = nlp.problem.v_max * (np.cos(np.pi / self.sides) if self.qp_form else 1.0)
-        b[self.b_v_pos] = self.b_v_sign * v
+        b[self.b_v_pos] = self.b_v_sign * speed_rhs(nlp, self.qp_form, self.sides)
         out.b = b
         out.A_data = self.A.data.copy()  # A's values in CSR order (A itself, the pattern, stays shared)
         return out
@@ -534,14 +547,13 @@ LAYOUT_CACHE: OrderedDict[tuple, _Layout] = OrderedDict()
 _LAYOUT_LOCK = threading.Lock()
 
 
-def layout_key(nlp: NLP, qp_form: bool, sides: int) -> tuple:
-    """What the compiled data depend on: steps, beta (the cost matrix), which segment
-    every keep-out row sits on (obstacle count and collision model), and the form
-    (and polygon sides for the QP form).  Every other problem number -- start,
-    goal, ``v_max``, obstacle centres, radii and velocities, the linearization,
-    trust box and penalty -- is written into the data per problem or per round."""
-    return (int(nlp.T), float(nlp.problem.beta), bool(qp_form), int(sides) if qp_form else 0,
-            nlp.checks.seg.astype(np.int64).tobytes())
+def layout_key(nlp, qp_form: bool, sides: int) -> tuple:
+    """What the compiled data depend on: the position count and steps, beta (the cost matrix), the columns
+    every linearized row touches (obstacle count, collision model, robots), and the form (and polygon sides
+    for the QP form).  Every other problem number -- start, goal, speed limits, obstacle centres, radii and
+    velocities, the linearization, trust box and penalty -- is written into the data per problem or round."""
+    return (int(nlp.n), int(nlp.N), float(nlp.problem.beta), bool(qp_form), int(sides) if qp_form else 0,
+            tuple(f.key for f in nlp.families()))
 
 
 def _freeze(L: _Layout) -> _Layout:
@@ -555,7 +567,7 @@ def _freeze(L: _Layout) -> _Layout:
     return L
 
 
-def cached_layout(nlp: NLP, qp_form: bool, sides: int) -> tuple[_Layout, bool]:
+def cached_layout(nlp, qp_form: bool, sides: int) -> tuple[_Layout, bool]:
     """The compiled layout for ``nlp``'s structure and whether it came from the cache."""
     key = layout_key(nlp, qp_form, sides)
     with _LAYOUT_LOCK:
@@ -585,11 +597,12 @@ def layout_cache_size() -> int:
 
 
 class ConvexSubproblem:
-    """The SCP subproblem for one :class:`~scp_planner.nlp.program.NLP`.
+    """The SCP subproblem of one :class:`~scp_planner.nlp.interface.Program` (one robot or a team).
 
     Parameters
     ----------
-    nlp : NLP
+    nlp : Program
+        Reads its convex parts (``Q``, ``A_eq``, ``b_eq``, ``speed_pattern``) and its ``families()``.
     solver : str
         CVXPY solver name (default Clarabel).  ``CLARABEL`` and ``OSQP`` are
         called directly on the data CVXPY compiled once; any other installed
@@ -606,7 +619,7 @@ class ConvexSubproblem:
         the compile was skipped; ``build_time`` is the time actually spent.
     """
 
-    def __init__(self, nlp: NLP, solver: str = "CLARABEL", polygon_sides: int = 16, solver_options: dict | None = None,
+    def __init__(self, nlp, solver: str = "CLARABEL", polygon_sides: int = 16, solver_options: dict | None = None,
                  screening: bool = True, cache: bool = True):
         self.nlp = nlp
         self.solver = resolve_solver(solver)
@@ -654,24 +667,22 @@ class ConvexSubproblem:
         """
         if curvature is not None and not self.supports_curvature:
             raise ValueError(f"curvature: not supported on the {self.solver} problem.solve path")
-        nlp = self.nlp
-        m = nlp.checks.size
         delta = float(delta)
         z_ref = np.asarray(z_ref, dtype=float)
-        geo = None
-        if m:
-            geo = nlp.check_points(z_ref)
+        lins, keep = [], []
+        for f in self.nlp.families():
+            lin = f.linearize(z_ref)
+            lins.append(lin)
             if self.screening:
-                # every point of the box moves <= sqrt(2) delta, so n.(p - c) >= dist - sqrt(2) delta
-                keep = geo["dist"] - np.sqrt(2.0) * delta * (1 + 1e-9) - 1e-12 < nlp.checks.R
+                # every point of the box moves <= motion * delta, so n.(p - c) >= dist - motion * delta
+                keep.append(lin.dist - f.motion * delta * (1 + 1e-9) - 1e-12 < lin.R)
             else:
-                keep = np.ones(m, dtype=bool)
-        else:
-            keep = np.zeros(0, dtype=bool)
-        self.data = RoundData(geo, nlp.checks.R, z_ref - delta, z_ref + delta, float(weight), keep)
+                keep.append(np.ones(f.size, dtype=bool))
+        keep = np.concatenate(keep) if keep else np.zeros(0, dtype=bool)
+        self.data = RoundData(lins, z_ref - delta, z_ref + delta, float(weight), keep)
         if curvature is not None:
             L = self.layout
-            zc = np.concatenate([L.xcol, L.ycol])
+            zc = L.zcol
             qr, qc, qv = curvature.triplets
             up = qr <= qc  # P is stored as its upper triangle
             pr, pc, pv = L.P_triplets
@@ -736,12 +747,15 @@ class ConvexSubproblem:
         L, d = self.layout, self.data
         kept = None
         if dropping:
-            kept, coef, rhs = d.kept_rows()
-            a_pos = L.a_pos.reshape(4, L.m)[:, kept].ravel()
-            A_data[a_pos] = L.a_sign.reshape(4, L.m)[:, kept].ravel() * coef.T.ravel()
-            b[L.b_rhs_pos[kept]] = L.b_rhs_sign[kept] * rhs
+            kept, per_family = d.kept_rows()
+            for (w, mf, k0, c0), (loc, coef, rhs) in zip(L.fams, per_family):
+                a_pos = L.a_pos[c0 : c0 + w * mf].reshape(w, mf)[:, loc].ravel()
+                A_data[a_pos] = L.a_sign[c0 : c0 + w * mf].reshape(w, mf)[:, loc].ravel() * coef.T.ravel()
+                b[L.b_rhs_pos[k0 + loc]] = L.b_rhs_sign[k0 + loc] * rhs
         else:
-            A_data[L.a_pos] = L.a_sign * d.coef.T.ravel()
+            full = d.full
+            coef = full[0][0].T.ravel() if len(full) == 1 else np.concatenate([c.T.ravel() for c, _ in full])
+            A_data[L.a_pos] = L.a_sign * coef
             b[L.b_rhs_pos] = L.b_rhs_sign * d.rhs
         b[L.b_lobs_pos] = 0.0
         c[L.c_obs_pos] = d.weight
@@ -846,11 +860,11 @@ class ConvexSubproblem:
         """The solution in the model's terms (waypoints, slacks, multipliers, model value) from the solver's
         primal ``xf`` and dual ``zf`` in the full layout."""
         L, d = self.layout, self.data
-        z = np.concatenate([xf[L.xcol], xf[L.ycol]])
+        z = xf[L.zcol]
         s_spd = np.maximum(xf[L.spd_col], 0.0)
         s_obs = np.maximum(xf[L.obs_col], 0.0) if L.m else np.zeros(0)
         d_obs = np.maximum(zf[L.obs_row], 0.0) if L.m else np.zeros(0)
-        d_spd = np.zeros(self.nlp.T)
+        d_spd = np.zeros(self.nlp.n_speed)
         np.add.at(d_spd, L.spd_which, np.maximum(zf[L.spd_rows], 0.0) if self.qp_form else zf[L.spd_rows])
         d_spd = np.maximum(d_spd, 0.0)
         model = self.nlp.objective(z) + d.weight * (float(s_spd.sum()) + float(s_obs.sum()))
@@ -866,10 +880,10 @@ class ConvexSubproblem:
         """Pose the model with the round's numbers and call ``problem.solve`` (any CVXPY solver)."""
         d = self.data
         nlp = self.nlp
-        T, m = nlp.T, nlp.checks.size
+        T, m = nlp.n_speed, d.keep.size  # T: speed rows
         qp = self.qp_form
         t0 = time.perf_counter()
-        model = pose(nlp, qp, self.polygon_sides, d.coef, d.rhs, d.lb, d.ub, np.full(T, d.weight),
+        model = pose(nlp, qp, self.polygon_sides, [c for c, _ in d.full], d.rhs, d.lb, d.ub, np.full(T, d.weight),
                      np.full(m, d.weight), np.zeros(T), np.zeros(m))
         try:
             with warnings.catch_warnings():
@@ -892,7 +906,7 @@ class ConvexSubproblem:
         dv = model.speed_con.dual_value
         if dv is None:
             d_spd = np.zeros(T)
-        elif qp:  # polygon row j*T + t
+        elif qp:  # polygon row j*T + t (T speed rows)
             d_spd = np.maximum(np.asarray(dv, dtype=float), 0.0).reshape(self.polygon_sides, T).sum(axis=0)
         else:
             t_dual = np.asarray(dv[0] if isinstance(dv, (list, tuple)) else dv, dtype=float).ravel()

@@ -1,7 +1,7 @@
 """SCP for a team: the one loop of :mod:`scp_planner.scp.loop` on the stacked model of several robots.
 
-:class:`TeamRun` is :class:`~scp_planner.scp.loop.Run` on the stacked program (:mod:`scp_planner.nlp.team`,
-:mod:`scp_planner.scp.team_subproblem`); it overrides only the steps where the team model still differs
+:class:`TeamRun` is :class:`~scp_planner.scp.loop.Run` on the stacked program (:mod:`scp_planner.nlp.team`) and
+the one subproblem (:mod:`scp_planner.scp.subproblem`); it overrides only the steps where the team model still differs
 (no obstacle-free box or curvature term, its own polish active sets), each said where it is overridden.
 """
 
@@ -18,7 +18,7 @@ from scp_planner.geometry.guesses import TEAM_GUESSES, sine_guess, team_guess
 from scp_planner.model.fields import boolean
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.team import MultiNLP
-from scp_planner.scp.loop import Run, SCPSettings, Step, fallback_solvers, iterate, relaxed_options
+from scp_planner.scp.loop import Merit, Run, SCPSettings, Step, fallback_solvers, iterate, relaxed_options, subproblem_info
 from scp_planner.scp.restarts import (
     RANDOM_START_MAX_SIZE,
     RANDOM_START_MAX_STEPS,
@@ -28,8 +28,7 @@ from scp_planner.scp.restarts import (
     solve_scp,
     worth_a_restart,
 )
-from scp_planner.scp.subproblem import solve_with_retries
-from scp_planner.scp.team_subproblem import MultiSubproblem
+from scp_planner.scp.subproblem import ConvexSubproblem
 from scp_planner.verify.bounds import team_certificate, upgrade_team_with_waypoint_certificate
 from scp_planner.verify.finalize import finalize
 from scp_planner.verify.kkt import certify, estimate_multipliers
@@ -50,25 +49,6 @@ def multi_guess(problem: MultiProblem, guess: Any = "sine") -> np.ndarray:
     if isinstance(guess, str) and guess == "independent":
         return independent_plan(problem)
     return team_guess(problem, guess)
-
-
-class TeamMerit:
-    """``J(z) + w * (sum max(0, ||d|| - v) + sum max(0, g_geo))``."""
-
-    def __init__(self, nlp: MultiNLP):
-        self.nlp = nlp
-
-    def violation(self, z: np.ndarray) -> float:
-        nlp = self.nlp
-        Z = z.reshape(nlp.R, 2, nlp.N)
-        d = np.diff(Z, axis=2)
-        spd = np.maximum(0.0, np.hypot(d[:, 0], d[:, 1]).ravel() - nlp.v_rows)
-        _, _, g = nlp.geometric_rows(z)
-        return float(spd.sum() + np.maximum(g, 0.0).sum())
-
-    def __call__(self, z: np.ndarray, w: float) -> float:
-        return self.nlp.objective(z) + w * self.violation(z)
-
 
 
 def solve_multi_scp(
@@ -193,9 +173,6 @@ class TeamRun(Run):
         self.sub.update(self.z, self.delta, self.w)
         return self.delta, None
 
-    def subsolve(self):
-        return solve_with_retries(self.sub, self.relaxed, self.fallbacks)
-
     def shrink_base(self, st: Step) -> float:
         return self.delta
 
@@ -262,13 +239,12 @@ def run_team_scp(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: s
                               iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol,
                               kkt_tol=S.kkt_tol, info=info)
     check_multi_scp_size(problem, nlp)  # after the certificates: a provably infeasible scene needs no model
-    sub = MultiSubproblem(nlp, solver=solver, solver_options=solver_options)
-    info.update({"solver": sub.solver, "form": "SOCP (exact speed cones), one program for all robots",
-                 "model_build_time_s": sub.build_time})
+    sub = ConvexSubproblem(nlp, solver=solver, polygon_sides=S.polygon_sides, solver_options=solver_options)
+    info.update(subproblem_info(sub, S))
     dists = [float(np.hypot(*np.subtract(p.goal, p.start))) for p in problem.robot_problems()]
-    run = TeamRun(nlp, S, sub, TeamMerit(nlp), z, scale=max(max(dists), 1.0),
+    run = TeamRun(nlp, S, sub, Merit(nlp, sub.qp_form, S.polygon_sides), z, scale=max(max(dists), 1.0),
                   delta=S.trust_radius if S.trust_radius is not None else max(max(dists) / problem.steps, 1e-3),
-                  fallbacks=fallback_solvers(sub.solver) if solver_fallbacks else [],
+                  fallbacks=fallback_solvers(sub.solver, sub.qp_form) if solver_fallbacks else [],
                   relaxed=relaxed_options(sub.solver, solver_options), verbose=verbose, t0=t0)
     status, message, it = iterate(run)
     info.update({"final_trust_radius": run.delta, "final_penalty_weight": run.w})

@@ -139,6 +139,11 @@ class CircleKeepout:
         i1 = np.minimum(i0 + 1, self.T)
         return self.offset + np.stack([i0, i1, self.N + i0, self.N + i1], axis=1)
 
+    @property
+    def key(self) -> tuple:
+        """What :attr:`cols` depend on (with the robot's steps): the compiled subproblem layout is keyed by it."""
+        return ("circle", self.offset, self.checks.seg.astype(np.int64).tobytes())
+
     def restricted(self, rows: np.ndarray) -> CircleKeepout:
         """The same family with only the rows ``rows``."""
         ch = self.checks
