@@ -202,14 +202,14 @@ def test_bad_input_names_the_field(doc, field):
     assert str(exc.value).startswith(f"{field}:"), str(exc.value)
 
 
-def test_solve_multi_rejects_unknown_options_and_qp_solver():
+def test_solve_multi_rejects_unknown_options_and_solver_names():
     mp = multi_scenario("swap")
     with pytest.raises(ValueError, match="^tolerance: unknown option"):
         solve_multi(mp, method="scp", tolerance=1)
     with pytest.raises(ValueError, match="^method:"):
         solve_multi(mp, method="ipopt")
     with pytest.raises(ValueError, match="^solver:"):
-        solve_multi(mp, method="scp", solver="OSQP")
+        solve_multi(mp, method="scp", solver="NOPE")
 
 
 def test_unreachable_goal_is_certified_infeasible():
@@ -424,7 +424,8 @@ def test_multi_scp_random_starts_after_the_named_restarts():
 
 def test_multi_scp_refuses_a_model_too_large_to_compile():
     # found by the second adversarial sweep: 64 robots x 10 steps (38304 separation rows) died in CVXPY's DPP
-    # compile asking for a 100 GiB array; now a ValueError naming the sizes, before anything is built
+    # compile asking for a 100 GiB array; the team now shares the one-robot subproblem (linear in its rows), and
+    # a model too large for that is a ValueError naming the sizes, before anything is built
     from scp_planner import Collision
     from scp_planner.model.team import MultiProblem, Robot
     from scp_planner.teams import solve_multi as _solve
@@ -433,18 +434,16 @@ def test_multi_scp_refuses_a_model_too_large_to_compile():
     S = 50 * np.stack([np.cos(ang), np.sin(ang)], 1)
     mp = MultiProblem(robots=tuple(Robot(tuple(S[i]), tuple(-S[i])) for i in range(64)), separation=1.0, steps=10,
                       beta=0.1, v_max=20.0, collision=Collision("sampled", 1, 0.0))
-    with pytest.raises(ValueError, match=r"^robots: 64 robots x 10 steps give \d+ separation .* would need about \d+ GB"):
-        _solve(mp)
-    # two robots over a long horizon: 3.1 GB at T=1000 (allowed), 6.1 GB at T=2000 (refused)
-    two = MultiProblem(robots=(Robot((0, 0), (10, 0)), Robot((10, 0.5), (0, 0.5))), separation=1.0, steps=2000,
-                       beta=0.1, v_max=30.0 / 2000, collision=Collision("waypoints", 0, 0.0))
-    with pytest.raises(ValueError, match="^robots: 2 robots x 2000 steps"):
-        _solve(two)
     from scp_planner.teams import check_multi_scp_size
 
-    check_multi_scp_size(two.with_(steps=1000, v_max=0.03))
+    # the model grows linearly with its rows: 64 robots x 10 steps (38304 separation rows) is about 0.2 GB ...
+    check_multi_scp_size(mp)
+    # ... and over 300 steps (1.2 million separation rows) about 5 GB: refused before anything is built
+    big = mp.with_(steps=300, v_max=1.0)
+    with pytest.raises(ValueError, match=r"^robots: 64 robots x 300 steps give \d+ separation .* would need about \d+ GB"):
+        _solve(big)
     # a certificate needs no model: a too-large scene that is provably infeasible says so (review finding)
-    slow = mp.with_(v_max=1.0)  # 100 m in 10 steps at 1 m/step
+    slow = big.with_(v_max=0.2)  # 100 m in 300 steps at 0.2 m/step
     res = _solve(slow)
     assert res.status.value == "infeasible" and "certificate" in res.info
     # the independent plan has no such model and still runs

@@ -7,12 +7,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from scp_planner import Problem, scenario, solve
+from scp_planner import Collision, Problem, scenario, solve
 from scp_planner.model.team import MultiProblem, Robot
 from scp_planner.scp.loop import SCPSettings
 from scp_planner.scp.restarts import solve_scp
 from scp_planner.scp.subproblem import ConvexSubproblem
-from scp_planner.scp.team_subproblem import MultiSubproblem
 from scp_planner.teams import solve_multi
 from scp_planner.verify.result import Status
 
@@ -43,18 +42,18 @@ def _stalling(real_solve, ref):
 def test_a_feasible_iterate_stalled_at_the_penalty_cap_is_not_converged_for_one_robot_and_a_team(monkeypatch, team):
     # the team stack used to call this 'infeasible' while one robot said 'not_converged': slack left by an
     # inaccurate subproblem at a feasible point proves nothing about feasibility
+    # one subproblem class serves both: stall it at the reference point of each round
+    real_update = ConvexSubproblem.update
+
+    def update(self, z_ref, *a, **k):
+        self.test_z_ref = np.array(z_ref, dtype=float)
+        return real_update(self, z_ref, *a, **k)
+
+    monkeypatch.setattr(ConvexSubproblem, "update", update)
+    monkeypatch.setattr(ConvexSubproblem, "solve", _stalling(ConvexSubproblem.solve, lambda s: s.test_z_ref))
     if team:
-        monkeypatch.setattr(MultiSubproblem, "solve", _stalling(MultiSubproblem.solve, lambda s: s.z_ref.value))
         res = solve_multi(_team(), guess="sine", fallback=False, penalty_max=1e3, polish_kkt=False)
     else:
-        real_update = ConvexSubproblem.update
-
-        def update(self, z_ref, *a, **k):
-            self.test_z_ref = np.array(z_ref, dtype=float)
-            return real_update(self, z_ref, *a, **k)
-
-        monkeypatch.setattr(ConvexSubproblem, "update", update)
-        monkeypatch.setattr(ConvexSubproblem, "solve", _stalling(ConvexSubproblem.solve, lambda s: s.test_z_ref))
         res = solve(_open_field(), guess="sine", fallback=False, penalty_max=1e3, polish_kkt=False)
     assert res.status == Status.NOT_CONVERGED, res.message
     assert "stalled at the penalty cap" in res.message and "feasible iterate" in res.message
@@ -171,3 +170,58 @@ def test_review_fixes_settings_rule_and_team_entry_errors():
         solve(mp, method="slsqp", ftol=10**400)
     with pytest.raises(ValueError, match="^fallback: must be True or False"):
         solve(mp, fallback=1)
+
+
+def _crossing_team(n_robots: int, seed: int) -> MultiProblem:
+    """Robots on a circle going to the antipodal point among 3 seeded disks (every path crosses the middle)."""
+    from scp_planner import Obstacle
+
+    rng = np.random.default_rng([7, n_robots, seed])
+    c = np.array([5.0, 5.0])
+    ang = rng.uniform(0, 2 * np.pi) + np.pi * np.arange(n_robots) / n_robots + rng.uniform(-0.15, 0.15, n_robots)
+    u = np.stack([np.cos(ang), np.sin(ang)], 1)
+    ends = np.vstack([c + 5 * u, c - 5 * u])
+    obs = []
+    while len(obs) < 3:
+        ctr, r = c + rng.uniform(-2.5, 2.5, 2), float(rng.uniform(0.5, 1.2))
+        if np.all(np.linalg.norm(ends - ctr, axis=1) > r + 1.0):
+            obs.append(Obstacle((float(ctr[0]), float(ctr[1])), r))
+    return MultiProblem(robots=tuple(Robot(tuple(c + 5 * v), tuple(c - 5 * v)) for v in u), separation=1.0,
+                        steps=12, beta=0.1, v_max=2.5, obstacles=tuple(obs), collision=Collision("sampled", 2, 0.1))
+
+
+@pytest.mark.parametrize("n_robots,seed", [(2, 0), (2, 1), (3, 0), (3, 1)])
+def test_a_team_takes_the_direct_path_the_layout_cache_and_osqp(n_robots, seed):
+    # one subproblem for one robot or a team: the team's rounds are solved on the compiled data (no
+    # problem.solve), a second team of the same structure reuses the compiled layout, and OSQP (the speed cone
+    # as an inscribed polygon) reaches a certified point the independent check accepts
+    from scp_planner.scp.subproblem import clear_layout_cache
+
+    mp = _crossing_team(n_robots, seed)
+    clear_layout_cache()
+    first = solve_multi(mp, fallback=False)
+    assert first.history and all(h["subproblem_path"] == "direct" for h in first.history)
+    assert first.info["model_cache_hit"] is False
+    moved = mp.with_(robots=tuple(Robot((r.start[0] + 0.5, r.start[1]), (r.goal[0] + 0.5, r.goal[1])) for r in mp.robots))
+    again = solve_multi(moved, fallback=False)
+    assert again.info["model_cache_hit"] is True
+    osqp = solve_multi(mp, solver="OSQP", fallback=False)
+    assert osqp.info["form"].startswith("QP") and osqp.history[0]["solver"] == "OSQP"
+    for res in (first, osqp):
+        if res.status == Status.CONVERGED:
+            _check_team_plan(mp, res.trajectory)
+    assert first.status == Status.CONVERGED or osqp.status == Status.CONVERGED
+
+
+def _check_team_plan(mp: MultiProblem, X: np.ndarray, tol: float = 1e-7) -> None:
+    """Speeds, clearances and separations of a team plan ``(R, T+1, 2)`` at every checked point, written apart
+    from the package."""
+    k = mp.collision.points_per_segment
+    fr = np.arange(k + 2) / (k + 1)  # both ends and the sampled points of every segment
+    P = X[:, :-1, None, :] * (1 - fr)[None, None, :, None] + X[:, 1:, None, :] * fr[None, None, :, None]
+    assert np.all(np.linalg.norm(np.diff(X, axis=1), axis=2) <= mp.v_max + tol)
+    for o in mp.obstacles:
+        assert np.all(np.linalg.norm(P - np.asarray(o.center), axis=3) >= o.radius + mp.collision.margin - tol)
+    for a in range(len(X)):
+        for b in range(a + 1, len(X)):
+            assert np.all(np.linalg.norm(P[a] - P[b], axis=2) >= mp.separation - tol)

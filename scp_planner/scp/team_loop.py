@@ -126,20 +126,23 @@ def _team_chain(problem: MultiProblem, guess: str, S: SCPSettings, run: dict, re
     return best
 
 
-#: the team subproblem's one-off CVXPY compile needs memory ~ (keep-out + separation rows) x (variables incl.
-#: slacks); 450 bytes per unit lies above every measured case, and models estimated above the limit are refused
+#: the subproblem's one-off compile and the solver's copy need memory ~ entries of the constraint matrix; 400 bytes
+#: per entry is about twice the measured peak (docs/design_notes_scp.md), and models above the limit are refused
 MAX_MULTI_SCP_BYTES = 4e9
-MULTI_SCP_BYTES_PER_UNIT = 450.0
+MULTI_SCP_BYTES_PER_ENTRY = 400.0
 
 
 def check_multi_scp_size(problem: MultiProblem, nlp: MultiNLP | None = None) -> None:
-    """``ValueError`` naming the sizes when the multi-robot SCP model would be too large to compile."""
+    """``ValueError`` naming the sizes when the multi-robot SCP model would be too large to build."""
     nlp = MultiNLP(problem) if nlp is None else nlp
-    est = MULTI_SCP_BYTES_PER_UNIT * nlp.n_geo * (nlp.n + nlp.n_speed + nlp.n_geo)
+    # a separation row has 8 coefficients, a keep-out row 4, plus its slack and slack bound; a speed row 5
+    # (cone) and its slack bound; every position its two trust-box rows
+    entries = 10 * nlp.n_sep + 6 * nlp.n_keepout + 6 * nlp.n_speed + 2 * nlp.n
+    est = MULTI_SCP_BYTES_PER_ENTRY * entries
     if est > MAX_MULTI_SCP_BYTES:
         raise ValueError(
             f"robots: {problem.n_robots} robots x {problem.steps} steps give {nlp.n_sep} separation and "
-            f"{nlp.n_keepout} keep-out rows; compiling the multi-robot SCP's CVXPY model would need about "
+            f"{nlp.n_keepout} keep-out rows; the multi-robot SCP model would need about "
             f"{est / 1e9:.0f} GB (limit {MAX_MULTI_SCP_BYTES / 1e9:.0f} GB): use fewer robots, steps or checked "
             "points, or method='independent'")
 
