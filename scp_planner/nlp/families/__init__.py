@@ -12,6 +12,7 @@ Screening: a row whose distance ``dist_k`` at the reference point exceeds its cl
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -39,3 +40,16 @@ class RowFamily(Protocol):
     motion: float
 
     def linearize(self, z: np.ndarray) -> Linearization: ...
+
+
+@dataclass(frozen=True)
+class Linearized:
+    """The base of a family's :class:`Linearization`: its geometry at the reference point (a dict with at least
+    ``dist``) and the clearances ``R``; a family's subclass says how the rows are written (:meth:`rows`)."""
+
+    geo: dict
+    R: np.ndarray
+
+    @property
+    def dist(self) -> np.ndarray:
+        return self.geo["dist"]

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from scp_planner.model.problem import Problem
+from scp_planner.nlp.families import Linearized
 
 
 #: a fixed endpoint at distance ``d <= R (1 + ON_CIRCLE_RTOL)`` from an obstacle's centre is *on* its inflated
@@ -331,16 +332,8 @@ def row_coefficients(geo: dict, R: np.ndarray, rows=slice(None)) -> tuple[np.nda
     return coef, R[rows] + np.einsum("ij,ij->i", n, c)
 
 
-@dataclass(frozen=True)
-class CircleLinearization:
+class CircleLinearization(Linearized):
     """The keep-out rows at one reference point (a :class:`~scp_planner.nlp.families.Linearization`)."""
-
-    geo: dict
-    R: np.ndarray
-
-    @property
-    def dist(self) -> np.ndarray:
-        return self.geo["dist"]
 
     def rows(self, idx=slice(None)) -> tuple[np.ndarray, np.ndarray]:
         return row_coefficients(self.geo, self.R, idx)

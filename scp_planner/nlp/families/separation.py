@@ -14,6 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scp_planner.nlp.families import Linearized
+
 
 @dataclass(frozen=True)
 class SeparationSet:
@@ -154,16 +156,8 @@ class PairSeparation:
         return local_gradient(s["alpha"], s["n"])
 
 
-@dataclass(frozen=True)
-class SeparationLinearization:
+class SeparationLinearization(Linearized):
     """The separation rows at one reference point (a :class:`~scp_planner.nlp.families.Linearization`)."""
-
-    geo: dict
-    R: np.ndarray
-
-    @property
-    def dist(self) -> np.ndarray:
-        return self.geo["dist"]
 
     def rows(self, idx=slice(None)) -> tuple[np.ndarray, np.ndarray]:
         return -local_gradient(self.geo["alpha"][idx], self.geo["n"][idx]), self.R[idx]
