@@ -16,7 +16,13 @@ from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.team import MultiNLP
 from scp_planner.reference.slsqp import slsqp_from, solve_slsqp
 from scp_planner.scp.restarts import solve_scp
-from scp_planner.scp.team_loop import MULTI_GUESSES, check_multi_scp_size, multi_guess, solve_multi_scp
+from scp_planner.scp.team_loop import (
+    MULTI_GUESSES,
+    TEAM_SETTINGS_KEYWORDS,
+    check_multi_scp_size,
+    multi_guess,
+    solve_multi_scp,
+)
 from scp_planner.validation import check_solver
 from scp_planner.verify.finalize import finalize
 from scp_planner.verify.result import Status
@@ -84,7 +90,9 @@ def solve_multi(problem: MultiProblem, method: str = "scp", **options: Any) -> M
     fn = fns[method]
     # the options a method takes: its solver function's keywords (independent: each robot's own SCP solve)
     sig = {"scp": solve_multi_scp, "slsqp": solve_slsqp, "independent": solve_scp}[method]
-    allowed = (set(inspect.signature(sig).parameters) - {"problem"}) | {"guess"}
+    allowed = (set(inspect.signature(sig).parameters) - {"problem", "keywords"}) | {"guess"}
+    if method == "scp":
+        allowed |= set(TEAM_SETTINGS_KEYWORDS)
     unknown = set(options) - allowed
     if unknown:
         raise ValueError(f"{sorted(unknown)[0]}: unknown option for method {method!r} "

@@ -225,3 +225,16 @@ def _check_team_plan(mp: MultiProblem, X: np.ndarray, tol: float = 1e-7) -> None
     for a in range(len(X)):
         for b in range(a + 1, len(X)):
             assert np.all(np.linalg.norm(P[a] - P[b], axis=2) >= mp.separation - tol)
+
+
+def test_a_team_takes_the_settings_by_the_one_rule():
+    # the team's SCP had its own keyword list (no settings=, no polygon_sides); now the one settings rule
+    mp = _team()
+    with pytest.raises(ValueError, match=r"^max_iterations: given together with settings="):
+        solve_multi(mp, settings=SCPSettings(), max_iterations=1)
+    with pytest.raises(ValueError, match=r"^second_order: unknown option"):  # no curvature term for a team yet
+        solve_multi(mp, second_order=False)
+    capped = solve_multi(mp, settings=SCPSettings(max_iterations=1), fallback=False)
+    assert capped.status == Status.ITERATION_LIMIT and capped.iterations == 1
+    coarse = solve_multi(mp, solver="OSQP", polygon_sides=8, fallback=False)
+    assert "8-gon" in coarse.info["approximation"]

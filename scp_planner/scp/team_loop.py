@@ -23,8 +23,10 @@ from scp_planner.scp.restarts import (
     RANDOM_START_MAX_SIZE,
     RANDOM_START_MAX_STEPS,
     RANDOM_STARTS,
+    SETTINGS_KEYWORDS,
     random_start_guess,
     rank,
+    settings_from,
     solve_scp,
     worth_a_restart,
 )
@@ -51,33 +53,30 @@ def multi_guess(problem: MultiProblem, guess: Any = "sine") -> np.ndarray:
     return team_guess(problem, guess)
 
 
-def solve_multi_scp(
-    problem: MultiProblem,
-    *,
-    solver: str = "CLARABEL",
-    guess: Any = "sine",
-    max_iterations: int = 100,
-    trust_radius: float | None = None,
-    penalty: float = 1e2,
-    penalty_max: float = 1e6,
-    feas_tol: float = 1e-9,
-    kkt_tol: float = 1e-8,
-    polish_kkt: bool = True,
-    solver_options: dict | None = None,
-    verbose: bool = False,
-    fallback: bool = True,
-) -> MultiResult:
+#: the settings keywords of :func:`~scp_planner.scp.restarts.solve_scp` a team takes (no curvature term yet)
+TEAM_SETTINGS_KEYWORDS = tuple(k for k in SETTINGS_KEYWORDS if k != "second_order")
+
+
+def solve_multi_scp(problem: MultiProblem, *, solver: str = "CLARABEL", guess: Any = "sine",
+                    solver_options: dict | None = None, verbose: bool = False, fallback: bool = True,
+                    settings: SCPSettings | None = None, **keywords: Any) -> MultiResult:
     """Plan all robots together by sequential convex programming.
 
-    Parameters are those of :func:`scp_planner.scp.restarts.solve_scp` (a conic ``solver`` is required);
-    ``guess`` is resolved by :func:`multi_guess`.  ``converged`` means the independent check passed over
-    speed, keep-out and separation rows.  ``fallback``: an uncertified run from a named guess is followed by
-    the team's restarts (:func:`team_restart_guesses`) until one is certified; the best result is returned,
-    ``info['fallback']`` lists the runs, and every run's time is counted.
+    ``solver``, ``solver_options``, ``verbose``, ``settings`` and the settings keywords
+    (:data:`TEAM_SETTINGS_KEYWORDS`: ``max_iterations``, ``trust_radius``, ``penalty``, ``penalty_max``,
+    ``feas_tol``, ``kkt_tol``, ``polish_kkt``, ``polygon_sides``) are those of
+    :func:`scp_planner.scp.restarts.solve_scp`, validated by the same rule; ``guess`` is resolved by
+    :func:`multi_guess`.  ``converged`` means the independent check passed over speed, keep-out and separation
+    rows.  ``fallback``: an uncertified run from a named guess is followed by the team's restarts
+    (:func:`team_restart_guesses`) until one is certified; the best result is returned, ``info['fallback']``
+    lists the runs, and every run's time is counted.
     """
     boolean("fallback", fallback)
-    S = SCPSettings(max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty,
-                    penalty_max=penalty_max, feas_tol=feas_tol, kkt_tol=kkt_tol, polish=polish_kkt)
+    unknown = sorted(set(keywords) - set(TEAM_SETTINGS_KEYWORDS))
+    if unknown:
+        raise ValueError(f"{unknown[0]}: unknown option for a team's SCP (allowed: solver, guess, solver_options, "
+                         f"verbose, fallback, settings, {', '.join(TEAM_SETTINGS_KEYWORDS)})")
+    S = settings_from(settings, {k: keywords.get(k, SETTINGS_KEYWORDS[k][1]) for k in TEAM_SETTINGS_KEYWORDS})
     run = dict(solver=solver, solver_options=solver_options, verbose=verbose)
     res = upgrade_team_with_waypoint_certificate(problem, run_team_scp(problem, guess, S, **run))
     if not (fallback and isinstance(guess, str) and guess in ("sine", "straight") and worth_a_restart(res)):
