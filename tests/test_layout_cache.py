@@ -70,14 +70,16 @@ def _variants(solver: str) -> list[Problem]:
 
 
 @pytest.mark.parametrize("solver", ["CLARABEL", "OSQP"])
-def test_same_structure_different_numbers_solve_correctly_through_the_cache(solver, monkeypatch):
+def test_same_structure_different_numbers_solve_correctly_through_the_cache(solver):
     pbs = _variants(solver)
     assert len({layout_key(NLP(p), solver == "OSQP", 16) for p in pbs}) == 1
     cached = [solve_scp(p, solver=solver) for p in pbs]
     assert [r.info["model_cache_hit"] for r in cached] == [False, True, True]
-    monkeypatch.setattr(convex, "LAYOUT_CACHE_SIZE", 0)  # every solve compiles its own layout
-    clear_layout_cache()
-    fresh = [solve_scp(p, solver=solver) for p in pbs]
+    old = convex.set_layout_cache_limit(0)  # every solve compiles its own layout
+    try:
+        fresh = [solve_scp(p, solver=solver) for p in pbs]
+    finally:
+        convex.set_layout_cache_limit(old)
     assert not any(r.info["model_cache_hit"] for r in fresh) and layout_cache_size() == 0
     objs = set()
     for a, b in zip(cached, fresh):
@@ -122,7 +124,7 @@ def test_subproblem_through_cache_equals_uncached_and_the_shared_layout_is_read_
         shared.b[0] = 1.0
 
 
-def test_structure_changes_miss_and_the_cache_is_bounded(monkeypatch):
+def test_structure_changes_miss_and_the_cache_is_bounded():
     base = scenario("baseline", "table1")
     ConvexSubproblem(NLP(base))
     others = [
@@ -137,17 +139,22 @@ def test_structure_changes_miss_and_the_cache_is_bounded(monkeypatch):
     assert not ConvexSubproblem(NLP(base), solver="OSQP", polygon_sides=8).cache_hit
     assert ConvexSubproblem(NLP(base)).cache_hit
     assert layout_cache_size() == 7
-    monkeypatch.setattr(convex, "LAYOUT_CACHE_SIZE", 2)
-    ConvexSubproblem(NLP(scenario("baseline", "table1", steps=9)))
-    assert layout_cache_size() == 2
-    # least recently used went first: base (just used) survives only until two newer entries
-    assert ConvexSubproblem(NLP(scenario("baseline", "table1", steps=9))).cache_hit
-    assert ConvexSubproblem(NLP(base)).cache_hit
-    assert not ConvexSubproblem(NLP(others[0])).cache_hit
+    old = convex.set_layout_cache_limit(2)
+    try:
+        ConvexSubproblem(NLP(scenario("baseline", "table1", steps=9)))
+        assert layout_cache_size() == 2
+        # least recently used went first: base (just used) survives only until two newer entries
+        assert ConvexSubproblem(NLP(scenario("baseline", "table1", steps=9))).cache_hit
+        assert ConvexSubproblem(NLP(base)).cache_hit
+        assert not ConvexSubproblem(NLP(others[0])).cache_hit
+    finally:
+        convex.set_layout_cache_limit(old)
+    with pytest.raises(ValueError, match="^n:"):
+        convex.set_layout_cache_limit(-1)
 
 
 @pytest.mark.parametrize("solver", ["CLARABEL", "OSQP"])
-def test_canonicalization_backend_changes_no_answer(monkeypatch, solver):
+def test_canonicalization_backend_changes_no_answer(solver):
     """The compile uses CVXPY's SciPy canonicalization backend (faster); CVXPY's default backend must
     give the same subproblem solution, to solver precision, on a scene with keep-out rows, screening
     and several obstacles."""
@@ -159,8 +166,7 @@ def test_canonicalization_backend_changes_no_answer(monkeypatch, solver):
     z = pb.pack(initial_guess(pb, "sine"))
     sols = []
     for backend in (convex.CANON_BACKEND, None):
-        monkeypatch.setattr(convex, "CANON_BACKEND", backend)
-        sub = ConvexSubproblem(nlp, solver=solver, cache=False)
+        sub = ConvexSubproblem(nlp, solver=solver, cache=False, canon_backend=backend)
         assert sub.layout is not None
         sub.update(z, 0.3, 100.0)
         sol = sub.solve()

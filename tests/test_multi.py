@@ -388,8 +388,9 @@ def test_multi_scp_restarts_from_the_independent_plan(text):
     assert first.status.value != "converged"  # the sine alone does not get there
     res = _solve(mp)
     assert res.success, res.message
-    assert res.info["fallback"]["chosen"] == "independent"
-    assert [r["guess"] for r in res.info["fallback"]["runs"]][0] == "sine"
+    fb = res.info["fallback"]  # the one chain driver's note: the first start, and the run it replaced
+    assert fb["guess"] == "each robot planned alone" and fb["first_guess"] == "sine" and fb["status"] == "converged"
+    assert fb["first_status"] == first.status.value and "from the independent plans" in res.message
     assert res.kkt.stationarity <= 1e-8 * res.kkt.grad_scale and res.kkt.primal_feasibility <= 1e-9
     assert res.solve_time >= first.solve_time * 0.5  # both runs are counted
     with pytest.raises(ValueError, match="fallback"):
@@ -405,17 +406,17 @@ def test_multi_scp_random_starts_after_the_named_restarts():
     import json as _json
 
     from scp_planner.model.team import MultiProblem
-    from scp_planner.scp.team_loop import MULTI_RESTARTS
     from scp_planner.scp.team_loop import team_random_starts_affordable as _multi_random_starts_affordable
     from scp_planner.teams import solve_multi as _solve
 
     mp = MultiProblem.from_dict(_json.loads(_STUCK_AFTER_NAMED))
     res = _solve(mp)
     assert res.success, res.message
-    runs = res.info["fallback"]["runs"]
-    assert [r["guess"] for r in runs][: 1 + len(MULTI_RESTARTS)] == ["sine", *MULTI_RESTARTS]
-    assert all(r["status"] != "converged" for r in runs[: 1 + len(MULTI_RESTARTS)])
-    assert res.info["fallback"]["chosen"].startswith("random start")
+    # the named restarts ran and did not converge; a random start did (the first that converges wins)
+    assert res.info["fallback"]["status"] != "converged" and res.info["straight_start"]["status"] != "converged"
+    rs = res.info["random_starts"]
+    assert rs["status"] == "converged" and rs["tried"][-1]["status"] == "converged"
+    assert all(t["status"] != "converged" for t in rs["tried"][:-1]) and "random start" in res.message
     assert res.kkt.stationarity <= 1e-8 * res.kkt.grad_scale and res.kkt.primal_feasibility <= 1e-9
     assert res.metrics["min_pair_distance_continuous"] >= mp.separation - 1e-9
     assert _multi_random_starts_affordable(mp)

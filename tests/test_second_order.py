@@ -165,7 +165,7 @@ def test_obstacle_free_box_round_is_exact_and_stays_outside_the_disks():
     assert np.max(nlp.ineq(z1)[nlp.T:]) < 0  # every checked point still outside the disk
 
 
-def test_polish_drops_the_strongly_negative_rows_together(monkeypatch):
+def test_polish_drops_the_strongly_negative_rows_together():
     # from a perturbed solution with extra near-boundary rows in the working set, the polish must drop
     # several rows; dropping all those at least half as negative as the worst reaches the same certified
     # point as dropping one per restart, in fewer Newton steps
@@ -178,9 +178,9 @@ def test_polish_drops_the_strongly_negative_rows_together(monkeypatch):
     act = np.flatnonzero(nlp.ineq(z) >= -1e-4)
     z0 = z + 1e-3 * np.random.default_rng(0).standard_normal(z.size)
     steps = {}
-    for rule, frac in (("together", P.DROP_FRACTION), ("one per restart", 1.0)):
-        monkeypatch.setattr(P, "DROP_FRACTION", frac)
-        out = P.polish(nlp, z0, np.zeros(4), np.zeros(nlp.m), active=act, feas_tol=1e-9, max_move=1.0, rounds=30)
+    for rule, frac in (("together", P.PolishRules().drop_fraction), ("one per restart", 1.0)):
+        out = P.polish(nlp, z0, np.zeros(4), np.zeros(nlp.m), active=act, feas_tol=1e-9, max_move=1.0, rounds=30,
+                       rules=P.PolishRules(drop_fraction=frac))
         assert out.ok, out.reason
         assert certify(nlp, out.z, out.lam, out.mu).satisfied(1e-8, 1e-9)
         assert np.max(np.abs(out.z - z)) <= 1e-9
@@ -250,19 +250,18 @@ def test_a_restart_adds_one_violated_row_per_segment_and_obstacle():
 
 @pytest.mark.slow
 @pytest.mark.parametrize("steps, seed", [(400, 4), (1000, 1)])
-def test_tail_polish_on_significant_rows_cuts_the_linear_tail(steps, seed, monkeypatch):
+def test_tail_polish_on_significant_rows_cuts_the_linear_tail(steps, seed):
     # 10 obstacles, paper's sine start, no restarts: the subproblem's significant multipliers with the grouped
     # restarts identify the active set rounds earlier than the SCP tail converges (measured: T=400 seed 4
     # 22 -> 15 rounds; T=1000 seed 1 ended not_converged after 35 rounds, stationarity 3.9e-8, now certified
     # in 9).  Same certified KKT point: the objective agrees to 1e-9 relative.
-    import scp_planner.scp.loop as S
-    import scp_planner.scp.polish as P
+    from scp_planner.scp.loop import SCPSettings, TailRules
+    from scp_planner.scp.polish import PolishRules
 
     pb = make_scene(steps, 10, seed)[0]
     new = solve_scp(pb, fallback=False)
-    monkeypatch.setattr(P, "GROUPED_ADDS", False)
-    monkeypatch.setattr(S, "TAIL_SIGNIFICANT", 0.0)
-    old = solve_scp(pb, fallback=False)
+    old = solve_scp(pb, fallback=False, settings=SCPSettings(polish_rules=PolishRules(grouped_adds=False),
+                                                             tail_rules=TailRules(significant=0.0)))
     assert new.status.value == "converged", new.message
     assert new.kkt.satisfied(1e-8, 1e-9)
     assert new.iterations <= 15 < old.iterations
@@ -293,16 +292,17 @@ _STALL_SCENE = (
 
 
 def test_newton_gives_up_early_on_a_stalled_active_set_without_changing_the_result(monkeypatch):
-    # Newton on a wrong active set keeps its KKT residual near the first step's; after NEWTON_PATIENCE steps
+    # Newton on a wrong active set keeps its KKT residual near the first step's; after PolishRules.newton_patience steps
     # it stops ("Newton stalled") instead of running all 30: fewer Newton steps, the same SCP run
     from scp_planner import Problem
     from scp_planner.scp import polish as P
 
     pb = Problem.from_json(_STALL_SCENE)
-    patience_default = P.NEWTON_PATIENCE
+    from scp_planner.scp.loop import SCPSettings
+
+    patience_default = P.PolishRules().newton_patience
     runs = {}
-    for rule, patience in (("stall rule", P.NEWTON_PATIENCE), ("off", 10**9)):
-        monkeypatch.setattr(P, "NEWTON_PATIENCE", patience)
+    for rule, patience in (("stall rule", patience_default), ("off", 10**9)):
         calls = []
         orig = P.newton_kkt
 
@@ -312,7 +312,7 @@ def test_newton_gives_up_early_on_a_stalled_active_set_without_changing_the_resu
             return out
 
         monkeypatch.setattr(P, "newton_kkt", rec)
-        res = solve_scp(pb, fallback=False)
+        res = solve_scp(pb, fallback=False, settings=SCPSettings(polish_rules=P.PolishRules(newton_patience=patience)))
         monkeypatch.setattr(P, "newton_kkt", orig)
         runs[rule] = (res, calls)
     (res_a, calls_a), (res_b, calls_b) = runs["stall rule"], runs["off"]

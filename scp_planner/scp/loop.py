@@ -39,16 +39,17 @@ returned run's.
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
 from scp_planner.geometry.guesses import initial_guess
+from scp_planner.model.fields import boolean, integer_in, positive_number
 from scp_planner.model.problem import Problem
 from scp_planner.nlp.program import NLP
 from scp_planner.scp.curvature import keepout_curvature
-from scp_planner.scp.polish import equality_multipliers, polish
+from scp_planner.scp.polish import PolishRules, equality_multipliers, polish
 from scp_planner.scp.round import Round, format_history
 from scp_planner.scp.subproblem import (
     ConvexSubproblem,
@@ -64,16 +65,32 @@ from scp_planner.verify.finalize import finalize
 from scp_planner.verify.kkt import KKTReport, certify
 from scp_planner.verify.result import Result, Status
 
-#: the linear tail: a round whose merit decrease is below this (relative) tries the geometric polish
-TAIL_DECREASE = 1e-4
-TAIL_NEEDS_REPEAT = False
-#: boundary tolerances (x scene scale) of the geometric active sets tried by the tail polish
-TAIL_TOLS = (1e-9, 1e-6, 1e-4, 1e-3)
-#: the tail polish also tries the rows whose multiplier is above this x the largest and that lie within
-#: TAIL_NEAR x scene scale of their boundary (0: off), with a budget of TAIL_NEWTON_BUDGET Newton steps
-TAIL_SIGNIFICANT = 1e-3
-TAIL_NEAR = 1e-2
-TAIL_NEWTON_BUDGET = 120
+
+@dataclass(frozen=True)
+class TailRules:
+    """When the loop tries the polish in the linear tail (the why: docs/design_notes_scp.md).
+
+    A round whose merit decrease is below ``decrease`` (relative) tries the geometric active sets of rows within
+    ``tols`` x scene scale of their boundary (with ``needs_repeat``: only once the multiplier set repeats), and
+    first the rows whose multiplier is above ``significant`` x the largest and that lie within ``near`` x scene
+    scale of their boundary (``significant=0``: off), with a budget of ``newton_budget`` Newton steps."""
+
+    decrease: float = 1e-4
+    needs_repeat: bool = False
+    tols: tuple[float, ...] = (1e-9, 1e-6, 1e-4, 1e-3)
+    significant: float = 1e-3
+    near: float = 1e-2
+    newton_budget: int = 120
+
+    def __post_init__(self) -> None:
+        for name in ("decrease", "near"):
+            positive_number(f"tail_rules.{name}", getattr(self, name))
+        if not (isinstance(self.significant, (int, float)) and 0 <= self.significant < 1):
+            raise ValueError(f"tail_rules.significant: must be in [0, 1), got {self.significant!r}")
+        if not (isinstance(self.tols, tuple) and all(isinstance(t, float) and t > 0 for t in self.tols)):
+            raise ValueError(f"tail_rules.tols: must be a tuple of positive floats, got {self.tols!r}")
+        integer_in("tail_rules.newton_budget", self.newton_budget, 1, 10**9)
+        boolean("tail_rules.needs_repeat", self.needs_repeat)
 
 
 @dataclass
@@ -96,6 +113,9 @@ class SCPSettings:
     polish: bool = True
     polygon_sides: int = 16
     second_order: bool = True
+    #: the polish's active-set and Newton rules, and when the tail tries it (reachable only through settings=)
+    polish_rules: PolishRules = field(default_factory=PolishRules)
+    tail_rules: TailRules = field(default_factory=TailRules)
 
     def __post_init__(self) -> None:
         if isinstance(self.max_iterations, bool) or not isinstance(self.max_iterations, (int, np.integer)) or self.max_iterations < 1:
@@ -117,6 +137,9 @@ class SCPSettings:
             raise ValueError("shrink, grow: need shrink < 1 < grow")
         if self.penalty_max < self.penalty:
             raise ValueError("penalty_max: must be >= penalty")
+        for name, cls in (("polish_rules", PolishRules), ("tail_rules", TailRules)):
+            if not isinstance(getattr(self, name), cls):
+                raise ValueError(f"{name}: expected a {cls.__name__}, got {type(getattr(self, name)).__name__}")
 
 
 class Merit:
@@ -337,17 +360,18 @@ class Run:
         if (key == self.prev_active or st.stalled) and key not in sets:
             sets.add(key)
             done = self.try_polish(st, mu_sub, act)
-        tail = st.stalled or (st.accepted and st.actual <= TAIL_DECREASE * (1.0 + abs(self.phi)))
-        if done is None and tail and TAIL_SIGNIFICANT:
+        tr = self.S.tail_rules
+        tail = st.stalled or (st.accepted and st.actual <= tr.decrease * (1.0 + abs(self.phi)))
+        if done is None and tail and tr.significant:
             # the tiny multipliers belong to sampled points next to a binding one (and make the KKT singular)
             top = float(np.max(mu_sub, initial=0.0))
-            sig = np.flatnonzero((mu_sub > TAIL_SIGNIFICANT * top) & (g >= -TAIL_NEAR * scale)) if top > 0 else act[:0]
+            sig = np.flatnonzero((mu_sub > tr.significant * top) & (g >= -tr.near * scale)) if top > 0 else act[:0]
             k3 = tuple(sig.tolist())
             if sig.size and k3 not in sets:
                 sets.add(k3)
-                done = self.try_polish(st, mu_sub, sig, rounds=30, budget=TAIL_NEWTON_BUDGET)
-        if done is None and tail and (key == self.prev_active or st.stalled or not TAIL_NEEDS_REPEAT):
-            for tol in TAIL_TOLS:
+                done = self.try_polish(st, mu_sub, sig, rounds=30, budget=tr.newton_budget)
+        if done is None and tail and (key == self.prev_active or st.stalled or not tr.needs_repeat):
+            for tol in tr.tols:
                 act2 = np.flatnonzero(g >= -tol * scale)
                 k2 = tuple(act2.tolist())
                 if act2.size == 0 or k2 in sets:
@@ -453,18 +477,24 @@ def run_scp(problem: Problem, guess: Any, settings: SCPSettings, *, solver: str,
     # not in continuous mode: there the closest point moves with z and the fixed-point curvature misleads the model
     run.use_curv = S.second_order and sub.supports_curvature and nlp.checks.size > 0 and not nlp.checks.continuous
     status, message, it = iterate(run)
-    info.update({
-        "cvxpy_wall_time_s": run.wall_time, "subproblem_wall_time_s": run.wall_time, "solver_time_s": run.solve_time,
-        "rounds_all_runs": it,  # with restarts: the rounds of every run (``iterations`` is the returned run's)
-        "subproblem_path": "direct" if sub.layout is not None and sub.solver in ("CLARABEL", "OSQP") else "cvxpy",
-        "second_order": bool(run.use_curv),  # the keep-out curvature term was available to the rounds
-        "final_trust_radius": run.delta, "final_penalty_weight": run.w,
-    })
+    info.update(run_info(run, it))
     if status == Status.ITERATION_LIMIT:
         run.lam = run.mu = run.own_report = None
     return finalize(problem, nlp, run.z, method="scp", raw_status=status, message=message,
                     iterations=it if run.history else 0, elapsed=time.perf_counter() - t0, history=run.history,
                     feas_tol=S.feas_tol, kkt_tol=S.kkt_tol, info=info, lam=run.lam, mu=run.mu, own_report=run.own_report)
+
+
+def run_info(run: Run, it: int) -> dict:
+    """What ``result.info`` says of a finished run: its times, rounds, subproblem path and final radius and weight."""
+    sub = run.sub
+    return {
+        "cvxpy_wall_time_s": run.wall_time, "subproblem_wall_time_s": run.wall_time, "solver_time_s": run.solve_time,
+        "rounds_all_runs": it,  # with restarts: the rounds of every run (``iterations`` is the returned run's)
+        "subproblem_path": "direct" if sub.uses_direct_path() else "cvxpy",
+        "second_order": bool(run.use_curv),  # the keep-out curvature term was available to the rounds
+        "final_trust_radius": run.delta, "final_penalty_weight": run.w,
+    }
 
 
 def subproblem_info(sub: ConvexSubproblem, S: SCPSettings) -> dict:
@@ -543,7 +573,8 @@ def try_polish(nlp, z, mu_sub, act, S, merit, w, phi, scale, events, rounds=6, b
     # the move limit keeps Newton in the basin of the iterate's local minimum; a convex program has only the
     # global one, and Newton may go as far as it needs
     max_move = np.inf if nlp.convex else 0.1 * scale
-    out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=max_move, rounds=rounds, budget=budget)
+    out = polish(nlp, z, lam0, mu_sub, active=act, feas_tol=S.feas_tol, max_move=max_move, rounds=rounds, budget=budget,
+                 rules=S.polish_rules)
     if not out.ok:
         events.append(f"polish failed: {out.reason}")
         return None

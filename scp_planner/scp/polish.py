@@ -27,6 +27,7 @@ import scipy.linalg as sla
 import scipy.sparse as sp
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
+from scp_planner.model.fields import boolean, integer_in, positive_number
 from scp_planner.nlp.interface import Program
 from scp_planner.nlp.program import NLP, cost_hessian_triplets
 
@@ -42,22 +43,33 @@ class PolishOutcome:
     active: np.ndarray
 
 
-#: budget of one polish call over all its active-set corrections (each restart costs a Newton solve)
-MAX_TOTAL_NEWTON_STEPS = 40
-#: a restart drops every row whose multiplier is <= this x the most negative one: fewer SCP rounds than
-#: dropping only the worst row or every negative one
-DROP_FRACTION = 0.7
-#: a restart adds at most one violated keep-out row per (segment, obstacle) group, and none to a group with
-#: GROUP_CAP active rows (:func:`violated_to_add`; False: every violated row, kept so that a test can
-#: compare the two rules)
-GROUPED_ADDS = True
-GROUP_CAP = 2
 #: a singular KKT system is solved by dense least squares only up to this size (its cost is cubic)
 DENSE_LSTSQ_MAX = 160
-#: Newton gives up after NEWTON_PATIENCE steps while its KKT residual is above NEWTON_PROGRESS x the first
-#: one: a converging run is done by then, a stalled one has a wrong active set
-NEWTON_PATIENCE = 12
-NEWTON_PROGRESS = 1e-3
+
+
+@dataclass(frozen=True)
+class PolishRules:
+    """How the polish corrects its active set and when its Newton gives up (the why: docs/design_notes_scp.md).
+
+    ``budget``: Newton steps of one polish call over all its corrections.  ``drop_fraction``: a restart drops
+    every row whose multiplier is <= this x the most negative one.  ``grouped_adds``: a restart adds at most one
+    violated keep-out row per (segment, obstacle) group and none to a group with ``group_cap`` active rows
+    (:func:`violated_to_add`; False: every violated row).  Newton gives up after ``newton_patience`` steps while
+    its KKT residual is above ``newton_progress`` x the first one (a stalled run has a wrong active set)."""
+
+    budget: int = 40
+    drop_fraction: float = 0.7
+    grouped_adds: bool = True
+    group_cap: int = 2
+    newton_patience: int = 12
+    newton_progress: float = 1e-3
+
+    def __post_init__(self) -> None:
+        for name in ("budget", "group_cap", "newton_patience"):
+            integer_in(f"polish_rules.{name}", getattr(self, name), 1, 10**9)
+        for name in ("drop_fraction", "newton_progress"):
+            positive_number(f"polish_rules.{name}", getattr(self, name))
+        boolean("polish_rules.grouped_adds", self.grouped_adds)
 
 
 def _dedupe(nlp: Program, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
@@ -244,10 +256,10 @@ def _bad_step(z: np.ndarray, z_start: np.ndarray, max_move: float | None) -> str
     return None
 
 
-def _stalled(step: int, residual: float, first: float) -> bool:
+def _stalled(step: int, residual: float, first: float, rules: PolishRules) -> bool:
     """Whether Newton at ``step`` with KKT ``residual`` (``first`` at step 1) is not converging: near a regular
-    KKT point the residual falls quadratically, so after :data:`NEWTON_PATIENCE` steps it is far below the first."""
-    return step > NEWTON_PATIENCE and residual > NEWTON_PROGRESS * first
+    KKT point the residual falls quadratically, so after ``rules.newton_patience`` steps it is far below the first."""
+    return step > rules.newton_patience and residual > rules.newton_progress * first
 
 
 def newton_kkt(
@@ -260,6 +272,7 @@ def newton_kkt(
     max_steps: int = 30,
     tol: float = 1e-12,
     max_move: float | None = None,
+    rules: PolishRules = PolishRules(),
 ) -> PolishOutcome:
     """Newton's method on the KKT equations of the ``active`` rows (equalities kept).
 
@@ -269,7 +282,7 @@ def newton_kkt(
     stationarity condition at the end (``lam`` on input is not needed).
     """
     if not nlp.robot_layout:  # another row layout (the stacked team program): the general sparse path
-        return newton_generic(nlp, z, active, lam, mu, max_steps=max_steps, tol=tol, max_move=max_move)
+        return newton_generic(nlp, z, active, lam, mu, max_steps=max_steps, tol=tol, max_move=max_move, rules=rules)
     z = np.array(z, dtype=float)
     z_start = z.copy()
     active = np.asarray(active, dtype=int)
@@ -285,12 +298,12 @@ def newton_kkt(
         return PolishOutcome(False, z_start, lam, mu_full, 0, "singular KKT matrix", active)
     tol = max(tol, _roundoff_floor(nlp, z))
     return _banded_newton(nlp, kkt, z, z_start, np.asarray(lam, dtype=float), mu_full, active, ends,
-                          max_steps=max_steps, tol=tol, max_move=max_move)
+                          max_steps=max_steps, tol=tol, max_move=max_move, rules=rules)
 
 
 def _banded_newton(nlp: NLP, kkt: BandedKKT, z: np.ndarray, z_start: np.ndarray, lam: np.ndarray,
                    mu_full: np.ndarray, active: np.ndarray, ends: np.ndarray, *, max_steps: int, tol: float,
-                   max_move: float | None) -> PolishOutcome:
+                   max_move: float | None, rules: PolishRules) -> PolishOutcome:
     """The Newton steps of :func:`newton_kkt` from ``z`` (endpoints set); ``z`` and ``mu_full`` are updated
     in place."""
     T = nlp.T
@@ -312,7 +325,7 @@ def _banded_newton(nlp: NLP, kkt: BandedKKT, z: np.ndarray, z_start: np.ndarray,
             break
         if steps == 1:
             r0 = rmax
-        elif _stalled(steps, rmax, r0):
+        elif _stalled(steps, rmax, r0, rules):
             return PolishOutcome(False, z, lam_out, mu_full, steps, "Newton stalled", active)
         d = _banded_step(kkt, R, C, V, r)
         if d is None:
@@ -373,6 +386,7 @@ def newton_generic(
     max_steps: int = 30,
     tol: float = 1e-12,
     max_move: float | None = None,
+    rules: PolishRules = PolishRules(),
 ) -> PolishOutcome:
     """Newton on the KKT equations with a general sparse KKT matrix (any
     :class:`~scp_planner.nlp.interface.Program`, e.g. the stacked team one)."""
@@ -398,7 +412,7 @@ def newton_generic(
             break
         if steps == 1:
             r0 = rmax
-        elif _stalled(steps, rmax, r0):
+        elif _stalled(steps, rmax, r0, rules):
             return PolishOutcome(False, z, lam, mu_full, steps, "Newton stalled", active)
         K = sp.bmat([[H, A.T, G.T], [A, None, None], [G, None, None]], format="csc")
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(K.data))):
@@ -463,8 +477,9 @@ def polish(
     max_move: float = 0.5,
     rounds: int = 6,
     budget: int | None = None,
+    rules: PolishRules = PolishRules(),
 ) -> PolishOutcome:
-    """Active-set Newton with simple active-set corrections.
+    """Active-set Newton with simple active-set corrections (``budget``: Newton steps, default ``rules.budget``).
 
     Returns ``ok=True`` only for a point with all multipliers >= -1e-12 and all
     rows ``g <= feas_tol``.
@@ -490,7 +505,7 @@ def polish(
         mu = np.concatenate([np.asarray(mu, dtype=float)[:T], np.asarray(mu, dtype=float)[T + near]])
         nlp = nlp.restricted(near)
     out = _polish(nlp, z, lam, mu, active=active, feas_tol=feas_tol, max_move=max_move, rounds=rounds,
-                  budget=MAX_TOTAL_NEWTON_STEPS if budget is None else int(budget))
+                  budget=rules.budget if budget is None else int(budget), rules=rules)
     if restrict:
         back = np.concatenate([np.arange(T), T + near])
         mu_full = np.zeros(full.m)
@@ -500,10 +515,10 @@ def polish(
     return out
 
 
-def violated_to_add(nlp: NLP, g: np.ndarray, viol: np.ndarray, active: np.ndarray) -> np.ndarray:
+def violated_to_add(nlp: NLP, g: np.ndarray, viol: np.ndarray, active: np.ndarray, group_cap: int = 2) -> np.ndarray:
     """The violated rows a restart adds: every speed row, and of the keep-out rows at most the most
     violated one per (segment, obstacle) group, none to a group that already has
-    :data:`GROUP_CAP` active rows (single-robot NLP; other NLPs: all of ``viol``).
+    ``group_cap`` active rows (single-robot NLP; other NLPs: all of ``viol``).
 
     A segment's sampled points for one obstacle all touch the same four coordinates, and along an
     arc the points next to an active one are violated together after a Newton step: adding them all
@@ -524,18 +539,18 @@ def violated_to_add(nlp: NLP, g: np.ndarray, viol: np.ndarray, active: np.ndarra
     ko, key = ko[first], key[first]
     act = active[active >= T] - T
     akey, cnt = np.unique(ch.seg[act].astype(np.int64) * n_obs + ch.obs[act], return_counts=True)
-    full = akey[cnt >= GROUP_CAP]
+    full = akey[cnt >= group_cap]
     ko = ko[~np.isin(key, full)]
     return np.concatenate([spd, T + ko])
 
 
 def _polish(nlp: NLP, z: np.ndarray, lam: np.ndarray, mu: np.ndarray, *, active: np.ndarray, feas_tol: float,
-            max_move: float, rounds: int, budget: int = MAX_TOTAL_NEWTON_STEPS) -> PolishOutcome:
+            max_move: float, rounds: int, budget: int, rules: PolishRules) -> PolishOutcome:
     active = _dedupe(nlp, z, np.unique(np.asarray(active, dtype=int)))
     out = PolishOutcome(False, z, lam, mu, 0, "not run", active)
     total = 0
     for _ in range(rounds):
-        out = newton_kkt(nlp, z, active, lam, mu, max_move=max_move)
+        out = newton_kkt(nlp, z, active, lam, mu, max_move=max_move, rules=rules)
         total += out.newton_steps
         out.newton_steps = total
         if not out.ok:
@@ -553,12 +568,12 @@ def _polish(nlp: NLP, z: np.ndarray, lam: np.ndarray, mu: np.ndarray, *, active:
         # drop the most negative multipliers, add violated rows, restart from the input point
         before = active
         if neg.size:
-            # the rows at least DROP_FRACTION as negative as the worst one leave together (the milder ones
+            # the rows at least drop_fraction as negative as the worst one leave together (the milder ones
             # may turn positive once those are gone, so they stay for the next restart)
-            drop = neg[out.mu[neg] <= DROP_FRACTION * float(np.min(out.mu[neg]))]
+            drop = neg[out.mu[neg] <= rules.drop_fraction * float(np.min(out.mu[neg]))]
             active = np.setdiff1d(active, drop)
-        if GROUPED_ADDS:
-            viol = violated_to_add(nlp, g, viol, active)
+        if rules.grouped_adds:
+            viol = violated_to_add(nlp, g, viol, active, rules.group_cap)
         active = _dedupe(nlp, z, np.union1d(active, viol))
         if np.array_equal(active, before):  # every violated row sits in a full group: nothing left to try
             break

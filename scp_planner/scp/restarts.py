@@ -1,9 +1,10 @@
 """Restarts as data: when a run from a named guess ends uncertified, further starts are tried in order.
 
 A :class:`Start` names itself (its key in ``result.info``), says when it applies, and makes its guesses
-(:meth:`Start.prepare`).  :func:`solve_from` runs the chain for one robot: every start's runs are counted
-in the returned result's times, the better result wins (:func:`rank`), and each start that ran leaves a
-note.  The global search reads the same starts' guesses as candidates (:func:`late_start_guesses`).
+(:meth:`Start.prepare`).  :func:`run_chain` runs a chain of starts -- :data:`STARTS` for one robot
+(:func:`solve_from`), the team's in :mod:`scp_planner.scp.team_loop`: every start's runs are counted in the
+returned result's times, the better result wins (:func:`rank`), and each start that ran leaves a note.  The
+global search reads the same starts' guesses as candidates (:func:`late_start_guesses`).
 Why each start exists, with the scenes that found it: ``docs/design_notes.md``.
 """
 
@@ -113,13 +114,19 @@ def sampled_relaxation(problem: Problem) -> Problem:
 
 @dataclass
 class Chain:
-    """What every start of one chain reads: the problem, the SCP settings and run options, the first guess."""
+    """What every start of one chain reads: the problem, the SCP settings and run options, the first guess, and
+    ``run(guess, solver_fallbacks)``, one SCP run from a guess (one robot's by default)."""
 
-    problem: Problem
+    problem: Any
     settings: Any
     kwargs: dict
     first_guess: Any
     random_starts: bool
+    run: Callable[[Any, bool], Result] | None = None
+
+    def __post_init__(self) -> None:
+        if self.run is None:
+            self.run = lambda g, fb: loop.run_scp(self.problem, g, self.settings, **self.kwargs, solver_fallbacks=fb)
 
 
 @dataclass
@@ -135,11 +142,13 @@ class Plan:
     until_converged: bool = False  # several guesses: the first that converges wins, none -> "none converged"
 
 
-def _before(first: Result) -> str:
+def before(first: Result) -> str:
+    """How a restart's message names what came before it."""
     return "the earlier starts" if any(k in first.info for k in RESTART_NOTES) else "the first run"
 
 
-def _first(first: Result) -> dict:
+def first_note(first: Result) -> dict:
+    """What every restart's note says of the result it tries to beat."""
     return {"first_status": first.status.value, "first_message": first.message}
 
 
@@ -149,39 +158,39 @@ def _plan_shortest(c: Chain, first: Result) -> Plan | None:
         return None
     why = (f"from the shortest-path guess: the {c.first_guess} guess ended {first.status.value} "
            f"after {first.iterations} rounds")
-    return Plan([(g, why)], {"first_guess": c.first_guess, **_first(first), "first_iterations": first.iterations,
+    return Plan([(g, why)], {"first_guess": c.first_guess, **first_note(first), "first_iterations": first.iterations,
                              "first_objective": first.objective, "guess": "shortest collision-free path"})
 
 
 def _plan_straight(c: Chain, first: Result) -> Plan:
     before = "the earlier starts" if "fallback" in first.info else "the first start"
     return Plan([(straight_guess(c.problem), f"from the straight line: {before} ended {first.status.value}")],
-                {"guess": "straight line", **_first(first)})
+                {"guess": "straight line", **first_note(first)})
 
 
 def _plan_sampled(c: Chain, first: Result) -> Plan:
     # the relaxation gets its own restart chain, but no random starts: those run once, on the problem itself
     start = solve_from(sampled_relaxation(c.problem), "sine", c.settings, c.kwargs, True, False)
     note = {"relaxation": f"sampled, {SAMPLED_START_POINTS} points per segment",
-            "relaxation_status": start.status.value, **_first(first)}
+            "relaxation_status": start.status.value, **first_note(first)}
     if start.status != Status.CONVERGED:
         return Plan(note=note, runs=[start], skip=dict(note, status="not run (the relaxation did not converge)"))
-    why = f"from the solution of the sampled relaxation: {_before(first)} ended {first.status.value}"
+    why = f"from the solution of the sampled relaxation: {before(first)} ended {first.status.value}"
     return Plan([(start.trajectory, why)], note, runs=[start])
 
 
 def _plan_random(c: Chain, first: Result) -> Plan:
-    why = "from seeded random start {seed}, a perturbed straight line: " + f"{_before(first)} ended {first.status.value}"
+    why = "from seeded random start {seed}, a perturbed straight line: " + f"{before(first)} ended {first.status.value}"
     guesses = [(random_start_guess(c.problem, s), why.format(seed=s)) for s in range(RANDOM_STARTS)]
-    return Plan(guesses, {"tried": [], **_first(first)}, solver_fallbacks=False, until_converged=True)
+    return Plan(guesses, {"tried": [], **first_note(first)}, solver_fallbacks=False, until_converged=True)
 
 
 def _plan_slsqp(c: Chain, first: Result) -> Plan:
     ref = slsqp_start(c.problem)
-    note = {"slsqp_status": ref.status.value, "slsqp_iterations": ref.iterations, **_first(first)}
+    note = {"slsqp_status": ref.status.value, "slsqp_iterations": ref.iterations, **first_note(first)}
     if not np.all(np.isfinite(ref.trajectory)):
         return Plan(note=note, runs=[ref], skip=dict(note, status="not run (SLSQP's point is not finite)"))
-    why = (f"from SLSQP's point (SLSQP from the sine ended {ref.status.value}): {_before(first)} ended "
+    why = (f"from SLSQP's point (SLSQP from the sine ended {ref.status.value}): {before(first)} ended "
            f"{first.status.value}")
     return Plan([(ref.trajectory, why)], note, runs=[ref], solver_fallbacks=False)
 
@@ -225,7 +234,7 @@ def _run_start(c: Chain, start: Start, first: Result) -> Result:
         return first
     failed: list[Result] = []
     for guess, why in plan.guesses:
-        res = loop.run_scp(c.problem, guess, c.settings, **c.kwargs, solver_fallbacks=plan.solver_fallbacks)
+        res = c.run(guess, plan.solver_fallbacks)
         if plan.until_converged:
             plan.note["tried"].append({"seed": len(failed), "status": res.status.value, "iterations": res.iterations})
         if res.status == Status.CONVERGED or not plan.until_converged:
@@ -246,8 +255,12 @@ def solve_from(problem: Problem, guess: Any, settings: Any, kwargs: dict, fallba
     named = guess is None or (isinstance(guess, str) and guess != "shortest")  # 'shortest' is the fallback's own start
     if not (fallback and named):
         return res
-    chain = Chain(problem, settings, kwargs, "sine" if guess is None else guess, random_starts)
-    for start in STARTS:
+    return run_chain(Chain(problem, settings, kwargs, "sine" if guess is None else guess, random_starts), res, STARTS)
+
+
+def run_chain(chain: Chain, res: Result, starts) -> Result:
+    """Each of ``starts`` that applies to the result so far, in order, against ``res``; the best result."""
+    for start in starts:
         if start.applies(chain, res):
             res = _run_start(chain, start, res)
     return res

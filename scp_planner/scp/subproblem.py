@@ -48,7 +48,7 @@ round costs a few numpy gathers, not ``scipy.sparse`` slicing.
 (:func:`layout_key`: steps, beta, the segment of every keep-out row, SOC or
 polygon form) -- start, goal and ``v_max`` are placeholders too, written per
 problem by :meth:`_Layout.bind`.  So a process keeps the last
-:data:`LAYOUT_CACHE_SIZE` compiled layouts and a second problem of the same
+:func:`set_layout_cache_limit` (16) compiled layouts and a second problem of the same
 shape (a global search's classes, a sweep, a re-solve) skips the compile.
 Cached layouts are read-only; every :class:`ConvexSubproblem` works on its own
 copy of ``b`` and ``A.data``.
@@ -96,8 +96,8 @@ DEFAULT_SOLVER_OPTIONS: dict[str, dict] = {
 CANON_BACKEND: str | None = getattr(cp, "SCIPY_CANON_BACKEND", None)
 
 
-def _canon_options() -> dict:
-    return {"canon_backend": CANON_BACKEND} if CANON_BACKEND else {}
+def _canon_options(backend: str | None) -> dict:
+    return {"canon_backend": backend} if backend else {}
 
 
 @functools.lru_cache(maxsize=1)
@@ -375,7 +375,8 @@ def _drop_screened(L: _Layout, A_data: np.ndarray, P: sp.csc_matrix, b: np.ndarr
 class _Layout:
     """Where CVXPY's canonicalization put every round-dependent number."""
 
-    def __init__(self, nlp, qp_form: bool, sides: int):
+    def __init__(self, nlp, qp_form: bool, sides: int, canon_backend: str | None = CANON_BACKEND):
+        self.canon_backend = canon_backend
         fams = nlp.families()
         n_xy, S, n_eq = nlp.n, nlp.n_speed, nlp.A_eq.shape[0]
         m = int(sum(f.size for f in fams))
@@ -429,7 +430,7 @@ class _Layout:
         """``(A, b, c, P, z0)`` of the canonicalized model (A in sorted CSR, P its upper triangle in CSC, z0 the
         first column of ``z``); sets the cone sizes and ``compile_time``."""
         t0 = time.perf_counter()
-        data, _chain, _inv = model.prob.get_problem_data(cp.CLARABEL, **_canon_options())
+        data, _chain, _inv = model.prob.get_problem_data(cp.CLARABEL, **_canon_options(self.canon_backend))
         self.compile_time = time.perf_counter() - t0
         pp = data["param_prob"]
         cols = pp.var_id_to_col
@@ -453,7 +454,6 @@ class _Layout:
         """Positions of the keep-out rows' placeholders ``magic = (coef, rhs, w_obs, l_obs)``, and checks that
         each row and its slack sit where screening expects them."""
         coef, rhs, w_obs, l_obs = magic
-        m = self.m
         self.c_obs_pos, _ = _locate(c, w_obs, step, "objective weights (keep-out slack)")
         self.a_pos, self.a_sign = _locate(A.data, coef, step, "keep-out coefficients")
         self.b_rhs_pos, self.b_rhs_sign = _locate(b, rhs, step, "keep-out right-hand sides")
@@ -540,8 +540,8 @@ class _Layout:
 
 
 # ---------------------------------------------------------------------- the layout cache
-#: compiled layouts kept per process (least recently used dropped first)
-LAYOUT_CACHE_SIZE = 16
+#: compiled layouts kept per process (least recently used dropped first); see :func:`set_layout_cache_limit`
+_cache_limit = 16
 #: the cached (frozen) layouts by :func:`layout_key`, least recently used first; changed only under the lock
 LAYOUT_CACHE: OrderedDict[tuple, _Layout] = OrderedDict()
 _LAYOUT_LOCK = threading.Lock()
@@ -567,19 +567,31 @@ def _freeze(L: _Layout) -> _Layout:
     return L
 
 
-def cached_layout(nlp, qp_form: bool, sides: int) -> tuple[_Layout, bool]:
+def set_layout_cache_limit(n: int) -> int:
+    """Keep at most ``n`` compiled layouts per process (0: none); returns the previous limit."""
+    global _cache_limit
+    if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+        raise ValueError(f"n: must be an integer >= 0, got {n!r}")
+    with _LAYOUT_LOCK:
+        old, _cache_limit = _cache_limit, n
+        while len(LAYOUT_CACHE) > n:
+            LAYOUT_CACHE.popitem(last=False)
+    return old
+
+
+def cached_layout(nlp, qp_form: bool, sides: int, canon_backend: str | None = CANON_BACKEND) -> tuple[_Layout, bool]:
     """The compiled layout for ``nlp``'s structure and whether it came from the cache."""
-    key = layout_key(nlp, qp_form, sides)
+    key = (*layout_key(nlp, qp_form, sides), canon_backend)
     with _LAYOUT_LOCK:
         L = LAYOUT_CACHE.get(key)
         if L is not None:
             LAYOUT_CACHE.move_to_end(key)
             return L, True
-    L = _freeze(_Layout(nlp, qp_form, sides))  # compile outside the lock
+    L = _freeze(_Layout(nlp, qp_form, sides, canon_backend))  # compile outside the lock
     with _LAYOUT_LOCK:
         LAYOUT_CACHE[key] = L
         LAYOUT_CACHE.move_to_end(key)
-        while len(LAYOUT_CACHE) > LAYOUT_CACHE_SIZE:
+        while len(LAYOUT_CACHE) > _cache_limit:
             LAYOUT_CACHE.popitem(last=False)
     return L, False
 
@@ -617,10 +629,12 @@ class ConvexSubproblem:
         Reuse a compiled layout of the same structure (:func:`layout_key`) from this
         process's LRU cache, and store a new one there.  ``cache_hit`` says whether
         the compile was skipped; ``build_time`` is the time actually spent.
+    canon_backend : str or None
+        CVXPY's canonicalization backend for the compile (default :data:`CANON_BACKEND`; None: CVXPY's own).
     """
 
     def __init__(self, nlp, solver: str = "CLARABEL", polygon_sides: int = 16, solver_options: dict | None = None,
-                 screening: bool = True, cache: bool = True):
+                 screening: bool = True, cache: bool = True, canon_backend: str | None = CANON_BACKEND):
         self.nlp = nlp
         self.solver = resolve_solver(solver)
         self.qp_form = self.solver in QP_ONLY_SOLVERS
@@ -631,15 +645,16 @@ class ConvexSubproblem:
         if solver_options:
             self.options.update(solver_options)
         self.screening = bool(screening)
+        self.canon_backend = canon_backend
         self.layout: _Layout | None = None
         self.layout_error: str | None = None
         self.cache_hit = False
         t0 = time.perf_counter()
         try:
             if cache:
-                shared, self.cache_hit = cached_layout(nlp, self.qp_form, polygon_sides)
+                shared, self.cache_hit = cached_layout(nlp, self.qp_form, polygon_sides, canon_backend)
             else:
-                shared = _Layout(nlp, self.qp_form, polygon_sides)
+                shared = _Layout(nlp, self.qp_form, polygon_sides, canon_backend)
             self.layout = shared.bind(nlp)
         except _LayoutError as exc:  # pragma: no cover - exercised only if CVXPY changes its canonical form
             self.layout_error = str(exc)
@@ -888,7 +903,7 @@ class ConvexSubproblem:
         try:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # inaccuracy is reported through the status
-                model.prob.solve(solver=name, **{**_canon_options(), **opts})
+                model.prob.solve(solver=name, **{**_canon_options(self.canon_backend), **opts})
             status = model.prob.status
         except Exception as exc:  # any solver fault is a failed round, never a crash
             status = f"error: {type(exc).__name__}: {exc}"

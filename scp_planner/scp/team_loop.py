@@ -18,14 +18,29 @@ from scp_planner.geometry.guesses import TEAM_GUESSES, sine_guess, team_guess
 from scp_planner.model.fields import boolean
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.team import MultiNLP
-from scp_planner.scp.loop import Merit, Run, SCPSettings, Step, fallback_solvers, iterate, relaxed_options, subproblem_info
+from scp_planner.scp.loop import (
+    Merit,
+    Run,
+    SCPSettings,
+    Step,
+    fallback_solvers,
+    iterate,
+    relaxed_options,
+    run_info,
+    subproblem_info,
+)
 from scp_planner.scp.restarts import (
     RANDOM_START_MAX_SIZE,
     RANDOM_START_MAX_STEPS,
     RANDOM_STARTS,
     SETTINGS_KEYWORDS,
+    Chain,
+    Plan,
+    Start,
+    before,
+    first_note,
     random_start_guess,
-    rank,
+    run_chain,
     settings_from,
     solve_scp,
     worth_a_restart,
@@ -68,8 +83,9 @@ def solve_multi_scp(problem: MultiProblem, *, solver: str = "CLARABEL", guess: A
     :func:`scp_planner.scp.restarts.solve_scp`, validated by the same rule; ``guess`` is resolved by
     :func:`multi_guess`.  ``converged`` means the independent check passed over speed, keep-out and separation
     rows.  ``fallback``: an uncertified run from a named guess is followed by the team's restarts
-    (:func:`team_restart_guesses`) until one is certified; the best result is returned, ``info['fallback']``
-    lists the runs, and every run's time is counted.
+    (:data:`TEAM_STARTS`, run by the one chain driver) until one is certified; the best result is returned,
+    each start that ran leaves its note in ``info`` (``fallback``, ``straight_start``, ``random_starts``), and
+    every run's time is counted.
     """
     boolean("fallback", fallback)
     unknown = sorted(set(keywords) - set(TEAM_SETTINGS_KEYWORDS))
@@ -79,50 +95,41 @@ def solve_multi_scp(problem: MultiProblem, *, solver: str = "CLARABEL", guess: A
     S = settings_from(settings, {k: keywords.get(k, SETTINGS_KEYWORDS[k][1]) for k in TEAM_SETTINGS_KEYWORDS})
     run = dict(solver=solver, solver_options=solver_options, verbose=verbose)
     res = upgrade_team_with_waypoint_certificate(problem, run_team_scp(problem, guess, S, **run))
-    if not (fallback and isinstance(guess, str) and guess in ("sine", "straight") and worth_a_restart(res)):
+    if not (fallback and isinstance(guess, str) and guess in ("sine", "straight")):
         return res
-    return _team_chain(problem, guess, S, run, res)
+    chain = Chain(problem, S, run, guess, True, run=lambda g, fb: run_team_scp(problem, g, S, **run, solver_fallbacks=fb))
+    return run_chain(chain, res, TEAM_STARTS)
 
 
-def team_restart_guesses(problem: MultiProblem, first_guess: str, solver: str, best: Any):
-    """``(name, guess)`` of each team restart, in order: :data:`MULTI_RESTARTS`, then on small problems
-    seeded perturbations of every robot's straight line; lazy, so ``best()`` is the best result so far."""
-    yield from ((g, g) for g in MULTI_RESTARTS if g != first_guess)
-    if worth_a_restart(best()) and team_random_starts_affordable(problem, solver):
-        probs = problem.robot_problems()
-        for seed in range(RANDOM_STARTS):
-            yield (f"random start {seed}",
-                   np.array([random_start_guess(p, seed * len(probs) + r) for r, p in enumerate(probs)]))
+def _plan_independent(c: Chain, first: MultiResult) -> Plan:
+    why = (f"from the independent plans: the {c.first_guess} guess ended {first.status.value} "
+           f"after {first.iterations} rounds")
+    return Plan([("independent", why)], {"first_guess": c.first_guess, **first_note(first),
+                                         "first_iterations": first.iterations, "guess": "each robot planned alone"})
 
 
-def _run_note(name: str, res: MultiResult) -> dict:
-    return {"guess": name, "status": res.status.value, "objective": res.objective, "iterations": res.iterations,
-            "message": res.message}
+def _plan_straight(c: Chain, first: MultiResult) -> Plan:
+    return Plan([("straight", f"from the straight lines: {before(first)} ended {first.status.value}")],
+                {"guess": "straight lines", **first_note(first)})
 
 
-def _team_chain(problem: MultiProblem, guess: str, S: SCPSettings, run: dict, res: MultiResult) -> MultiResult:
-    """The team's restarts after the uncertified ``res``; the best result, every run's time counted."""
-    runs = [_run_note(guess, res)]
-    cur = {"best": res, "chosen": guess}  # read by the lazy restart list: the random starts follow the best so far
-    total, build = res.solve_time, float(res.info.get("model_build_time_s", 0.0))
-    for name, g in team_restart_guesses(problem, guess, run["solver"], lambda: cur["best"]):
-        t0 = time.perf_counter()
-        nxt = run_team_scp(problem, g, S, **run, solver_fallbacks=isinstance(g, str))
-        total += max(nxt.solve_time, time.perf_counter() - t0)  # the independent guess's own solves included
-        build += float(nxt.info.get("model_build_time_s", 0.0))
-        runs.append(_run_note(name, nxt))
-        if rank(nxt) < rank(cur["best"]):
-            cur.update(best=nxt, chosen=name)
-        if cur["best"].status == Status.CONVERGED:
-            break
-    best, chosen = cur["best"], cur["chosen"]
-    if best is not res:
-        best.message = (f"{best.message} (from the {chosen} guess: the {guess} guess ended {res.status.value} "
-                        f"after {res.iterations} rounds)")
-    best.info["fallback"] = {"runs": runs, "chosen": chosen}
-    best.solve_time = total
-    best.info["model_build_time_s"] = build  # every run's compile, like the time
-    return best
+def _plan_random(c: Chain, first: MultiResult) -> Plan:
+    probs = c.problem.robot_problems()
+    why = "from seeded random start {seed}, perturbed straight lines: " + f"{before(first)} ended {first.status.value}"
+    guesses = [(np.array([random_start_guess(p, seed * len(probs) + r) for r, p in enumerate(probs)]),
+                why.format(seed=seed)) for seed in range(RANDOM_STARTS)]
+    return Plan(guesses, {"tried": [], **first_note(first)}, solver_fallbacks=False, until_converged=True)
+
+
+#: the restarts of an uncertified team run from a named guess, in order (the one chain driver of
+#: :mod:`scp_planner.scp.restarts`): each robot's own plan, the straight lines, and on small problems
+#: ``RANDOM_STARTS`` seeded perturbations of every robot's straight line (:func:`team_random_starts_affordable`)
+TEAM_STARTS = (
+    Start("fallback", lambda c, r: worth_a_restart(r), _plan_independent),
+    Start("straight_start", lambda c, r: c.first_guess != "straight" and worth_a_restart(r), _plan_straight),
+    Start("random_starts", lambda c, r: (worth_a_restart(r)
+                                         and team_random_starts_affordable(c.problem, c.kwargs["solver"])), _plan_random),
+)
 
 
 #: the subproblem's one-off compile and the solver's copy need memory ~ entries of the constraint matrix; 400 bytes
@@ -144,11 +151,6 @@ def check_multi_scp_size(problem: MultiProblem, nlp: MultiNLP | None = None) -> 
             f"{nlp.n_keepout} keep-out rows; the multi-robot SCP model would need about "
             f"{est / 1e9:.0f} GB (limit {MAX_MULTI_SCP_BYTES / 1e9:.0f} GB): use fewer robots, steps or checked "
             "points, or method='independent'")
-
-
-#: the restarts of an uncertified multi-robot SCP run, in order (see :func:`solve_multi_scp`), then up to
-#: ``RANDOM_STARTS`` seeded random starts on small problems (:func:`team_random_starts_affordable`)
-MULTI_RESTARTS = ("independent", "straight")
 
 
 def team_random_starts_affordable(problem: MultiProblem, solver: str = "CLARABEL") -> bool:
@@ -249,7 +251,7 @@ def run_team_scp(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: s
                   fallbacks=fallback_solvers(sub.solver, sub.qp_form) if solver_fallbacks else [],
                   relaxed=relaxed_options(sub.solver, solver_options), verbose=verbose, t0=t0)
     status, message, it = iterate(run)
-    info.update({"final_trust_radius": run.delta, "final_penalty_weight": run.w})
+    info.update(run_info(run, it))
     if status == Status.ITERATION_LIMIT:
         run.lam = run.mu = None
     return finalize(problem, nlp, run.z, method="scp", raw_status=status, message=message,

@@ -33,7 +33,6 @@ import numpy as np
 from scp_planner.model.problem import Problem
 from scp_planner.nlp.families import Linearized
 
-
 #: a fixed endpoint at distance ``d <= R (1 + ON_CIRCLE_RTOL)`` from an obstacle's centre is *on* its inflated
 #: circle (rounding of the input: the problem refuses ``d < R``), and its segment's continuous row becomes the
 #: tangent row of the module docstring.  Kept at rounding level: the tangent row is exact only at ``d = R``;
