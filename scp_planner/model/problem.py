@@ -37,8 +37,10 @@ _COLLISION_KEYS = {"mode", "points_per_segment", "margin"}
 MAX_MAGNITUDE = 1e100
 
 
-def number_field(value: Any, name: str, *, allow_inf: bool = False) -> float:
-    """Return ``value`` as a finite float of magnitude <= :data:`MAX_MAGNITUDE` or raise ``ValueError`` naming ``name``."""
+def number_field(value: Any, name: str, *, allow_inf: bool = False, above: float | None = None,
+                 at_least: float | None = None) -> float:
+    """Return ``value`` as a finite float of magnitude <= :data:`MAX_MAGNITUDE` (and ``> above``, ``>= at_least``
+    when given) or raise ``ValueError`` naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
         raise ValueError(f"{name}: expected a number, got {type(value).__name__} {_short(value)}")
     try:
@@ -49,6 +51,10 @@ def number_field(value: Any, name: str, *, allow_inf: bool = False) -> float:
         raise ValueError(f"{name}: must be finite, got {v}")
     if math.isfinite(v) and abs(v) > MAX_MAGNITUDE:
         raise ValueError(f"{name}: magnitude must be <= {MAX_MAGNITUDE:.0e} (squares of it must not overflow), got {v:.6g}")
+    if above is not None and not v > above:
+        raise ValueError(f"{name}: must be > {above:g}, got {v}")
+    if at_least is not None and v < at_least:
+        raise ValueError(f"{name}: must be >= {at_least:g}, got {v}")
     return v
 
 
@@ -116,10 +122,7 @@ class Obstacle:
     def __post_init__(self) -> None:
         object.__setattr__(self, "center", point_field(self.center, "center"))
         object.__setattr__(self, "velocity", point_field(self.velocity, "velocity"))
-        r = number_field(self.radius, "radius")
-        if r <= 0:
-            raise ValueError(f"radius: must be > 0, got {r}")
-        object.__setattr__(self, "radius", r)
+        object.__setattr__(self, "radius", number_field(self.radius, "radius", above=0))
 
     @property
     def moving(self) -> bool:
@@ -169,10 +172,7 @@ class Collision:
         if k < 0 or k > 1000:
             raise ValueError(f"collision.points_per_segment: must be in [0, 1000], got {k}")
         object.__setattr__(self, "points_per_segment", k)
-        m = number_field(self.margin, "collision.margin")
-        if m < 0:
-            raise ValueError(f"collision.margin: must be >= 0, got {m}")
-        object.__setattr__(self, "margin", m)
+        object.__setattr__(self, "margin", number_field(self.margin, "collision.margin", at_least=0))
 
     def to_dict(self) -> dict:
         return {"mode": self.mode, "points_per_segment": self.points_per_segment, "margin": self.margin}
@@ -233,14 +233,8 @@ class Problem(JsonModel):
         if T > MAX_STEPS:
             raise ValueError(f"steps: must be <= {MAX_STEPS}, got {_short(T)}")
         object.__setattr__(self, "steps", T)
-        b = number_field(self.beta, "beta")
-        if b < 0:
-            raise ValueError(f"beta: must be >= 0, got {b}")
-        object.__setattr__(self, "beta", b)
-        v = number_field(self.v_max, "v_max")
-        if v <= 0:
-            raise ValueError(f"v_max: must be > 0, got {v}")
-        object.__setattr__(self, "v_max", v)
+        object.__setattr__(self, "beta", number_field(self.beta, "beta", at_least=0))
+        object.__setattr__(self, "v_max", number_field(self.v_max, "v_max", above=0))
         if not isinstance(self.obstacles, (list, tuple)):
             raise ValueError(f"obstacles: expected a list of obstacles, got {type(self.obstacles).__name__}")
         obs = []

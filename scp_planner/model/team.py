@@ -54,10 +54,7 @@ class Robot:
         object.__setattr__(self, "start", point_field(self.start, "start"))
         object.__setattr__(self, "goal", point_field(self.goal, "goal"))
         if self.v_max is not None:
-            v = number_field(self.v_max, "v_max")
-            if v <= 0:
-                raise ValueError(f"v_max: must be > 0, got {v}")
-            object.__setattr__(self, "v_max", v)
+            object.__setattr__(self, "v_max", number_field(self.v_max, "v_max", above=0))
 
     def to_dict(self) -> dict:
         d: dict[str, Any] = {"start": list(self.start), "goal": list(self.goal)}
@@ -101,14 +98,8 @@ class MultiProblem(JsonModel):
                 raise ValueError(f"robots[{i}]: expected a robot, got {r!r}")
             rs.append(r)
         object.__setattr__(self, "robots", tuple(rs))
-        d = number_field(self.separation, "separation")
-        if d <= 0:
-            raise ValueError(f"separation: must be > 0, got {d}")
-        object.__setattr__(self, "separation", d)
-        v = number_field(self.v_max, "v_max")
-        if v <= 0:
-            raise ValueError(f"v_max: must be > 0, got {v}")
-        object.__setattr__(self, "v_max", v)
+        object.__setattr__(self, "separation", number_field(self.separation, "separation", above=0))
+        object.__setattr__(self, "v_max", number_field(self.v_max, "v_max", above=0))
         # shared fields are validated by building every robot's own problem
         probs = []
         for i in range(len(rs)):
@@ -130,10 +121,10 @@ class MultiProblem(JsonModel):
                 for b in range(a + 1, len(rs)):
                     pa, pb = getattr(rs[a], name), getattr(rs[b], name)
                     dist = math.hypot(pa[0] - pb[0], pa[1] - pb[1])
-                    if dist < d:
+                    if dist < self.separation:
                         raise ValueError(
                             f"robots[{b}].{name}: {list(pb)} is {dist:.6g} m from robots[{a}].{name} {list(pa)}, "
-                            f"closer than separation = {d:.6g}"
+                            f"closer than separation = {self.separation:.6g}"
                         )
 
     def _robot_problem(self, i: int) -> Problem:

@@ -24,7 +24,9 @@ import scipy.sparse as sp
 
 from scp_planner.model.problem import Problem
 from scp_planner.nlp.families.circle import CheckSet, CircleKeepout
-from scp_planner.nlp.interface import QuadraticCostWithEnds, SpeedPattern
+from scp_planner.nlp.families.speed import SpeedLimit
+from scp_planner.nlp.interface import SpeedPattern
+from scp_planner.nlp.stacked import StackedProgram
 
 
 def difference_matrices(T: int) -> tuple[sp.csr_matrix, sp.csr_matrix]:
@@ -73,9 +75,11 @@ def cost_hessian_triplets(T: int, beta: float) -> tuple[np.ndarray, np.ndarray, 
     return out
 
 
-class NLP(QuadraticCostWithEnds):
+class NLP(StackedProgram):
     """Cost, constraints and derivatives of a problem (analytic, sparse); a
-    :class:`~scp_planner.nlp.interface.Program` with one robot's row layout."""
+    :class:`~scp_planner.nlp.interface.Program` with one robot's row layout.  The rows are the
+    :class:`~scp_planner.nlp.stacked.StackedProgram` of its speed limit and circle keep-out families; the
+    numerical methods are written for this layout (fast paths), labels and de-duplication are the stack's."""
 
     robot_layout = True
 
@@ -96,6 +100,7 @@ class NLP(QuadraticCostWithEnds):
         self.n_speed = T
         self.m = T + self.checks.size
         self.speed_pattern = SpeedPattern.of_robots(self.N, [problem.v_max])
+        self.rows, self.prefixes = [SpeedLimit(T, problem.v_max), self.keepout], ["", ""]
 
     @property
     def checks(self) -> CheckSet:
@@ -115,6 +120,7 @@ class NLP(QuadraticCostWithEnds):
         view = object.__new__(NLP)
         view.__dict__.update(self.__dict__)
         view.keepout = self.keepout.restricted(rows)
+        view.rows = [self.rows[0], view.keepout]
         view.m = self.T + rows.size
         return view
 
@@ -130,30 +136,6 @@ class NLP(QuadraticCostWithEnds):
     def convex(self) -> bool:
         """No keep-out rows: a quadratic cost and speed cones."""
         return self.checks.size == 0
-
-    def dedupe_active(self, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
-        """Drop rows whose gradient duplicates another's: in continuous mode the
-        closest point of segments t and t+1 can both be waypoint t+1."""
-        if not self.checks.continuous or rows.size == 0:
-            return rows
-        T = self.T
-        geo = self.check_points(z)
-        tan = self.checks.tangent
-        keep, seen = [], set()
-        for r in rows:
-            if r < T:
-                keep.append(r)
-                continue
-            k = r - T
-            a = geo["alpha"][k]
-            if (a <= 0.0 or a >= 1.0) and (tan is None or not tan[k]):  # a tangent row's normal is its own
-                wp = int(geo["i0"][k] + (1 if a >= 1.0 else 0))
-                key = (wp, int(self.checks.obs[k]))
-                if key in seen:
-                    continue
-                seen.add(key)
-            keep.append(r)
-        return np.array(keep, dtype=int)
 
     # ----------------------------------------------------------- objective
     def objective(self, z: np.ndarray) -> float:
@@ -220,23 +202,6 @@ class NLP(QuadraticCostWithEnds):
             cc.append(np.concatenate([i0, i1, N + i0, N + i1]))
             vv.append(np.concatenate([-(1 - a) * n[:, 0], -a * n[:, 0], -(1 - a) * n[:, 1], -a * n[:, 1]]))
         return np.concatenate(ii), np.concatenate(cc), np.concatenate(vv)
-
-    def constraint_labels(self, rows: np.ndarray | None = None) -> list[str]:
-        """Human-readable name of every inequality row (or of the given row indices)."""
-        T, ch = self.T, self.checks
-        idx = range(self.m) if rows is None else (int(i) for i in rows)
-        labels = []
-        for i in idx:
-            if i < T:
-                labels.append(f"speed[{i}]")
-                continue
-            k = i - T
-            s, o = ch.seg[k], ch.obs[k]
-            if ch.continuous:
-                labels.append(f"segment[{s}]~obstacle[{o}]")
-            else:
-                labels.append(f"point[t={s + ch.alpha[k]:.4g}]~obstacle[{o}]")
-        return labels
 
     # ----------------------------------------------------------- Lagrangian
     def ineq_jac_t_dot(self, z: np.ndarray, mu: np.ndarray) -> np.ndarray:

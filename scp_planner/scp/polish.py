@@ -20,7 +20,8 @@ general sparse KKT matrix with a reverse Cuthill-McKee banded solve.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 import scipy.linalg as sla
@@ -262,19 +263,21 @@ def _stalled(step: int, residual: float, first: float, rules: PolishRules) -> bo
     return step > rules.newton_patience and residual > rules.newton_progress * first
 
 
-def newton_kkt(
-    nlp: NLP,
-    z: np.ndarray,
-    active: np.ndarray,
-    lam: np.ndarray,
-    mu: np.ndarray,
-    *,
-    max_steps: int = 30,
-    tol: float = 1e-12,
-    max_move: float | None = None,
-    rules: PolishRules = PolishRules(),
-) -> PolishOutcome:
-    """Newton's method on the KKT equations of the ``active`` rows (equalities kept).
+@dataclass(frozen=True)
+class NewtonLimits:
+    """When a Newton run stops: ``max_steps``; converged at KKT residual ``tol`` (raised to the rounding floor);
+    refused if an iterate moves more than ``max_move`` (inf-norm) from the start; ``rules`` for the stall test."""
+
+    max_steps: int = 30
+    tol: float = 1e-12
+    max_move: float | None = None
+    rules: PolishRules = PolishRules()
+
+
+def newton_kkt(nlp: NLP, z: np.ndarray, active: np.ndarray, lam: np.ndarray, mu: np.ndarray,
+               **limits: Any) -> PolishOutcome:
+    """Newton's method on the KKT equations of the ``active`` rows (equalities kept); ``limits`` are the
+    fields of :class:`NewtonLimits`.
 
     The endpoints are set exactly (the four equality constraints); the unknowns
     are the interior waypoints and the active multipliers (:class:`BandedKKT`);
@@ -282,7 +285,8 @@ def newton_kkt(
     stationarity condition at the end (``lam`` on input is not needed).
     """
     if not nlp.robot_layout:  # another row layout (the stacked team program): the general sparse path
-        return newton_generic(nlp, z, active, lam, mu, max_steps=max_steps, tol=tol, max_move=max_move, rules=rules)
+        return newton_generic(nlp, z, active, lam, mu, **limits)
+    lim = NewtonLimits(**limits)
     z = np.array(z, dtype=float)
     z_start = z.copy()
     active = np.asarray(active, dtype=int)
@@ -296,14 +300,12 @@ def newton_kkt(
         # five or more active rows on one segment touch the same four coordinates: singular whatever z, so
         # skip the assembly and factorization
         return PolishOutcome(False, z_start, lam, mu_full, 0, "singular KKT matrix", active)
-    tol = max(tol, _roundoff_floor(nlp, z))
-    return _banded_newton(nlp, kkt, z, z_start, np.asarray(lam, dtype=float), mu_full, active, ends,
-                          max_steps=max_steps, tol=tol, max_move=max_move, rules=rules)
+    lim = replace(lim, tol=max(lim.tol, _roundoff_floor(nlp, z)))
+    return _banded_newton(nlp, kkt, z, z_start, np.asarray(lam, dtype=float), mu_full, active, ends, lim)
 
 
 def _banded_newton(nlp: NLP, kkt: BandedKKT, z: np.ndarray, z_start: np.ndarray, lam: np.ndarray,
-                   mu_full: np.ndarray, active: np.ndarray, ends: np.ndarray, *, max_steps: int, tol: float,
-                   max_move: float | None, rules: PolishRules) -> PolishOutcome:
+                   mu_full: np.ndarray, active: np.ndarray, ends: np.ndarray, lim: NewtonLimits) -> PolishOutcome:
     """The Newton steps of :func:`newton_kkt` from ``z`` (endpoints set); ``z`` and ``mu_full`` are updated
     in place."""
     T = nlp.T
@@ -315,17 +317,17 @@ def _banded_newton(nlp: NLP, kkt: BandedKKT, z: np.ndarray, z_start: np.ndarray,
     steps = 0
     lam_out = lam
     r0 = np.inf  # the first step's KKT residual
-    for steps in range(1, max_steps + 1):
+    for steps in range(1, lim.max_steps + 1):
         R, C, V, r, lam_out = _banded_residual(nlp, kkt, ev, z, mu_spd, mu_ko, free, ends)
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(V))):
             return PolishOutcome(False, z_start, lam_out, mu_full, steps, "non-finite KKT data", active)
         rmax = float(np.max(np.abs(r), initial=0.0))
-        if rmax <= tol:
+        if rmax <= lim.tol:
             steps -= 1
             break
         if steps == 1:
             r0 = rmax
-        elif _stalled(steps, rmax, r0, rules):
+        elif _stalled(steps, rmax, r0, lim.rules):
             return PolishOutcome(False, z, lam_out, mu_full, steps, "Newton stalled", active)
         d = _banded_step(kkt, R, C, V, r)
         if d is None:
@@ -336,7 +338,7 @@ def _banded_newton(nlp: NLP, kkt: BandedKKT, z: np.ndarray, z_start: np.ndarray,
         mu_ko = mu_ko + dm[kkt.spd.size :]
         mu_full[kkt.spd] = mu_spd
         mu_full[T + kkt.ko] = mu_ko
-        bad = _bad_step(z, z_start, max_move)
+        bad = _bad_step(z, z_start, lim.max_move)
         if bad:
             return PolishOutcome(False, z_start, lam_out, mu_full, steps, bad, active)
     else:
@@ -376,20 +378,11 @@ def _banded_step(kkt: BandedKKT, R: np.ndarray, C: np.ndarray, V: np.ndarray, r:
     return d
 
 
-def newton_generic(
-    nlp: NLP,
-    z: np.ndarray,
-    active: np.ndarray,
-    lam: np.ndarray,
-    mu: np.ndarray,
-    *,
-    max_steps: int = 30,
-    tol: float = 1e-12,
-    max_move: float | None = None,
-    rules: PolishRules = PolishRules(),
-) -> PolishOutcome:
+def newton_generic(nlp: Program, z: np.ndarray, active: np.ndarray, lam: np.ndarray, mu: np.ndarray,
+                   **limits: Any) -> PolishOutcome:
     """Newton on the KKT equations with a general sparse KKT matrix (any
-    :class:`~scp_planner.nlp.interface.Program`, e.g. the stacked team one)."""
+    :class:`~scp_planner.nlp.interface.Program`, e.g. the stacked team one); ``limits``: :class:`NewtonLimits`."""
+    lim = NewtonLimits(**limits)
     z = np.array(z, dtype=float)
     lam = np.array(lam, dtype=float)
     mu_full = np.zeros(nlp.m)
@@ -401,9 +394,9 @@ def newton_generic(
     ev, vidx = _active_view(nlp, active)
     mu_ev = np.zeros(ev.m)
     steps = 0
-    tol = max(tol, _roundoff_floor(nlp, z))
+    tol = max(lim.tol, _roundoff_floor(nlp, z))
     r0 = np.inf  # the first step's KKT residual
-    for steps in range(1, max_steps + 1):
+    for steps in range(1, lim.max_steps + 1):
         mu_ev[vidx] = mu_full[active]
         G, H, r = _generic_residual(nlp, ev, vidx, A, z, lam, mu_full[active], mu_ev)
         rmax = float(np.max(np.abs(r)))
@@ -412,7 +405,7 @@ def newton_generic(
             break
         if steps == 1:
             r0 = rmax
-        elif _stalled(steps, rmax, r0, rules):
+        elif _stalled(steps, rmax, r0, lim.rules):
             return PolishOutcome(False, z, lam, mu_full, steps, "Newton stalled", active)
         K = sp.bmat([[H, A.T, G.T], [A, None, None], [G, None, None]], format="csc")
         if not (np.all(np.isfinite(r)) and np.all(np.isfinite(K.data))):
@@ -423,7 +416,7 @@ def newton_generic(
         z = z + d[:n]
         lam = lam + d[n : n + ne]
         mu_full[active] = mu_full[active] + d[n + ne :]
-        bad = _bad_step(z, z_start, max_move)
+        bad = _bad_step(z, z_start, lim.max_move)
         if bad:
             return PolishOutcome(False, z_start, lam, mu_full, steps, bad, active)
     else:

@@ -157,6 +157,42 @@ class CircleKeepout:
         n = 2 * self.N
         return z if self.offset == 0 and z.shape[0] == n else z[self.offset : self.offset + n]
 
+    # ---- what a stacked program reads (z is the stacked vector; rows are this family's own)
+    def values(self, z: np.ndarray) -> np.ndarray:
+        return self.checks.R - self.check_points(self.block(z))["dist"]
+
+    def jacobian(self, z: np.ndarray) -> np.ndarray:
+        """``(m, 4)`` gradient of each row on :attr:`cols`."""
+        geo = self.check_points(self.block(z))
+        a, n = geo["alpha"], geo["n"]
+        return np.stack([-(1 - a) * n[:, 0], -a * n[:, 0], -(1 - a) * n[:, 1], -a * n[:, 1]], axis=1)
+
+    def hessians(self, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """``(k, 4, 4)`` Hessian of each of ``rows`` on its :attr:`cols`."""
+        return self.local_hessians(self.block(z), rows)[1]
+
+    def labels(self, rows) -> list[str]:
+        ch = self.checks
+        if ch.continuous:
+            return [f"segment[{ch.seg[k]}]~obstacle[{ch.obs[k]}]" for k in rows]
+        return [f"point[t={ch.seg[k] + ch.alpha[k]:.4g}]~obstacle[{ch.obs[k]}]" for k in rows]
+
+    def duplicate_keys(self, z: np.ndarray, rows: np.ndarray) -> list:
+        """Per row, what makes its gradient another row's (None: its own): in continuous mode the closest point
+        of segments t and t+1 can both be waypoint t+1 (a tangent row's normal is its own)."""
+        if not self.checks.continuous:
+            return [None] * len(rows)
+        geo = self.check_points(self.block(z))
+        tan = self.checks.tangent
+        keys = []
+        for k in rows:
+            a = geo["alpha"][k]
+            if (a <= 0.0 or a >= 1.0) and (tan is None or not tan[k]):
+                keys.append(("circle", self.offset, int(geo["i0"][k] + (1 if a >= 1.0 else 0)), int(self.checks.obs[k])))
+            else:
+                keys.append(None)
+        return keys
+
     def linearize(self, z: np.ndarray) -> CircleLinearization:
         """The rows at the stacked ``z``: ``n . ((1-a) p_i0 + a p_i1) >= R + n . c``."""
         return CircleLinearization(self.check_points(self.block(z)), self.checks.R)

@@ -123,8 +123,34 @@ class PairSeparation:
             n[zero] = perp
         return {"alpha": alpha, "D": D, "dist": dist, "n": n}
 
-    def values(self, geo: dict) -> np.ndarray:
-        return self.d - geo["dist"]
+    def values(self, z: np.ndarray) -> np.ndarray:
+        return self.d - self.points(z)["dist"]
+
+    def jacobian(self, z: np.ndarray) -> np.ndarray:
+        """``(m, 8)`` gradient of each row on :attr:`cols`."""
+        s = self.points(z)
+        return local_gradient(s["alpha"], s["n"])
+
+    def hessians(self, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """``(k, 8, 8)`` Hessian of each of ``rows`` on its :attr:`cols`."""
+        return self.local_hessians(z)[rows]
+
+    def labels(self, rows) -> list[str]:
+        s = self.sep
+        return [f"separation[{s.a[k]},{s.b[k]}]@" + (f"segment[{s.seg[k]}]" if s.continuous else f"point[t={s.seg[k] + s.alpha[k]:.4g}]")
+                for k in rows]
+
+    def duplicate_keys(self, z: np.ndarray, rows: np.ndarray) -> list:
+        """Per row, the pair and waypoint when its closest approach is a waypoint (continuous mode), else None."""
+        if not self.sep.continuous:
+            return [None] * len(rows)
+        g = self.points(z)
+        keys = []
+        for k in rows:
+            a = g["alpha"][k]
+            keys.append(("pair", int(self.sep.a[k]), int(self.sep.b[k]), int(g["i0"][k] + (1 if a >= 1.0 else 0)))
+                        if (a <= 0.0 or a >= 1.0) else None)
+        return keys
 
     def linearize(self, z: np.ndarray) -> SeparationLinearization:
         """The rows at ``z``: ``n . (p_a - p_b) >= d`` (the separation's tangent half-plane)."""
