@@ -536,18 +536,19 @@ def penalty_cap_ending(nlp: Any, z: np.ndarray, viol: float, slack: float, w_max
                                   f"(max inequality violation {viol:.1e}{off}) but subproblem slack {slack:.3e} "
                                   "(inaccurate subproblem solves)")
 
-def obstacle_free_radius(nlp: NLP, z: np.ndarray) -> float:
-    """Largest box half-width around ``z`` in which no checked point can reach a keep-out disk.
+def obstacle_free_radius(nlp: Any, z: np.ndarray) -> float:
+    """Largest box half-width around ``z`` in which no linearized row can reach its boundary.
 
-    Each checked point moves at most ``sqrt(2) * Delta`` within the box, so with the smallest
-    clearance ``d_min - R`` the box of half-width ``(d_min - R) / sqrt(2)`` keeps every keep-out row
-    strictly satisfied: there the subproblem (exact cost and speed cones, keep-out rows screened out)
-    *is* the problem.  0 when some row is at or past its boundary; infinite without obstacles.
+    A family's checked point moves at most ``motion * Delta`` within the box (``sqrt(2) Delta`` for a keep-out
+    point), so with its smallest clearance ``d_min - R`` the box of half-width ``(d_min - R) / motion`` keeps
+    every such row strictly satisfied: there the subproblem (exact cost and speed cones, those rows screened
+    out) *is* the problem.  0 when some row is at or past its boundary; infinite without such rows.
     """
-    if nlp.checks.size == 0:
-        return np.inf
-    clear = float(np.min(nlp.check_points(z)["dist"] - nlp.checks.R))
-    return max(0.0, clear / np.sqrt(2.0) * (1.0 - 1e-6))
+    free = np.inf
+    for f in nlp.families():
+        lin = f.linearize(z)
+        free = min(free, float(np.min(lin.dist - lin.R)) / f.motion)
+    return max(0.0, free * (1.0 - 1e-6)) if np.isfinite(free) else np.inf
 
 
 def certified_as_is(nlp, z, last_duals, S):

@@ -1,8 +1,8 @@
 """SCP for a team: the one loop of :mod:`scp_planner.scp.loop` on the stacked model of several robots.
 
 :class:`TeamRun` is :class:`~scp_planner.scp.loop.Run` on the stacked program (:mod:`scp_planner.nlp.team`) and
-the one subproblem (:mod:`scp_planner.scp.subproblem`); it overrides only the steps where the team model still differs
-(no obstacle-free box or curvature term, its own polish active sets), each said where it is overridden.
+the one subproblem (:mod:`scp_planner.scp.subproblem`); it overrides only the steps where the team still differs --
+its polish active sets (and no curvature term: that is written for one robot's rows) -- each said where it is.
 """
 
 from __future__ import annotations
@@ -24,6 +24,7 @@ from scp_planner.scp.loop import (
     SCPSettings,
     Step,
     fallback_solvers,
+    format_history,
     iterate,
     relaxed_options,
     run_info,
@@ -93,12 +94,16 @@ def solve_multi_scp(problem: MultiProblem, *, solver: str = "CLARABEL", guess: A
         raise ValueError(f"{unknown[0]}: unknown option for a team's SCP (allowed: solver, guess, solver_options, "
                          f"verbose, fallback, settings, {', '.join(TEAM_SETTINGS_KEYWORDS)})")
     S = settings_from(settings, {k: keywords.get(k, SETTINGS_KEYWORDS[k][1]) for k in TEAM_SETTINGS_KEYWORDS})
-    run = dict(solver=solver, solver_options=solver_options, verbose=verbose)
+    boolean("verbose", verbose)
+    run = dict(solver=solver, solver_options=solver_options)
     res = upgrade_team_with_waypoint_certificate(problem, run_team_scp(problem, guess, S, **run))
-    if not (fallback and isinstance(guess, str) and guess in ("sine", "straight")):
-        return res
-    chain = Chain(problem, S, run, guess, True, run=lambda g, fb: run_team_scp(problem, g, S, **run, solver_fallbacks=fb))
-    return run_chain(chain, res, TEAM_STARTS)
+    if fallback and isinstance(guess, str) and guess in ("sine", "straight"):
+        chain = Chain(problem, S, run, guess, True, run=lambda g, fb: run_team_scp(problem, g, S, **run, solver_fallbacks=fb))
+        res = run_chain(chain, res, TEAM_STARTS)
+    if verbose:  # the round table and the verdict, as for one robot
+        print(format_history(res.history))
+        print(res.message)
+    return res
 
 
 def _plan_independent(c: Chain, first: MultiResult) -> Plan:
@@ -165,20 +170,9 @@ def team_random_starts_affordable(problem: MultiProblem, solver: str = "CLARABEL
 class TeamRun(Run):
     """:class:`~scp_planner.scp.loop.Run` on the stacked team model; the overrides are where it still differs."""
 
-    lowers_penalty = False  # not yet measured for teams: the cap stays once reached
-
-    def __init__(self, *a, verbose: bool = False, **k):
+    def __init__(self, *a, **k):
         super().__init__(*a, **k)
-        self.verbose = verbose
         self.tried: set[tuple] = set()
-
-    def model(self) -> tuple[float, Any]:
-        # no obstacle-free box and no curvature term for the stacked model yet
-        self.sub.update(self.z, self.delta, self.w)
-        return self.delta, None
-
-    def shrink_base(self, st: Step) -> float:
-        return self.delta
 
     def after_ratio_test(self, st: Step) -> None:
         if st.stalled and self.last_duals is None:
@@ -219,16 +213,9 @@ class TeamRun(Run):
             if certify(self.nlp, self.z, lam_e, mu).satisfied(self.S.kkt_tol, self.S.feas_tol):
                 self.lam, self.mu = lam_e, mu
 
-    def record(self, st: Step, *, ending: bool = False) -> None:
-        super().record(st, ending=ending)
-        if self.verbose and not ending:
-            r = st.rec
-            print(f"{r.iteration:>3} J={r.objective:.10g} viol={st.viol:.2e} radius={r.trust_radius:.2e} "
-                  f"ratio={st.ratio:.3f} {'acc' if st.accepted else 'rej'} w={self.w:.1e} {r.event}")
-
 
 def run_team_scp(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: str, solver_options: dict | None,
-                 verbose: bool, solver_fallbacks: bool = True) -> MultiResult:
+                 solver_fallbacks: bool = True) -> MultiResult:
     """One team SCP run from one guess (see :func:`solve_multi_scp`); ``solver_fallbacks=False``: no fallback
     solvers after the primary's retries (the random starts, as for one robot)."""
     nlp = MultiNLP(problem)
@@ -249,7 +236,7 @@ def run_team_scp(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: s
     run = TeamRun(nlp, S, sub, Merit(nlp, sub.qp_form, S.polygon_sides), z, scale=max(max(dists), 1.0),
                   delta=S.trust_radius if S.trust_radius is not None else max(max(dists) / problem.steps, 1e-3),
                   fallbacks=fallback_solvers(sub.solver, sub.qp_form) if solver_fallbacks else [],
-                  relaxed=relaxed_options(sub.solver, solver_options), verbose=verbose, t0=t0)
+                  relaxed=relaxed_options(sub.solver, solver_options), t0=t0)
     status, message, it = iterate(run)
     info.update(run_info(run, it))
     if status == Status.ITERATION_LIMIT:
