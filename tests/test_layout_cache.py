@@ -14,9 +14,10 @@ import pytest
 from scp_planner import Collision, Obstacle, Problem, scenario
 from scp_planner.geometry.guesses import initial_guess
 from scp_planner.nlp.program import NLP
-from scp_planner.scp import subproblem as convex
+from scp_planner.scp import layout as convex
+from scp_planner.scp.layout import clear_layout_cache, layout_cache_size, layout_key
 from scp_planner.scp.restarts import solve_scp
-from scp_planner.scp.subproblem import ConvexSubproblem, clear_layout_cache, layout_cache_size, layout_key
+from scp_planner.scp.subproblem import ConvexSubproblem
 
 
 @pytest.fixture(autouse=True)

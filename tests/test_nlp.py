@@ -75,3 +75,25 @@ def test_speed_row_zero_exactly_at_the_limit_and_unit_gradient():
 def test_row_counts_per_mode():
     for mode, expected in (("waypoints", 7 + 6 * 2), ("sampled", 7 + (6 + 7 * 3) * 2), ("continuous", 7 + 7 * 2)):
         assert NLP(make(mode)).m == expected
+
+
+@pytest.mark.parametrize("mode, moving", CASES)
+def test_one_robots_fast_paths_agree_with_the_stacked_assembly(mode, moving):
+    # NLP keeps numerical paths written for one robot's layout; the families' general assembly
+    # (StackedProgram, what a team uses) must give the same rows, Jacobian and Lagrangian derivatives
+    from scp_planner.nlp.stacked import StackedProgram
+
+    p = make(mode, moving)
+    nlp = NLP(p)
+    for seed in range(3):
+        z = random_point(p, 10 + seed)
+        rng = np.random.default_rng(seed)
+        mu = np.where(rng.random(nlp.m) < 0.5, rng.random(nlp.m), 0.0)
+        lam = rng.normal(size=4)
+        assert np.allclose(nlp.ineq(z), StackedProgram.ineq(nlp, z), rtol=1e-12, atol=1e-12)
+        J, Jg = nlp.ineq_jac(z).toarray(), StackedProgram.ineq_jac(nlp, z).toarray()
+        assert np.max(np.abs(J - Jg)) <= 1e-12
+        H, Hg = nlp.lagrangian_hessian(z, mu).toarray(), StackedProgram.lagrangian_hessian(nlp, z, mu).toarray()
+        assert np.max(np.abs(H - Hg)) <= 1e-9 * max(1.0, np.max(np.abs(H)))
+        g, gg = nlp.lagrangian_gradient(z, lam, mu), StackedProgram.lagrangian_gradient(nlp, z, lam, mu)
+        assert np.max(np.abs(g - gg)) <= 1e-12 * max(1.0, np.max(np.abs(g)))

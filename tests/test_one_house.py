@@ -195,7 +195,7 @@ def test_a_team_takes_the_direct_path_the_layout_cache_and_osqp(n_robots, seed):
     # one subproblem for one robot or a team: the team's rounds are solved on the compiled data (no
     # problem.solve), a second team of the same structure reuses the compiled layout, and OSQP (the speed cone
     # as an inscribed polygon) reaches a certified point the independent check accepts
-    from scp_planner.scp.subproblem import clear_layout_cache
+    from scp_planner.scp.layout import clear_layout_cache
 
     mp = _crossing_team(n_robots, seed)
     clear_layout_cache()

@@ -215,7 +215,7 @@ def test_five_rows_on_one_segment_are_rejected_as_singular_before_assembly():
 def test_a_restart_adds_one_violated_row_per_segment_and_obstacle():
     # sampled points of one segment next to a binding one are violated together after a Newton step; the
     # restart adds only the most violated of each (segment, obstacle) group, none to a group that already
-    # has GROUP_CAP active rows, and every violated speed row
+    # has PolishRules.group_cap active rows, and every violated speed row
     from scp_planner.scp import polish as P
 
     pb = make_scene(40, 10, 0)[0]

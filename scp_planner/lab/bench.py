@@ -45,8 +45,8 @@ from scp_planner.nlp.program import NLP
 from scp_planner.reference import ipopt
 from scp_planner.reference.ipopt import solve_ipopt
 from scp_planner.reference.slsqp import solve_slsqp
+from scp_planner.scp.layout import clear_layout_cache
 from scp_planner.scp.restarts import RESTART_NOTES, solve_scp
-from scp_planner.scp.subproblem import clear_layout_cache
 from scp_planner.verify.kkt import certify
 from scp_planner.verify.result import jsonable
 
