@@ -29,7 +29,7 @@ def solve(problem: Problem | MultiProblem, method: str = "scp", **options: Any) 
         ``feas_tol``, ``kkt_tol`` (what ``converged`` requires), ``verbose``.
 
         ``'scp'`` (:func:`scp_planner.scp.restarts.solve_scp`): ``solver`` (``'CLARABEL'`` default, ``'OSQP'``,
-        any CVXPY conic solver), ``solver_options``, ``max_iterations`` (100), ``trust_radius``, ``penalty``,
+        another installed CVXPY solver), ``solver_options``, ``max_iterations`` (100), ``trust_radius``, ``penalty``,
         ``penalty_max``, ``polish_kkt`` (True), ``second_order`` (True), ``polygon_sides`` (16, OSQP's speed
         polygon), ``fallback`` (True: the restart chain after an uncertified run), ``random_starts`` (True),
         ``store_iterates`` (False), ``settings`` (an :class:`~scp_planner.scp.loop.SCPSettings` instead of the

@@ -23,7 +23,7 @@ from scp_planner.scp.team_loop import (
     multi_guess,
     solve_multi_scp,
 )
-from scp_planner.validation import check_solver
+from scp_planner.validation import check_scp_settings
 from scp_planner.verify.finalize import finalize
 from scp_planner.verify.result import Status
 from scp_planner.verify.team_result import MultiResult
@@ -97,8 +97,8 @@ def solve_multi(problem: MultiProblem, method: str = "scp", **options: Any) -> M
     if unknown:
         raise ValueError(f"{sorted(unknown)[0]}: unknown option for method {method!r} "
                          f"(allowed: {', '.join(sorted(allowed))})")
-    if method == "scp" and "solver" in options:  # a bad name is an error even when a certificate ends the solve early
-        check_solver(options["solver"])
+    if method == "scp":  # bad options are an error even when a certificate ends the solve early
+        check_scp_settings(options)
     return fn(problem, **options)
 
 

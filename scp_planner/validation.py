@@ -90,6 +90,12 @@ def check_solver_options(solver: str, options: Any) -> None:
 
 def check_scp_options(problem: Any, options: dict) -> None:
     """Validate the keyword options of :func:`scp_planner.scp.restarts.solve_scp`."""
+    check_scp_settings(options)
+    check_guess(problem, options.get("guess", "sine"))
+
+
+def check_scp_settings(options: dict) -> None:
+    """Validate the solver, solver options and settings of an SCP solve (one robot or a team)."""
     # the SCP stack is imported here: cvxpy costs `import scp_planner` and `scp-planner --help` most of a second
     from scp_planner.scp.loop import SCPSettings
     from scp_planner.scp.restarts import SETTINGS_KEYWORDS
@@ -120,7 +126,6 @@ def check_scp_options(problem: Any, options: dict) -> None:
         integer_in("settings.max_iterations", s.max_iterations, 1, MAX_ITERATIONS)
         integer_in("settings.polygon_sides", s.polygon_sides, 3, 1000)
         boolean("settings.polish", s.polish)
-    check_guess(problem, options.get("guess", "sine"))
 
 
 def check_slsqp_options(problem: Any, options: dict) -> None:

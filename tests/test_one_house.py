@@ -238,3 +238,34 @@ def test_a_team_takes_the_settings_by_the_one_rule():
     assert capped.status == Status.ITERATION_LIMIT and capped.iterations == 1
     coarse = solve_multi(mp, solver="OSQP", polygon_sides=8, fallback=False)
     assert "8-gon" in coarse.info["approximation"]
+
+
+def test_a_team_validates_its_options_as_one_robot_does():
+    # review findings: the team skipped the one robot's option checks (a bad solver option fell back to SCS
+    # every round and said converged; a bool-ish polish flag, an oversize polygon or an edited settings object
+    # went through), and the tail rules a team's polish does not read were silently ignored
+    mp = _team()
+    bad = [("polish_kkt", dict(polish_kkt="yes")), ("polygon_sides", dict(solver="OSQP", polygon_sides=5000)),
+           ("max_iterations", dict(max_iterations=10**9)), ("solver_options", dict(solver_options={"bogus_opt": 1}))]
+    for field, kw in bad:
+        with pytest.raises(ValueError, match=f"^{field}:"):
+            solve_multi(mp, **kw)
+    s = SCPSettings()
+    s.feas_tol = -1.0  # edited after construction: re-validated before solving
+    with pytest.raises(ValueError, match="^feas_tol"):
+        solve_multi(mp, settings=s)
+    from scp_planner.scp.loop import TailRules
+
+    with pytest.raises(ValueError, match="^settings.tail_rules"):
+        solve_multi(mp, settings=SCPSettings(tail_rules=TailRules(significant=0.0)))
+
+
+def test_the_team_size_refusal_counts_the_polygon_form():
+    # OSQP's speed rows are polygon_sides half-planes each: the estimate counts them (it counted one cone)
+    from scp_planner.scp.team_loop import check_multi_scp_size
+
+    two = MultiProblem(robots=(Robot((0, 0), (10, 0)), Robot((10, 0.5), (0, 0.5))), separation=1.0, steps=60000,
+                       beta=0.1, v_max=30.0 / 60000, collision=Collision("waypoints", 0, 0.0))
+    check_multi_scp_size(two)  # cones: about 0.6 GB
+    with pytest.raises(ValueError, match="would need about"):
+        check_multi_scp_size(two, polygon_sides=64)  # 64-gons: about 5 GB

@@ -124,7 +124,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--separation", type=float_arg("--separation"), default=None, help="minimum pairwise distance (m)")
     p.add_argument("--method", choices=("scp", "slsqp", "independent"), default="scp",
                    help="scp / slsqp (joint), or independent (each robot alone, then checked together)")
-    p.add_argument("--solver", default=None, help="conic CVXPY solver for the SCP subproblem (default CLARABEL)")
+    p.add_argument("--solver", default=None, help="CVXPY solver for the SCP subproblem (default CLARABEL; OSQP poses the speed cone as a polygon)")
     p.add_argument("--max-iterations", dest="max_iterations", type=int_arg("--max-iterations"), default=None,
                    help="cap on SCP rounds (default 100); with --method slsqp, SLSQP iterations")
     p.add_argument("--guess", default=None, help="sine (alternating sign), straight, independent, or a JSON file (R, T+1, 2)")

@@ -94,12 +94,12 @@ def _ragged_range(start: np.ndarray, count: np.ndarray) -> np.ndarray:
 
 def drop_screened(L: Layout, A_data: np.ndarray, P: sp.csc_matrix, b: np.ndarray, c: np.ndarray,
                    kept: np.ndarray) -> tuple:
-    """The solver data without the screened rows (keep-out row + slack bound row) and their slack columns.
+    """The solver data without the screened rows (linearized row + slack bound row) and their slack columns.
 
     A slack column has entries only in its own two rows (and the cost none), so the kept matrix holds the fixed
     entries and the kept rows' entries: their CSC positions, merged in order, give the kept matrix in CSC order
     directly (the kept rows, columns and positions are sorted, so every index is a searchsorted); the work
-    scales with the fixed and kept entries, not with all keep-out rows."""
+    scales with the fixed and kept entries, not with all linearized rows."""
     ko_sel = L.ko_csc[_ragged_range(L.ko_ptr[kept], np.diff(L.ko_ptr)[kept])]
     ko_sel.sort()
     sel = np.concatenate([L.fixed_csc, ko_sel])
@@ -171,7 +171,7 @@ class Layout:
         self._csc_view(A, P)
         self._screening_index(A)
         if m and np.any(np.diff(P.indptr)[self.obs_col]):
-            raise LayoutError("the cost touches keep-out slack columns")
+            raise LayoutError("the cost touches row slack columns")
 
     def _compile(self, model: PosedModel) -> tuple:
         """``(A, b, c, P, z0)`` of the canonicalized model (A in sorted CSR, P its upper triangle in CSC, z0 the
@@ -198,13 +198,13 @@ class Layout:
 
     def _locate_keepouts(self, A: sp.csr_matrix, Acsc: sp.csc_matrix, b: np.ndarray, c: np.ndarray,
                          magic: tuple, step: float) -> None:
-        """Positions of the keep-out rows' placeholders ``magic = (coef, rhs, w_obs, l_obs)``, and checks that
+        """Positions of the linearized rows' placeholders ``magic = (coef, rhs, w_obs, l_obs)``, and checks that
         each row and its slack sit where screening expects them."""
         coef, rhs, w_obs, l_obs = magic
-        self.c_obs_pos, _ = _locate(c, w_obs, step, "objective weights (keep-out slack)")
-        self.a_pos, self.a_sign = _locate(A.data, coef, step, "keep-out coefficients")
-        self.b_rhs_pos, self.b_rhs_sign = _locate(b, rhs, step, "keep-out right-hand sides")
-        self.b_lobs_pos, self.b_lobs_sign = _locate(b, l_obs, step, "keep-out slack bounds")
+        self.c_obs_pos, _ = _locate(c, w_obs, step, "objective weights (row slack)")
+        self.a_pos, self.a_sign = _locate(A.data, coef, step, "row coefficients")
+        self.b_rhs_pos, self.b_rhs_sign = _locate(b, rhs, step, "row right-hand sides")
+        self.b_lobs_pos, self.b_lobs_sign = _locate(b, l_obs, step, "row slack bounds")
         row_of_entry = np.repeat(np.arange(A.shape[0]), np.diff(A.indptr))
         for w, mf, k0, c0 in self.fams:
             rows = row_of_entry[self.a_pos[c0 : c0 + w * mf]].reshape(w, mf)
@@ -215,8 +215,8 @@ class Layout:
         nonneg = slice(self.n_zero, self.n_zero + self.n_nonneg)
         rr = np.concatenate([self.obs_row, self.lobs_row])
         if rr.min() < nonneg.start or rr.max() >= nonneg.stop:
-            raise LayoutError("keep-out rows outside the nonnegative cone block")
-        # the keep-out slack columns must appear only in their two rows
+            raise LayoutError("linearized rows outside the nonnegative cone block")
+        # the row slack columns must appear only in their two rows
         cnt = np.diff(Acsc.indptr)[self.obs_col]
         if not np.all(cnt == 2):
             raise LayoutError("keep-out slack columns touch other rows")
@@ -241,7 +241,7 @@ class Layout:
 
     def _screening_index(self, A: sp.csr_matrix) -> None:
         """Index arrays for rounds that screen rows out, so that a round's matrix is gathered from the fixed
-        entries and the kept rows' only: its cost scales with the kept rows, not with all keep-out rows."""
+        entries and the kept rows' only: its cost scales with the kept rows, not with all linearized rows."""
         nrow, ncol, m = self.nrow, self.ncol, self.m
         # int32 where the sizes allow: these are per-entry arrays, large on big scenes
         itype = np.int32 if max(A.nnz, nrow, ncol) < 2**31 - 1 else np.int64

@@ -11,10 +11,10 @@ Lagrangian curvature, which makes the round an SQP step -- see
 
 Accept if ``rho > eta0``; shrink the radius to ``shrink`` x min(radius, step length)
 if ``rho < eta1`` or rejected; grow it (x ``grow``) if ``rho > eta2`` and the step reached the box.
-A round whose iterate is clear of every disk uses the larger of the radius and
-the *obstacle-free box* (half-width ``min_k (dist_k - R_k) / sqrt(2)``: no checked
-point can reach a disk inside it, so every keep-out row is screened out and the
-model *is* the problem there); the radius itself keeps its own history.
+A round whose iterate is clear of every linearized row's boundary uses the larger of the radius and
+the *obstacle-free box* (half-width ``min_k (dist_k - R_k) / motion_k``, ``motion = sqrt(2)`` for a keep-out
+point and ``2 sqrt(2)`` for a pair: no row can reach its boundary inside it, so every row is screened out and
+the model *is* the problem there); the radius itself keeps its own history.
 The penalty ``w`` (relative to the cost-gradient scale ``max(1, ||grad J(z0)||_inf)``)
 is raised x10 whenever a round ends with positive slack although the trust
 region did not limit the step (or the iterate stalled); stalled at
@@ -546,6 +546,8 @@ def obstacle_free_radius(nlp: Any, z: np.ndarray) -> float:
     """
     free = np.inf
     for f in nlp.families():
+        if not f.size:
+            continue
         lin = f.linearize(z)
         free = min(free, float(np.min(lin.dist - lin.R)) / f.motion)
     return max(0.0, free * (1.0 - 1e-6)) if np.isfinite(free) else np.inf

@@ -68,8 +68,10 @@ class PolishRules:
     def __post_init__(self) -> None:
         for name in ("budget", "group_cap", "newton_patience"):
             integer_in(f"polish_rules.{name}", getattr(self, name), 1, 10**9)
-        for name in ("drop_fraction", "newton_progress"):
-            positive_number(f"polish_rules.{name}", getattr(self, name))
+        positive_number("polish_rules.newton_progress", self.newton_progress)
+        positive_number("polish_rules.drop_fraction", self.drop_fraction)
+        if self.drop_fraction > 1:  # above 1 no row would ever be dropped
+            raise ValueError(f"polish_rules.drop_fraction: must be in (0, 1], got {self.drop_fraction!r}")
         boolean("polish_rules.grouped_adds", self.grouped_adds)
 
 

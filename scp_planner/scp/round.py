@@ -27,7 +27,8 @@ class Round:
     subproblem_wall_time_s : float
         Data assembly + solver + unpacking, summed over the round's attempts.
     keepout_rows_kept : int
-        Keep-out rows handed to the solver after exact screening (-1: all, no screening).
+        Linearized rows (keep-out; in a team also separation) handed to the solver after exact screening
+        (-1: all, no screening).
     subproblem_path : str
         ``"direct"``: compiled CVXPY data passed to Clarabel/OSQP; ``"cvxpy"``: ``problem.solve``.
     curvature_theta : float or None

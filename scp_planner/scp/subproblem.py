@@ -72,7 +72,7 @@ class SubproblemSolution:
     solve_time: float  # the solver library's own time (setup + solve, measured around the call)
     wall_time: float  # wall time of the whole solve call (data assembly + solver + unpacking)
     solver: str
-    rows_kept: int = -1  # keep-out rows handed to the solver (-1: all, no screening)
+    rows_kept: int = -1  # linearized rows (keep-out; a team's separation too) handed to the solver (-1: all, no screening)
     path: str = "direct"  # "direct" (compiled data) or "cvxpy" (problem.solve)
 
 
@@ -131,7 +131,7 @@ class ConvexSubproblem:
     solver_options : dict, optional
         Overrides of :data:`DEFAULT_SOLVER_OPTIONS` for this solver.
     screening : bool
-        Drop keep-out rows that provably cannot become active in this round (exact).
+        Drop linearized rows (keep-out, separation) that provably cannot become active in this round (exact).
     cache : bool
         Reuse a compiled layout of the same structure (:func:`layout_key`) from this
         process's LRU cache, and store a new one there.  ``cache_hit`` says whether
@@ -182,7 +182,7 @@ class ConvexSubproblem:
         return self.layout is not None and self.solver == "CLARABEL"
 
     def update(self, z_ref: np.ndarray, delta: float, weight: float, curvature=None) -> None:
-        """Linearize the keep-out rows at ``z_ref`` and set the trust region and penalty.
+        """Linearize every family's rows at ``z_ref`` and set the trust region and penalty.
 
         ``curvature`` (a :class:`~scp_planner.scp.curvature.Curvature`, direct path only) adds
         ``1/2 (z - z_ref)^T Q (z - z_ref)`` to the objective (an SQP step; see that module).
@@ -264,7 +264,7 @@ class ConvexSubproblem:
         return P, c, Af, b, L.n_nonneg, None, None
 
     def _write_keepouts(self, A_data: np.ndarray, b: np.ndarray, c: np.ndarray, dropping: bool) -> np.ndarray | None:
-        """Write the keep-out rows' coefficients, right-hand sides, slack bounds and weights; returns the kept
+        """Write the linearized rows' coefficients, right-hand sides, slack bounds and weights; returns the kept
         rows when ``dropping`` (then only theirs are written: the others are dropped)."""
         L, d = self.layout, self.data
         kept = None

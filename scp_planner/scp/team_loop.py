@@ -23,6 +23,7 @@ from scp_planner.scp.loop import (
     Run,
     SCPSettings,
     Step,
+    TailRules,
     fallback_solvers,
     format_history,
     iterate,
@@ -46,7 +47,7 @@ from scp_planner.scp.restarts import (
     solve_scp,
     worth_a_restart,
 )
-from scp_planner.scp.subproblem import ConvexSubproblem
+from scp_planner.scp.subproblem import QP_ONLY_SOLVERS, ConvexSubproblem, resolve_solver
 from scp_planner.verify.bounds import team_certificate, upgrade_team_with_waypoint_certificate
 from scp_planner.verify.finalize import finalize
 from scp_planner.verify.kkt import certify, estimate_multipliers
@@ -94,6 +95,9 @@ def solve_multi_scp(problem: MultiProblem, *, solver: str = "CLARABEL", guess: A
         raise ValueError(f"{unknown[0]}: unknown option for a team's SCP (allowed: solver, guess, solver_options, "
                          f"verbose, fallback, settings, {', '.join(TEAM_SETTINGS_KEYWORDS)})")
     S = settings_from(settings, {k: keywords.get(k, SETTINGS_KEYWORDS[k][1]) for k in TEAM_SETTINGS_KEYWORDS})
+    if S.tail_rules != TailRules():
+        raise ValueError("settings.tail_rules: a team's polish chooses its own active sets (the tail rules are "
+                         "one robot's); leave them at their defaults")
     boolean("verbose", verbose)
     run = dict(solver=solver, solver_options=solver_options)
     res = upgrade_team_with_waypoint_certificate(problem, run_team_scp(problem, guess, S, **run))
@@ -143,12 +147,14 @@ MAX_MULTI_SCP_BYTES = 4e9
 MULTI_SCP_BYTES_PER_ENTRY = 400.0
 
 
-def check_multi_scp_size(problem: MultiProblem, nlp: MultiNLP | None = None) -> None:
-    """``ValueError`` naming the sizes when the multi-robot SCP model would be too large to build."""
+def check_multi_scp_size(problem: MultiProblem, nlp: MultiNLP | None = None, polygon_sides: int | None = None) -> None:
+    """``ValueError`` naming the sizes when the multi-robot SCP model would be too large to build
+    (``polygon_sides``: the QP form, whose speed rows are that many half-planes)."""
     nlp = MultiNLP(problem) if nlp is None else nlp
     # a separation row has 8 coefficients, a keep-out row 4, plus its slack and slack bound; a speed row 5
-    # (cone) and its slack bound; every position its two trust-box rows
-    entries = 10 * nlp.n_sep + 6 * nlp.n_keepout + 6 * nlp.n_speed + 2 * nlp.n
+    # (cone; 5 per polygon side in the QP form) and its slack bound; every position its two trust-box rows
+    per_speed = 6 if polygon_sides is None else 5 * polygon_sides + 1
+    entries = 10 * nlp.n_sep + 6 * nlp.n_keepout + per_speed * nlp.n_speed + 2 * nlp.n
     est = MULTI_SCP_BYTES_PER_ENTRY * entries
     if est > MAX_MULTI_SCP_BYTES:
         raise ValueError(
@@ -229,7 +235,9 @@ def run_team_scp(problem: MultiProblem, guess: Any, S: SCPSettings, *, solver: s
         return finalize(problem, nlp, z, method="scp", raw_status=Status.INFEASIBLE, message=message,
                               iterations=0, elapsed=time.perf_counter() - t0, history=[], feas_tol=S.feas_tol,
                               kkt_tol=S.kkt_tol, info=info)
-    check_multi_scp_size(problem, nlp)  # after the certificates: a provably infeasible scene needs no model
+    qp = resolve_solver(solver) in QP_ONLY_SOLVERS
+    # after the certificates: a provably infeasible scene needs no model
+    check_multi_scp_size(problem, nlp, S.polygon_sides if qp else None)
     sub = ConvexSubproblem(nlp, solver=solver, polygon_sides=S.polygon_sides, solver_options=solver_options)
     info.update(subproblem_info(sub, S))
     dists = [float(np.hypot(*np.subtract(p.goal, p.start))) for p in problem.robot_problems()]

@@ -31,13 +31,34 @@ class Linearization(Protocol):
 
 @runtime_checkable
 class RowFamily(Protocol):
-    """A block of nonconvex inequality rows, linearized each round."""
+    """A block of nonconvex inequality rows ``g(z) <= 0``: what the stacked program and the subproblem read.
+
+    ``z`` is always the stacked vector of the program; row numbers ``rows`` are the family's own."""
 
     size: int
     #: (size, width) variable indices of each row (fixed: the compiled layout is built from them)
     cols: np.ndarray
     #: a trust box of half-width Delta moves a row's checked point (relative point for a pair) at most motion*Delta
     motion: float
+
+    @property
+    def key(self) -> tuple:
+        """What :attr:`cols` depend on: the compiled subproblem layout is cached by it."""
+
+    def values(self, z: np.ndarray) -> np.ndarray:
+        """``g`` of every row."""
+
+    def jacobian(self, z: np.ndarray) -> np.ndarray:
+        """``(size, width)`` gradient of each row on :attr:`cols`."""
+
+    def hessians(self, z: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """``(len(rows), width, width)`` Hessian of each of ``rows`` on its :attr:`cols`."""
+
+    def labels(self, rows) -> list[str]:
+        """A readable name for each of ``rows``."""
+
+    def duplicate_keys(self, z: np.ndarray, rows: np.ndarray) -> list:
+        """Per row, a key shared by rows whose gradients coincide at ``z`` (None: its own)."""
 
     def linearize(self, z: np.ndarray) -> Linearization: ...
 
