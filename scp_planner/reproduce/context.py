@@ -15,6 +15,7 @@ from typing import Any
 
 from scp_planner.api import solve
 from scp_planner.model.problem import Problem
+from scp_planner.progress import progress as progress_display
 from scp_planner.verify.result import Result
 
 
@@ -25,7 +26,7 @@ class Context:
     Parameters
     ----------
     progress : bool
-        Show a tqdm progress bar on stderr.
+        Show progress on stderr (a bar on a terminal, plain lines in a log).
     options : dict
         Per-method solver options, e.g. ``{"scp": {"solver": "CLARABEL"}}``.
     """
@@ -46,10 +47,7 @@ class Context:
         if not self.progress:
             return
         if self._bar is None:
-            from tqdm import tqdm
-
-            self._bar = tqdm(total=0, desc="reproduce", unit="solve", file=sys.stderr, leave=True,
-                             dynamic_ncols=True)
+            self._bar = progress_display(0, "reproduce", unit="solve", stream=sys.stderr)
         self._bar.total += n
         if what:
             self._bar.set_postfix_str(what)
