@@ -175,3 +175,255 @@ def test_cli_sweep_identical_on_local_processes_and_dask_local(tmp_path, capsys)
     da, db = (pd.read_csv(p, keep_default_na=False) for p in (a, b))
     assert len(da) == 6
     pd.testing.assert_frame_equal(comparable(da), comparable(db))
+
+
+# ------------------------------------------------------------------ rows on disk, resume, retries
+import json  # noqa: E402
+import os  # noqa: E402
+import signal  # noqa: E402
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import textwrap  # noqa: E402
+import time  # noqa: E402
+
+import scp_planner.lab.sweep as sweep_mod  # noqa: E402
+from scp_planner.lab.sweep import GRID_KEYS, ROW_COLUMNS  # noqa: E402
+from scp_planner.lab.sweep_record import sidecar_path  # noqa: E402
+
+# T = 6: v_max = 1 is certified infeasible at once, the others converge in a few rounds
+KILL_GRID = {"beta": [0.01, 0.1, 0.5, 1.0], "v_max": [1.0, 3.0]}
+
+
+def _kill_sweep(out, **kw):
+    return sweep(KILL_GRID, base="baseline", preset="tables2-5", workers=1, progress=False, out=str(out), **kw)
+
+
+def _data_rows(path):
+    with open(path) as f:
+        return [line for line in f.read().split("\n")[1:] if line]
+
+
+def _counting_solve(monkeypatch):
+    import scp_planner.api as api
+
+    real, calls = api.solve, []
+
+    def counted(pb, **kw):
+        calls.append((pb.beta, pb.v_max))
+        return real(pb, **kw)
+
+    monkeypatch.setattr(api, "solve", counted)
+    return calls
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ref") / "ref.csv"
+    df = _kill_sweep(out)
+    return df, pd.read_csv(out, keep_default_na=False)
+
+
+def test_a_killed_sweep_resumes_without_losing_or_recomputing_rows(tmp_path, uninterrupted, monkeypatch):
+    """A sweep killed (SIGKILL) after four rows keeps those four on disk; ``resume=True`` solves only the
+    other four, and the final table is the uninterrupted sweep's."""
+    ref_df, ref_file = uninterrupted
+    out = tmp_path / "s.csv"
+    child = textwrap.dedent(f"""
+        import time
+        import scp_planner.api as api
+        from scp_planner.lab.sweep import sweep
+        real = api.solve
+        def stall(pb, **kw):  # case 4 never finishes: the kill comes while it is in flight
+            if pb.beta == 0.5 and pb.v_max == 1.0:
+                time.sleep(120)
+            return real(pb, **kw)
+        api.solve = stall
+        sweep({KILL_GRID!r}, base="baseline", preset="tables2-5", workers=1, progress=False, out={str(out)!r})
+    """)
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (os.getcwd(), os.environ.get("PYTHONPATH")) if p)}
+    proc = subprocess.Popen([sys.executable, "-c", child], env=env, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline and proc.poll() is None:
+            if out.exists() and len(_data_rows(out)) >= 4:
+                break
+            time.sleep(0.05)
+        assert proc.poll() is None, proc.stderr.read().decode()
+        time.sleep(0.3)  # a fifth row would come now if case 4 were not stalled
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.stderr.close()
+    killed = _data_rows(out)
+    assert len(killed) == 4  # everything finished before the kill is on disk, nothing else
+    before = pd.read_csv(out, keep_default_na=False)
+    assert list(before.case) == [0, 1, 2, 3]
+    with open(out, "a") as f:  # a row cut short by the kill (no newline): dropped, its case solved again
+        f.write("4,0.5,1.0,scp,0.5")
+
+    calls = _counting_solve(monkeypatch)
+    df = _kill_sweep(out, resume=True)
+    assert sorted(calls) == sorted((b, v) for b in KILL_GRID["beta"][2:] for v in KILL_GRID["v_max"])
+    pd.testing.assert_frame_equal(comparable(df), comparable(ref_df))
+    final = pd.read_csv(out, keep_default_na=False)
+    pd.testing.assert_frame_equal(comparable(final), comparable(ref_file))
+    # the first four rows are the killed run's own (their wall times too): not recomputed
+    pd.testing.assert_frame_equal(final.iloc[:4][before.columns], before)
+    assert list(df.status) == list(ref_df.status) and "infeasible" in set(df.status)
+
+
+@pytest.mark.parametrize("suffix", [".csv", ".jsonl"])
+def test_rows_read_back_are_the_rows_written(tmp_path, suffix, monkeypatch):
+    """Converged, infeasible and error rows survive the file (CSV or JSON lines) as the same frame."""
+    import scp_planner.api as api
+
+    real = api.solve
+
+    def flaky(pb, **kw):
+        if pb.beta == 0.5:
+            raise RuntimeError("solver crashed")
+        return real(pb, **kw)
+
+    monkeypatch.setattr(api, "solve", flaky)
+    cases = [{"steps": 6}, {"beta": 0.5, "steps": 6}, {"v_max": 1.0, "steps": 6}, {"beta": 1, "steps": 6}]
+    out = tmp_path / f"s{suffix}"
+    full = sweep(cases, workers=1, progress=False, out=str(out))
+    with open(out) as f:
+        lines = f.readlines()
+    with open(out, "w") as f:  # as if killed after the header (CSV) and three rows
+        f.writelines(lines[:4] if suffix == ".csv" else lines[:3])
+    calls = _counting_solve(monkeypatch)
+    again = sweep(cases, workers=1, progress=False, out=str(out), resume=True)
+    assert len(calls) == 1
+    pd.testing.assert_frame_equal(comparable(again), comparable(full))
+    assert list(again.status) == ["converged", "error", "infeasible", "converged"]
+    assert again.error[1].startswith("RuntimeError: solver crashed")
+    if suffix == ".jsonl":
+        rows = [json.loads(line) for line in open(out)]
+        assert [r["case"] for r in rows] == [0, 1, 2, 3]  # rewritten in case order at the end
+
+
+def test_resume_refuses_a_record_of_another_sweep(tmp_path, monkeypatch):
+    out = tmp_path / "s.csv"
+    sweep({"beta": [0.1], "steps": [6]}, workers=1, progress=False, out=str(out))
+    calls = _counting_solve(monkeypatch)
+    for grid, opts, what in (({"beta": [0.2], "steps": [6]}, {}, r"cases\[0\]\.params\.beta: file 0\.1, now 0\.2"),
+                             ({"beta": [0.1], "steps": [6, 8]}, {}, "cases: file has 1, now 2"),
+                             ({"beta": [0.1], "steps": [6]}, {"max_iterations": 7}, "options.max_iterations"),
+                             ({"beta": [0.1], "steps": [6]}, {"method": "slsqp"}, "method: file 'scp', now 'slsqp'")):
+        with pytest.raises(ValueError, match=rf"^resume: .*different sweep -- .*{what}"):
+            sweep(grid, workers=1, progress=False, out=str(out), resume=True, **opts)
+    os.remove(sidecar_path(str(out)))
+    with pytest.raises(ValueError, match="^resume: .*no sweep record"):
+        sweep({"beta": [0.1], "steps": [6]}, workers=1, progress=False, out=str(out), resume=True)
+    with pytest.raises(ValueError, match="^resume: needs out"):
+        sweep({"beta": [0.1], "steps": [6]}, workers=1, progress=False, resume=True)
+    for bad, field in ((dict(resume="yes", out=str(out)), "resume"), (dict(retries=-1), "retries"),
+                       (dict(out=str(tmp_path)), "out")):
+        with pytest.raises(ValueError, match=f"^{field}: "):
+            sweep({"beta": [0.1], "steps": [6]}, workers=1, progress=False, **bad)
+    assert not calls
+    assert main(["sweep", "--grid", "beta=0.1", "--resume"]) == 2
+
+
+def test_cli_resume_keeps_the_finished_rows(tmp_path, capsys, monkeypatch):
+    out = tmp_path / "s.csv"
+    cmd = ["sweep", "--scenario", "baseline", "--preset", "tables2-5", "--grid", "v_max=1.0,3", "--steps", "6",
+           "--workers", "1", "--no-progress", "--out", str(out)]
+    assert main(cmd) == 1
+    first = pd.read_csv(out, keep_default_na=False)
+    calls = _counting_solve(monkeypatch)
+    assert main([*cmd, "--resume"]) == 1  # nothing missing: nothing solved, the same file
+    assert not calls
+    pd.testing.assert_frame_equal(pd.read_csv(out, keep_default_na=False), first)
+    capsys.readouterr()
+    assert main([*cmd[:-2], "--max-iterations", "5", "--out", str(out), "--resume"]) == 2
+    assert "error: --resume: " in capsys.readouterr().err
+
+
+def test_row_columns_cover_every_row(monkeypatch):
+    """The file's header (:data:`ROW_COLUMNS`) names every column a row has, in the row's order."""
+    import scp_planner.api as api
+
+    head = ["case", *GRID_KEYS]
+    case = sweep_mod.build_cases([{"steps": 6}])[0]
+    solved_row = sweep_mod.run_case(case)
+    monkeypatch.setattr(api, "solve", lambda *a, **k: 1 / 0)
+    error_row = sweep_mod.run_case(case)
+    failed_row = sweep_mod._failed_row(case, RuntimeError("lost"))
+    assert solved_row["status"] == "converged" and error_row["status"] == "error"
+    for cols in (list(solved_row), list(error_row), list(failed_row)):
+        rest = [c for c in cols if c not in head]
+        assert rest == [c for c in ROW_COLUMNS if c in rest]
+
+
+def _flaky_task(marker_dir, fail_always=(), fail_once=()):
+    """A stand-in for ``run_case`` whose worker 'dies' (raises) for some cases; attempts logged as files."""
+    real = sweep_mod.run_case
+
+    def task(case):
+        i = case["index"]
+        n = len([p for p in os.listdir(marker_dir) if p.startswith(f"{i}-")])
+        open(os.path.join(marker_dir, f"{i}-{n}"), "w").close()
+        if i in fail_always or (i in fail_once and n == 0):
+            raise OSError(f"worker lost (case {i}, attempt {n + 1})")
+        return real(case)
+
+    return task
+
+
+def test_a_failed_worker_is_retried_and_a_hopeless_case_gets_an_error_row(tmp_path, monkeypatch):
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    monkeypatch.setattr(sweep_mod, "run_case", _flaky_task(str(marks), fail_always={2}, fail_once={1}))
+    out = tmp_path / "s.csv"
+    with ThreadPoolExecutor(max_workers=2) as ex:
+        df = sweep([{"steps": 6}, {"steps": 6, "beta": 0.5}, {"steps": 6, "beta": 1.0}], executor=ex,
+                   progress=False, out=str(out), retries=2)
+    attempts = {i: len([p for p in os.listdir(marks) if p.startswith(f"{i}-")]) for i in range(3)}
+    assert attempts == {0: 1, 1: 2, 2: 3}
+    assert list(df.status[:2]) == ["converged", "converged"]
+    assert df.status[2] == "error" and "worker lost (case 2, attempt 3)" in df.message[2]
+    assert "all 3 attempts" in df.message[2]
+    assert list(pd.read_csv(out, keep_default_na=False).status) == ["converged", "converged", "error"]
+
+
+def test_a_dask_task_that_fails_once_is_retried(tmp_path, monkeypatch):
+    distributed = pytest.importorskip("dask.distributed")
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    monkeypatch.setattr(sweep_mod, "run_case", _flaky_task(str(marks), fail_once={1}))
+    out = tmp_path / "s.jsonl"
+    with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
+                                  dashboard_address=None) as cluster, distributed.Client(cluster) as client:
+        df = sweep([{"steps": 6}, {"steps": 6, "beta": 0.5}], executor=client.get_executor(), progress=False,
+                   out=str(out))
+    assert len(os.listdir(marks)) == 3  # case 1 ran twice
+    assert list(df.status) == ["converged", "converged"]
+    rows = [json.loads(line) for line in open(out)]
+    assert [r["status"] for r in rows] == ["converged", "converged"]
+
+
+_REAL_RUN_CASE = sweep_mod.run_case
+
+
+def _crash_once(case):
+    """Module-level (a process pool pickles it by name): the worker process dies on case 1's first attempt."""
+    marks = os.environ["SCP_SWEEP_TEST_MARKS"]
+    i, n = case["index"], len([p for p in os.listdir(marks) if p.startswith(f"{case['index']}-")])
+    open(os.path.join(marks, f"{i}-{n}"), "w").close()
+    if i == 1 and n == 0:
+        os._exit(1)
+    return _REAL_RUN_CASE(case)
+
+
+def test_a_crashed_local_pool_is_replaced_and_its_cases_retried(tmp_path, monkeypatch):
+    marks = tmp_path / "marks"
+    marks.mkdir()
+    monkeypatch.setenv("SCP_SWEEP_TEST_MARKS", str(marks))
+    monkeypatch.setattr(sweep_mod, "run_case", _crash_once)
+    df = sweep([{"steps": 6}, {"steps": 6, "beta": 0.5}, {"steps": 6, "beta": 1.0}], workers=2, progress=False)
+    assert list(df.status) == ["converged"] * 3
+    assert "1-1" in os.listdir(marks)  # case 1 ran again after its process died

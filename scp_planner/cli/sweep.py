@@ -5,6 +5,9 @@ Example::
     scp-planner sweep --scenario baseline --preset tables2-5 \\
         --grid beta=0.01,0.1,1 --grid steps=6,8 --dask local --out sweep.csv
 
+With ``--out`` each row is written as it finishes; after a kill, the same command with
+``--resume`` solves only the cases missing from the file.
+
 Exit code 0 when every case converged, 1 when any did not (its row says why),
 2 on bad input.
 """
@@ -98,22 +101,34 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         base = problem_from_args(args)
         options = solver_options_from_args(args, args.method, base)
     check_out_file("--out", args.out)
-    with contextlib.ExitStack() as stack:
+    if args.resume and args.out is None:
+        raise ValueError("--resume: needs --out (the file of the sweep to resume)")
+    with contextlib.ExitStack() as stack, _flag_names():
         executor = stack.enter_context(dask_executor(args.dask)) if args.dask else None
         df = sweep(grid, method=args.method, executor=executor, workers=args.workers,
-                   progress=not args.no_progress, base=base, preset=preset, **options)
+                   progress=not args.no_progress, base=base, preset=preset, out=args.out,
+                   resume=args.resume, **options)
     cols = [c for c in ("case", *grid, "status", "objective", "path_length", "peak_acceleration", "max_speed",
                         "min_clearance_checked", "kkt_stationarity", "iterations", "solve_time_s", "error")
             if c in df.columns]
     with _pandas_display():
         print(df[cols].to_string(index=False))
     if args.out is not None:
-        try:
-            df.to_csv(args.out, index=False)
-        except OSError as exc:
-            raise ValueError(f"--out: cannot write {args.out!r} ({exc.strerror})") from None
         print(f"wrote {len(df)} rows to {args.out}", file=sys.stderr)
     return 0 if bool(df["success"].all()) else 1
+
+
+@contextlib.contextmanager
+def _flag_names() -> Iterator[None]:
+    """The sweep function's ``out`` / ``resume`` errors under the command's flag names."""
+    try:
+        yield
+    except ValueError as exc:
+        msg = str(exc)
+        for name in ("out", "resume"):
+            if msg.startswith(f"{name}: "):
+                raise ValueError(f"--{msg}") from None
+        raise
 
 
 @contextlib.contextmanager
@@ -136,6 +151,10 @@ def register(subparsers: Any) -> None:
                    help="local worker processes (default: one per core; 1 = in this process)")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="run on a Dask cluster: a scheduler address (tcp://host:8786) or 'local' (a 2-worker LocalCluster)")
-    p.add_argument("--out", default=None, help="write the rows as CSV here")
+    p.add_argument("--out", default=None,
+                   help="write the rows here as they finish (CSV; JSON lines for a .jsonl name)")
+    p.add_argument("--resume", action="store_true",
+                   help="keep the rows already in --out and solve only the missing cases "
+                        "(refused if --out was written by a different sweep)")
     p.add_argument("--no-progress", dest="no_progress", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_sweep)

@@ -20,23 +20,27 @@ Grid keys (:data:`GRID_KEYS`): ``beta``, ``steps``, ``v_max``, ``margin``,
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
 import itertools
 import os
 import sys
 import time
 import traceback
-from collections.abc import Iterable, Mapping, Sequence
-from concurrent.futures import Executor, ProcessPoolExecutor, as_completed
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from concurrent.futures import FIRST_COMPLETED, Executor, Future, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import replace
 from typing import Any
 
 import numpy as np
-from tqdm import tqdm
 
 from scp_planner import api
+from scp_planner.lab.sweep_record import SweepRecord, jsonable
 from scp_planner.methods import METHODS, method_options
 from scp_planner.model.problem import Problem
 from scp_planner.model.scenarios import DEFAULT_PRESET, PRESETS, SCENARIOS, scenario
+from scp_planner.progress import progress as progress_display
 from scp_planner.validation import check_scp_options, check_slsqp_options
 
 #: problem parameters a grid may vary, with their types
@@ -280,7 +284,8 @@ def _check_case_values(cases: list[dict[str, Any]], local: dict[str, dict[str, A
 def sweep(
     problems_or_grid: Mapping[str, Sequence[Any]] | Sequence[Problem | Mapping[str, Any]],
     method: str = "scp", executor: Executor | None = None, workers: int | None = None, progress: bool = True,
-    *, base: Problem | str = "baseline", preset: str | None = None, **solve_options: Any,
+    *, base: Problem | str = "baseline", preset: str | None = None, out: str | os.PathLike | None = None,
+    resume: bool = False, retries: int = 2, **solve_options: Any,
 ) -> Any:
     """Solve every case of a grid or list and return one row per case.
 
@@ -299,11 +304,23 @@ def sweep(
         Size of the local process pool (default ``min(cpu count, cases)``);
         ``1`` runs the cases in this process.  Ignored with ``executor``.
     progress : bool
-        Show a tqdm progress bar on stderr.
+        Show progress on stderr (a bar on a terminal, plain lines in a log).
     base : Problem or str
         The problem a grid modifies: a :class:`Problem` or a scenario name.
     preset : str, optional
         Formulation preset when ``base`` is a scenario name (default ``tables2-5``).
+    out : str, optional
+        Write the rows here as they finish (CSV; JSON lines for a ``.jsonl`` name), each one
+        flushed at once, with the sweep's definition in ``out + '.sweep.json'``; when all are
+        done the file is rewritten in case order.  A killed sweep loses only the cases in flight.
+    resume : bool
+        With ``out``: keep the rows already in ``out`` and solve only the missing cases.  A
+        record written by a different sweep (method, base, preset, options or cases) is refused
+        with a ``ValueError`` naming what differs.  A missing ``out`` starts afresh.
+    retries : int
+        How many more times a case is submitted when its worker fails (a lost Dask worker, a
+        crashed process; not a solve that raises, which is its row's ``error``).  A case that
+        fails every attempt gets an ``error`` row.
     **solve_options
         Passed to :func:`scp_planner.solve` for every case (validated first).
 
@@ -320,18 +337,36 @@ def sweep(
     Raises
     ------
     ValueError
-        Bad grid, base, preset, method or option (before anything is solved).
+        Bad grid, base, preset, method or option (before anything is solved); ``resume``
+        onto another sweep's record.
     """
     import pandas as pd  # slow to import: only when a sweep runs
 
     _check_runner(workers, executor)
+    _check_record_args(out, resume, retries)
     cases = build_cases(problems_or_grid, method=method, base=base, preset=preset, options=solve_options)
-    bar = tqdm(total=len(cases), desc="sweep", unit="case", file=sys.stderr, disable=not progress)
+    record = _open_record(out, resume, cases, method=method, base=base, preset=preset, options=solve_options)
+    rows: list[dict[str, Any] | None] = [None] * len(cases)
+    for r in record.rows if record is not None else ():
+        rows[r["case"]] = r
+    todo = [c for c in cases if rows[c["index"]] is None]
+    bar = progress_display(len(cases), "sweep", unit="case", stream=sys.stderr, quiet=not progress,
+                           initial=len(cases) - len(todo))
     try:
-        rows = _run_cases(cases, executor, workers, bar)
+        with contextlib.closing(_finished_rows(todo, executor, workers, retries)) as finished:
+            for row in finished:
+                rows[row["case"]] = row
+                if record is not None:
+                    record.write(row)
+                bar.update(1)
     finally:
         bar.close()
-    return _frame(pd, rows)
+        if record is not None:
+            record.close()
+    df = _frame(pd, rows)
+    if record is not None:
+        record.finish(df, rows)  # type: ignore[arg-type]
+    return df
 
 
 def _check_runner(workers: Any, executor: Any) -> None:
@@ -341,36 +376,62 @@ def _check_runner(workers: Any, executor: Any) -> None:
         raise ValueError(f"executor: expected a concurrent.futures.Executor, got {type(executor).__name__}")
 
 
-def _run_cases(cases: list[dict[str, Any]], executor: Executor | None, workers: int | None,
-               bar: Any) -> list[dict[str, Any] | None]:
-    """Every case's row, in case order: in this process, or on ``executor`` / a local process pool."""
-    rows: list[dict[str, Any] | None] = [None] * len(cases)
+def _finished_rows(cases: list[dict[str, Any]], executor: Executor | None, workers: int | None,
+                   retries: int) -> Iterator[dict[str, Any]]:
+    """Every case's row as it finishes: in this process, or on ``executor`` / a local process pool.
+
+    A future that fails (the worker died, the task could not be pickled) is submitted again, at most
+    ``retries`` times; then the case gets an ``error`` row.  A broken local pool is replaced.
+    """
     if executor is None and (workers == 1 or len(cases) == 1):
         for c in cases:
-            rows[c["index"]] = run_case(c)
-            bar.update(1)
-        return rows
+            yield run_case(c)
+        return
+    if not cases:
+        return
     own = executor is None
-    ex = ProcessPoolExecutor(max_workers=workers or min(os.cpu_count() or 1, len(cases))) if own else executor
+    size = workers or min(os.cpu_count() or 1, len(cases))
+    ex = ProcessPoolExecutor(max_workers=size) if own else executor
+    attempts = dict.fromkeys((c["index"] for c in cases), 0)
+    pending: dict[Future, dict[str, Any]] = {}
+
+    def submit(c: dict[str, Any]) -> None:
+        nonlocal ex
+        attempts[c["index"]] += 1
+        task = {**c, "attempt": attempts[c["index"]]}  # a new task, not Dask's cached (failed) one of equal args
+        try:
+            pending[ex.submit(run_case, task)] = c
+        except BrokenProcessPool:
+            if not own:
+                raise
+            ex.shutdown(wait=False, cancel_futures=True)
+            ex = ProcessPoolExecutor(max_workers=size)
+            pending[ex.submit(run_case, task)] = c
+
     try:
-        futures = {ex.submit(run_case, c): c for c in cases}
-        for fut in as_completed(futures):
-            c = futures[fut]
-            try:
-                rows[c["index"]] = fut.result()
-            except Exception as exc:  # the worker itself failed (crash, pickling, lost worker)
-                rows[c["index"]] = _failed_row(c, exc)
-            bar.update(1)
+        for c in cases:
+            submit(c)
+        while pending:
+            done, _ = wait(list(pending), return_when=FIRST_COMPLETED)
+            for fut in done:
+                c = pending.pop(fut)
+                exc = fut.exception()
+                if exc is None:
+                    yield fut.result()
+                elif attempts[c["index"]] <= retries:
+                    submit(c)
+                else:
+                    yield _failed_row(c, exc, attempts[c["index"]])
     finally:
         if own:
             ex.shutdown(wait=True, cancel_futures=True)
-    return rows
 
 
-def _failed_row(case: dict[str, Any], exc: BaseException) -> dict[str, Any]:
+def _failed_row(case: dict[str, Any], exc: BaseException, attempts: int = 1) -> dict[str, Any]:
     text = "".join(traceback.format_exception_only(type(exc), exc)).strip()
+    tries = f" (worker failed on all {attempts} attempts)" if attempts > 1 else ""
     return {"case": case["index"], **case["params"], "method": case["params"].get("method", case["method"]),
-            "status": "error", "success": False, "message": f"{type(exc).__name__}: {exc}", "error": text}
+            "status": "error", "success": False, "message": f"{type(exc).__name__}: {exc}{tries}", "error": text}
 
 
 def _frame(pd: Any, rows: list[dict[str, Any] | None]) -> Any:
@@ -384,10 +445,82 @@ def _frame(pd: Any, rows: list[dict[str, Any] | None]) -> Any:
     return df.reset_index(drop=True)
 
 
+# ------------------------------------------------------------------------------------ the record on disk
+#: every column a row may hold after ``case``, the grid parameters and ``method``, in row order, with its type
+ROW_COLUMNS: dict[str, type] = {
+    "p_beta": float, "p_steps": int, "p_v_max": float, "p_margin": float, "p_collision_mode": str,
+    "p_points_per_segment": int, "p_n_obstacles": int,
+    "status": str, "success": bool, "message": str, "objective": float, **dict.fromkeys(_METRIC_KEYS, float),
+    **{f"{p}_{n}": float for p in ("kkt", "kkt_est")
+       for n in ("stationarity", "primal_feasibility", "dual_feasibility", "complementarity", "max_residual")},
+    "kkt_multipliers": str, "n_active": int, "iterations": int, "solve_time_s": float, "error": str,
+    "case_wall_time_s": float,
+}
+
+
+def _check_record_args(out: Any, resume: Any, retries: Any) -> None:
+    if out is not None and (not isinstance(out, (str, os.PathLike)) or not str(out).strip()):
+        raise ValueError(f"out: expected a file name, got {out!r}")
+    if out is not None and os.path.isdir(out):
+        raise ValueError(f"out: {str(out)!r} is a directory (give a file name)")
+    if not isinstance(resume, (bool, np.bool_)):
+        raise ValueError(f"resume: expected True or False, got {resume!r}")
+    if resume and out is None:
+        raise ValueError("resume: needs out (the file of the sweep to resume)")
+    if isinstance(retries, bool) or not isinstance(retries, (int, np.integer)) or not 0 <= retries <= 100:
+        raise ValueError(f"retries: must be an integer in [0, 100], got {retries!r}")
+
+
+def _open_record(out: Any, resume: bool, cases: list[dict[str, Any]], **definition: Any) -> SweepRecord | None:
+    """The rows file of a sweep writing to ``out`` (its finished rows checked against ``cases``)."""
+    if out is None:
+        return None
+    params = [k for k in GRID_KEYS if any(k in c["params"] for c in cases)]
+    columns = {"case": int, **{k: GRID_KEYS[k] for k in params if k != "method"}, "method": str, **ROW_COLUMNS}
+    try:
+        record = SweepRecord(os.fspath(out), sweep_definition(cases, **definition), columns, params=params,
+                             resume=resume)
+    except OSError as exc:
+        raise ValueError(f"out: cannot write {os.fspath(out)!r} ({exc.strerror or exc})") from None
+    by_case: dict[int, dict[str, Any]] = {}
+    for r in record.rows:
+        i = r.get("case")
+        if not isinstance(i, int) or not 0 <= i < len(cases):
+            record.close()
+            raise ValueError(f"resume: {os.fspath(out)!r} holds a row for case {i!r}, not one of this sweep's")
+        want = cases[i]["params"]
+        if any(r.get(k) != v for k, v in want.items()):
+            record.close()
+            raise ValueError(f"resume: {os.fspath(out)!r}: the row of case {i} has other parameters than the "
+                             f"sweep's case {i} ({want})")
+        by_case.setdefault(i, r)  # a case written twice: the first row stands
+    record.rows = list(by_case.values())
+    return record
+
+
+def sweep_definition(cases: list[dict[str, Any]], *, method: str, base: Any, preset: str | None,
+                     options: Mapping[str, Any]) -> dict[str, Any]:
+    """What makes two sweeps the same (stored beside the rows, compared on resume): the method, base,
+    preset, options and every case's parameters (an explicit problem by its content's hash)."""
+    return {
+        "method": method, "base": _problem_id(base), "preset": preset, "options": jsonable(dict(options)),
+        "cases": [{"params": jsonable(c["params"]), **({"problem": _problem_id(c["problem"])}
+                                                        if c.get("problem") is not None else {})}
+                  for c in cases],
+    }
+
+
+def _problem_id(pb: Any) -> Any:
+    if isinstance(pb, str):
+        return pb
+    pb = pb if isinstance(pb, Problem) else Problem.from_dict(pb)
+    return "sha256:" + hashlib.sha256(pb.to_json(sort_keys=True).encode()).hexdigest()[:16]
+
+
 def comparable(df: Any) -> Any:
     """``df`` without the timing columns (what two runs of one sweep must agree on)."""
     return df.drop(columns=[c for c in TIMING_COLUMNS if c in df.columns])
 
 
-__all__ = ["GRID_KEYS", "PROBLEM_KEYS", "TIMING_COLUMNS", "apply_params", "build_cases", "comparable",
-           "grid_cases", "run_case", "sweep"]
+__all__ = ["GRID_KEYS", "PROBLEM_KEYS", "ROW_COLUMNS", "TIMING_COLUMNS", "apply_params", "build_cases",
+           "comparable", "grid_cases", "run_case", "sweep", "sweep_definition"]
