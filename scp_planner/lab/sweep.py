@@ -12,6 +12,8 @@ any :class:`concurrent.futures.Executor` is accepted, e.g. a Dask cluster's
 ``distributed.Client(address).get_executor()``.  Rows come back in case order
 whatever order the cases finish in, and a case that raises is recorded in its
 own row (``status='error'``, ``error`` = the exception text); the others are kept.
+With ``out=`` each row is written to a file as it finishes, and ``resume=True`` solves only
+the cases missing from it (:mod:`scp_planner.lab.sweep_record`).
 
 Grid keys (:data:`GRID_KEYS`): ``beta``, ``steps``, ``v_max``, ``margin``,
 ``points_per_segment``, ``collision_mode`` (problem parameters), ``scenario``,
