@@ -240,7 +240,8 @@ def test_a_killed_sweep_resumes_without_losing_or_recomputing_rows(tmp_path, uni
         api.solve = stall
         sweep({KILL_GRID!r}, base="baseline", preset="tables2-5", workers=1, progress=False, out={str(out)!r})
     """)
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (os.getcwd(), os.environ.get("PYTHONPATH")) if p)}
+    here = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(sweep_mod.__file__))))  # the checkout
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (here, os.environ.get("PYTHONPATH")) if p)}
     proc = subprocess.Popen([sys.executable, "-c", child], env=env, stderr=subprocess.PIPE)
     try:
         deadline = time.monotonic() + 60
@@ -283,17 +284,17 @@ def test_rows_read_back_are_the_rows_written(tmp_path, suffix, monkeypatch):
 
     def flaky(pb, **kw):
         if pb.beta == 0.5:
-            raise RuntimeError("solver crashed")
+            raise RuntimeError("solver crashed\r\nline two, \"quoted\"")  # line breaks inside a cell
         return real(pb, **kw)
 
     monkeypatch.setattr(api, "solve", flaky)
     cases = [{"steps": 6}, {"beta": 0.5, "steps": 6}, {"v_max": 1.0, "steps": 6}, {"beta": 1, "steps": 6}]
     out = tmp_path / f"s{suffix}"
     full = sweep(cases, workers=1, progress=False, out=str(out))
-    with open(out) as f:
-        lines = f.readlines()
-    with open(out, "w") as f:  # as if killed after the header (CSV) and three rows
-        f.writelines(lines[:4] if suffix == ".csv" else lines[:3])
+    with open(out, newline="") as f:
+        text = f.read()
+    with open(out, "w", newline="") as f:  # as if killed before the last row (a one-line row: case 3's)
+        f.write(text[:text.rstrip("\n").rfind("\n") + 1])
     calls = _counting_solve(monkeypatch)
     again = sweep(cases, workers=1, progress=False, out=str(out), resume=True)
     assert len(calls) == 1

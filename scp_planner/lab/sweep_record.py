@@ -11,6 +11,7 @@ returns the missing cases.  When every case is done the file is rewritten in cas
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -50,6 +51,8 @@ def jsonable(x: Any) -> Any:
         return {str(k): jsonable(v) for k, v in x.items()}
     if isinstance(x, (list, tuple)):
         return [jsonable(v) for v in x]
+    if callable(x) and hasattr(x, "__qualname__"):  # a function: by name (its repr holds an address)
+        return f"{getattr(x, '__module__', '?')}.{x.__qualname__}"
     return repr(x)
 
 
@@ -153,13 +156,12 @@ class SweepRecord:
             with open(self.path, "r+", encoding="utf-8", newline="") as f:
                 f.truncate(len(text.encode("utf-8")))
         if self.format == "jsonl":
-            return [self._from_json(json.loads(line)) for line in text.splitlines() if line.strip()]
-        lines = text.splitlines(keepends=True)
-        if not lines:  # killed before the header: write it again
+            return [self._from_json(json.loads(line)) for line in text.split("\n") if line.strip()]
+        if not text:  # killed before the header: write it again
             with open(self.path, "w", encoding="utf-8", newline="") as f:
                 csv.writer(f).writerow(self.columns)
             return []
-        return [self._from_csv(r) for r in csv.DictReader(lines)]
+        return [self._from_csv(r) for r in csv.DictReader(io.StringIO(text, newline=""))]
 
     def _from_json(self, raw: dict[str, Any]) -> dict[str, Any]:
         row = {}
