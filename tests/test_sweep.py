@@ -428,3 +428,12 @@ def test_a_crashed_local_pool_is_replaced_and_its_cases_retried(tmp_path, monkey
     df = sweep([{"steps": 6}, {"steps": 6, "beta": 0.5}, {"steps": 6, "beta": 1.0}], workers=2, progress=False)
     assert list(df.status) == ["converged"] * 3
     assert "1-1" in os.listdir(marks)  # case 1 ran again after its process died
+
+
+def test_a_file_that_cannot_be_written_is_a_value_error_and_the_rows_stay(tmp_path):
+    out = tmp_path / "s.jsonl"
+    (tmp_path / "s.jsonl.tmp").mkdir()  # the final rewrite's temporary name is taken
+    with pytest.raises(ValueError, match="^out: cannot write"):
+        sweep([{"steps": 6}], workers=1, progress=False, out=str(out))
+    rows = [json.loads(line) for line in open(out)]
+    assert [r["status"] for r in rows] == ["converged"]

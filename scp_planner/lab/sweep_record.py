@@ -204,11 +204,14 @@ class SweepRecord:
 
     def write(self, row: Mapping[str, Any]) -> None:
         """Append one finished row and flush it to the file."""
-        if self.format == "jsonl":
-            self._fh.write(_json_line(row))
-        else:
-            self._writer.writerow({k: _csv_cell(v) for k, v in row.items()})
-        self._fh.flush()
+        try:
+            if self.format == "jsonl":
+                self._fh.write(_json_line(row))
+            else:
+                self._writer.writerow({k: _csv_cell(v) for k, v in row.items()})
+            self._fh.flush()
+        except OSError as exc:
+            raise ValueError(f"out: cannot write {self.path!r} ({exc.strerror or exc})") from None
 
     def close(self) -> None:
         if self._fh is not None:
@@ -219,13 +222,16 @@ class SweepRecord:
         """Every case done: rewrite the file in case order (atomically; the CSV as ``frame.to_csv``)."""
         self.close()
         tmp = f"{self.path}.tmp"
-        if self.format == "csv":
-            frame.to_csv(tmp, index=False)
-        else:
-            with open(tmp, "w", encoding="utf-8") as f:
-                for r in rows:
-                    f.write(_json_line(r))
-        os.replace(tmp, self.path)
+        try:
+            if self.format == "csv":
+                frame.to_csv(tmp, index=False)
+            else:
+                with open(tmp, "w", encoding="utf-8") as f:
+                    for r in rows:
+                        f.write(_json_line(r))
+            os.replace(tmp, self.path)
+        except OSError as exc:  # the rows stay in the file as they were appended
+            raise ValueError(f"out: cannot write {self.path!r} ({exc.strerror or exc})") from None
 
 
 def _definition_text(d: Mapping[str, Any]) -> str:
