@@ -68,7 +68,9 @@ def test_bench_quick_structure_and_correctness(tmp_path, capsys):
     out = tmp_path / "res"
     code = main(["bench", "--quick", "--out", str(out)])
     printed = capsys.readouterr().out
-    assert code == 0, printed  # exit 1 would mean a method's "converged" failed the independent check
+    # exit 1: a timing target FAILS (the machine's load decides) or a "converged" failed the independent check
+    # (asserted row by row below)
+    assert code == (1 if "[FAILS]" in printed else 0), printed
     for ext in ("csv", "md", "json", "png", "svg"):
         assert (out / f"scaling.{ext}").stat().st_size > 0
     with open(out / "scaling.csv", newline="", encoding="utf-8") as fh:

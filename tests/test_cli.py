@@ -138,5 +138,5 @@ def test_console_script_and_module_entry_point():
     proc = subprocess.run([sys.executable, "-m", "scp_planner", "solve", "--scenario", "baseline", "--beta", "-1"],
                           capture_output=True, text=True)
     assert proc.returncode == 2
-    assert proc.stderr.strip() == "error: beta: must be >= 0, got -1.0"
+    assert proc.stderr.strip() == "error: --beta: must be >= 0, got -1.0"  # named by its flag (issue 26)
     assert "Traceback" not in proc.stderr

@@ -13,6 +13,7 @@ import contextlib
 import json
 import math
 import os
+import re
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any
 
@@ -25,25 +26,94 @@ class CLIError(Exception):
     """Bad input on the command line (exit 2)."""
 
 
+class Commands(argparse._SubParsersAction):
+    """The sub-command list: every sub-command gets its one-line ``help`` as its ``--help`` description, and a
+    name registered with ``hidden=True`` (an old spelling kept for scripts) works but is not listed."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.hidden: set[str] = set()
+
+    def add_parser(self, name: str, *, hidden: bool = False, **kwargs: Any) -> argparse.ArgumentParser:
+        kwargs.setdefault("description", kwargs.get("help"))
+        if hidden:
+            kwargs.pop("help", None)  # argparse lists only the sub-commands that have a help line
+        parser = super().add_parser(name, **kwargs)
+        if hidden:
+            self.hidden.add(name)
+        self.metavar = "{" + ",".join(n for n in self.choices if n not in self.hidden) + "}"
+        return parser
+
+
+
 class Parser(argparse.ArgumentParser):
-    """The parser of ``scp-planner`` and its sub-commands: errors are one ``<field>: ...`` line."""
+    """The parser of ``scp-planner`` and its sub-commands: no abbreviated flags (``--glob`` is not ``--global``);
+    errors are one ``<field>: ...`` line, with a "did you mean" for a mistyped flag, sub-command or choice."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs["allow_abbrev"] = False
+        super().__init__(*args, **kwargs)
+        self.register("action", "parsers", Commands)
 
     def error(self, message: str) -> None:  # one line, exit 2, no usage dump
-        raise CLIError(field_first(message))
+        raise CLIError(field_first(message, self))
+
+    def parse_args(self, args: Sequence[str] | None = None, namespace: Any = None) -> argparse.Namespace:  # type: ignore[override]
+        """As argparse, but an unknown flag is reported by the sub-command it was given to (so its
+        suggestion comes from that sub-command's flags)."""
+        ns, extra = self.parse_known_args(args, namespace)
+        if extra:
+            (command_parser(self, ns) or self).error(f"unrecognized arguments: {' '.join(extra)}")
+        return ns
+
+    def visible_options(self) -> list[str]:
+        """The long flags ``--help`` shows (hidden aliases are not suggested)."""
+        return [o for a in self._actions if a.help != argparse.SUPPRESS for o in a.option_strings if o.startswith("--")]
 
 
-def field_first(message: str) -> str:
-    """Rewrite argparse's wording into ``<field>: <what is wrong>``."""
+def command_parser(parser: argparse.ArgumentParser, ns: argparse.Namespace) -> argparse.ArgumentParser | None:
+    """The sub-command parser ``ns`` was parsed by (``None`` without a sub-command)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return action.choices.get(getattr(ns, action.dest, None) or "")
+    return None
+
+
+def did_you_mean(word: str, options: Sequence[str]) -> str:
+    """`` (did you mean X?)`` for the closest of ``options`` to ``word``, or ``''``."""
+    import difflib
+
+    close = difflib.get_close_matches(word, list(options), n=1, cutoff=0.6)
+    if not close and word.startswith("--"):  # a prefix: --glob -> --global
+        close = [o for o in options if o.startswith(word)][:1]
+    return f" (did you mean {close[0]}?)" if close else ""
+
+
+def field_first(message: str, parser: argparse.ArgumentParser | None = None) -> str:
+    """Rewrite argparse's wording into ``<field>: <what is wrong>``, suggesting the closest flag, sub-command
+    or choice of ``parser`` for a mistyped one."""
     message = " ".join(str(message).split())
     if message.startswith("argument "):
         field, _, rest = message[len("argument "):].partition(": ")
         field = field.split("/")[-1]  # "-h/--help" -> "--help"
+        if field.startswith("{"):  # the sub-command list is named by its metavar {solve,problem,...}
+            field = "command"
         if rest.startswith(field + ": "):  # our own type functions already name the field
             return rest
+        m = re.fullmatch(r"invalid choice: '?(.*?)'? \(choose from (.*)\)", rest)
+        if m:
+            hidden = next((a.hidden for a in (parser._actions if parser else ()) if isinstance(a, Commands)), set())
+            choices = [c.strip(" '") for c in m.group(2).split(",")]
+            choices = [c for c in choices if c not in hidden]
+            return (f"{field}: invalid choice {m.group(1)!r}{did_you_mean(m.group(1), choices)} "
+                    f"(choose from {', '.join(choices)})")
         return f"{field}: {rest}"
     if message.startswith("unrecognized arguments: "):
         extra = message[len("unrecognized arguments: "):]
-        return f"{extra.split()[0]}: unrecognized argument (all: {extra})"
+        first = extra.split()[0]
+        options = parser.visible_options() if isinstance(parser, Parser) else []
+        hint = did_you_mean(first.split("=")[0], options) if first.startswith("-") else ""
+        return f"{first}: unrecognized argument{hint} (all: {extra})"
     if message.startswith("the following arguments are required: "):
         return f"{message.split(': ', 1)[1]}: required"
     return message
@@ -182,11 +252,13 @@ def add_problem_arguments(p: argparse.ArgumentParser, *, positional: bool = True
     p.add_argument("--v-max", dest="v_max", type=float_arg("--v-max"), default=None, help="speed limit per step")
 
 
-def add_solver_arguments(p: argparse.ArgumentParser) -> None:
-    """The options of the local solver (read back by :func:`solver_options_from_args`)."""
+def add_solver_arguments(p: argparse.ArgumentParser, *, method_flag: bool = True) -> None:
+    """The options of the local solver (read back by :func:`solver_options_from_args`); ``method_flag``: the
+    sub-command has ``--method`` (its help may refer to it)."""
     p.add_argument("--solver", default=None, help="CVXPY solver for SCP subproblems (default CLARABEL; OSQP = QP form)")
     p.add_argument("--max-iterations", dest="max_iterations", type=int_arg("--max-iterations"), default=None,
-                   help="cap on SCP rounds (default 100); with --method slsqp, SLSQP iterations (default 500)")
+                   help="cap on SCP rounds (default 100); with --method slsqp, SLSQP iterations (default 500)"
+                   if method_flag else "cap on SCP rounds (default 100)")
     p.add_argument("--guess", default=None, help="initial guess: sine (paper, default), straight, shortest (the shortest collision-free path), or a JSON file of [[x,y],...]")
     p.add_argument("--first-order", dest="first_order", action="store_true",
                    help="SCP rounds without the keep-out curvature term (plain SCP; default: SQP rounds)")
@@ -195,8 +267,38 @@ def add_solver_arguments(p: argparse.ArgumentParser) -> None:
                         "random starts) when the named guess ends uncertified")
 
 
+#: the command-line flag of each field a flag sets: on the command line an error names the flag, whether argparse
+#: or the library's own validation catches the value (``--steps 2.5`` and ``--steps 0`` both say ``--steps: ...``)
+FLAG_OF = {"beta": "--beta", "steps": "--steps", "v_max": "--v-max", "separation": "--separation",
+           "scenario": "--scenario", "preset": "--preset", "solver": "--solver", "guess": "--guess",
+           "max_iterations": "--max-iterations", "maxiter": "--max-iterations"}
+
+#: the ``args`` attribute that holds each of those flags
+DEST_OF = {"maxiter": "max_iterations"}
+
+
+def named_by_flag(message: str, fields: Sequence[str]) -> str:
+    """``message`` (``<field>: ...``) with its field spelled as its flag when the field is one of ``fields``."""
+    field, sep, rest = message.partition(":")
+    return f"{FLAG_OF[field]}:{rest}" if sep and field in fields and field in FLAG_OF else message
+
+
+#: the fields only a solver flag sets (a problem field may also come from the file: it is renamed where the flag
+#: is applied, see :func:`problem_from_args`)
+SOLVER_FIELDS = ("solver", "guess", "max_iterations", "maxiter")
+
+
+def given_flags(args: argparse.Namespace | None, fields: Sequence[str] = SOLVER_FIELDS) -> list[str]:
+    """The ``fields`` (of :data:`FLAG_OF`) that were set by a flag in ``args`` (not left at their default)."""
+    if args is None:
+        return []
+    values = {f: getattr(args, DEST_OF.get(f, f), None) for f in fields}
+    return [f for f, v in values.items() if v is not None and v is not False and v != ""]
+
+
 def problem_from_args(args: argparse.Namespace) -> Problem:
-    """Build the problem from a JSON file or a scenario, then apply overrides."""
+    """Build the problem from a JSON file or a scenario, then apply overrides (an error in an override names
+    its flag; one in the file names the file's field)."""
     path = getattr(args, "problem", None)
     if path and args.scenario:
         raise ValueError("problem: give either a problem file or --scenario, not both")
@@ -205,13 +307,21 @@ def problem_from_args(args: argparse.Namespace) -> Problem:
             raise ValueError("--preset: only applies to --scenario")
         pb = Problem.load(path)
     else:
-        pb = scenario(args.scenario or "baseline", args.preset or DEFAULT_PRESET)
+        try:
+            pb = scenario(args.scenario or "baseline", args.preset or DEFAULT_PRESET)
+        except ValueError as exc:
+            raise ValueError(named_by_flag(str(exc), given_flags(args, ("scenario", "preset")))) from None
     changes: dict[str, Any] = {}
     for key in ("beta", "steps", "v_max"):
         v = getattr(args, key, None)
         if v is not None:
             changes[key] = v
-    return pb.with_(**changes) if changes else pb
+    if not changes:
+        return pb
+    try:
+        return pb.with_(**changes)
+    except ValueError as exc:
+        raise ValueError(named_by_flag(str(exc), list(changes))) from None
 
 
 def solver_options_from_args(args: argparse.Namespace, method: str, problem: Problem | None, *,

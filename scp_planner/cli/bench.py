@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from typing import Any
 
@@ -53,15 +54,24 @@ def cmd_bench(args: argparse.Namespace) -> int:
     print()
     print(bench.to_markdown(rows))
     print()
-    for line in bench.targets(rows):
+    lines = bench.targets(rows)
+    for line in lines:
         print(line)
     print(f"\nwrote {', '.join(paths.values())} in {time.perf_counter() - t0:.1f} s")
     bad_rows = [r for r in rows if r.get("status") == "converged" and not r.get("check_pass")]
-    return 1 if bad_rows else 0
+    failed = bench.failed_targets(lines)
+    if bad_rows or failed:
+        print(f"exit 1: {len(failed)} target(s) fail, {len(bad_rows)} converged case(s) fail the KKT check",
+              file=sys.stderr)
+    return 1 if bad_rows or failed else 0
 
 
 def register(subparsers: Any) -> None:
-    p = subparsers.add_parser("bench", help="scaling benchmark: SCP vs SLSQP vs IPOPT, writes results/scaling.*")
+    p = subparsers.add_parser(
+        "bench", help="scaling benchmark: SCP vs SLSQP vs IPOPT, writes results/scaling.*",
+        description="Scaling benchmark: SCP vs SLSQP vs IPOPT, writes results/scaling.*. Exit code: 0 when every "
+                    "target holds and every converged case passes the KKT check, 1 when a target FAILS or a "
+                    "converged case fails its check, 2 on bad input.")
     p.add_argument("--quick", action="store_true", help="small grid: T <= 100, 1 and 10 obstacles (about 10 s)")
     p.add_argument("--steps", type=_int_list, default=None, help="comma-separated T values")
     p.add_argument("--obstacles", type=_int_list_min(1), default=None, help="comma-separated obstacle counts")

@@ -14,6 +14,7 @@ this package with a ``register(subparsers)`` function, listed in
 from __future__ import annotations
 
 import argparse
+import json
 import math
 import os
 import sys
@@ -26,8 +27,10 @@ from scp_planner.cli.args import (
     add_problem_arguments,
     add_solver_arguments,
     check_out_file,
+    given_flags,
     int_arg,
     max_classes_flag,
+    named_by_flag,
     problem_from_args,
     solver_options_from_args,
     write_json,
@@ -61,13 +64,31 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 
 def cmd_problem(args: argparse.Namespace) -> int:
-    print(problem_from_args(args).to_json(indent=2))
+    print(compact_json(problem_from_args(args).to_dict()))
     return 0
 
 
+def compact_json(obj: Any, width: int = 100, indent: int = 0) -> str:
+    """``obj`` as indented JSON in which every value that fits on one line (a point, an obstacle) is one line."""
+    one = json.dumps(obj, allow_nan=False)
+    if (indent and len(one) + indent <= width) or not isinstance(obj, (dict, list)) or not obj:
+        return one
+    pad = " " * (indent + 2)
+    if isinstance(obj, dict):
+        items = [f"{pad}{json.dumps(k)}: {compact_json(v, width, indent + 2)}" for k, v in obj.items()]
+        return "{\n" + ",\n".join(items) + "\n" + " " * indent + "}"
+    items = [pad + compact_json(v, width, indent + 2) for v in obj]
+    return "[\n" + ",\n".join(items) + "\n" + " " * indent + "]"
+
+
 def cmd_scenarios(args: argparse.Namespace) -> int:
+    from scp_planner.model.team import MULTI_SCENARIOS
+
     print("scenarios:")
     for k, v in SCENARIOS.items():
+        print(f"  {k:<14} {v['description']}")
+    print("team scenarios (several robots; scp-planner solve --scenario NAME):")
+    for k, v in MULTI_SCENARIOS.items():
         print(f"  {k:<14} {v['description']}")
     print("presets:")
     for k, v in PRESETS.items():
@@ -115,8 +136,23 @@ def _fmt(v: Any, spec: str) -> str:
     return "n/a" if v is None else format(v, spec)
 
 
+def package_version() -> str:
+    """The installed distribution's version, else ``scp_planner.__version__`` (a source checkout)."""
+    from importlib import metadata
+
+    try:
+        return metadata.version("scp_planner")
+    except metadata.PackageNotFoundError:
+        import scp_planner
+
+        return str(getattr(scp_planner, "__version__", "unknown"))
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = Parser(prog="scp-planner", description="Trajectory optimization by sequential convex programming.")
+    parser = Parser(prog="scp-planner", description="Trajectory optimization by sequential convex programming.",
+                    epilog="exit codes: 0 converged, 1 a result that is not converged, 2 bad input")
+    parser.add_argument("--version", action="version", version=f"scp-planner {package_version()}",
+                        help="print the version and exit")
     sub = parser.add_subparsers(dest="command", parser_class=Parser)
     p = sub.add_parser("solve", help="solve one problem and write the result JSON")
     add_problem_arguments(p)
@@ -130,15 +166,15 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --global: cap on tangent-graph classes (default min(16, 2 + 2 n_obstacles))")
     p.add_argument("--workers", type=int_arg("--workers"), default=1, help="with --global: processes for the local solves")
     p.set_defaults(func=cmd_solve)
-    p = sub.add_parser("problem", help="print a problem JSON")
+    p = sub.add_parser("problem", help="print a problem as JSON (edit it, then solve the file)")
     add_problem_arguments(p)
     p.set_defaults(func=cmd_problem)
-    p = sub.add_parser("scenarios", help="list scenarios and presets")
+    p = sub.add_parser("scenarios", help="list the named scenarios (one robot and teams) and presets")
     p.set_defaults(func=cmd_scenarios)
-    p = sub.add_parser("compare", help="SCP and SLSQP side by side (--solver, --first-order and --no-fallback apply to "
-                                          "SCP only; exit code: the worse of the two results)")
+    p = sub.add_parser("compare", help="SCP and SLSQP side by side (--solver, --max-iterations, --first-order and "
+                                          "--no-fallback apply to SCP only; exit code: the worse of the two results)")
     add_problem_arguments(p)
-    add_solver_arguments(p)
+    add_solver_arguments(p, method_flag=False)
     p.add_argument("--out", default=None, help="write both results as one JSON here")
     p.set_defaults(func=cmd_compare)
     from scp_planner.cli import bench, min_speed, plot, reproduce, soak, sweep, team
@@ -200,6 +236,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     stdout = _QuietPipe(sys.stdout)
     sys.stdout = stdout
     code = 2
+    args = None
     try:
         parser = build_parser()
         args = parser.parse_args(argv)
@@ -207,7 +244,8 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise CLIError("command: a sub-command is required (try scp-planner --help)")
         code = int(args.func(args))
     except (CLIError, ValueError) as exc:
-        print(f"error: {' '.join(str(exc).split())}", file=sys.stderr)  # exactly one line
+        message = named_by_flag(str(exc), given_flags(args))  # the library's "max_iterations:" is "--max-iterations:"
+        print(f"error: {' '.join(message.split())}", file=sys.stderr)  # exactly one line
         code = 2
     except KeyboardInterrupt:
         print("error: interrupted", file=sys.stderr)

@@ -47,13 +47,32 @@ def print_class_table(args: argparse.Namespace, res: Any) -> None:
     def f(v: Any, spec: str) -> str:
         return "-" if v is None else format(v, spec)
 
-    print(f"{'source':<18}{'guess':>8}{'L_c':>10}{'LB_c':>11}{'label':>8}{'status':>16}{'objective':>14}{'path':>10}{'time s':>8}  note")
-    for r in rows:
-        print(f"{r['source']:<18}{r['guess_label']:>8}{f(r['class_length'], '.4f'):>10}{f(r['class_lower_bound'], '.4f'):>11}"
-              f"{r['label'] or '-':>8}{r['status']:>16}{f(r['objective'], '.6f'):>14}{f(r['path_length'], '.4f'):>10}"
-              f"{r['time_s']:>8.2f}  {r['note']}")
+    head = ("source", "guess", "L_c", "LB_c", "label", "status", "objective", "path", "time s", "note")
+    body = [(str(r["source"]), str(r["guess_label"] or "-"), f(r["class_length"], ".4f"), f(r["class_lower_bound"], ".4f"),
+             str(r["label"] or "-"), str(r["status"]), f(r["objective"], ".6f"), f(r["path_length"], ".4f"),
+             f"{r['time_s']:.2f}", str(r["note"] or "")) for r in rows]
+    for line in aligned_table(head, body, right=(2, 3, 6, 7, 8)):
+        print(line)
+    print(CLASS_LEGEND)
     gap = res.info.get("gap")
     print(f"class {res.info.get('homotopy_class')}  lower bound {res.info['lower_bound']:.6f}  gap {f(gap, '.3%')}")
+
+
+#: printed under the class table: what the class labels of the ``guess`` and ``label`` columns mean
+CLASS_LEGEND = ("labels: one side per obstacle, in order: L = passes left of it, R = right of it; with commas, an "
+                "integer = winds around it (0 = L, 1 = R, -1 or 2 = an extra loop); guess/label = class of the start/result")
+
+
+def aligned_table(head: tuple[str, ...], body: list[tuple[str, ...]], right: tuple[int, ...] = ()) -> list[str]:
+    """The lines of a table whose columns are as wide as their widest cell, separated by `` | `` (numbers in
+    the ``right`` columns right-aligned), with a rule under the header; the last column is not padded."""
+    widths = [max(len(row[i]) for row in (head, *body)) for i in range(len(head))]
+
+    def line(cells: tuple[str, ...]) -> str:
+        out = [c.rjust(w) if i in right else c.ljust(w) for i, (c, w) in enumerate(zip(cells, widths))]
+        return " | ".join(out).rstrip()
+
+    return [line(head), "-+-".join("-" * w for w in widths), *(line(r) for r in body)]
 
 
 def register(subparsers: Any) -> None:

@@ -20,7 +20,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--only", default=None,
                    help=f"comma-separated subset of stages ({', '.join(ORDER)}); default all")
     p.add_argument("--solver", default=None, help="CVXPY solver for SCP subproblems (default CLARABEL)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-progress", dest="quiet", action="store_true", help=argparse.SUPPRESS)  # the old spelling
     p.set_defaults(func=cmd_reproduce)
 
 
@@ -41,7 +42,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
         if dup:
             raise ValueError(f"--only: stage {dup[0]!r} given twice")
     options = {"scp": {"solver": args.solver}} if args.solver else {}
-    ctx = reproduce(args.out, stages=stages, progress=not args.no_progress, options=options)
+    ctx = reproduce(args.out, stages=stages, progress=not args.quiet, options=options)
     for st in ctx.stages:
         print(f"{st['name']:<18} {st['seconds']:7.2f} s  " + ", ".join(os.path.join(args.out, o) for o in st["outputs"]))
     hits = ctx.requests - len(ctx.results)

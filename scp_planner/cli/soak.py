@@ -21,7 +21,8 @@ def register(subparsers: Any) -> None:
     p.add_argument("--slsqp-every", dest="slsqp_every", type=int_arg("--slsqp-every"), default=1,
                    help="run SLSQP only on every K-th scene (it is the slow dense reference; default 1)")
     p.add_argument("--out", default=None, help="write one CSV row per (scene, method) here")
-    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    p.add_argument("--no-progress", dest="quiet", action="store_true", help=argparse.SUPPRESS)  # as sweep's old spelling
     p.set_defaults(func=run)
 
 

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import argparse
 import contextlib
-import sys
 from collections.abc import Iterator
 from typing import Any
 
@@ -101,19 +100,33 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     with contextlib.ExitStack() as stack:
         executor = stack.enter_context(dask_executor(args.dask)) if args.dask else None
         df = sweep(grid, method=args.method, executor=executor, workers=args.workers,
-                   progress=not args.no_progress, base=base, preset=preset, **options)
+                   progress=not args.quiet, base=base, preset=preset, **options)
     cols = [c for c in ("case", *grid, "status", "objective", "path_length", "peak_acceleration", "max_speed",
                         "min_clearance_checked", "kkt_stationarity", "iterations", "solve_time_s", "error")
             if c in df.columns]
-    with _pandas_display():
-        print(df[cols].to_string(index=False))
-    if args.out is not None:
+    if args.out is None:
+        with _pandas_display():
+            print(df[cols].to_string(index=False))
+    else:  # the rows are in the file: a short summary and where they are
         try:
             df.to_csv(args.out, index=False)
         except OSError as exc:
             raise ValueError(f"--out: cannot write {args.out!r} ({exc.strerror})") from None
-        print(f"wrote {len(df)} rows to {args.out}", file=sys.stderr)
+        for line in summary_lines(df):
+            print(line)
+        print(f"wrote {len(df)} rows to {args.out}")
     return 0 if bool(df["success"].all()) else 1
+
+
+def summary_lines(df: Any) -> list[str]:
+    """What ``sweep --out`` prints instead of the table: the cases per status and the best converged case."""
+    counts = df["status"].value_counts(sort=False)
+    lines = [f"{len(df)} cases: " + ", ".join(f"{n} {status}" for status, n in counts.items())]
+    ok = df[df["success"].astype(bool)] if "objective" in df.columns else df.iloc[:0]
+    if len(ok):
+        best = ok.loc[ok["objective"].idxmin()]
+        lines.append(f"best objective {best['objective']:.10g} (case {best['case']})")
+    return lines
 
 
 @contextlib.contextmanager
@@ -130,12 +143,13 @@ def register(subparsers: Any) -> None:
     add_problem_arguments(p)
     p.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
                    help=f"a grid axis (repeat for more axes; keys: {', '.join(GRID_KEYS)})")
-    p.add_argument("--method", choices=("scp", "slsqp"), default="scp")
+    p.add_argument("--method", choices=("scp", "slsqp"), default="scp", help="local method of every case (default scp)")
     add_solver_arguments(p)
     p.add_argument("--workers", type=int_arg("--workers"), default=None,
                    help="local worker processes (default: one per core; 1 = in this process)")
     p.add_argument("--dask", default=None, metavar="ADDRESS",
                    help="run on a Dask cluster: a scheduler address (tcp://host:8786) or 'local' (a 2-worker LocalCluster)")
     p.add_argument("--out", default=None, help="write the rows as CSV here")
-    p.add_argument("--no-progress", dest="no_progress", action="store_true", help="no progress bar")
+    p.add_argument("--quiet", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--no-progress", dest="quiet", action="store_true", help=argparse.SUPPRESS)  # the old spelling
     p.set_defaults(func=cmd_sweep)

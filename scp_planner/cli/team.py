@@ -15,6 +15,7 @@ from scp_planner.cli.args import (
     check_output_path,
     float_arg,
     int_arg,
+    named_by_flag,
     solver_options_from_args,
     write_json,
     writing,
@@ -55,7 +56,15 @@ def _problem(args: argparse.Namespace) -> MultiProblem:
         v = getattr(args, key, None)
         if v is not None:
             changes[key] = v
-    return mp.with_(**changes) if changes else mp
+    return _with(mp, changes)
+
+
+def _with(mp: MultiProblem, changes: dict[str, Any]) -> MultiProblem:
+    """``mp`` with the flags' overrides; an error names the flag (``--steps: ...``), as for one robot."""
+    try:
+        return mp.with_(**changes) if changes else mp
+    except ValueError as exc:
+        raise ValueError(named_by_flag(str(exc), list(changes))) from None
 
 
 def _options(args: argparse.Namespace) -> dict:
@@ -68,14 +77,13 @@ _PLOT_FORMATS = (".png", ".svg", ".pdf")
 
 
 def _check_outputs(args: argparse.Namespace) -> tuple[str | None, str | None]:
-    """``--plot`` and ``--gif`` (``--animate`` on ``solve``) checked before solving."""
+    """``--plot`` and ``--animate`` (old spelling ``--gif``) checked before solving."""
     plot_path = getattr(args, "plot", None)
-    gif = getattr(args, "gif", None)
-    gif_flag, gif_path = ("--gif", gif) if gif is not None else ("--animate", getattr(args, "animate", None))
+    gif_path = getattr(args, "animate", None)
     if plot_path is not None:
         check_output_path("--plot", plot_path, _PLOT_FORMATS, allow_stem=True)
     if gif_path is not None:
-        check_output_path(gif_flag, gif_path, (".gif",))
+        check_output_path("--animate", gif_path, (".gif",))
     check_out_file("--out", getattr(args, "out", None))
     return plot_path, gif_path
 
@@ -93,8 +101,7 @@ def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
     print(res.summary())
     if getattr(args, "out", None) is not None:
         write_json(args.out, res.to_dict())
-    # solve-multi has --plot/--gif; on ``solve`` the plot command's --plot/--animate mean the same here
-    # (for several robots the GIF shows the plan in time, not the SCP iterates)
+    # --plot/--animate as on ``solve`` (for several robots the GIF shows the plan in time, not the SCP iterates)
     if plot_path or gif_path:
         import sys
 
@@ -105,7 +112,7 @@ def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
                 written = plot_multi.save_plot(res, plot_path)
             print(f"wrote {', '.join(written)}", file=sys.stderr)
         if gif_path:
-            with writing("--gif" if getattr(args, "gif", None) else "--animate", gif_path):
+            with writing("--animate", gif_path):
                 plot_multi.animate(mp, res.trajectories, gif_path)
             print(f"wrote {gif_path}", file=sys.stderr)
     return res.exit_code
@@ -113,8 +120,10 @@ def run(args: argparse.Namespace, mp: MultiProblem | None = None) -> int:
 
 def register(subparsers: Any) -> None:
     """Add ``solve-multi`` and let ``solve`` accept multi-robot files."""
-    p = subparsers.add_parser("solve-multi", help="plan several robots together (problem JSON with \"robots\"); "
-                              "solve does the same (this name stays for one release)")
+    p = subparsers.add_parser("solve-multi", hidden=True,  # solve does the same; the old name still works
+                              description="plan several robots together (problem JSON with \"robots\"; default "
+                                          "scenario swap3); scp-planner solve does the same -- this name stays "
+                                          "for one release")
     p.add_argument("problem", nargs="?", help="multi-robot problem JSON (otherwise --scenario)")
     p.add_argument("--scenario", default=None, help=f"multi-robot scenario ({', '.join(MULTI_SCENARIOS)}; default swap3)")
     p.add_argument("--beta", type=float_arg("--beta"), default=None, help="smoothness weight beta (every robot)")
@@ -133,7 +142,8 @@ def register(subparsers: Any) -> None:
                         "guess ends uncertified")
     p.add_argument("--out", default=None, help="write the result JSON here")
     p.add_argument("--plot", default=None, help="write a figure (PNG/SVG by extension)")
-    p.add_argument("--gif", default=None, help="write an animation (GIF)")
+    p.add_argument("--animate", default=None, metavar="OUT.gif", help="write an animation of the plan (GIF)")
+    p.add_argument("--gif", dest="animate", default=None, help=argparse.SUPPRESS)  # the old spelling
     p.add_argument("--verbose", action="store_true", help="print the per-iteration table")
     p.set_defaults(func=lambda a: run(a))
 
@@ -159,6 +169,6 @@ def register(subparsers: Any) -> None:
             if getattr(args, dest, unset) != unset:
                 raise ValueError(f"{flag}: not available for a multi-robot problem (see scp-planner solve-multi --help)")
         changes = {k: getattr(args, k) for k in ("beta", "steps", "v_max") if getattr(args, k, None) is not None}
-        return run(args, mp.with_(**changes) if changes else mp)
+        return run(args, _with(mp, changes))
 
     solve.set_defaults(func=solve_dispatch)

@@ -418,6 +418,11 @@ def figure(rows: list[dict], png: str, svg: str | None = None) -> None:
     plt.close(fig)
 
 
+def failed_targets(lines: list[str]) -> list[str]:
+    """The lines of :func:`targets` whose target does not hold (``[FAILS]``; ``n/a`` is not a failure)."""
+    return [ln for ln in lines if ln.startswith("[FAILS]")]
+
+
 def targets(rows: list[dict]) -> list[str]:
     """The issue's targets, each with the measured numbers and whether it holds."""
     idx = {(r["steps"], r["obstacles"], r["method"]): r for r in rows}
