@@ -542,7 +542,7 @@ def _run_module(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
 @pytest.mark.parametrize(
     "field,argv",
     [("--beta", ["solve", "--beta", "x"]), ("problem", ["solve", "@deep"]), ("command", []),
-     ("--guess", ["solve", "--guess", "@binary"]), ("scenario", ["compare", "--scenario", "nope"])],
+     ("--guess", ["solve", "--guess", "@binary"]), ("--scenario", ["compare", "--scenario", "nope"])],
 )
 def test_python_dash_m_bad_input(field, argv, tmp_path):
     p = _run_module(_materialize(argv, tmp_path), tmp_path)
