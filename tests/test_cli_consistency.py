@@ -316,3 +316,31 @@ def test_global_class_table_columns_line_up_with_a_legend(capsys):
     assert lines[2 + len(rows)] == CLASS_LEGEND
     assert "L = passes left" in CLASS_LEGEND and "R = right" in CLASS_LEGEND and "-1" in CLASS_LEGEND
     assert lines[-1].startswith("class LLLLLLLLLLRR  lower bound 36.200000")
+
+
+# ----------------------------------------------------------------------------- solve covers solve-multi
+def test_solve_takes_the_team_options_of_solve_multi(monkeypatch, capsys):
+    from scp_planner import teams
+
+    seen = []
+
+    def fake(mp, method, **opts):
+        seen.append((mp.separation, method))
+        raise ValueError("stop: captured")
+
+    monkeypatch.setattr(teams, "solve_multi", fake)
+    for argv in (["solve", "--scenario", "swap", "--separation", "0.5", "--method", "independent"],
+                 ["solve-multi", "--scenario", "swap", "--separation", "0.5", "--method", "independent"]):
+        assert cli.main(argv) == 2
+        assert _err(capsys) == "error: stop: captured"
+    assert seen == [(0.5, "independent"), (0.5, "independent")]
+
+
+@pytest.mark.parametrize("argv,flag", [(["solve", "--method", "independent"], "--method"),
+                                       (["solve", "--separation", "2"], "--separation")])
+def test_team_only_options_are_refused_for_one_robot(argv, flag, monkeypatch, capsys):
+    from scp_planner import api
+
+    monkeypatch.setattr(api, "solve", lambda *a, **k: (_ for _ in ()).throw(AssertionError("solved")))
+    assert cli.main(argv) == 2
+    assert _err(capsys).startswith(f"error: {flag}: ")

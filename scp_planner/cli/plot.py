@@ -70,6 +70,8 @@ def solve_hook(args: argparse.Namespace, result: Any) -> None:
 def iterate_options(args: argparse.Namespace, method: str) -> dict:
     """Options hook: with ``--plot`` or ``--animate`` an SCP solve keeps its iterates
     (they give the KKT residual per iteration in the plot, and the GIF's frames)."""
+    if getattr(args, "animate", None) and method != "scp":  # one robot: the GIF shows SCP iterates
+        raise ValueError("--animate: needs --method scp (SLSQP does not expose its iterates)")
     if (getattr(args, "plot", None) or getattr(args, "animate", None)) and method == "scp":
         return {"store_iterates": True}
     return {}
@@ -90,8 +92,6 @@ def register(subparsers: Any) -> None:
             check_output_path("--plot", args.plot, _PLOT_FORMATS)
         if args.animate is not None:
             check_output_path("--animate", args.animate, (".gif",))
-            if args.method != "scp":
-                raise ValueError("--animate: needs --method scp (SLSQP does not expose its iterates)")
         return solve_func(args)
 
     p.set_defaults(func=solve_with_plots)

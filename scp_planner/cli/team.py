@@ -1,8 +1,9 @@
 """``scp-planner solve-multi``: several robots; and ``scp-planner solve`` on a multi-robot file.
 
 ``solve`` keeps its own behaviour for single-robot files; a problem file with a
-``"robots"`` key is dispatched here (same options: ``--method``, ``--solver``,
-``--max-iterations``, ``--guess``, ``--out``, ``--verbose``, ``--beta``/``--steps``/``--v-max``).
+``"robots"`` key (or ``--scenario swap``/``swap3``) is dispatched here (same options: ``--method``
+including ``independent``, ``--solver``, ``--max-iterations``, ``--guess``, ``--out``, ``--verbose``,
+``--plot``/``--animate``, ``--beta``/``--steps``/``--v-max``/``--separation``).
 """
 
 from __future__ import annotations
@@ -151,12 +152,23 @@ def register(subparsers: Any) -> None:
     if solve is None:
         return
     original = solve.get_default("func")
+    # what solve-multi has, solve has too (solve-multi is the old name of solve for a team)
+    method = next(a for a in solve._actions if "--method" in a.option_strings)
+    method.choices = (*method.choices, "independent")
+    method.help = "local method (default scp); for several robots also independent (each robot alone, then checked)"
+    solve.add_argument("--separation", type=float_arg("--separation"), default=None,
+                       help="several robots: minimum pairwise distance (m)")
 
     def solve_dispatch(args: argparse.Namespace) -> int:
         scen = getattr(args, "scenario", None)
         team_scenario = scen in MULTI_SCENARIOS and not getattr(args, "problem", None)
         mp = multi_scenario(scen) if team_scenario else _load_multi_if_any(getattr(args, "problem", None))
         if mp is None:
+            if args.method == "independent":
+                raise ValueError("--method: independent needs several robots (a problem file with \"robots\", or "
+                                 f"--scenario {' / '.join(MULTI_SCENARIOS)})")
+            if args.separation is not None:
+                raise ValueError("--separation: only applies to several robots")
             return original(args)
         if scen and not team_scenario:
             raise ValueError("problem: give either a problem file or --scenario, not both")
@@ -168,7 +180,7 @@ def register(subparsers: Any) -> None:
                                   ("--workers", "workers", 1), ("--first-order", "first_order", False)):
             if getattr(args, dest, unset) != unset:
                 raise ValueError(f"{flag}: not available for a multi-robot problem (see scp-planner solve-multi --help)")
-        changes = {k: getattr(args, k) for k in ("beta", "steps", "v_max") if getattr(args, k, None) is not None}
+        changes = {k: getattr(args, k) for k in ("beta", "steps", "v_max", "separation") if getattr(args, k, None) is not None}
         return run(args, _with(mp, changes))
 
     solve.set_defaults(func=solve_dispatch)
