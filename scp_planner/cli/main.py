@@ -154,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"scp-planner {package_version()}",
                         help="print the version and exit")
     sub = parser.add_subparsers(dest="command", parser_class=Parser)
-    p = sub.add_parser("solve", help="solve one problem and write the result JSON")
+    p = sub.add_parser("solve", help="solve one problem (one robot or a team) and print its summary (--out: the result JSON)")
     add_problem_arguments(p)
     p.add_argument("--method", choices=("scp", "slsqp"), default="scp", help="local method (default scp)")
     add_solver_arguments(p)

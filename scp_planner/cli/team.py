@@ -142,7 +142,7 @@ def register(subparsers: Any) -> None:
                    help="do not restart from the independent plan / straight lines / random starts when the named "
                         "guess ends uncertified")
     p.add_argument("--out", default=None, help="write the result JSON here")
-    p.add_argument("--plot", default=None, help="write a figure (PNG/SVG by extension)")
+    p.add_argument("--plot", default=None, metavar="OUT.png", help="write a figure (PNG/SVG/PDF by extension; none: both .png and .svg)")
     p.add_argument("--animate", default=None, metavar="OUT.gif", help="write an animation of the plan (GIF)")
     p.add_argument("--gif", dest="animate", default=None, help=argparse.SUPPRESS)  # the old spelling
     p.add_argument("--verbose", action="store_true", help="print the per-iteration table")
