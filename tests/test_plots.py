@@ -144,3 +144,76 @@ def test_cli_animate_without_iterations_warns_and_keeps_the_status(tmp_path, cap
     rc = main(["solve", "--scenario", "baseline", "--steps", "4", "--animate", str(gif)])
     assert rc == 1  # certified infeasible before any iteration: a result, not bad input
     assert not gif.exists() and "no SCP iterations" in capsys.readouterr().err
+
+
+# ---- save(): the file named, or a stem's PNG and SVG (issue 26, item 6)
+def test_save_writes_exactly_the_file_named(tmp_path):
+    from scp_planner.viz.plotting import save
+
+    fig, ax = plt.subplots()
+    ax.plot([0, 1], [0, 1])
+    for name in ("a.png", "b.svg", "c.pdf"):
+        assert save(fig, tmp_path / name) == [str(tmp_path / name)]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.png", "b.svg", "c.pdf"]  # no a.png.png
+    with Image.open(tmp_path / "a.png") as im:
+        assert im.format == "PNG"
+    assert (tmp_path / "b.svg").read_text().lstrip().startswith("<?xml")
+    assert (tmp_path / "c.pdf").read_bytes().startswith(b"%PDF")
+    stem = tmp_path / "sub" / "fig"  # a stem keeps the documented PNG + SVG (the paper's figures in results/)
+    assert save(fig, str(stem)) == [f"{stem}.png", f"{stem}.svg"]
+    assert sorted(p.name for p in (tmp_path / "sub").iterdir()) == ["fig.png", "fig.svg"]
+    with pytest.raises(ValueError, match=r"run\.v2.*unknown image suffix '\.v2'"):
+        save(fig, tmp_path / "run.v2")
+    with pytest.raises(ValueError, match="stem only"):
+        save(fig, tmp_path / "d.png", formats=("svg",))
+    with pytest.raises(ValueError, match="formats"):
+        save(fig, tmp_path / "e", formats=("png", "nope"))
+    assert not list(tmp_path.glob("run*")) and not list(tmp_path.glob("d.*")) and not list(tmp_path.glob("e.*"))
+    plt.close(fig)
+
+
+# ---- titles say what was solved (issue 26, item 7)
+def _global_scene():
+    from scp_planner import Collision, Obstacle, Problem
+
+    return Problem(start=(0, 0), goal=(10, 10), steps=12, beta=0.1, v_max=2.0,
+                   obstacles=[Obstacle((3, 6), 1.2), Obstacle((7, 4), 1.2), Obstacle((5, 5), 0.8),
+                              Obstacle((6.5, 8), 1.0)],
+                   collision=Collision("sampled", 2, 0.05))
+
+
+def test_titles_say_local_or_global_and_the_bound():
+    from scp_planner.viz.plotting import plot_result, result_title
+
+    local = solve(scenario("baseline"), method="scp")
+    t = result_title(local)
+    assert t.startswith("scp, local search: converged, J = ") and "bound" not in t
+    glob = solve(_global_scene(), global_search=True)
+    t = result_title(glob)
+    lb, gap = glob.info["lower_bound"], glob.info["gap"]
+    assert t.startswith(f"scp, global search (class {glob.info['homotopy_class']}): converged")
+    assert f"certified lower bound J >= {lb:.6g}, gap {gap:.3%}" in t
+    ax = plot_result(glob)  # a new figure gets the title ...
+    assert ax.get_title() == t
+    fig, ax2 = plt.subplots()
+    plot_result(glob, ax2)  # ... an overlay on given axes keeps its own
+    assert ax2.get_title() == ""
+    plt.close("all")
+    # a certified-infeasible global result: the bound is +inf, no objective claimed
+    bad = solve(scenario("baseline", steps=4), global_search=True)
+    assert bad.status.value == "infeasible"
+    assert result_title(bad) == "scp, global search: infeasible\ncertified lower bound +inf (no feasible path)"
+
+
+def test_cli_plot_title_after_global(tmp_path):
+    svg = tmp_path / "g.svg"
+    with matplotlib.rc_context({"svg.fonttype": "none"}):  # text stays text in the SVG
+        assert main(["solve", "--scenario", "two-obstacles", "--global", "--plot", str(svg)]) == 0
+    text = svg.read_text()
+    assert "global search (class" in text and "certified lower bound J &gt;= 33.3333" in text and "gap" in text
+    svg2 = tmp_path / "l.svg"
+    with matplotlib.rc_context({"svg.fonttype": "none"}):
+        assert main(["solve", "--scenario", "baseline", "--plot", str(svg2)]) == 0
+    text = svg2.read_text()
+    assert "scp, local search: converged" in text and "lower bound" not in text
+

@@ -5,9 +5,10 @@ Adds the two options to the existing ``solve`` sub-command and, through
 
 * ``--plot``: the trajectory to scale (obstacles, margin ring, checked points,
   start/goal) next to the convergence history; any format matplotlib writes
-  (``.png``, ``.svg``, ``.pdf``).
+  (``.png``, ``.svg``, ``.pdf``).  The title says what was solved (method, local
+  or global search, status) and, after ``--global``, the certified lower bound and gap.
 * ``--animate``: a GIF of the SCP iterates, one frame per SCP round, with the
-  keep-out constraints linearized at each iterate (``--method scp`` only).
+  round's trust box and its active linearized keep-out rows (``--method scp`` only).
 
 With either option an SCP solve runs with ``store_iterates=True`` (an options
 hook; the plot then shows the KKT stationarity of every iterate).
@@ -28,12 +29,13 @@ def write_plot(result: Any, path: str) -> str:
     """Trajectory (left) and convergence history (right) of ``result`` into ``path``."""
     import matplotlib.pyplot as plt
 
-    from scp_planner.viz.plotting import plot_convergence, plot_result
+    from scp_planner.viz.plotting import plot_convergence, plot_result, result_title
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 5.4), gridspec_kw={"width_ratios": [1.05, 1]})
     try:
-        plot_result(result, a1, title=f"{result.method}: {result.status.value}   "
-                                      f"path {result.metrics['path_length']:.4f} m")
+        length = result.metrics.get("path_length")
+        detail = f", path {length:.4f} m" if length is not None and result.status.value != "infeasible" else ""
+        plot_result(result, a1, title=result_title(result, detail=detail))
         if result.history:
             plot_convergence(result, a2)
         else:

@@ -1,11 +1,12 @@
 """Plots: every function takes an optional ``ax`` and returns it.
 
 Use a non-interactive backend off-screen (``MPLBACKEND=Agg``); :func:`save`
-writes PNG and SVG side by side.
+writes the file named (``fig.png``) or, for a stem without suffix, PNG and SVG side by side.
 """
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Sequence
 from typing import Any
@@ -117,10 +118,40 @@ def plot_trajectory(
     return ax
 
 
-def plot_result(result: Any, ax: Any = None, **kw: Any) -> Any:
-    """:func:`plot_trajectory` of a :class:`~scp_planner.verify.result.Result`."""
+def result_title(result: Any, *, detail: str = "") -> str:
+    """What was solved, for a plot title: method, local or global search, status and objective; a global
+    result adds its homotopy class, the certified lower bound on the objective and the gap to it.
+
+    ``detail`` is appended to the first line (e.g. the path length)."""
+    info = result.info or {}
+    status = result.status.value
+    finite = result.objective is not None and math.isfinite(result.objective)
+    J = f", J = {result.objective:.6g}" if finite and status != "infeasible" else ""
+    if not info.get("global_search"):
+        return f"{result.method}, local search: {status}{J}{detail}"
+    cls = info.get("homotopy_class")
+    head = f"{result.method}, global search{f' (class {cls})' if cls else ''}: {status}{J}{detail}"
+    lb, gap = info.get("lower_bound"), info.get("gap")
+    if lb is None:
+        return head
+    if not math.isfinite(lb):
+        return f"{head}\ncertified lower bound +inf (no feasible path)"
+    gap_s = f"gap {gap:.3%}" if gap is not None else "gap n/a (no certified KKT point)"
+    return f"{head}\ncertified lower bound J >= {lb:.6g}, {gap_s}"
+
+
+_AUTO = object()
+
+
+def plot_result(result: Any, ax: Any = None, *, title: Any = _AUTO, **kw: Any) -> Any:
+    """:func:`plot_trajectory` of a :class:`~scp_planner.verify.result.Result`.
+
+    ``title`` defaults to :func:`result_title` on a new figure (``ax=None``) and to none on given axes (an
+    overlay of several results titles itself); pass a string, or None for no title."""
     label = kw.pop("label", f"{result.method} ({result.status.value}, J={result.objective:.4f})")
-    return plot_trajectory(result.problem, result.trajectory, ax, label=label, **kw)
+    if title is _AUTO:
+        title = result_title(result) if ax is None else None
+    return plot_trajectory(result.problem, result.trajectory, ax, label=label, title=title, **kw)
 
 
 def plot_history(history: Sequence[dict], ax: Any = None, *, keys: Sequence[str] = ("merit", "max_violation", "trust_radius")) -> Any:
@@ -163,7 +194,10 @@ def plot_convergence(result: Any, ax: Any = None, *, kkt: bool = True,
     ax.xaxis.set_major_locator(MaxNLocator(integer=True))
     ax.set_xlabel("iteration")
     ax.set_ylabel("value (log scale; zeros not drawn)")
-    ax.set_title(f"{result.method}: {result.status.value} after {result.iterations} iterations")
+    info = result.info or {}
+    search = (f"global search (the best class's run{', ' + info['homotopy_class'] if info.get('homotopy_class') else ''})"
+              if info.get("global_search") else "local search")
+    ax.set_title(f"{result.method}, {search}: {result.status.value} after {result.iterations} iterations")
     ax.grid(True, which="both", alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8)
@@ -271,12 +305,37 @@ def dedupe_legend(ax: Any) -> None:
     legend(ax)
 
 
-def save(fig: Any, path_stem: str, formats: Sequence[str] = ("png", "svg"), dpi: int = 150) -> list[str]:
-    """Save ``fig`` as ``path_stem.png`` and ``path_stem.svg``; returns the paths."""
-    os.makedirs(os.path.dirname(os.path.abspath(path_stem)), exist_ok=True)
-    out = []
-    for f in formats:
-        p = f"{path_stem}.{f}"
+def save(fig: Any, path: str | os.PathLike, formats: Sequence[str] | None = None, dpi: int = 150) -> list[str]:
+    """Save ``fig``; returns the paths written.
+
+    ``path`` with an image suffix (``.png``, ``.svg``, ``.pdf``, ... any format matplotlib writes) writes
+    exactly that file, as ``fig.savefig`` does; a stem without suffix writes ``stem.png`` and ``stem.svg``
+    (or one file per entry of ``formats``, which only a stem takes).
+
+    Raises
+    ------
+    ValueError
+        An unknown suffix (``run.v2`` is read as one: name the format, ``run.v2.png``), an unknown entry of
+        ``formats``, or ``formats`` with a path that has a suffix.
+    """
+    path = os.fspath(path)
+    known = set(fig.canvas.get_supported_filetypes())
+    ext = os.path.splitext(path)[1].lower()
+    if ext:
+        if ext[1:] not in known:
+            raise ValueError(f"save: path {path!r}: unknown image suffix {ext!r} "
+                             f"(known: {', '.join('.' + k for k in sorted(known))}; a stem without suffix "
+                             "writes .png and .svg)")
+        if formats is not None:
+            raise ValueError(f"save: path {path!r} has a suffix; formats={tuple(formats)!r} is for a stem only")
+        paths = [path]
+    else:
+        fmts = ("png", "svg") if formats is None else tuple(formats)
+        bad = [f for f in fmts if str(f).lower().lstrip(".") not in known]
+        if bad or not fmts:
+            raise ValueError(f"save: formats {fmts!r}: unknown or empty (known: {', '.join(sorted(known))})")
+        paths = [f"{path}.{str(f).lower().lstrip('.')}" for f in fmts]
+    os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
+    for p in paths:
         fig.savefig(p, dpi=dpi, bbox_inches="tight")
-        out.append(p)
-    return out
+    return paths

@@ -292,7 +292,8 @@ def save_plot(result: Any, path: str) -> list[str]:
               title=f"{result.method}: {result.status.value}, J = {result.objective:.4f}")
     add_time_colorbar(a1, result.problem.steps)
     plot_distances(result.problem, result.trajectories, a2)
-    stem, ext = os.path.splitext(path)
-    out = save(fig, stem, formats=(ext[1:],) if ext else ("png", "svg"))
-    plt.close(fig)
+    try:
+        out = save(fig, path)
+    finally:
+        plt.close(fig)
     return out
