@@ -217,3 +217,40 @@ def test_cli_plot_title_after_global(tmp_path):
     text = svg2.read_text()
     assert "scp, local search: converged" in text and "lower bound" not in text
 
+
+# ---- GIF frames: only the active rows, one fixed legend (issue 26, item 11)
+def _independent_active(problem, prev, cur, tol=1e-4):
+    """Rows whose tangent at ``prev``'s checked point binds at ``cur``'s checked point (fixed fractions)."""
+    nlp = NLP(problem)
+    g0, g1 = nlp.check_points(problem.pack(prev)), nlp.check_points(problem.pack(cur))
+    slack = np.einsum("ij,ij->i", g0["n"], g1["p"] - g0["c"]) - nlp.checks.R
+    return np.flatnonzero(slack <= tol)
+
+
+def test_frames_show_only_the_active_rows_with_one_legend(scp_iterates):
+    from scp_planner.geometry.guesses import initial_guess
+    from scp_planner.viz.animation import draw_frame
+
+    res = scp_iterates  # waypoints mode: the checked points are the waypoints
+    pb = res.problem
+    Ps = iterates(res)
+    init = initial_guess(pb, "sine")
+    c = [np.asarray(o.center) for o in pb.obstacles]
+    legends, drawn_total = [], 0
+    for k in range(len(Ps)):
+        fig, ax = plt.subplots()
+        draw_frame(res, k, ax, previous=init, Ps=Ps)
+        tangents = [ln for ln in ax.get_lines() if ln.get_color() == "tab:red" and ln.get_linestyle() == "-"
+                    and len(ln.get_xdata()) == 2]
+        want = _independent_active(pb, Ps[k - 1] if k else init, Ps[k])
+        assert len(tangents) == len(want) < NLP(pb).checks.size  # not every row: only the binding ones
+        for ln in tangents:  # each touches an inflated circle at a right angle to its radius
+            mid = np.array([np.mean(ln.get_xdata()), np.mean(ln.get_ydata())])
+            assert min(abs(np.linalg.norm(mid - ci) - o.radius - pb.collision.margin)
+                       for ci, o in zip(c, pb.obstacles)) < 1e-9
+        drawn_total += len(tangents)
+        legends.append([t.get_text() for t in ax.get_legend().get_texts()])
+        plt.close(fig)
+    assert drawn_total > 0
+    assert all(lg == legends[0] for lg in legends)  # same entries, same order, every frame
+    assert legends[0][:2] == ["obstacle", "trust box (around previous iterate)"]  # no margin in table1

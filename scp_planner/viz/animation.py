@@ -1,9 +1,11 @@
 """Animation of the SCP iterates (one frame per SCP round) as a GIF.
 
 Needs a result solved with ``solve(..., method="scp", store_iterates=True)``.
-Frame ``k`` shows the iterate after round ``k`` (solid), the one before it
-(dashed), the keep-out constraints linearized at the current iterate
-(tangent half-plane boundaries) and the trust-region boxes of the round.
+Frame ``k`` shows round ``k``: the iterate after it (solid), the one before it
+(dashed) with the round's trust-region boxes around it, and only the keep-out
+rows of the round's subproblem that bind at the new iterate (tangent half-plane
+boundaries; the history records no multipliers, so "active" is read from the
+slack).  Every frame has the same legend, entries in the same order.
 """
 
 from __future__ import annotations
@@ -12,8 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from scp_planner.nlp.program import NLP
 from scp_planner.verify.history import iterates
-from scp_planner.viz.plotting import dedupe_legend, plot_halfplanes, plot_obstacles
 
 
 def _limits(problem: Any, Ps: list[np.ndarray]) -> tuple[tuple[float, float], tuple[float, float]]:
@@ -30,28 +32,94 @@ def _limits(problem: Any, Ps: list[np.ndarray]) -> tuple[tuple[float, float], tu
     return (mid[0] - half, mid[0] + half), (mid[1] - half, mid[1] + half)
 
 
+def active_rows(problem: Any, reference: np.ndarray, current: np.ndarray, *, tol: float = 1e-4) -> dict[str, np.ndarray]:
+    """The keep-out rows linearized at ``reference`` that bind at ``current``.
+
+    A row ``n . (p - c) >= R`` (``n``, ``c`` taken at ``reference``, as the SCP round's subproblem wrote it)
+    is active when its slack ``n . (p - c) - R`` at ``current`` is at most ``tol`` metres (violated rows of an
+    elastic step count too).  With ``reference = current`` these are the rows the iterate touches.
+
+    Returns ``rows`` (indices), the tangent point ``q = c + R n`` and normal ``n`` of each row's boundary,
+    and each row's checked point ``p`` at ``current``."""
+    nlp = NLP(problem)
+    ko = nlp.keepout
+    empty = np.zeros((0, 2))
+    if ko.size == 0:
+        return {"rows": np.zeros(0, dtype=int), "q": empty, "n": empty, "p": empty}
+    zr, zc = problem.pack(reference), problem.pack(current)
+    coef, rhs = ko.linearize(zr).rows()
+    slack = np.einsum("ij,ij->i", coef, zc[ko.cols]) - rhs
+    rows = np.flatnonzero(slack <= tol)
+    geo = ko.check_points(zr)
+    n, c, a = geo["n"][rows], geo["c"][rows], geo["alpha"][rows]
+    q = c + ko.checks.R[rows, None] * n
+    cols = ko.cols[rows]  # (x_i0, x_i1, y_i0, y_i1) of each row
+    p = np.stack([(1 - a) * zc[cols[:, 0]] + a * zc[cols[:, 1]], (1 - a) * zc[cols[:, 2]] + a * zc[cols[:, 3]]], axis=1)
+    return {"rows": rows, "q": q, "n": n, "p": p}
+
+
+#: the legend of every frame: the same entries in the same order, whatever the frame draws
+_LEGEND = ("obstacle", "margin", "trust region", "previous iterate", "active linearized keep-out", "iterate",
+           "start", "goal")
+
+
+def _legend_handles(problem: Any) -> tuple[list, list[str]]:
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch, Rectangle
+
+    m = problem.collision.margin
+    art = {
+        "obstacle": (Patch(facecolor="0.35", alpha=0.35, edgecolor="0.35"), "obstacle"),
+        "margin": (Patch(fill=False, ls="--", edgecolor="0.35"), f"margin {m:g} m"),
+        "trust region": (Rectangle((0, 0), 1, 1, fill=False, ec="tab:purple", lw=0.8),
+                         "trust box (around previous iterate)"),
+        "previous iterate": (Line2D([], [], ls="--", marker=".", color="0.45", lw=1.0), "previous iterate"),
+        "active linearized keep-out": (Line2D([], [], color="tab:red", lw=1.8, marker=".", ms=6),
+                                       "active keep-out row (tangent; its point)"),
+        "iterate": (Line2D([], [], ls="-", marker="o", color="tab:blue", ms=4, lw=1.8), "iterate after the round"),
+        "start": (Line2D([], [], marker="s", color="tab:green", ms=8, ls="none"), "start"),
+        "goal": (Line2D([], [], marker="*", color="tab:red", ms=12, ls="none"), "goal"),
+    }
+    keys = [k for k in _LEGEND if k != "margin" or m > 0]
+    return [art[k][0] for k in keys], [art[k][1] for k in keys]
+
+
 def draw_frame(result: Any, k: int, ax: Any, *, previous: np.ndarray | None = None,
-               Ps: list[np.ndarray] | None = None, show_trust: bool = True) -> Any:
-    """Draw frame ``k`` (0-based: the iterate after round ``k + 1``) on ``ax``; returns ``ax``."""
-    from matplotlib.patches import Rectangle
+               Ps: list[np.ndarray] | None = None, show_trust: bool = True, active_tol: float = 1e-4) -> Any:
+    """Draw frame ``k`` (0-based: the iterate after round ``k + 1``) on ``ax``; returns ``ax``.
+
+    The frame shows round ``k + 1``: its trust box around the iterate it started from, the keep-out rows of
+    its subproblem that bind at the new iterate (:func:`active_rows`; the others would hide the picture) and
+    the new iterate, with one fixed legend for every frame."""
+    from matplotlib.patches import Circle, Rectangle
 
     pb = result.problem
     Ps = iterates(result) if Ps is None else Ps
     rec = result.history[k]
     P = Ps[k]
     prev = Ps[k - 1] if k > 0 else previous
-    plot_obstacles(pb, ax)
-    if show_trust and prev is not None and rec.get("trust_radius") is not None:
-        d = float(rec["trust_radius"])
-        for i, p in enumerate(prev[1:-1]):
-            ax.add_patch(Rectangle(p - d, 2 * d, 2 * d, fill=False, ec="tab:purple", lw=0.6, alpha=0.5,
-                                   label=f"trust region (box, half-width {d:.3g} m)" if i == 0 else None))
+    m = pb.collision.margin
+    for o in pb.obstacles:
+        ax.add_patch(Circle(o.center_at(0.0), o.radius, facecolor="0.35", alpha=0.35, edgecolor="0.35", lw=1.0))
+        if m > 0:
+            ax.add_patch(Circle(o.center_at(0.0), o.radius + m, fill=False, ls="--", edgecolor="0.35", lw=0.8))
+    d = rec.get("trust_radius")
+    if show_trust and prev is not None and d is not None:
+        d = float(d)
+        for p in prev[1:-1]:
+            ax.add_patch(Rectangle(p - d, 2 * d, 2 * d, fill=False, ec="tab:purple", lw=0.6, alpha=0.5))
     if prev is not None:
-        ax.plot(prev[:, 0], prev[:, 1], "--", marker=".", color="0.45", lw=1.0, label="previous iterate")
-    plot_halfplanes(pb, P, ax)
-    ax.plot(P[:, 0], P[:, 1], "-o", color="tab:blue", ms=4, lw=1.8, label=f"iterate {rec['iteration']}")
-    ax.plot(*pb.start, marker="s", color="tab:green", ms=8, ls="none", label="start")
-    ax.plot(*pb.goal, marker="*", color="tab:red", ms=12, ls="none", label="goal")
+        ax.plot(prev[:, 0], prev[:, 1], "--", marker=".", color="0.45", lw=1.0)
+    act = active_rows(pb, P if prev is None else prev, P, tol=active_tol)
+    R = NLP(pb).checks.R[act["rows"]]
+    for q, n, p, r in zip(act["q"], act["n"], act["p"], R):
+        u = np.array([-n[1], n[0]]) * 0.6 * r
+        ax.plot([q[0] - u[0], q[0] + u[0]], [q[1] - u[1], q[1] + u[1]], color="tab:red", lw=1.8)
+        ax.plot([p[0], q[0]], [p[1], q[1]], ":", color="tab:red", lw=0.8)
+        ax.plot(p[0], p[1], ".", color="tab:red", ms=6)
+    ax.plot(P[:, 0], P[:, 1], "-o", color="tab:blue", ms=4, lw=1.8)
+    ax.plot(*pb.start, marker="s", color="tab:green", ms=8, ls="none")
+    ax.plot(*pb.goal, marker="*", color="tab:red", ms=12, ls="none")
     xl, yl = _limits(pb, Ps + ([previous] if previous is not None else []))
     ax.set_xlim(*xl)
     ax.set_ylim(*yl)
@@ -62,19 +130,17 @@ def draw_frame(result: Any, k: int, ax: Any, *, previous: np.ndarray | None = No
     ratio = rec.get("ratio")
     ratio_s = "-" if ratio is None else f"{ratio:.3f}"
     event = rec.get("event") or ""
+    d_s = "-" if d is None else f"{float(d):.3g} m"
     ax.set_title(
-        f"SCP iteration {rec['iteration']}/{len(result.history)}  "
-        f"({'accepted' if rec.get('accepted') else 'rejected'}, ratio {ratio_s})\n"
-        f"J = {rec['objective']:.8g}   max violation {rec['max_violation']:.1e}"
+        f"SCP round {rec['iteration']}/{len(result.history)}: {'accepted' if rec.get('accepted') else 'rejected'}, "
+        f"ratio {ratio_s}, trust half-width {d_s}\n"
+        f"J = {rec['objective']:.8g}   max violation {rec['max_violation']:.1e}   "
+        f"{len(act['rows'])} active keep-out rows"
         + ("   [polished]" if "polish:" in event and "rejected" not in event else ""),
-        fontsize=10,
+        fontsize=9,
     )
-    dedupe_legend(ax)
-    leg = ax.get_legend()
-    if leg is not None:
-        handles, labels = leg.legend_handles, [t.get_text() for t in leg.get_texts()]
-        leg.remove()
-        ax.legend(handles, labels, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=2, frameon=False)
+    handles, labels = _legend_handles(pb)
+    ax.legend(handles, labels, fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.11), ncol=2, frameon=False)
     return ax
 
 
@@ -124,4 +190,4 @@ def animate_scp(result: Any, path: str, *, initial: np.ndarray | None = None, fp
     return n
 
 
-__all__ = ["animate_scp", "draw_frame"]
+__all__ = ["active_rows", "animate_scp", "draw_frame"]
