@@ -11,12 +11,13 @@ import pytest
 from nbclient import NotebookClient
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
-FAST = {"01_quickstart.ipynb"}  # the others take ~5-10 s each on 2 cores
+FAST = {"01_quickstart.ipynb", "05_global_search_and_bounds.ipynb"}  # the others take ~5-10 s each on 2 cores
 ALL = sorted(p.name for p in NOTEBOOKS.glob("*.ipynb"))
 
 
-def test_there_are_at_least_three_notebooks():
-    assert {"01_quickstart.ipynb", "02_scp_vs_slsqp.ipynb", "03_tradeoffs.ipynb"} <= set(ALL)
+def test_there_are_the_notebooks():
+    assert {"01_quickstart.ipynb", "02_scp_vs_slsqp.ipynb", "03_tradeoffs.ipynb",
+            "05_global_search_and_bounds.ipynb"} <= set(ALL)
 
 
 @pytest.mark.parametrize("name", ALL)
