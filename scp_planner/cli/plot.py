@@ -36,6 +36,7 @@ def write_plot(result: Any, path: str) -> str:
         length = result.metrics.get("path_length")
         detail = f", path {length:.4f} m" if length is not None and result.status.value != "infeasible" else ""
         plot_result(result, a1, title=result_title(result, detail=detail))
+        a1.title.set_fontsize(10)
         if result.history:
             plot_convergence(result, a2)
         else:

@@ -197,7 +197,9 @@ def plot_convergence(result: Any, ax: Any = None, *, kkt: bool = True,
     info = result.info or {}
     search = (f"global search (the best class's run{', ' + info['homotopy_class'] if info.get('homotopy_class') else ''})"
               if info.get("global_search") else "local search")
-    ax.set_title(f"{result.method}, {search}: {result.status.value} after {result.iterations} iterations")
+    n = result.iterations
+    ax.set_title(f"{result.method}, {search}: {result.status.value} after {n} iteration{'' if n == 1 else 's'}",
+                 fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8)
