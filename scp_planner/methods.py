@@ -10,21 +10,34 @@ from scp_planner.validation import check_scp_options, check_slsqp_options
 from scp_planner.verify.result import Result
 
 METHODS = ("scp", "slsqp")
+#: a team's methods (``'independent'``: each robot alone, then checked together)
+MULTI_METHODS = ("scp", "slsqp", "independent")
+
+
+def canonical_method(method: Any, choices: tuple[str, ...] = METHODS) -> str:
+    """``method`` as its canonical lower-case name (``'SLSQP'`` is ``'slsqp'``, as ``solver='clarabel'`` is
+    ``'CLARABEL'``), or ``ValueError`` naming the field."""
+    if not isinstance(method, str):
+        raise ValueError(f"method: expected a name ({', '.join(choices)}), got {type(method).__name__}")
+    name = method.lower()
+    if name not in choices:
+        raise ValueError(f"method: unknown {method!r} (choose from {', '.join(choices)})")
+    return name
 
 
 def method_function(method: str):
-    """The local solver function of ``method`` (``'scp'`` or ``'slsqp'``), or ``ValueError`` naming the field."""
+    """The local solver function of ``method`` (``'scp'`` or ``'slsqp'``, any case), or ``ValueError`` naming
+    the field."""
     # imported here: cvxpy and scipy.optimize take most of a second, which `import scp_planner` and
     # `scp-planner --help` need not pay
+    method = canonical_method(method)
     if method == "slsqp":
         from scp_planner.reference.slsqp import solve_slsqp
 
         return solve_slsqp
-    if method == "scp":
-        from scp_planner.scp.restarts import solve_scp
+    from scp_planner.scp.restarts import solve_scp
 
-        return solve_scp
-    raise ValueError(f"method: unknown {method!r} (choose from {', '.join(METHODS)})")
+    return solve_scp
 
 
 def method_options(method: str) -> set[str]:
@@ -33,16 +46,16 @@ def method_options(method: str) -> set[str]:
 
 
 def check_problem_and_method(problem: Any, method: Any) -> None:
-    """``ValueError`` naming the field unless ``problem`` is a :class:`Problem` and ``method`` a name."""
+    """``ValueError`` naming the field unless ``problem`` is a :class:`Problem` and ``method`` a method's name."""
     if not isinstance(problem, Problem):
         raise ValueError(f"problem: expected a Problem, got {type(problem).__name__}")
-    if not isinstance(method, str):
-        raise ValueError(f"method: expected a name ({', '.join(METHODS)}), got {type(method).__name__}")
+    canonical_method(method)
 
 
 def local_solve(problem: Problem, method: str = "scp", **options: Any) -> Result:
-    """One local solve with ``method``; every option is checked before any solving starts."""
+    """One local solve with ``method`` (any case); every option is checked before any solving starts."""
     check_problem_and_method(problem, method)
+    method = canonical_method(method)
     fn = method_function(method)
     allowed = method_options(method)
     unknown = set(options) - allowed

@@ -10,8 +10,8 @@ from typing import Any
 import numpy as np
 
 from scp_planner.geometry.guesses import sine_guess
-from scp_planner.methods import local_solve
-from scp_planner.model.fields import boolean, integer_in, positive_number
+from scp_planner.methods import MULTI_METHODS, canonical_method, local_solve
+from scp_planner.model.fields import boolean, positive_number
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.team import MultiNLP
 from scp_planner.reference.slsqp import slsqp_from, solve_slsqp
@@ -23,18 +23,16 @@ from scp_planner.scp.team_loop import (
     multi_guess,
     solve_multi_scp,
 )
-from scp_planner.validation import check_scp_settings
+from scp_planner.validation import SLSQP_MAX_ITERATIONS, check_scp_settings, slsqp_iteration_cap
 from scp_planner.verify.finalize import finalize
 from scp_planner.verify.result import Status
 from scp_planner.verify.team_result import MultiResult
-
-MULTI_METHODS = ("scp", "slsqp", "independent")
 
 
 def solve_multi_slsqp(problem: MultiProblem, *, guess: Any = "sine", **options: Any) -> MultiResult:
     """Reference: :func:`scp_planner.reference.slsqp.solve_slsqp` on the stacked program (``guess`` also
     ``'independent'``: each robot's own SCP plan)."""
-    integer_in("maxiter", options.get("maxiter", 500), 1, 10**7)
+    slsqp_iteration_cap(options.get("max_iterations", SLSQP_MAX_ITERATIONS), options.get("maxiter"))
     for name in ("ftol", "feas_tol", "kkt_tol"):
         if name in options:
             positive_number(name, options[name])
@@ -51,6 +49,7 @@ def solve_independent(problem: MultiProblem, *, method: str = "scp", guess: Any 
     only if the combined plan passes the full check -- separation included -- so a
     plan whose robots collide comes back ``not_converged`` with the violated row named.
     """
+    method = canonical_method(method)
     t0 = time.perf_counter()
     nlp = MultiNLP(problem)
     probs = problem.robot_problems()
@@ -77,7 +76,7 @@ def solve_independent(problem: MultiProblem, *, method: str = "scp", guess: Any 
 
 
 def solve_multi(problem: MultiProblem, method: str = "scp", **options: Any) -> MultiResult:
-    """Solve a multi-robot problem with ``method`` (``'scp'``, ``'slsqp'`` or ``'independent'``).
+    """Solve a multi-robot problem with ``method`` (``'scp'``, ``'slsqp'`` or ``'independent'``, any case).
 
     Options go to :func:`solve_multi_scp`, :func:`solve_multi_slsqp` or
     :func:`solve_independent`; an unknown option raises ``ValueError``.
@@ -85,8 +84,7 @@ def solve_multi(problem: MultiProblem, method: str = "scp", **options: Any) -> M
     if not isinstance(problem, MultiProblem):
         raise ValueError(f"problem: expected a MultiProblem, got {type(problem).__name__}")
     fns = {"scp": solve_multi_scp, "slsqp": solve_multi_slsqp, "independent": solve_independent}
-    if not isinstance(method, str) or method not in fns:
-        raise ValueError(f"method: unknown {method!r} (choose from {', '.join(MULTI_METHODS)})")
+    method = canonical_method(method, MULTI_METHODS)
     fn = fns[method]
     # the options a method takes: its solver function's keywords (independent: each robot's own SCP solve)
     sig = {"scp": solve_multi_scp, "slsqp": solve_slsqp, "independent": solve_scp}[method]

@@ -128,11 +128,29 @@ def check_scp_settings(options: dict) -> None:
         boolean("settings.polish", s.polish)
 
 
+#: SLSQP's iteration cap when neither ``max_iterations`` nor ``maxiter`` is given
+SLSQP_MAX_ITERATIONS = 500
+
+
+def slsqp_iteration_cap(max_iterations: Any = SLSQP_MAX_ITERATIONS, maxiter: Any = None) -> int:
+    """SLSQP's iteration cap: ``max_iterations`` (the name SCP uses) or ``maxiter`` (scipy's name, an alias).
+
+    Both with different values is a ``ValueError`` naming both; as for SCP's settings keywords, a
+    ``max_iterations`` equal to its default counts as not given.
+    """
+    integer_in("max_iterations", max_iterations, 1, MAX_ITERATIONS)
+    if maxiter is None:
+        return int(max_iterations)
+    integer_in("maxiter", maxiter, 1, MAX_ITERATIONS)
+    if max_iterations != SLSQP_MAX_ITERATIONS and max_iterations != maxiter:
+        raise ValueError(f"maxiter, max_iterations: two values for the one iteration cap ({maxiter!r} and "
+                         f"{max_iterations!r}); give one (maxiter is scipy's name for max_iterations)")
+    return int(maxiter)
+
+
 def check_slsqp_options(problem: Any, options: dict) -> None:
     """Validate the keyword options of :func:`scp_planner.reference.slsqp.solve_slsqp`."""
-
-    if "maxiter" in options:
-        integer_in("maxiter", options["maxiter"], 1, MAX_ITERATIONS)
+    slsqp_iteration_cap(options.get("max_iterations", SLSQP_MAX_ITERATIONS), options.get("maxiter"))
     for name in ("ftol", "feas_tol", "kkt_tol"):
         if name in options:
             positive_number(name, options[name])

@@ -16,6 +16,7 @@ from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.program import NLP
 from scp_planner.nlp.team import MultiNLP
 from scp_planner.reference.blas import one_blas_thread
+from scp_planner.validation import SLSQP_MAX_ITERATIONS, slsqp_iteration_cap
 from scp_planner.verify.bounds import (
     certificate_message,
     solver_certificate,
@@ -42,7 +43,8 @@ def solve_slsqp(
     *,
     guess: Any = "sine",
     ftol: float = 1e-10,
-    maxiter: int = 500,
+    max_iterations: int = SLSQP_MAX_ITERATIONS,
+    maxiter: int | None = None,
     feas_tol: float = 1e-8,
     kkt_tol: float = 1e-5,
     verbose: bool = False,
@@ -54,8 +56,11 @@ def solve_slsqp(
     problem : Problem or MultiProblem
     guess : 'sine' | 'straight' | 'shortest' | array
         Initial guess (default: the paper's sine; a team: ``'sine'``, ``'straight'`` or an ``(R, T+1, 2)`` array).
-    ftol, maxiter
-        SLSQP's own stopping tolerance and iteration cap.
+    ftol : float
+        SLSQP's own stopping tolerance.
+    max_iterations, maxiter : int
+        SLSQP's iteration cap (reaching it gives ``iteration_limit``); ``max_iterations`` is the name SCP uses,
+        ``maxiter`` scipy's (an alias: both with different values is a ``ValueError``).
     feas_tol, kkt_tol
         The result is ``converged`` only if SLSQP reports success *and* the
         independent check finds max violation <= ``feas_tol`` and KKT residuals
@@ -63,16 +68,17 @@ def solve_slsqp(
     verbose : bool
         Print SLSQP's own iteration output (scipy's ``disp``).
     """
-    check_args(maxiter, ftol, feas_tol, kkt_tol, verbose)
+    maxiter = check_args(slsqp_iteration_cap(max_iterations, maxiter), ftol, feas_tol, kkt_tol, verbose)
     team = isinstance(problem, MultiProblem)
     z0 = problem.pack(team_guess(problem, guess) if team else initial_guess(problem, guess))
     return slsqp_from(problem, z0, ftol=ftol, maxiter=maxiter, feas_tol=feas_tol, kkt_tol=kkt_tol, verbose=verbose)
 
 
-def slsqp_from(problem: Problem | MultiProblem, z0: np.ndarray, *, ftol: float = 1e-10, maxiter: int = 500,
-               feas_tol: float = 1e-8, kkt_tol: float = 1e-5, verbose: bool = False) -> Result:
+def slsqp_from(problem: Problem | MultiProblem, z0: np.ndarray, *, ftol: float = 1e-10,
+               max_iterations: int = SLSQP_MAX_ITERATIONS, maxiter: int | None = None, feas_tol: float = 1e-8,
+               kkt_tol: float = 1e-5, verbose: bool = False) -> Result:
     """:func:`solve_slsqp` from the packed start ``z0``, used as it is."""
-    maxiter = check_args(maxiter, ftol, feas_tol, kkt_tol, verbose)
+    maxiter = check_args(slsqp_iteration_cap(max_iterations, maxiter), ftol, feas_tol, kkt_tol, verbose)
     nlp = MultiNLP(problem) if isinstance(problem, MultiProblem) else NLP(problem)
     history: list[dict] = []
     t0 = time.perf_counter()
