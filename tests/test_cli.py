@@ -57,11 +57,13 @@ def test_iteration_limit_exit_1(capsys):
     assert "not a solution: the numbers below are of the last iterate" in stdout
 
 
-def test_a_certified_infeasible_summary_says_it_prints_the_initial_guess(capsys):
-    # found by the UX review: the summary printed the sine guess's objective and speeds unlabelled
+def test_a_certified_infeasible_summary_prints_no_numbers_of_the_initial_guess(capsys):
+    # found by the UX review: the summary printed the sine guess's objective and speeds unlabelled (issue 26:
+    # then labelled, still printed; now none)
     code, stdout, _ = run(["solve", "--scenario", "baseline", "--v-max", "2.4"], capsys)
     assert code == 1 and "infeasible (certified)" in stdout
-    assert "not a solution: the numbers below are of the initial guess (no iteration ran)" in stdout
+    assert "no solution (infeasible): no objective or metrics" in stdout
+    assert "objective" not in stdout.split("no objective or metrics")[1] and " path " not in stdout
     code, stdout, _ = run(["solve", "--scenario", "baseline"], capsys)
     assert code == 0 and "not a solution" not in stdout
 

@@ -162,7 +162,8 @@ def test_cli_sweep_workers_writes_csv(tmp_path, capsys):
     assert rc == 1  # one case is (certified) infeasible: not every case converged
     df = pd.read_csv(out, keep_default_na=False)
     assert list(df.status) == ["infeasible", "converged"]
-    assert math.isclose(df.objective[1], 36.65021932, rel_tol=1e-8)
+    assert df.objective[0] == ""  # no result: the guess's objective is not written (issue 26)
+    assert math.isclose(float(df.objective[1]), 36.65021932, rel_tol=1e-8)
 
 
 @pytest.mark.slow

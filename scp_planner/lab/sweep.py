@@ -34,7 +34,7 @@ import numpy as np
 from tqdm import tqdm
 
 from scp_planner import api
-from scp_planner.methods import METHODS, method_options
+from scp_planner.methods import canonical_method, method_options
 from scp_planner.model.problem import Problem
 from scp_planner.model.scenarios import DEFAULT_PRESET, PRESETS, SCENARIOS, scenario
 from scp_planner.validation import check_scp_options, check_slsqp_options
@@ -156,18 +156,22 @@ def _problem_columns(pb: Problem) -> dict[str, Any]:
 
 
 def _result_columns(res: Any) -> dict[str, Any]:
+    """One result's columns; a result without an iterate (infeasible, solver error) gets NaN for its objective,
+    metrics and KKT residuals: the guess's numbers are no result."""
+    it = res.has_iterate
+    nan = float("nan")
     d: dict[str, Any] = {
         "status": res.status.value, "success": bool(res.success), "message": res.message,
-        "objective": float(res.objective),
+        "objective": float(res.objective) if it else nan,
     }
     for k in _METRIC_KEYS:
         v = res.metrics.get(k)
-        d[k] = float("nan") if v is None else float(v)
+        d[k] = nan if v is None or not it else float(v)
     for prefix, rep in (("kkt", res.kkt), ("kkt_est", res.kkt_estimate)):
         for name in ("stationarity", "primal_feasibility", "dual_feasibility", "complementarity", "max_residual"):
-            d[f"{prefix}_{name}"] = float(getattr(rep, name)) if rep is not None else float("nan")
-    d["kkt_multipliers"] = res.kkt.multiplier_source if res.kkt is not None else ""
-    d["n_active"] = len(res.kkt.active_set) if res.kkt is not None else 0
+            d[f"{prefix}_{name}"] = float(getattr(rep, name)) if rep is not None and it else nan
+    d["kkt_multipliers"] = res.kkt.multiplier_source if res.kkt is not None and it else ""
+    d["n_active"] = len(res.kkt.active_set) if res.kkt is not None and it else 0
     d["iterations"] = int(res.iterations)
     d["solve_time_s"] = float(res.solve_time)
     return d
@@ -251,9 +255,9 @@ def _entry_case(i: int, e: Any, *, method: str, options: dict[str, Any], base: P
         allowed = SCENARIOS if k == "scenario" else PRESETS
         if k in params and params[k] not in allowed:
             raise ValueError(f"{k}: unknown name {params[k]!r} (choose from {', '.join(allowed)})")
-    m = params.get("method", method)
-    if m not in METHODS:
-        raise ValueError(f"method: unknown {m!r} (choose from {', '.join(METHODS)})")
+    method = canonical_method(method)
+    if "method" in params:
+        params["method"] = canonical_method(params["method"])  # any case, as for solve()
     return {"index": i, "params": params, "method": method, "options": options,
             "problem": problem, "base": base, "preset": preset}
 

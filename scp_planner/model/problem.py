@@ -108,11 +108,11 @@ class Obstacle:
     Parameters
     ----------
     center : (x, y)
-        Centre at time 0.
+        Centre at time 0 (step 0), metres.
     radius : float
-        Nominal radius (> 0).  The collision margin is added on top of it.
+        Nominal radius (> 0), metres.  The collision margin is added on top of it.
     velocity : (vx, vy)
-        Centre displacement per time step: ``c(t) = center + velocity * t``.
+        Centre displacement per time step, metres per step: ``c(t) = center + velocity * t`` (``t`` in steps).
     """
 
     center: tuple[float, float]
@@ -151,10 +151,10 @@ class Collision:
     """How the keep-out constraints are checked.
 
     ``mode='waypoints'`` checks waypoints only; ``'sampled'`` adds
-    ``points_per_segment`` evenly spaced interior points per segment;
+    ``points_per_segment`` evenly spaced interior points per segment (a count);
     ``'continuous'`` enforces the exact distance from every segment (with the
     obstacle's relative motion over the segment) to every centre.
-    ``margin`` is added to every radius.
+    ``margin`` (metres, >= 0) is added to every radius.
     """
 
     mode: str = "sampled"
@@ -209,6 +209,23 @@ class Problem(JsonModel):
     minimise ``sum_t ||x_{t+1}-x_t||^2 + beta * sum_t ||x_{t+1}-2x_t+x_{t-1}||^2``
     subject to ``x_0 = start``, ``x_T = goal``, ``||x_{t+1}-x_t|| <= v_max`` and
     ``||p - c(t)|| >= radius + margin`` at every checked point ``p``.
+
+    Time is discrete: one unit is one step, so a speed is a distance per step.
+
+    Parameters
+    ----------
+    start, goal : (x, y)
+        The first and last waypoint, metres.
+    steps : int
+        ``T``, the number of steps (the trajectory has ``T + 1`` waypoints), >= 1.
+    beta : float
+        Weight of the smoothness term (dimensionless, >= 0; both terms are squared metres).
+    v_max : float
+        Speed limit, metres per step (> 0): no step is longer than ``v_max``.
+    obstacles : sequence of Obstacle
+        Circles to keep out of (metres; possibly moving, in metres per step).
+    collision : Collision
+        Which points are checked against the obstacles, and the safety margin (metres).
 
     Raises
     ------

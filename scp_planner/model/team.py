@@ -44,7 +44,15 @@ _ROBOT_KEYS = {"start", "goal", "v_max"}
 
 @dataclass(frozen=True)
 class Robot:
-    """One robot's endpoints and (optionally) its own speed limit."""
+    """One robot's endpoints and (optionally) its own speed limit.
+
+    Parameters
+    ----------
+    start, goal : (x, y)
+        The robot's first and last waypoint, metres.
+    v_max : float, optional
+        Its own speed limit, metres per step (> 0); ``None``: the team's ``v_max``.
+    """
 
     start: tuple[float, float]
     goal: tuple[float, float]
@@ -66,6 +74,17 @@ class Robot:
 @dataclass(frozen=True)
 class MultiProblem(JsonModel):
     """Several robots, one time grid, pairwise separation ``>= separation`` (metres).
+
+    Parameters
+    ----------
+    robots : sequence of Robot
+        Each robot's endpoints (metres) and optional own speed limit (metres per step); at most 64.
+    separation : float
+        Least distance between any two robots at every checked time, metres (> 0).
+    steps, beta, v_max, obstacles, collision
+        As for one robot's :class:`~scp_planner.model.problem.Problem`: ``T`` steps, the dimensionless
+        smoothness weight, the speed limit in metres per step, circles in metres, the checked points
+        and margin (metres).
 
     Raises
     ------

@@ -21,7 +21,7 @@ feasibility is always absolute (metres).
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field, fields
 
 import numpy as np
 import scipy.sparse as sp
@@ -63,7 +63,9 @@ class KKTReport:
         )
 
     def to_dict(self) -> dict:
-        d = asdict(self)
+        """JSON-ready fields, with ``max_residual`` and ``stationarity_relative`` (each multiplier list once)."""
+        d = {f.name: getattr(self, f.name) for f in fields(self)}  # not asdict: it deep-copies the arrays
+        d["active_set"] = list(self.active_set)
         d["lam"] = self.lam.tolist()
         d["mu"] = self.mu.tolist()
         d["max_residual"] = self.max_residual

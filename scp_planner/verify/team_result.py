@@ -9,7 +9,7 @@ import numpy as np
 from scp_planner.model.team import MultiProblem
 from scp_planner.verify.judge import cross_check
 from scp_planner.verify.metrics import checked_points, compute_metrics
-from scp_planner.verify.result import Result
+from scp_planner.verify.result import Result, kkt_line
 
 
 def pair_distances(problem: MultiProblem, trajectories: np.ndarray) -> dict[str, Any]:
@@ -79,7 +79,7 @@ class MultiResult(Result):
         return self.trajectory
 
     def __repr__(self) -> str:
-        return (f"MultiResult(method={self.method!r}, status={self.status.value!r}, objective={self.objective:.10g}, "
+        return (f"MultiResult(method={self.method!r}, status={self.status.value!r}, objective={self.reported_objective:.10g}, "
                 f"robots={self.trajectory.shape[0]}, iterations={self.iterations})")
 
     def summary(self) -> str:
@@ -89,17 +89,22 @@ class MultiResult(Result):
         def f(v: Any, fmt: str = ".4f") -> str:
             return "n/a" if v is None else format(v, fmt)
 
-        lines = [f"method {self.method}: {self.status.value} -- {self.message}",
-                 f"  objective {self.objective:.10g}   total path {m['path_length_total']:.6f} m   "
-                 f"separation >= {self.problem.separation:g} m: min pair distance checked "
-                 f"{f(m['min_pair_distance_checked'])}  continuous {f(m['min_pair_distance_continuous'])} m"]
-        for r, mr in enumerate(m["robots"]):
-            lines.append(f"  robot {r}: path {mr['path_length']:.6f} m  max speed {mr['max_speed']:.4f}  "
-                         f"peak accel {mr['peak_acceleration']:.4f}  clearance checked {f(mr['min_clearance_checked'])} m")
-        if self.kkt is not None:
-            k = self.kkt
-            lines.append(f"  KKT: stationarity {k.stationarity:.2e}  primal {k.primal_feasibility:.2e}  "
-                         f"dual {k.dual_feasibility:.2e}  compl {k.complementarity:.2e}  ({k.multiplier_source})")
+        lines = [f"method {self.method}: {self.status.value} -- {self.message}"]
+        if not self.has_iterate:  # the guess's numbers would read as a result: none are printed
+            lines.append(f"  no solution ({self.status.value}): no objective or metrics")
+        else:
+            if not self.success:
+                what = "the initial guess (no iteration ran)" if self.iterations == 0 else "the last iterate"
+                lines.append(f"  not a solution: the numbers below are of {what}")
+            lines.append(f"  objective {self.objective:.10g}   total path {m['path_length_total']:.6f} m   "
+                         f"separation >= {self.problem.separation:g} m: min pair distance checked "
+                         f"{f(m['min_pair_distance_checked'])}  continuous {f(m['min_pair_distance_continuous'])} m")
+            for r, mr in enumerate(m["robots"]):
+                lines.append(f"  robot {r}: path {mr['path_length']:.6f} m  max speed {mr['max_speed']:.4f}  "
+                             f"peak accel {mr['peak_acceleration']:.4f}  clearance checked "
+                             f"{f(mr['min_clearance_checked'])} m")
+            if self.kkt is not None:
+                lines.append(kkt_line(self.kkt))
         lines.append(f"  iterations {self.iterations}   time {self.solve_time * 1e3:.1f} ms")
         return "\n".join(lines)
 
