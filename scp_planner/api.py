@@ -16,7 +16,7 @@ class _MethodDefault:
     """The default of an option of :func:`solve`: the chosen method's own (they differ, e.g. ``feas_tol``)."""
 
     def __repr__(self) -> str:
-        return "<the method's default>"
+        return "<method default>"
 
 
 #: an option of :func:`solve` left out: the method's own default applies
@@ -64,7 +64,7 @@ def solve(
         ``'scp'``: sequential convex programming with the independent KKT certificate; ``'slsqp'``: scipy's
         SLSQP, the paper's reference.  Any case (``'SLSQP'``), as for ``solver``.
     options
-        Keyword-only.  An option left out takes the method's own default (in brackets below).  Every option
+        Keyword-only.  An option left out takes the method's own default (in parentheses below).  Every option
         is checked before solving; one the method does not take, or an unknown one, is a ``ValueError``
         naming it.
 
