@@ -5,6 +5,7 @@ from __future__ import annotations
 import inspect
 from typing import Any
 
+from scp_planner.model.fields import short_repr
 from scp_planner.model.problem import Problem
 from scp_planner.validation import check_scp_options, check_slsqp_options
 from scp_planner.verify.result import Result
@@ -17,11 +18,9 @@ MULTI_METHODS = ("scp", "slsqp", "independent")
 def canonical_method(method: Any, choices: tuple[str, ...] = METHODS) -> str:
     """``method`` as its canonical lower-case name (``'SLSQP'`` is ``'slsqp'``, as ``solver='clarabel'`` is
     ``'CLARABEL'``), or ``ValueError`` naming the field."""
-    if not isinstance(method, str):
-        raise ValueError(f"method: expected a name ({', '.join(choices)}), got {type(method).__name__}")
-    name = method.lower()
+    name = method.lower() if isinstance(method, str) else None
     if name not in choices:
-        raise ValueError(f"method: unknown {method!r} (choose from {', '.join(choices)})")
+        raise ValueError(f"method: unknown {short_repr(method)} (choose from {', '.join(choices)})")
     return name
 
 
