@@ -83,7 +83,8 @@ def test_plot_functions_take_and_return_ax(scp_iterates):
     assert plot_tradeoff(df, "v_max", "path_length", axes[2]) is axes[2]
     curve = axes[2].get_lines()[0]
     assert list(curve.get_xdata()) == [2.5, 3.0]  # the infeasible case is not drawn as a result
-    assert any(ln.get_label() == "not converged (no result)" for ln in axes[2].get_lines())
+    # labelled by what it is: v_max = 1 is certified infeasible, not "not converged"
+    assert any(ln.get_label() == "infeasible (no result shown)" for ln in axes[2].get_lines())
     with pytest.raises(ValueError, match="nope"):
         plot_tradeoff(df, "v_max", "nope")
     plt.close(fig)

@@ -120,10 +120,13 @@ def cmd_compare(args: argparse.Namespace) -> int:
         ("iterations", lambda r: str(r.iterations)),
         ("solve_time_ms", lambda r: f"{r.solve_time * 1e3:.2f}"),
     ]
+    def cell(r, name, f) -> str:  # a result without a solution has no numbers to show, only what happened
+        return f(r) if r.has_iterate or name in ("status", "iterations", "solve_time_ms") else "-"
+
     print(f"{'':<28}{'scp':>22}{'slsqp':>22}")
     for name, f in rows:
-        print(f"{name:<28}{f(r_scp):>22}{f(r_sl):>22}")
-    diff = r_scp.objective - r_sl.objective
+        print(f"{name:<28}{cell(r_scp, name, f):>22}{cell(r_sl, name, f):>22}")
+    diff = r_scp.objective - r_sl.objective if r_scp.has_iterate and r_sl.has_iterate else float("nan")
     denom = max(abs(r_sl.objective), 1e-300)
     rel = diff / denom if math.isfinite(diff) else float("nan")
     print(f"relative objective difference (scp - slsqp)/max(|slsqp|, 1e-300): {rel:.3e}")
@@ -156,7 +159,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", parser_class=Parser)
     p = sub.add_parser("solve", help="solve one problem (one robot or a team) and print its summary (--out: the result JSON)")
     add_problem_arguments(p)
-    p.add_argument("--method", choices=("scp", "slsqp"), default="scp", help="local method (default scp)")
+    p.add_argument("--method", type=str.lower, choices=("scp", "slsqp"), default="scp",
+                   help="local method (default scp; any case)")
     add_solver_arguments(p)
     p.add_argument("--out", default=None, help="write the result JSON here")
     p.add_argument("--verbose", action="store_true", help="print the per-iteration table")

@@ -158,7 +158,8 @@ def register(subparsers: Any) -> None:
     add_problem_arguments(p)
     p.add_argument("--grid", action="append", metavar="KEY=V1,V2,...",
                    help=f"a grid axis (repeat for more axes; keys: {', '.join(GRID_KEYS)})")
-    p.add_argument("--method", choices=("scp", "slsqp"), default="scp", help="local method of every case (default scp)")
+    p.add_argument("--method", type=str.lower, choices=("scp", "slsqp"), default="scp",
+                   help="local method of every case (default scp; any case)")
     add_solver_arguments(p)
     p.add_argument("--workers", type=int_arg("--workers"), default=None,
                    help="local worker processes (default: one per core; 1 = in this process)")

@@ -132,7 +132,7 @@ def register(subparsers: Any) -> None:
     p.add_argument("--v-max", dest="v_max", type=float_arg("--v-max"), default=None,
                    help="speed limit per step (every robot)")
     p.add_argument("--separation", type=float_arg("--separation"), default=None, help="minimum pairwise distance (m)")
-    p.add_argument("--method", choices=("scp", "slsqp", "independent"), default="scp",
+    p.add_argument("--method", type=str.lower, choices=("scp", "slsqp", "independent"), default="scp",
                    help="scp / slsqp (joint), or independent (each robot alone, then checked together)")
     p.add_argument("--solver", default=None, help="CVXPY solver for the SCP subproblem (default CLARABEL; OSQP poses the speed cone as a polygon)")
     p.add_argument("--max-iterations", dest="max_iterations", type=int_arg("--max-iterations"), default=None,

@@ -221,7 +221,7 @@ def plot_tradeoff(
     """Trade-off curve ``y`` against ``x`` from a sweep table (one line per ``hue`` value).
 
     Rows that did not converge (``success`` False) are marked by a dotted red
-    vertical line at their ``x`` (their ``y`` is not a result and is not drawn).
+    vertical line at their ``x``, labelled by their status (their ``y`` is not a result and is not drawn).
     """
     ax = _axes(ax, (6, 4))
     for col in (x, y) + ((hue,) if hue else ()):
@@ -236,8 +236,9 @@ def plot_tradeoff(
         ax.plot(good[x], good[y], marker=marker, ms=4, lw=1.4, label=lab)
         if ok_col is not None:
             bad = g[~g["success"].astype(bool)]
-            for xv in bad[x]:
-                ax.axvline(xv, color="tab:red", ls=":", lw=1.2, alpha=0.8, label="not converged (no result)")
+            statuses = bad["status"] if "status" in bad.columns else ["not converged"] * len(bad)
+            for xv, status in zip(bad[x], statuses):
+                ax.axvline(xv, color="tab:red", ls=":", lw=1.2, alpha=0.8, label=f"{status} (no result shown)")
     if logx:
         ax.set_xscale("log")
     if logy:
