@@ -10,6 +10,7 @@ from __future__ import annotations
 from typing import Any
 
 from scp_planner.geometry.guesses import check_guess
+from scp_planner.model.budget import check_scp_memory, check_slsqp_memory
 from scp_planner.model.fields import boolean, integer_in, positive_number
 from scp_planner.model.fields import short_repr as _short
 
@@ -92,6 +93,17 @@ def check_scp_options(problem: Any, options: dict) -> None:
     """Validate the keyword options of :func:`scp_planner.scp.restarts.solve_scp`."""
     check_scp_settings(options)
     check_guess(problem, options.get("guess", "sine"))
+    check_scp_memory(problem, options.get("memory_limit"), _qp_polygon(options))
+
+
+def _qp_polygon(options: dict) -> int | None:
+    """The sides of the QP form's speed polygon when the solver takes the QP form, else ``None`` (cones)."""
+    from scp_planner.scp.subproblem import QP_ONLY_SOLVERS, resolve_solver
+
+    if resolve_solver(options.get("solver", "CLARABEL")) not in QP_ONLY_SOLVERS:
+        return None
+    s = options.get("settings")
+    return int(s.polygon_sides if s is not None else options.get("polygon_sides", 16))
 
 
 def check_scp_settings(options: dict) -> None:
@@ -139,3 +151,4 @@ def check_slsqp_options(problem: Any, options: dict) -> None:
     if "verbose" in options:
         boolean("verbose", options["verbose"])
     check_guess(problem, options.get("guess", "sine"))
+    check_slsqp_memory(problem, options.get("memory_limit"))  # before scipy's dense work arrays

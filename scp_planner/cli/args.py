@@ -75,6 +75,25 @@ def float_arg(name: str) -> Callable[[str], float]:
     return parse
 
 
+_BYTE_UNITS = {"": 1.0, "K": 1e3, "M": 1e6, "G": 1e9, "T": 1e12}
+
+
+def bytes_arg(name: str) -> Callable[[str], float]:
+    """An argparse ``type`` for a positive byte count such as ``8e9``, ``8G`` or ``512M`` (the error names the flag)."""
+    def parse(s: str) -> float:
+        t = s.strip().upper().removesuffix("B")
+        unit = t[-1:] if t[-1:] in _BYTE_UNITS and t[-1:] else ""
+        try:
+            v = float(t[: len(t) - len(unit)]) * _BYTE_UNITS[unit]
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name}: expected a number of bytes such as 8e9 or 8G, got {s[:40]!r}") from None
+        if not (math.isfinite(v) and v > 0):
+            raise argparse.ArgumentTypeError(f"{name}: must be a positive number of bytes, got {s[:40]!r}")
+        return v
+
+    return parse
+
+
 def max_classes_flag(value: int | None) -> int | None:
     """``--max-classes`` checked by the search's own rule, the error naming the flag."""
     from scp_planner.search.global_search import check_max_classes

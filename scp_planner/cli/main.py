@@ -25,6 +25,7 @@ from scp_planner.cli.args import (
     Parser,
     add_problem_arguments,
     add_solver_arguments,
+    bytes_arg,
     check_out_file,
     int_arg,
     max_classes_flag,
@@ -50,7 +51,14 @@ def cmd_solve(args: argparse.Namespace) -> int:
         opts.update(global_search=True, max_classes=max_classes_flag(args.max_classes), workers=args.workers)
     elif args.max_classes is not None or args.workers != 1:
         raise ValueError("--max-classes/--workers: only apply with --global")
-    res = solve(pb, method=method, **opts)
+    if args.memory_limit is not None:
+        opts["memory_limit"] = args.memory_limit
+    if not args.quiet:
+        announce_estimate(pb, method, sys.stderr, args.memory_limit)
+    try:
+        res = solve(pb, method=method, **opts)
+    except ValueError as exc:
+        raise ValueError(cli_memory_message(str(exc))) from None
     if args.verbose and res.history and method == "scp":
         print(format_history(res.history))
     print(res.summary())
@@ -58,6 +66,56 @@ def cmd_solve(args: argparse.Namespace) -> int:
         write_json(args.out, res.to_dict())
     run_solve_hooks(args, res)  # e.g. the class table of --global, the --plot files
     return res.exit_code
+
+
+def cli_memory_message(message: str) -> str:
+    """A memory refusal of :mod:`scp_planner.model.budget` in the command line's words (other messages as they are)."""
+    if not message.startswith("memory_limit: "):
+        return message
+    return ("--memory-limit: " + message[len("memory_limit: "):]).replace(
+        "pass memory_limit=<bytes>", "pass --memory-limit BYTES").replace("method='scp'", "--method scp")
+
+
+def announce_estimate(problem: Any, method: str, stream: Any, memory_limit: float | None = None) -> None:
+    """One stderr line with a rough time estimate when the solve looks long (large T); none for a solve the
+    memory check will refuse."""
+    from scp_planner.model.budget import estimate_seconds, slsqp_fits
+
+    if method == "slsqp" and not slsqp_fits(problem, memory_limit):
+        return
+    secs = estimate_seconds(problem, method)
+    if secs is not None and secs >= ESTIMATE_FROM_S:
+        print(f"scp-planner: {problem.steps} steps, {problem.keepout_rows_bound} keep-out rows: a rough estimate "
+              f"from the row counts is {_duration(secs)} ({method}); progress follows on stderr (--quiet: none)",
+              file=stream, flush=True)
+
+
+#: progress is shown once a run has taken this long (``--progress``: from the start)
+PROGRESS_AFTER_S = 2.0
+#: the time estimate is printed for solves estimated at least this long
+ESTIMATE_FROM_S = 5.0
+
+
+def _duration(secs: float) -> str:
+    if secs < 90:
+        return f"~{secs:.0f} s"
+    if secs < 5400:
+        return f"~{secs / 60:.0f} min"
+    return f"~{secs / 3600:.1f} h"
+
+
+def with_progress(func: Any) -> Any:
+    """``solve``'s command with the SCP rounds reported on stderr once a run passes 2 s (unless ``--quiet``)."""
+
+    def run(args: argparse.Namespace) -> int:
+        if getattr(args, "quiet", False):
+            return func(args)
+        from scp_planner.scp.progress import reporting
+
+        with reporting(sys.stderr, delay=0.0 if getattr(args, "progress", False) else PROGRESS_AFTER_S):
+            return func(args)
+
+    return run
 
 
 def cmd_problem(args: argparse.Namespace) -> int:
@@ -124,6 +182,14 @@ def build_parser() -> argparse.ArgumentParser:
     add_solver_arguments(p)
     p.add_argument("--out", default=None, help="write the result JSON here")
     p.add_argument("--verbose", action="store_true", help="print the per-iteration table")
+    shown = p.add_mutually_exclusive_group()
+    shown.add_argument("--no-progress", "--quiet", dest="quiet", action="store_true",
+                       help="no time estimate and no progress on stderr (shown by default once a run passes 2 s: a "
+                            "bar on a terminal, plain lines when piped)")
+    shown.add_argument("--progress", action="store_true", help="progress on stderr from the first round")
+    p.add_argument("--memory-limit", dest="memory_limit", type=bytes_arg("--memory-limit"), default=None,
+                   help="bytes the solve may use, e.g. 8e9 or 8G (default: half the available memory; larger "
+                        "estimates are refused before solving)")
     p.add_argument("--global", dest="global_search", action="store_true",
                    help="global search over homotopy classes (certified lower bound and gap in the result)")
     p.add_argument("--max-classes", dest="max_classes", type=int_arg("--max-classes"), default=None,
@@ -147,6 +213,8 @@ def build_parser() -> argparse.ArgumentParser:
     # and min-speed's class table prints before plot writes its files
     for module in (bench, min_speed, team, plot, reproduce, soak, sweep):
         module.register(sub)
+    solve_parser = sub.choices["solve"]  # outermost: the progress covers the team dispatch and the plots too
+    solve_parser.set_defaults(func=with_progress(solve_parser.get_default("func")))
     return parser
 
 

@@ -40,6 +40,7 @@ import scipy
 
 from scp_planner.geometry.guesses import GUESSES
 from scp_planner.lab.scenes import make_scene
+from scp_planner.model.budget import check_slsqp_memory
 from scp_planner.model.scenarios import scenario
 from scp_planner.nlp.program import NLP
 from scp_planner.reference import ipopt
@@ -183,10 +184,24 @@ def slsqp_work(steps: int, obstacles: int) -> float:
     return float(nlp.m) * nlp.n**2
 
 
+def slsqp_refusal(steps: int, obstacles: int, memory_limit: float | None = None) -> str | None:
+    """Why SLSQP's row is refused (its dense work arrays would exceed the memory budget), or ``None``."""
+    pb, _ = make_scene(steps, obstacles)
+    nlp = NLP(pb)
+    try:
+        check_slsqp_memory(pb, memory_limit, sizes=(nlp.n, int(nlp.A_eq.shape[0]), nlp.m))
+    except ValueError as exc:
+        return f"refused: {str(exc).removeprefix('memory_limit: ')}"
+    return None
+
+
 def run(steps=FULL_STEPS, obstacles=FULL_OBSTACLES, methods=METHODS, *, quick: bool = False, timeout: float = 900.0,
-        slsqp_max_work: float | None = None, seed: int = 0, guess: str = "sine", progress=print) -> list[dict]:
+        slsqp_max_work: float | None = None, seed: int = 0, guess: str = "sine", progress=print,
+        memory_limit: float | None = None) -> list[dict]:
     """Run the grid; returns the rows (with ratios filled in).  Every method starts from the same
-    named ``guess`` (default the paper's sine; ``'shortest'``: the shortest collision-free path)."""
+    named ``guess`` (default the paper's sine; ``'shortest'``: the shortest collision-free path).  An SLSQP
+    row whose memory estimate exceeds the budget (``memory_limit`` bytes, default half the available memory)
+    is reported with status ``refused`` and the estimate, not run."""
     if guess not in GUESSES:
         raise ValueError(f"guess: unknown name {guess!r} (choose from {', '.join(GUESSES)})")
     limit = slsqp_max_work if slsqp_max_work is not None else (SLSQP_WORK_QUICK if quick else SLSQP_WORK_FULL)
@@ -211,6 +226,11 @@ def run(steps=FULL_STEPS, obstacles=FULL_OBSTACLES, methods=METHODS, *, quick: b
                     progress(f"T={T:5d} obstacles={n:3d} {meth:13s} skipped (casadi not installed)")
                     continue
                 if meth == "slsqp":
+                    note = slsqp_refusal(T, n, memory_limit)
+                    if note is not None:
+                        rows.append({**base, "status": "refused", "note": note})
+                        progress(f"T={T:5d} obstacles={n:3d} {meth:13s} {note}")
+                        continue
                     w = slsqp_work(T, n)
                     if w > limit:
                         note = (f"skipped: dense SLSQP work m*n^2 = {w:.1e} > {limit:.1e} per iteration "

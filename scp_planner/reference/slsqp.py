@@ -11,6 +11,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from scp_planner.geometry.guesses import initial_guess, team_guess
+from scp_planner.model.budget import check_slsqp_memory
 from scp_planner.model.problem import Problem
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.program import NLP
@@ -46,6 +47,7 @@ def solve_slsqp(
     feas_tol: float = 1e-8,
     kkt_tol: float = 1e-5,
     verbose: bool = False,
+    memory_limit: float | None = None,
 ) -> Result:
     """Solve one robot or a team with ``scipy.optimize.minimize(method='SLSQP')`` and analytic Jacobians.
 
@@ -62,18 +64,26 @@ def solve_slsqp(
         (estimated multipliers) <= ``kkt_tol``.
     verbose : bool
         Print SLSQP's own iteration output (scipy's ``disp``).
+    memory_limit : float, optional
+        Bytes SLSQP may use (default: half the machine's available memory); SLSQP is dense, and a problem
+        whose estimate (:func:`scp_planner.model.budget.slsqp_bytes`) is above it is refused with a
+        ``ValueError`` before anything is allocated.
     """
     check_args(maxiter, ftol, feas_tol, kkt_tol, verbose)
     team = isinstance(problem, MultiProblem)
     z0 = problem.pack(team_guess(problem, guess) if team else initial_guess(problem, guess))
-    return slsqp_from(problem, z0, ftol=ftol, maxiter=maxiter, feas_tol=feas_tol, kkt_tol=kkt_tol, verbose=verbose)
+    return slsqp_from(problem, z0, ftol=ftol, maxiter=maxiter, feas_tol=feas_tol, kkt_tol=kkt_tol, verbose=verbose,
+                      memory_limit=memory_limit)
 
 
 def slsqp_from(problem: Problem | MultiProblem, z0: np.ndarray, *, ftol: float = 1e-10, maxiter: int = 500,
-               feas_tol: float = 1e-8, kkt_tol: float = 1e-5, verbose: bool = False) -> Result:
+               feas_tol: float = 1e-8, kkt_tol: float = 1e-5, verbose: bool = False,
+               memory_limit: float | None = None) -> Result:
     """:func:`solve_slsqp` from the packed start ``z0``, used as it is."""
     maxiter = check_args(maxiter, ftol, feas_tol, kkt_tol, verbose)
     nlp = MultiNLP(problem) if isinstance(problem, MultiProblem) else NLP(problem)
+    # before scipy allocates its dense work arrays (gigabytes at a few thousand steps)
+    check_slsqp_memory(problem, memory_limit, sizes=(nlp.n, int(nlp.A_eq.shape[0]), nlp.m))
     history: list[dict] = []
     t0 = time.perf_counter()
     found = _certificate(problem, nlp)

@@ -50,6 +50,7 @@ from scp_planner.model.problem import Problem
 from scp_planner.nlp.program import NLP
 from scp_planner.scp.curvature import keepout_curvature
 from scp_planner.scp.polish import PolishRules, equality_multipliers, polish
+from scp_planner.scp.progress import report_round
 from scp_planner.scp.round import Round, format_history
 from scp_planner.scp.subproblem import (
     ConvexSubproblem,
@@ -411,6 +412,7 @@ class Run:
         if self.store_iterates:
             rec.iterate = self.nlp.problem.unpack(self.z).tolist()
         self.history.append(rec.as_dict())
+        report_round(rec.iteration, rec.merit, rec.max_violation)  # silent unless a progress reporter is active
 
     def fail(self, st: Step) -> None:
         """Record a round whose subproblem failed (after every retry)."""

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from scp_planner.geometry.guesses import shortest_path_guess, straight_guess
+from scp_planner.model.budget import slsqp_fits
 from scp_planner.model.problem import Collision, Problem
 from scp_planner.reference.slsqp import solve_slsqp
 from scp_planner.scp import loop
@@ -96,10 +97,12 @@ def random_start_guess(problem: Problem, seed: int) -> np.ndarray:
 
 
 def slsqp_start_affordable(problem: Problem) -> bool:
-    """Whether the SLSQP start runs for ``problem`` (see :data:`SLSQP_START_MAX_WORK`)."""
+    """Whether the SLSQP start runs for ``problem`` (see :data:`SLSQP_START_MAX_WORK`; and SLSQP's dense work
+    arrays fit the memory budget, :func:`scp_planner.model.budget.slsqp_fits`)."""
     T = problem.steps
     rows = T + problem.keepout_rows_bound
-    return 2 <= T <= SLSQP_START_MAX_STEPS and rows * (2.0 * (T + 1)) ** 2 <= SLSQP_START_MAX_WORK
+    return (2 <= T <= SLSQP_START_MAX_STEPS and rows * (2.0 * (T + 1)) ** 2 <= SLSQP_START_MAX_WORK
+            and slsqp_fits(problem))
 
 
 def slsqp_start(problem: Problem) -> Result:
@@ -331,6 +334,7 @@ def solve_scp(
     store_iterates: bool = False,
     fallback: bool = True,
     random_starts: bool = True,
+    memory_limit: float | None = None,
 ) -> Result:
     """Solve ``problem`` by sequential convex programming.
 
@@ -357,6 +361,9 @@ def solve_scp(
         From a named guess, an uncertified run is followed by the chain :data:`STARTS` (each start that ran
         leaves its note in ``info``; times are sums over every run); ``random_starts`` allows its last-ditch
         starts (seeded random starts, SLSQP's point).
+    memory_limit : float, optional
+        Bytes the run may use (default: half the available memory); :func:`scp_planner.solve` refuses a problem
+        whose estimate (:func:`scp_planner.model.budget.check_scp_memory`) is above it before solving.
     """
     passed = dict(max_iterations=max_iterations, trust_radius=trust_radius, penalty=penalty, penalty_max=penalty_max,
                   feas_tol=feas_tol, kkt_tol=kkt_tol, polish_kkt=polish_kkt, polygon_sides=polygon_sides,

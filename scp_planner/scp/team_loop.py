@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 
 from scp_planner.geometry.guesses import TEAM_GUESSES, sine_guess, team_guess
+from scp_planner.model.budget import SCP_BYTES_PER_ENTRY, fmt_bytes, memory_budget, scp_entries
 from scp_planner.model.fields import boolean
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.team import MultiNLP
@@ -141,26 +142,27 @@ TEAM_STARTS = (
 )
 
 
-#: the subproblem's one-off compile and the solver's copy need memory ~ entries of the constraint matrix; 400 bytes
-#: per entry is about twice the measured peak (docs/design_notes_scp.md), and models above the limit are refused
+#: the subproblem's one-off compile and the solver's copy need memory ~ entries of the constraint matrix
+#: (:data:`scp_planner.model.budget.SCP_BYTES_PER_ENTRY`, about twice the measured peak, docs/design_notes_scp.md);
+#: models above this limit, or above the machine's memory budget, are refused
 MAX_MULTI_SCP_BYTES = 4e9
-MULTI_SCP_BYTES_PER_ENTRY = 400.0
+MULTI_SCP_BYTES_PER_ENTRY = SCP_BYTES_PER_ENTRY
 
 
 def check_multi_scp_size(problem: MultiProblem, nlp: MultiNLP | None = None, polygon_sides: int | None = None) -> None:
     """``ValueError`` naming the sizes when the multi-robot SCP model would be too large to build
     (``polygon_sides``: the QP form, whose speed rows are that many half-planes)."""
     nlp = MultiNLP(problem) if nlp is None else nlp
-    # a separation row has 8 coefficients, a keep-out row 4, plus its slack and slack bound; a speed row 5
-    # (cone; 5 per polygon side in the QP form) and its slack bound; every position its two trust-box rows
-    per_speed = 6 if polygon_sides is None else 5 * polygon_sides + 1
-    entries = 10 * nlp.n_sep + 6 * nlp.n_keepout + per_speed * nlp.n_speed + 2 * nlp.n
+    entries = scp_entries(nlp.n, nlp.n_speed, nlp.n_keepout, nlp.n_sep, polygon_sides)
     est = MULTI_SCP_BYTES_PER_ENTRY * entries
-    if est > MAX_MULTI_SCP_BYTES:
+    budget = memory_budget()
+    limit = MAX_MULTI_SCP_BYTES if budget is None else min(MAX_MULTI_SCP_BYTES, budget[0])
+    if est > limit:
         raise ValueError(
             f"robots: {problem.n_robots} robots x {problem.steps} steps give {nlp.n_sep} separation and "
             f"{nlp.n_keepout} keep-out rows; the multi-robot SCP model would need about "
-            f"{est / 1e9:.0f} GB (limit {MAX_MULTI_SCP_BYTES / 1e9:.0f} GB): use fewer robots, steps or checked "
+            f"{est / 1e9:.0f} GB (limit {fmt_bytes(limit)}: the smaller of {fmt_bytes(MAX_MULTI_SCP_BYTES)} and the "
+            f"memory budget): use fewer robots, steps or checked "
             "points, or method='independent'")
 
 

@@ -51,6 +51,7 @@ from scp_planner.geometry.guesses import shortest_path_guess, sine_guess, straig
 from scp_planner.geometry.homotopy import guess_from_class, k_shortest_classes, obstacle_disks, trajectory_label
 from scp_planner.geometry.tangent import bound_disks
 from scp_planner.methods import local_solve, method_options
+from scp_planner.model.budget import check_scp_memory, check_slsqp_memory, slsqp_fits
 from scp_planner.model.problem import Problem
 from scp_planner.nlp.program import NLP
 from scp_planner.scp.polish import polish
@@ -170,6 +171,8 @@ def global_solve(
     check_global_options(method, {**options, "max_classes": max_classes, "workers": workers, "max_pops": max_pops,
                                   "extra_guesses": extra_guesses, "refine": refine})
     max_classes = check_max_classes(max_classes)
+    # before the class enumeration: every local solve is of this size
+    (check_slsqp_memory if method == "slsqp" else check_scp_memory)(problem, options.get("memory_limit"))
     workers = int(workers)
     t0 = time.perf_counter()
     cert = infeasibility_certificate(problem)
@@ -502,6 +505,8 @@ def refine_point(problem: Problem, res: Result, method: str = "scp") -> Result:
     active-set Newton polish of :mod:`scp_planner.scp.polish`; the point is certified
     independently by :func:`~scp_planner.verify.finalize.finalize` (``converged`` only if it
     passes at feasibility 1e-9 and KKT 1e-8).  Returns ``res`` when that fails."""
+    if not slsqp_fits(problem):  # SLSQP's dense work arrays would not fit the memory budget
+        return res
     t0 = time.perf_counter()
     r = local_solve(problem, method="slsqp", guess=res.trajectory, maxiter=500)
     nlp = NLP(problem)
