@@ -26,7 +26,8 @@ def solve(problem: Problem | MultiProblem, method: str = "scp", **options: Any) 
         Every option is checked before solving; an unknown one is a ``ValueError`` naming it.
 
         Both methods: ``guess`` (``'sine'`` default, ``'straight'``, ``'shortest'``, or an array of waypoints),
-        ``feas_tol``, ``kkt_tol`` (what ``converged`` requires), ``verbose``.
+        ``feas_tol``, ``kkt_tol`` (what ``converged`` requires), ``verbose``, ``memory_limit`` (bytes; default half
+        the available memory: a solve estimated above it is refused with a ``ValueError`` before solving).
 
         ``'scp'`` (:func:`scp_planner.scp.restarts.solve_scp`): ``solver`` (``'CLARABEL'`` default, ``'OSQP'``,
         another installed CVXPY solver), ``solver_options``, ``max_iterations`` (100), ``trust_radius``, ``penalty``,
