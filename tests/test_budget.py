@@ -187,3 +187,17 @@ def test_cli_estimate_line_for_a_large_problem():
     small = io.StringIO()
     cli.announce_estimate(scenario("baseline").with_(steps=20), "scp", small)
     assert small.getvalue() == ""
+
+
+def test_reporter_bar_on_a_terminal():
+    stream = io.StringIO()
+    with progress.reporting(stream, delay=0.0, bar=True):  # bar=True: as on a terminal
+        api.solve(scenario("baseline", "table1").with_(steps=10))
+    text = stream.getvalue()
+    assert "\r" in text and " rounds [" in text and ": merit " in text  # tqdm redraws in place
+    assert "scp-planner: round" not in text
+
+
+def test_cli_memory_limit_refused_for_a_team(capsys):
+    assert cli.main(["solve", "--scenario", "swap3", "--memory-limit", "1G"]) == 2
+    assert capsys.readouterr().err.startswith("error: --memory-limit: not available for a multi-robot problem")

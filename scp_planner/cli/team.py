@@ -155,7 +155,8 @@ def register(subparsers: Any) -> None:
                              else "--preset: only applies to --scenario")
         # options of the single-robot solver that the multi-robot one does not have: an error, not ignored
         for flag, dest, unset in (("--global", "global_search", False), ("--max-classes", "max_classes", None),
-                                  ("--workers", "workers", 1), ("--first-order", "first_order", False)):
+                                  ("--workers", "workers", 1), ("--first-order", "first_order", False),
+                                  ("--memory-limit", "memory_limit", None)):
             if getattr(args, dest, unset) != unset:
                 raise ValueError(f"{flag}: not available for a multi-robot problem (see scp-planner solve-multi --help)")
         changes = {k: getattr(args, k) for k in ("beta", "steps", "v_max") if getattr(args, k, None) is not None}

@@ -66,7 +66,7 @@ class Reporter:
             from tqdm import tqdm  # only when a bar is shown
 
             self.bar = tqdm(total=None, desc="scp", unit="round", file=self.stream, leave=True, dynamic_ncols=True,
-                            initial=self.rounds - 1)
+                            initial=self.rounds - 1, bar_format="{desc}: {n_fmt} rounds [{elapsed}{postfix}]")
         self.bar.set_postfix_str(text, refresh=False)
         self.bar.update(1)
 
