@@ -32,6 +32,7 @@ def solve(
     kkt_tol: float = DEFAULT,
     max_iterations: int = DEFAULT,
     verbose: bool = DEFAULT,
+    memory_limit: float | None = DEFAULT,
     solver: str = DEFAULT,
     solver_options: dict | None = DEFAULT,
     trust_radius: float | None = DEFAULT,
@@ -70,7 +71,9 @@ def solve(
 
         Both methods: ``guess`` (``'sine'`` default, ``'straight'``, ``'shortest'``, or an array of waypoints,
         metres), ``feas_tol``, ``kkt_tol`` (what ``converged`` requires; scp 1e-9 and 1e-8, slsqp 1e-8 and
-        1e-5), ``max_iterations`` (the iteration cap: SCP rounds, 100; SLSQP iterations, 500), ``verbose``.
+        1e-5), ``max_iterations`` (the iteration cap: SCP rounds, 100; SLSQP iterations, 500), ``verbose``,
+        ``memory_limit`` (bytes; default half the available memory: a solve estimated above it is refused with
+        a ``ValueError`` before solving).
 
         ``'scp'`` (:func:`scp_planner.scp.restarts.solve_scp`): ``solver`` (``'CLARABEL'`` default, ``'OSQP'``,
         another installed CVXPY solver, any case), ``solver_options``, ``trust_radius`` (metres), ``penalty``,
@@ -109,7 +112,7 @@ def solve(
 
 #: the options :func:`solve` names in its signature (every method's and the global search's)
 OPTION_NAMES = frozenset(
-    ("guess feas_tol kkt_tol max_iterations verbose solver solver_options trust_radius penalty penalty_max "
+    ("guess feas_tol kkt_tol max_iterations verbose memory_limit solver solver_options trust_radius penalty penalty_max "
      "polish_kkt second_order polygon_sides fallback random_starts store_iterates settings ftol maxiter "
      "global_search max_classes workers max_pops extra_guesses refine").split())
 

@@ -102,6 +102,6 @@ def test_no_module_but_the_helper_uses_tqdm():
                      else [node.module or ""] if isinstance(node, ast.ImportFrom) else [])
             if any(n.split(".")[0] == "tqdm" for n in names):
                 users.append(path.relative_to(root).as_posix())
-            if path.name == "progress.py" and any(n.split(".")[0] == "scp_planner" for n in names):
+            if path == root / "progress.py" and any(n.split(".")[0] == "scp_planner" for n in names):
                 users.append("progress.py imports the package")
     assert sorted(set(users)) == ["progress.py"]
