@@ -11,7 +11,7 @@ import numpy as np
 
 from scp_planner.geometry.guesses import sine_guess
 from scp_planner.methods import MULTI_METHODS, canonical_method, local_solve
-from scp_planner.model.fields import boolean, positive_number
+from scp_planner.model.fields import SLSQP_MAX_ITERATIONS, boolean, positive_number, slsqp_iteration_cap
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.team import MultiNLP
 from scp_planner.reference.slsqp import slsqp_from, solve_slsqp
@@ -23,7 +23,7 @@ from scp_planner.scp.team_loop import (
     multi_guess,
     solve_multi_scp,
 )
-from scp_planner.validation import SLSQP_MAX_ITERATIONS, check_scp_settings, slsqp_iteration_cap
+from scp_planner.validation import check_scp_settings
 from scp_planner.verify.finalize import finalize
 from scp_planner.verify.result import Status
 from scp_planner.verify.team_result import MultiResult

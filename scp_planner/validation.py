@@ -11,11 +11,17 @@ from typing import Any
 
 from scp_planner.geometry.guesses import check_guess
 from scp_planner.model.budget import check_scp_memory, check_slsqp_memory
-from scp_planner.model.fields import boolean, integer_in, positive_number
+from scp_planner.model.fields import (
+    MAX_ITERATIONS,
+    SLSQP_MAX_ITERATIONS,
+    boolean,
+    integer_in,
+    positive_number,
+    slsqp_iteration_cap,
+)
 from scp_planner.model.fields import short_repr as _short
 
 #: upper bound on iteration caps: a clear limit instead of a run that never ends
-MAX_ITERATIONS = 10_000_000
 
 _probe_cache: dict[tuple[str, str], str | None] = {}
 
@@ -138,26 +144,6 @@ def check_scp_settings(options: dict) -> None:
         integer_in("settings.max_iterations", s.max_iterations, 1, MAX_ITERATIONS)
         integer_in("settings.polygon_sides", s.polygon_sides, 3, 1000)
         boolean("settings.polish", s.polish)
-
-
-#: SLSQP's iteration cap when neither ``max_iterations`` nor ``maxiter`` is given
-SLSQP_MAX_ITERATIONS = 500
-
-
-def slsqp_iteration_cap(max_iterations: Any = SLSQP_MAX_ITERATIONS, maxiter: Any = None) -> int:
-    """SLSQP's iteration cap: ``max_iterations`` (the name SCP uses) or ``maxiter`` (scipy's name, an alias).
-
-    Both with different values is a ``ValueError`` naming both; as for SCP's settings keywords, a
-    ``max_iterations`` equal to its default counts as not given.
-    """
-    integer_in("max_iterations", max_iterations, 1, MAX_ITERATIONS)
-    if maxiter is None:
-        return int(max_iterations)
-    integer_in("maxiter", maxiter, 1, MAX_ITERATIONS)
-    if max_iterations != SLSQP_MAX_ITERATIONS and max_iterations != maxiter:
-        raise ValueError(f"maxiter, max_iterations: two values for the one iteration cap ({maxiter!r} and "
-                         f"{max_iterations!r}); give one (maxiter is scipy's name for max_iterations)")
-    return int(maxiter)
 
 
 def check_slsqp_options(problem: Any, options: dict) -> None:

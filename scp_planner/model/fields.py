@@ -38,3 +38,25 @@ def boolean(name: str, v: Any) -> None:
 def short_repr(v: Any, limit: int = 60) -> str:
     text = " ".join(repr(v).split())
     return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+#: upper bound on iteration caps: a clear limit instead of a run that never ends
+MAX_ITERATIONS = 10_000_000
+#: SLSQP's iteration cap when neither ``max_iterations`` nor ``maxiter`` is given
+SLSQP_MAX_ITERATIONS = 500
+
+
+def slsqp_iteration_cap(max_iterations: Any = SLSQP_MAX_ITERATIONS, maxiter: Any = None) -> int:
+    """SLSQP's iteration cap: ``max_iterations`` (the name SCP uses) or ``maxiter`` (scipy's name, an alias).
+
+    Both with different values is a ``ValueError`` naming both; as for SCP's settings keywords, a
+    ``max_iterations`` equal to its default counts as not given.
+    """
+    integer_in("max_iterations", max_iterations, 1, MAX_ITERATIONS)
+    if maxiter is None:
+        return int(max_iterations)
+    integer_in("maxiter", maxiter, 1, MAX_ITERATIONS)
+    if max_iterations != SLSQP_MAX_ITERATIONS and max_iterations != maxiter:
+        raise ValueError(f"maxiter, max_iterations: two values for the one iteration cap ({maxiter!r} and "
+                         f"{max_iterations!r}); give one (maxiter is scipy's name for max_iterations)")
+    return int(maxiter)

@@ -12,12 +12,12 @@ from scipy.optimize import minimize
 
 from scp_planner.geometry.guesses import initial_guess, team_guess
 from scp_planner.model.budget import check_slsqp_memory
+from scp_planner.model.fields import SLSQP_MAX_ITERATIONS, slsqp_iteration_cap
 from scp_planner.model.problem import Problem
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.program import NLP
 from scp_planner.nlp.team import MultiNLP
 from scp_planner.reference.blas import one_blas_thread
-from scp_planner.validation import SLSQP_MAX_ITERATIONS, slsqp_iteration_cap
 from scp_planner.verify.bounds import (
     certificate_message,
     solver_certificate,
