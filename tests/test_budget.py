@@ -12,12 +12,11 @@ from pathlib import Path
 
 import pytest
 
-from scp_planner import api
+from scp_planner import api, progress
 from scp_planner.cli import main as cli
 from scp_planner.lab import bench
 from scp_planner.model import budget
 from scp_planner.model.scenarios import scenario
-from scp_planner.scp import progress
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -201,3 +200,13 @@ def test_reporter_bar_on_a_terminal():
 def test_cli_memory_limit_refused_for_a_team(capsys):
     assert cli.main(["solve", "--scenario", "swap3", "--memory-limit", "1G"]) == 2
     assert capsys.readouterr().err.startswith("error: --memory-limit: not available for a multi-robot problem")
+
+
+def test_a_long_slsqp_run_reports_its_iterations_too():
+    # review of issue 26: SLSQP showed the time estimate but no progress; its iterations are reported like SCP's rounds
+    stream = io.StringIO()
+    with progress.reporting(stream, delay=0.0, every=0.0, bar=False):
+        res = api.solve(scenario("baseline", "table1").with_(steps=10), method="slsqp")
+    lines = [ln for ln in stream.getvalue().splitlines() if ln.startswith("scp-planner: iteration ")]
+    assert len(lines) >= res.iterations - 1 and "objective" in lines[0] and "violation" in lines[0]
+    assert "\r" not in stream.getvalue()

@@ -108,12 +108,12 @@ def _duration(secs: float) -> str:
 
 
 def with_progress(func: Any) -> Any:
-    """``solve``'s command with the SCP rounds reported on stderr once a run passes 2 s (unless ``--quiet``)."""
+    """``solve``'s command with the SCP rounds (SLSQP iterations) reported on stderr once a run passes 2 s (unless ``--quiet``)."""
 
     def run(args: argparse.Namespace) -> int:
         if getattr(args, "quiet", False):
             return func(args)
-        from scp_planner.scp.progress import reporting
+        from scp_planner.progress import reporting
 
         with reporting(sys.stderr, delay=0.0 if getattr(args, "progress", False) else PROGRESS_AFTER_S):
             return func(args)

@@ -17,6 +17,7 @@ from scp_planner.model.problem import Problem
 from scp_planner.model.team import MultiProblem
 from scp_planner.nlp.program import NLP
 from scp_planner.nlp.team import MultiNLP
+from scp_planner.progress import report_round
 from scp_planner.reference.blas import one_blas_thread
 from scp_planner.verify.bounds import (
     certificate_message,
@@ -138,14 +139,14 @@ def _recorder(nlp: NLP, history: list[dict], t0: float) -> Callable[[np.ndarray]
 
     def record(zk: np.ndarray) -> None:
         g = nlp.ineq(zk)
-        history.append(
-            {
-                "iteration": len(history) + 1,
-                "objective": nlp.objective(zk),
-                "max_violation": float(max(np.max(g, initial=0.0), np.max(np.abs(nlp.eq(zk))))),
-                "wall_time_s": time.perf_counter() - t0,
-            }
-        )
+        rec = {
+            "iteration": len(history) + 1,
+            "objective": nlp.objective(zk),
+            "max_violation": float(max(np.max(g, initial=0.0), np.max(np.abs(nlp.eq(zk))))),
+            "wall_time_s": time.perf_counter() - t0,
+        }
+        history.append(rec)
+        report_round(rec["iteration"], rec["objective"], rec["max_violation"], step="iteration", value="objective")
 
     return record
 

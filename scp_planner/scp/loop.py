@@ -48,9 +48,9 @@ from scp_planner.geometry.guesses import initial_guess
 from scp_planner.model.fields import boolean, integer_in, positive_number
 from scp_planner.model.problem import Problem
 from scp_planner.nlp.program import NLP
+from scp_planner.progress import report_round
 from scp_planner.scp.curvature import keepout_curvature
 from scp_planner.scp.polish import PolishRules, equality_multipliers, polish
-from scp_planner.scp.progress import report_round
 from scp_planner.scp.round import Round, format_history
 from scp_planner.scp.subproblem import (
     ConvexSubproblem,
