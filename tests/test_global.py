@@ -132,3 +132,36 @@ def test_search_is_never_worse_than_the_plain_solve_when_no_class_converges():
     assert res.status.value == "converged" and res.objective <= plain.objective * (1 + 1e-9)
     assert res.kkt.primal_feasibility <= 1e-9
     assert any(r["source"] == "sampled relaxation" for r in res.info["classes"])
+
+
+def test_processes_take_over_only_where_the_rest_pays_their_start_up():
+    # issue 26: --workers 2 was slower than one worker on a 12-disk scene -- every candidate went to processes
+    # that lose the serial pruning and pay their start-up; now they take over only where the rest is long
+    from scp_planner.search.global_search import PROCESS_START_S, processes_pay
+
+    assert not processes_pay(0.05, 10, 2)  # 0.5 s of solves left: not worth a process start-up
+    assert processes_pay(2.0, 10, 2)  # 20 s left: two processes save ~10 s
+    assert not processes_pay(PROCESS_START_S, 1, 8)  # one solve left: nothing to share
+    pb = scenario("two-obstacles")
+    one, two = api.solve(pb, global_search=True), api.solve(pb, global_search=True, workers=2)
+    assert two.info["search"]["parallel_from_candidate"] is None  # millisecond solves: all in this process
+    assert two.objective == one.objective and two.info["search"]["local_solves"] == one.info["search"]["local_solves"]
+
+
+@pytest.mark.slow
+def test_processes_take_over_a_long_search_and_agree_with_serial():
+    # a 12-disk continuous-mode scene at T = 300: solves of ~0.5 s each, so the processes take over after the first
+    from scp_planner import Collision, Obstacle, Problem
+
+    rng = np.random.default_rng(3)
+    obs = []
+    while len(obs) < 12:
+        c, r = (float(rng.uniform(2, 18)), float(rng.uniform(-3, 3))), float(rng.uniform(0.5, 1.1))
+        if math.hypot(*c) > r + 0.5 and math.hypot(c[0] - 20, c[1]) > r + 0.5:
+            obs.append(Obstacle(c, r))
+    pb = Problem((0.0, 0.0), (20.0, 0.0), steps=300, beta=0.1, v_max=0.15, obstacles=tuple(obs),
+                 collision=Collision("continuous", 0, 0.05))
+    one, two = api.solve(pb, global_search=True), api.solve(pb, global_search=True, workers=2)
+    assert two.info["search"]["parallel_from_candidate"] is not None
+    assert one.status.value == two.status.value == "converged"
+    assert two.objective == pytest.approx(one.objective, rel=1e-9)

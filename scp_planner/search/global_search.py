@@ -149,8 +149,10 @@ def global_solve(
     max_classes : int, optional
         Cap ``K`` on tangent-graph classes (default :func:`default_max_classes`).
     workers : int
-        Processes for the local solves (1 = serial, which also prunes best; more
-        pays only when single solves take longer than a process start-up, ~1 s).
+        Processes for the local solves (1 = serial, which also prunes best).  With more, candidates are still
+        solved here until the solves so far say the rest is long enough to pay the processes' start-up
+        (:func:`processes_pay`); ``info['search']['parallel_from_candidate']`` says where the processes took
+        over (None: never).
     max_pops : int
         Dijkstra budget of the class enumeration.
     extra_guesses : bool
@@ -182,8 +184,19 @@ def global_solve(
     lb, cands, enum = _candidates(problem, K, max_pops, extra_guesses, workers, t0)
     search = _Search(problem, method, options, K, refine)
     search.run(cands, workers)
+    enum.stats["parallel_from_candidate"] = search.parallel_from  # None: every candidate solved in this process
     search.finish()
     return _global_result(problem, search, lb, enum, t0)
+
+
+#: a worker process's start-up (importing the package and CVXPY, compiling its first layout), seconds
+PROCESS_START_S = 1.5
+
+
+def processes_pay(mean_solve_s: float, remaining: int, workers: int) -> bool:
+    """Whether ``workers`` processes finish ``remaining`` solves of ``mean_solve_s`` each sooner than this process
+    alone, counting each worker's start-up (:data:`PROCESS_START_S`)."""
+    return remaining * mean_solve_s > PROCESS_START_S + remaining * mean_solve_s / workers
 
 
 def _candidates(problem: Problem, K: int, max_pops: int, extra_guesses: bool, workers: int,
@@ -295,11 +308,18 @@ class _Search:
         return True
 
     def run(self, cands: list[dict], workers: int) -> None:
-        """Solve the candidates: serially (pruning against the latest best) or by ``workers`` processes."""
-        if workers == 1:
-            self._run_serial(cands)
-        else:
-            self._run_parallel(cands, workers)
+        """Solve the candidates: serially (pruning against the latest best) and, with ``workers > 1``, the rest by
+        processes once the serial solves so far say the rest is long enough to pay their start-up."""
+        self.parallel_from = None
+        spent = 0.0
+        for i, cand in enumerate(cands):
+            if workers > 1 and i and processes_pay(spent / i, len(cands) - i, workers):
+                self.parallel_from = i
+                self._run_parallel(cands[i:], workers)
+                return
+            ts = time.perf_counter()
+            self._run_serial([cand])
+            spent += time.perf_counter() - ts
 
     def _run_serial(self, cands: list[dict]) -> None:
         for cand in cands:
