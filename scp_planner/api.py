@@ -24,35 +24,20 @@ DEFAULT: Any = _MethodDefault()
 
 
 def solve(
-    problem: Problem | MultiProblem,
-    method: str = "scp",
-    *,
-    guess: Any = DEFAULT,
-    feas_tol: float = DEFAULT,
-    kkt_tol: float = DEFAULT,
-    max_iterations: int = DEFAULT,
-    verbose: bool = DEFAULT,
-    memory_limit: float | None = DEFAULT,
-    solver: str = DEFAULT,
-    solver_options: dict | None = DEFAULT,
-    trust_radius: float | None = DEFAULT,
-    penalty: float = DEFAULT,
-    penalty_max: float = DEFAULT,
-    polish_kkt: bool = DEFAULT,
-    second_order: bool = DEFAULT,
-    polygon_sides: int = DEFAULT,
-    fallback: bool = DEFAULT,
-    random_starts: bool = DEFAULT,
-    store_iterates: bool = DEFAULT,
-    settings: Any = DEFAULT,
-    ftol: float = DEFAULT,
-    maxiter: int = DEFAULT,
-    global_search: bool = False,
-    max_classes: int | None = DEFAULT,
-    workers: int = DEFAULT,
-    max_pops: int = DEFAULT,
-    extra_guesses: bool = DEFAULT,
-    refine: bool = DEFAULT,
+    problem: Problem | MultiProblem, method: str = "scp", *,
+    # both methods
+    guess: Any = DEFAULT, feas_tol: float = DEFAULT, kkt_tol: float = DEFAULT, max_iterations: int = DEFAULT,
+    verbose: bool = DEFAULT, memory_limit: float | None = DEFAULT,
+    # SCP
+    solver: str = DEFAULT, solver_options: dict | None = DEFAULT, trust_radius: float | None = DEFAULT,
+    penalty: float = DEFAULT, penalty_max: float = DEFAULT, polish_kkt: bool = DEFAULT, second_order: bool = DEFAULT,
+    polygon_sides: int = DEFAULT, fallback: bool = DEFAULT, random_starts: bool = DEFAULT,
+    store_iterates: bool = DEFAULT, settings: Any = DEFAULT,
+    # SLSQP
+    ftol: float = DEFAULT, maxiter: int = DEFAULT,
+    # global search
+    global_search: bool = False, max_classes: int | None = DEFAULT, workers: int = DEFAULT, max_pops: int = DEFAULT,
+    extra_guesses: bool = DEFAULT, refine: bool = DEFAULT,
     **options: Any,
 ) -> Result:
     """Solve ``problem`` -- one robot (:class:`~scp_planner.model.problem.Problem`) or a team

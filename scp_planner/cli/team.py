@@ -147,10 +147,13 @@ def register(subparsers: Any) -> None:
     p.add_argument("--gif", dest="animate", default=None, help=argparse.SUPPRESS)  # the old spelling
     p.add_argument("--verbose", action="store_true", help="print the per-iteration table")
     p.set_defaults(func=lambda a: run(a))
-
     solve = subparsers.choices.get("solve")
-    if solve is None:
-        return
+    if solve is not None:
+        _teams_on_solve(solve)
+
+
+def _teams_on_solve(solve: Any) -> None:
+    """Let ``solve`` take a team: its extra options, and a dispatch to :func:`run` for a multi-robot problem."""
     original = solve.get_default("func")
     # what solve-multi has, solve has too (solve-multi is the old name of solve for a team)
     method = next(a for a in solve._actions if "--method" in a.option_strings)

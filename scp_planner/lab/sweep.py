@@ -293,58 +293,28 @@ def sweep(
     *, base: Problem | str = "baseline", preset: str | None = None, out: str | os.PathLike | None = None,
     resume: bool = False, retries: int = 2, **solve_options: Any,
 ) -> Any:
-    """Solve every case of a grid or list and return one row per case.
+    """Solve every case of a grid or list and return one row per case (a ``pandas.DataFrame`` in case order).
 
-    Parameters
-    ----------
-    problems_or_grid : mapping or sequence
-        A grid ``{"beta": [...], "steps": [...]}`` over :data:`GRID_KEYS`
-        (applied to ``base``), or a list whose items are :class:`Problem`
-        objects or dicts of grid keys.
-    method : {'scp', 'slsqp'}
-        Method for every case (a ``method`` grid key overrides it per case).
-    executor : concurrent.futures.Executor, optional
-        Where to run the cases (e.g. ``distributed.Client(...).get_executor()``).
-        It is used, not shut down.  Default: a local process pool.
-    workers : int, optional
-        Size of the local process pool (default ``min(cpu count, cases)``);
-        ``1`` runs the cases in this process.  Ignored with ``executor``.
-    progress : bool
-        Show progress on stderr (a bar on a terminal, plain lines in a log).
-    base : Problem or str
-        The problem a grid modifies: a :class:`Problem` or a scenario name.
-    preset : str, optional
-        Formulation preset when ``base`` is a scenario name (default ``tables2-5``).
-    out : str, optional
-        Write the rows here as they finish (CSV; JSON lines for a ``.jsonl`` name), each one
-        flushed at once, with the sweep's definition in ``out + '.sweep.json'``; when all are
-        done the file is rewritten in case order.  A killed sweep loses only the cases in flight.
-    resume : bool
-        With ``out``: keep the rows already in ``out`` and solve only the missing cases.  A
-        record written by a different sweep (method, base, preset, options or cases) is refused
-        with a ``ValueError`` naming what differs.  A missing ``out`` starts afresh.
-    retries : int
-        How many more times a case is submitted when its worker fails (a lost Dask worker, a
-        crashed process; not a solve that raises, which is its row's ``error``).  A case that
-        fails every attempt gets an ``error`` row.
-    **solve_options
-        Passed to :func:`scp_planner.solve` for every case (validated first).
+    ``problems_or_grid`` is a grid ``{"beta": [...], "steps": [...]}`` over :data:`GRID_KEYS` applied to ``base``
+    (a :class:`Problem` or a scenario name, with ``preset``), or a list of :class:`Problem` objects or dicts of grid
+    keys.  ``method`` is every case's (a ``method`` grid key overrides it); ``solve_options`` go to
+    :func:`scp_planner.solve` for every case (validated first).
 
-    Returns
-    -------
-    pandas.DataFrame
-        In case order: ``case``, the grid parameters, ``method``, the solved
-        problem's parameters (``p_*``), ``status``, ``success``, ``message``,
-        ``objective``, the metrics, KKT residuals (``kkt_*`` with the method's
-        multipliers, ``kkt_est_*`` estimated), ``n_active``, ``iterations``,
-        ``solve_time_s``, ``case_wall_time_s`` and ``error`` (empty unless the
-        case raised).
+    Where: ``executor`` (e.g. ``distributed.Client(...).get_executor()``; used, not shut down), else a local
+    process pool of ``workers`` (default ``min(cpu count, cases)``; ``1``: this process).  ``progress``: on
+    stderr (a bar on a terminal, plain lines in a log).
 
-    Raises
-    ------
-    ValueError
-        Bad grid, base, preset, method or option (before anything is solved); ``resume``
-        onto another sweep's record.
+    ``out``: write the rows there as they finish (CSV; JSON lines for a ``.jsonl`` name), each flushed at once,
+    with the sweep's definition in ``out + '.sweep.json'``; when all are done the file is rewritten in case
+    order, so a killed sweep loses only the cases in flight.  ``resume``: keep the rows already in ``out`` and
+    solve only the missing ones (a record of a different sweep is a ``ValueError`` naming what differs).
+    ``retries``: more submissions of a case whose worker fails (not of a solve that raises: that is its row's
+    ``error``); a case that fails every attempt gets an ``error`` row.
+
+    The columns: ``case``, the grid parameters, ``method``, the solved problem's parameters (``p_*``),
+    ``status``, ``success``, ``message``, ``objective``, the metrics, KKT residuals (``kkt_*``; ``kkt_est_*``
+    estimated), ``n_active``, ``iterations``, ``solve_time_s``, ``case_wall_time_s`` and ``error``.  A bad grid,
+    base, preset, method or option is a ``ValueError`` before anything is solved.
     """
     import pandas as pd  # slow to import: only when a sweep runs
 
@@ -355,6 +325,16 @@ def sweep(
     rows: list[dict[str, Any] | None] = [None] * len(cases)
     for r in record.rows if record is not None else ():
         rows[r["case"]] = r
+    _solve_missing(cases, rows, record, executor, workers, retries, progress)
+    df = _frame(pd, rows)
+    if record is not None:
+        record.finish(df, rows)  # type: ignore[arg-type]
+    return df
+
+
+def _solve_missing(cases: list[dict], rows: list, record: Any, executor: Any, workers: Any, retries: int,
+                   progress: bool) -> None:
+    """Solve the cases without a row, each row stored (and written to ``record``) as it finishes."""
     todo = [c for c in cases if rows[c["index"]] is None]
     bar = progress_display(len(cases), "sweep", unit="case", stream=sys.stderr, quiet=not progress,
                            initial=len(cases) - len(todo))
@@ -369,10 +349,6 @@ def sweep(
         bar.close()
         if record is not None:
             record.close()
-    df = _frame(pd, rows)
-    if record is not None:
-        record.finish(df, rows)  # type: ignore[arg-type]
-    return df
 
 
 def _check_runner(workers: Any, executor: Any) -> None:

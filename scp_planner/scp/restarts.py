@@ -315,26 +315,11 @@ def settings_from(settings: loop.SCPSettings | None, passed: dict) -> loop.SCPSe
 
 
 def solve_scp(
-    problem: Problem,
-    *,
-    solver: str = "CLARABEL",
-    guess: Any = "sine",
-    max_iterations: int = 100,
-    trust_radius: float | None = None,
-    penalty: float = 1e2,
-    penalty_max: float = 1e6,
-    feas_tol: float = 1e-9,
-    kkt_tol: float = 1e-8,
-    polish_kkt: bool = True,
-    polygon_sides: int = 16,
-    second_order: bool = True,
-    solver_options: dict | None = None,
-    verbose: bool = False,
-    settings: loop.SCPSettings | None = None,
-    store_iterates: bool = False,
-    fallback: bool = True,
-    random_starts: bool = True,
-    memory_limit: float | None = None,
+    problem: Problem, *, solver: str = "CLARABEL", guess: Any = "sine", max_iterations: int = 100,
+    trust_radius: float | None = None, penalty: float = 1e2, penalty_max: float = 1e6, feas_tol: float = 1e-9,
+    kkt_tol: float = 1e-8, polish_kkt: bool = True, polygon_sides: int = 16, second_order: bool = True,
+    solver_options: dict | None = None, verbose: bool = False, settings: loop.SCPSettings | None = None,
+    store_iterates: bool = False, fallback: bool = True, random_starts: bool = True, memory_limit: float | None = None,
 ) -> Result:
     """Solve ``problem`` by sequential convex programming.
 
