@@ -393,7 +393,7 @@ def test_a_failed_worker_is_retried_and_a_hopeless_case_gets_an_error_row(tmp_pa
 
 
 def test_a_dask_task_that_fails_once_is_retried(tmp_path, monkeypatch):
-    distributed = pytest.importorskip("dask.distributed")
+    import dask.distributed as distributed  # the dask extra: make installs it, so a missing one fails here
     marks = tmp_path / "marks"
     marks.mkdir()
     monkeypatch.setattr(sweep_mod, "run_case", _flaky_task(str(marks), fail_once={1}))
